@@ -1,0 +1,26 @@
+# One-command setup, test and run. Everything lives in .venv (also the ament prefix).
+PYTHON ?= python3
+VENV   := .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.setup-complete
+
+.PHONY: setup test run clean
+
+setup: $(STAMP)
+
+$(STAMP): requirements.txt pyproject.toml scripts/build_msgs.py $(wildcard msgs_schema/* msgs_schema/msg/*)
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -r requirements.txt
+	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
+	$(PY) scripts/build_msgs.py
+	touch $(STAMP)
+
+test: setup
+	$(PY) -m pytest -q
+
+run: setup
+	$(PY) scripts/compare.py --direct --scenario ring_ramps
+
+clean:
+	rm -rf build $(VENV)

@@ -1,0 +1,9 @@
+# A controller's acceleration request for one vehicle and one step.
+# Published by the controller node on /vehicles/<vehicle_id>/cmd_accel.
+
+builtin_interfaces/Time stamp   # sim time of the state this command answers
+uint64 step                     # step number of the VehicleState this answers (echoed)
+string vehicle_id               # vehicle this command is for; must match the topic
+float64 accel                   # requested acceleration (m/s^2); the bridge clips it to the
+                                # vehicle's actuator limits and rejects non-finite values
+string controller               # name of the model that produced it, e.g. "idm", "bcm_dlrl"

@@ -1,0 +1,21 @@
+# Every vehicle in the simulation at one step, with what was commanded and applied.
+# Published by the bridge on /traffic/snapshot once per step, after the step's commands
+# were applied (the states are those the commands answered, i.e. at step `step`).
+# The arrays commanded_accel .. shield_active are parallel to `vehicles`.
+
+builtin_interfaces/Time stamp          # sim time of step `step`
+uint64 step                            # step number k
+float64 dt                             # step length (s)
+
+VehicleState[] vehicles                # all vehicles, humans included, at step k
+bool[] controllable                    # true where the vehicle is driven by an external controller
+float64[] commanded_accel              # acceleration the controller asked for (m/s^2); NaN if none
+float64[] applied_accel                # acceleration actually applied over step k -> k+1 (m/s^2)
+string[] controller                    # model that produced the command ("sumo" for SUMO's own model)
+bool[] fallback                        # true where SUMO's own model drove a controllable vehicle
+                                       # because no valid command arrived in time
+bool[] clipped                         # true where the command was clipped to the actuator limits
+bool[] shield_active                   # true where a safety filter overrode the command
+
+string[] collision_colliders           # vehicles that started a collision during this step
+string[] collision_victims             # the vehicle each collider ran into (parallel array)

@@ -1,0 +1,1 @@
+"""Controllers, observation, metrics and learning of the car-following stack (no ROS imports)."""

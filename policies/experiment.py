@@ -1,0 +1,194 @@
+"""One experiment in-process: a scenario, a controller per vehicle, the metrics summary.
+
+This is the ``--direct`` path of ``scripts/run.py``; the ROS graph computes the same summary
+from the same pure parts (World, models, EpisodeMetrics).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any, Callable, Mapping
+
+from policies.episode_metrics import EpisodeMetrics
+from policies.observation import Observation
+from policies.registry import Controller, get_model, make_controller
+from sumo_bridge.parameters import ParameterError, as_dict
+from sumo_bridge.scenarios import build_scenario, scenario_parameters
+from sumo_bridge.scenarios.common import BuiltScenario, ScenarioParameters
+
+SUMMARY_SCHEMA_VERSION = 1
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """A fully validated experiment: scenario parameters and one controller per vehicle."""
+
+    scenario_name: str
+    scenario: ScenarioParameters
+    controllers: dict[str, Controller]
+    controller_label: str
+
+
+def split_values(values: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, dict[str, Any]]]:
+    """Separate scenario parameters (``name``) from model parameters (``model.name``)."""
+    scenario_values: dict[str, Any] = {}
+    model_values: dict[str, dict[str, Any]] = {}
+    for key, value in values.items():
+        if "." in key:
+            model, name = key.split(".", 1)
+            get_model(model)
+            model_values.setdefault(model, {})[name] = value
+        else:
+            scenario_values[key] = value
+    return scenario_values, model_values
+
+
+def parse_controller_assignment(text: str) -> str | dict[str, str]:
+    """``idm`` for every vehicle, or ``av_0=bcm,av_1=idm`` per vehicle."""
+    if "=" not in text:
+        return text.strip()
+    mapping = {}
+    for part in text.split(","):
+        vehicle, sep, model = part.partition("=")
+        if not sep or not vehicle.strip() or not model.strip():
+            raise ParameterError(f"malformed controller mapping entry '{part}' "
+                                 "(expected VEHICLE=MODEL)")
+        mapping[vehicle.strip()] = model.strip()
+    return mapping
+
+
+def make_experiment(scenario_name: str, controller: str | Mapping[str, str],
+                    values: Mapping[str, Any]) -> Experiment:
+    """Validate everything up front; ParameterError (one line) on any problem."""
+    scenario_values, model_values = split_values(values)
+    scenario = scenario_parameters(scenario_name, scenario_values)
+    ids = [f"av_{i}" for i in range(scenario.num_controlled)]
+    if isinstance(controller, str):
+        assignment = {v: controller for v in ids}
+        label = controller
+    else:
+        unknown = sorted(set(controller) - set(ids))
+        if unknown:
+            raise ParameterError(f"no controllable vehicle {', '.join(unknown)} in "
+                                 f"{scenario_name} (have {', '.join(ids)})")
+        default = controller.get("*", "sumo")
+        assignment = {v: controller.get(v, default) for v in ids}
+        label = ",".join(f"{v}={m}" for v, m in assignment.items())
+    for model in model_values:
+        if model not in assignment.values():
+            raise ParameterError(f"parameters given for model '{model}' which drives no vehicle")
+    built = {}
+    for model in set(assignment.values()):
+        built[model] = make_controller(model, model_values.get(model),
+                                       target_headway=scenario.target_headway)
+    return Experiment(scenario_name, scenario,
+                      {v: built[m] for v, m in assignment.items()}, label)
+
+
+def effective_parameters(experiment: Experiment) -> dict[str, Any]:
+    """Every effective scenario and controller parameter, for the summary."""
+    controllers = {}
+    for controller in experiment.controllers.values():
+        if controller.parameters is not None:
+            controllers[controller.name] = as_dict(controller.parameters)
+    return {"scenario": as_dict(experiment.scenario), "controllers": controllers}
+
+
+def new_metrics(built: BuiltScenario) -> EpisodeMetrics:
+    """The metrics accumulator for a built scenario."""
+    return EpisodeMetrics(built.dt, built.controllable_ids, built.platoon_order,
+                          built.warmup_steps)
+
+
+def run_direct(experiment: Experiment,
+               on_step: Callable[[int], None] | None = None) -> dict[str, Any]:
+    """Run the experiment in-process over libsumo and return its summary."""
+    from sumo_bridge.world import World
+
+    built = build_scenario(experiment.scenario_name, experiment.scenario)
+    world = World(built)
+    metrics = new_metrics(built)
+    sumo_driven = [v for v, c in experiment.controllers.items() if c.drives_itself]
+    commanded = [(v, c) for v, c in experiment.controllers.items() if not c.drives_itself]
+    dt = built.dt
+    started = time.perf_counter()
+    try:
+        states = world.reset()
+        while not world.done:
+            commands = {}
+            for vehicle_id, controller in commanded:
+                state = states.get(vehicle_id)
+                if state is not None:
+                    commands[vehicle_id] = controller.command(Observation.from_state(state, dt))
+            step = world.step_index
+            outcome = world.step(commands, sumo_driven)
+            metrics.add_step(step, states, outcome.applied)
+            states = world.states()
+            if on_step is not None:
+                on_step(step)
+        wall = time.perf_counter() - started
+        counters = world.counters
+    finally:
+        world.close()
+    return build_summary(experiment, "direct", wall, counters.fallback_steps,
+                         counters.clipped_commands, counters.rejected_commands,
+                         counters.collisions, metrics)
+
+
+def build_summary(experiment: Experiment, mode: str, wall_s: float, fallback_steps: int,
+                  clipped: int, rejected: int, collisions: int,
+                  metrics: EpisodeMetrics) -> dict[str, Any]:
+    """The summary record shared by the direct and the ROS path."""
+    scenario = experiment.scenario
+    summary: dict[str, Any] = {
+        "schema_version": SUMMARY_SCHEMA_VERSION,
+        "scenario": experiment.scenario_name,
+        "controller": experiment.controller_label,
+        "mode": mode,
+        "steps": scenario.steps,
+        "dt": scenario.dt,
+        "seed": scenario.seed,
+        "params": effective_parameters(experiment),
+        "wall_s": wall_s,
+        "steps_per_s": scenario.steps / wall_s if wall_s > 0 else None,
+        "collisions": collisions,
+        "fallback_steps": fallback_steps,
+        "clipped_commands": clipped,
+        "rejected_commands": rejected,
+    }
+    summary.update(metrics.summary())
+    return summary
+
+
+TABLE_COLUMNS = (("headway_mean_s", "headway s"), ("jerk_abs_mean", "|jerk|"),
+                 ("ttc_min_s", "TTC min s"), ("ttc_p5_s", "TTC p5 s"),
+                 ("ttc_median_s", "TTC med s"), ("unsafe_ttc_share", "TTC<4 share"),
+                 ("safety_mean", "safety"), ("speed_mean", "speed m/s"))
+
+
+def _cell(value: Any) -> str:
+    return "-" if value is None else f"{value:.3f}"
+
+
+def format_table(summary: Mapping[str, Any]) -> str:
+    """A readable table of one summary: every controlled vehicle and the pooled figures."""
+    names = [label for _, label in TABLE_COLUMNS]
+    rows = [(vehicle, figures) for vehicle, figures in summary["vehicles"].items()]
+    rows.append(("all controlled", summary["controlled"]))
+    width = max(len(r[0]) for r in rows)
+    lines = [f"{summary['scenario']} | controller {summary['controller']} | mode "
+             f"{summary['mode']} | {summary['steps']} steps x {summary['dt']} s | seed "
+             f"{summary['seed']}",
+             f"{'vehicle':<{width}}  " + "  ".join(f"{n:>11}" for n in names)]
+    for vehicle, figures in rows:
+        lines.append(f"{vehicle:<{width}}  " + "  ".join(
+            f"{_cell(figures[key]):>11}" for key, _ in TABLE_COLUMNS))
+    lines.append(f"collisions {summary['collisions']}  fallback steps "
+                 f"{summary['fallback_steps']}  clipped {summary['clipped_commands']}  "
+                 f"rejected {summary['rejected_commands']}  wall {summary['wall_s']:.2f} s  "
+                 f"({_cell(summary['steps_per_s'])} steps/s)")
+    stability = summary.get("string_stability")
+    if stability and stability.get("head_to_tail") is not None:
+        lines.append(f"string stability: head-to-tail {stability['head_to_tail']:.3f}, "
+                     f"worst pairwise {stability['worst_pairwise']:.3f} (<1 is stable)")
+    return "\n".join(lines)

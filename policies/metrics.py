@@ -1,0 +1,90 @@
+"""Safety, efficiency, comfort and stability measures (DESIGN.md section 6; paper eqs. 4-6, 13-15).
+
+One definition of each: the recorder node, the direct runner, the evaluation and the
+reward all call these.
+"""
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+
+TTC_SAFETY_THRESHOLD_S = 4.0   # eq. 13: TTC at or below this is penalised
+HEADWAY_MIN_SPEED = 1.0        # headway is defined only from this speed (m/s)
+PAPER_LOGNORMAL_MU = 0.4226    # eq. 14, mode about 1.26 s
+PAPER_LOGNORMAL_SIGMA = 0.4365
+PAPER_TARGET_HEADWAY_S = 1.26
+JERK_COMFORT_SCALE = 3600.0    # eq. 15
+
+
+def time_to_collision(gap: float, speed: float, leader_speed: float) -> float:
+    """TTC = gap / (v - v_leader) while closing in (eq. 4); ``math.inf`` otherwise."""
+    closing = speed - leader_speed
+    if closing <= 0.0:
+        return math.inf
+    return max(gap, 0.0) / closing
+
+
+def time_headway(gap: float, leader_length: float, speed: float) -> float | None:
+    """H = (gap + leader length) / v (eq. 5); None below ``HEADWAY_MIN_SPEED``."""
+    if speed < HEADWAY_MIN_SPEED:
+        return None
+    return (gap + leader_length) / speed
+
+
+def jerk(accel: float, previous_accel: float, dt: float) -> float:
+    """(a_t - a_{t-1}) / dt (eq. 6)."""
+    return (accel - previous_accel) / dt
+
+
+def safety_term(ttc: float) -> float:
+    """f_safety = ln(TTC / 4) for 0 < TTC <= 4, else 0 (eq. 13)."""
+    if 0.0 < ttc <= TTC_SAFETY_THRESHOLD_S:
+        return math.log(ttc / TTC_SAFETY_THRESHOLD_S)
+    return 0.0
+
+
+def lognormal_mu(target_headway: float) -> float:
+    """mu of eq. 14 moved so the mode sits at ``target_headway`` (the paper's mu at 1.26 s)."""
+    return PAPER_LOGNORMAL_MU + math.log(target_headway / PAPER_TARGET_HEADWAY_S)
+
+
+def efficiency_term(headway: float | None, target_headway: float = PAPER_TARGET_HEADWAY_S,
+                    sigma: float = PAPER_LOGNORMAL_SIGMA) -> float:
+    """f_eff = log-normal pdf of the headway (eq. 14); 0 where the headway is undefined."""
+    if headway is None or headway <= 0.0:
+        return 0.0
+    mu = lognormal_mu(target_headway)
+    return math.exp(-(math.log(headway) - mu) ** 2 / (2.0 * sigma ** 2)) / (
+        math.sqrt(2.0 * math.pi) * headway * sigma)
+
+
+def comfort_term(jerk_value: float) -> float:
+    """f_comfort = -jerk^2 / 3600 (eq. 15)."""
+    return -jerk_value ** 2 / JERK_COMFORT_SCALE
+
+
+def perturbation_amplitude(speeds: Sequence[float]) -> float:
+    """||v - mean(v)||_2 of one vehicle's speed series."""
+    values = np.asarray(speeds, dtype=float)
+    if values.size == 0:
+        return 0.0
+    return float(np.linalg.norm(values - values.mean()))
+
+
+def string_stability(platoon_speeds: Sequence[Sequence[float]]) -> dict[str, float | list]:
+    """Amplification of the speed perturbation along a platoon (leader first).
+
+    ``amplification[i]`` = ||v_i - mean||_2 / ||v_leader - mean||_2; ``head_to_tail`` is the
+    last vehicle's value and ``worst_pairwise`` the largest ratio between consecutive
+    vehicles. Below 1: the perturbation shrinks (string stable).
+    """
+    amplitudes = [perturbation_amplitude(s) for s in platoon_speeds]
+    if len(amplitudes) < 2 or amplitudes[0] <= 0.0:
+        return {"head_to_tail": None, "worst_pairwise": None, "amplification": []}
+    ratios = [amplitudes[i] / amplitudes[i - 1] if amplitudes[i - 1] > 0.0 else math.inf
+              for i in range(1, len(amplitudes))]
+    amplification = [a / amplitudes[0] for a in amplitudes[1:]]
+    return {"head_to_tail": amplification[-1], "worst_pairwise": max(ratios),
+            "amplification": amplification}

@@ -1,0 +1,1 @@
+"""Car-following models: pure functions of an ``Observation`` and their parameters."""

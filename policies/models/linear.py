@@ -1,0 +1,66 @@
+"""Linear controllers: the Bilateral Control Model (eq. 10) and the unilateral CFM (eq. 11).
+
+Both share the unilateral law a = k_d (s_lead - v T) + k_v (v_lead - v) (eq. 11, desired gap
+v T). BCM uses it when there is no follower; with a follower it balances front and back:
+a = k_d (s_lead - s_follow) + k_v (r_lead - r_follow) (eq. 10). Without a leader both drive
+to the target speed, a = k_v (v_t - v); with ``respect_speed_limit`` the car-following law is
+also capped by that speed term, so no vehicle is pushed above the limit.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from policies.observation import Observation
+from sumo_bridge.parameters import parameter
+from sumo_bridge.vehicle_types import HUMAN_TIME_HEADWAY_S
+
+
+@dataclass(frozen=True)
+class LinearParameters:
+    """Gains of the linear models."""
+
+    gap_gain: float = parameter(0.2, "k_d, gain on the gap error (1/s^2)", minimum=0.0,
+                                maximum=10.0)
+    speed_gain: float = parameter(0.8, "k_v, gain on the speed difference (1/s)", minimum=0.0,
+                                  maximum=10.0)
+    time_headway: float = parameter(HUMAN_TIME_HEADWAY_S,
+                                    "T of the unilateral desired gap s0 = v T (s)",
+                                    minimum=0.0, maximum=10.0)
+    respect_speed_limit: bool = parameter(True, "cap the command by k_v (v_t - v)")
+
+
+def free_road_accel(obs: Observation, p: LinearParameters) -> float:
+    """Drive to the target speed: k_v (v_t - v)."""
+    return p.speed_gain * (obs.target_speed - obs.speed)
+
+
+def unilateral_accel(obs: Observation, p: LinearParameters) -> float:
+    """Eq. 11: k_d (s_lead - v T) + k_v (v_lead - v)."""
+    return (p.gap_gain * (obs.leader_gap - obs.speed * p.time_headway)
+            + p.speed_gain * obs.leader_relative_speed)
+
+
+def bilateral_accel(obs: Observation, p: LinearParameters) -> float:
+    """Eq. 10: k_d (s_lead - s_follow) + k_v (r_lead - r_follow)."""
+    return (p.gap_gain * (obs.leader_gap - obs.follower_gap)
+            + p.speed_gain * (obs.leader_relative_speed - obs.follower_relative_speed))
+
+
+def _capped(value: float, obs: Observation, p: LinearParameters) -> float:
+    return min(value, free_road_accel(obs, p)) if p.respect_speed_limit else value
+
+
+def cfm_accel(obs: Observation, p: LinearParameters) -> float:
+    """Linear unilateral CFM (eq. 11)."""
+    if not obs.has_leader:
+        return free_road_accel(obs, p)
+    return _capped(unilateral_accel(obs, p), obs, p)
+
+
+def bcm_accel(obs: Observation, p: LinearParameters) -> float:
+    """Bilateral Control Model (eq. 10), eq. 11 without a follower."""
+    if not obs.has_leader:
+        return free_road_accel(obs, p)
+    if not obs.has_follower:
+        return _capped(unilateral_accel(obs, p), obs, p)
+    return _capped(bilateral_accel(obs, p), obs, p)

@@ -1,0 +1,66 @@
+"""Parsing of run options shared by the scripts: ``-p name:=value`` and params YAML files."""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from sumo_bridge.parameters import ParameterError
+
+ROS_PARAMETERS_KEY = "ros__parameters"
+NODE_ONLY_KEYS = {"vehicle_id", "use_sim_time"}
+
+
+def parse_assignments(items: list[str]) -> dict[str, str]:
+    """``["steps:=100", "idm.max_accel:=2"]`` -> ``{"steps": "100", ...}`` (values as text)."""
+    values: dict[str, str] = {}
+    for item in items:
+        name, sep, value = item.partition(":=")
+        if not sep or not name.strip():
+            raise ParameterError(f"malformed parameter '{item}' (expected name:=value)")
+        values[name.strip()] = value.strip()
+    return values
+
+
+def _flatten(prefix: str, mapping: dict, out: dict[str, Any]) -> None:
+    for key, value in mapping.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, dict):
+            _flatten(f"{name}.", value, out)
+        else:
+            out[name] = value
+
+
+def load_params_file(path: str | Path) -> dict[str, Any]:
+    """Read a flat ``name: value`` YAML or a ROS 2 params file (every node's parameters merged).
+
+    Nested mappings become dotted names (``idm: {max_accel: 2.0}`` -> ``idm.max_accel``).
+    """
+    try:
+        text = Path(path).read_text()
+    except OSError as error:
+        raise ParameterError(f"cannot read params file {path}: {error.strerror}") from None
+    try:
+        document = yaml.safe_load(text)
+    except yaml.YAMLError as error:
+        mark = getattr(error, "problem_mark", None)
+        where = f" at line {mark.line + 1}" if mark is not None else ""
+        raise ParameterError(f"params file {path} is not valid YAML{where}") from None
+    if document is None:
+        return {}
+    if not isinstance(document, dict):
+        raise ParameterError(f"params file {path} must hold a mapping of names to values")
+    values: dict[str, Any] = {}
+    ros_sections = [node[ROS_PARAMETERS_KEY] for node in document.values()
+                    if isinstance(node, dict) and ROS_PARAMETERS_KEY in node]
+    if ros_sections:
+        for section in ros_sections:
+            if not isinstance(section, dict):
+                raise ParameterError(f"params file {path}: {ROS_PARAMETERS_KEY} must be a mapping")
+            _flatten("", section, values)
+        for key in NODE_ONLY_KEYS:
+            values.pop(key, None)
+    else:
+        _flatten("", document, values)
+    return values

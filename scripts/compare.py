@@ -1,0 +1,60 @@
+#!/usr/bin/env python3
+"""Run one scenario with every classical controller and print a comparison table.
+
+  scripts/compare.py --direct --scenario ring_ramps [-p steps:=3600] [--out DIR]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from policies.experiment import make_experiment, run_direct
+from policies.run_options import parse_assignments
+from sumo_bridge.parameters import ParameterError
+
+MODELS = ("idm", "gipps", "bcm", "cfm", "sumo")
+COLUMNS = (("headway_mean_s", "headway s"), ("jerk_abs_mean", "|jerk|"),
+           ("ttc_median_s", "TTC med s"), ("ttc_min_s", "TTC min s"),
+           ("unsafe_ttc_share", "TTC<4 share"), ("speed_mean", "speed m/s"))
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--direct", action="store_true", help="in-process over libsumo")
+    parser.add_argument("--scenario", default="ring_ramps")
+    parser.add_argument("--models", default=",".join(MODELS))
+    parser.add_argument("-p", dest="params", action="append", default=[])
+    parser.add_argument("--out", default=None, help="folder for one summary JSON per model")
+    args = parser.parse_args()
+    try:
+        if not args.direct:
+            raise ParameterError("only --direct is available until the ROS graph lands")
+        values = parse_assignments(args.params)
+        experiments = [make_experiment(args.scenario, m, values) for m in args.models.split(",")]
+    except ParameterError as error:
+        print(f"compare.py: error: {error}", file=sys.stderr)
+        return 2
+    header = f"{'controller':<10}" + "".join(f"{label:>13}" for _, label in COLUMNS) + \
+        f"{'collisions':>12}"
+    print(f"{args.scenario}: pooled over the controllable vehicles "
+          f"(command: scripts/compare.py {' '.join(sys.argv[1:])})")
+    print(header)
+    for experiment in experiments:
+        summary = run_direct(experiment)
+        figures = summary["controlled"]
+        cells = "".join("{:>13}".format("-" if figures[k] is None else f"{figures[k]:.3f}")
+                        for k, _ in COLUMNS)
+        print(f"{experiment.controller_label:<10}{cells}{summary['collisions']:>12}", flush=True)
+        if args.out:
+            Path(args.out).mkdir(parents=True, exist_ok=True)
+            (Path(args.out) / f"{args.scenario}-{experiment.controller_label}.json").write_text(
+                json.dumps(summary, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

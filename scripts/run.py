@@ -1,0 +1,93 @@
+#!/usr/bin/env python3
+"""Run one car-following experiment and print its metrics table.
+
+  scripts/run.py --direct --scenario ring_ramps --controller idm -p steps:=600
+
+``--direct`` runs in-process over libsumo (the ROS graph path comes with the ROS packages).
+Parameters: scenario ones by name (``-p inflow_vph:=120``), model ones as
+``MODEL.NAME`` (``-p idm.max_accel:=2.0``); a params file gives the same names.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from policies.experiment import (format_table, make_experiment, parse_controller_assignment,
+                                 run_direct)
+from policies.run_options import load_params_file, parse_assignments
+from sumo_bridge.parameters import ParameterError
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """argparse whose errors are one line and exit 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        print(f"{self.prog}: error: {message}", file=sys.stderr)
+        sys.exit(2)
+
+
+def arguments(argv: list[str] | None = None) -> argparse.Namespace:
+    parser = OneLineParser(prog="run.py", description=__doc__,
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--direct", action="store_true",
+                        help="run in-process over libsumo instead of the ROS graph")
+    parser.add_argument("--scenario", default=None, help="ring_ramps, ring or platoon")
+    parser.add_argument("--controller", default=None,
+                        help="model for every vehicle (idm, gipps, bcm, cfm, sumo) or a "
+                             "per-vehicle mapping av_0=bcm,av_1=idm")
+    parser.add_argument("-p", dest="params", action="append", default=[],
+                        metavar="NAME:=VALUE", help="scenario or MODEL.NAME parameter")
+    parser.add_argument("--params-file", default=None, help="YAML of parameters")
+    parser.add_argument("--steps", type=int, default=None, help="episode length in steps")
+    parser.add_argument("--seed", type=int, default=None, help="random seed")
+    parser.add_argument("--summary", default=None, help="write the summary JSON here")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    return parser.parse_args(argv)
+
+
+def collect_values(args: argparse.Namespace) -> tuple[str, str, dict]:
+    """Scenario name, controller text and parameter values from file, -p and flags."""
+    values: dict = load_params_file(args.params_file) if args.params_file else {}
+    values.update(parse_assignments(args.params))
+    scenario = args.scenario or values.pop("scenario", None) or "ring_ramps"
+    values.pop("scenario", None)
+    controller = args.controller or values.pop("model", None) or "idm"
+    values.pop("model", None)
+    if args.steps is not None:
+        values["steps"] = args.steps
+    if args.seed is not None:
+        values["seed"] = args.seed
+    return scenario, controller, values
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = arguments(argv)
+    try:
+        if not args.direct:
+            raise ParameterError("only --direct is available until the ROS graph lands")
+        scenario, controller, values = collect_values(args)
+        experiment = make_experiment(scenario, parse_controller_assignment(controller), values)
+    except ParameterError as error:
+        print(f"run.py: error: {error}", file=sys.stderr)
+        return 2
+    progress = None
+    if not args.quiet and experiment.scenario.steps >= 1000:
+        from tqdm import tqdm
+        progress = tqdm(total=experiment.scenario.steps, unit="step", file=sys.stderr,
+                        leave=False, mininterval=0.5)
+    summary = run_direct(experiment, on_step=(lambda _: progress.update(1)) if progress else None)
+    if progress is not None:
+        progress.close()
+    print(format_table(summary))
+    if args.summary:
+        Path(args.summary).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.summary).write_text(json.dumps(summary, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,30 @@
+"""Scenario registry: name -> (parameter class, builder)."""
+from __future__ import annotations
+
+from typing import Any, Callable, Mapping
+
+from sumo_bridge.parameters import ParameterError, from_values
+from sumo_bridge.scenarios import platoon, ring, ring_ramps
+from sumo_bridge.scenarios.common import BuiltScenario, ScenarioParameters
+
+SCENARIOS: dict[str, tuple[type[ScenarioParameters], Callable[[Any], BuiltScenario]]] = {
+    "ring_ramps": (ring_ramps.RingRampsParameters, ring_ramps.build),
+    "ring": (ring.RingParameters, ring.build),
+    "platoon": (platoon.PlatoonParameters, platoon.build),
+}
+
+
+def scenario_parameters(name: str, values: Mapping[str, Any] | None = None) -> ScenarioParameters:
+    """Validated parameters of scenario ``name`` with ``values`` applied."""
+    if name not in SCENARIOS:
+        raise ParameterError(f"unknown scenario '{name}' (known: {', '.join(SCENARIOS)})")
+    return from_values(SCENARIOS[name][0], values or {})
+
+
+def build_scenario(name: str, params: ScenarioParameters) -> BuiltScenario:
+    """Generate (or reuse from the cache) the SUMO files of scenario ``name``."""
+    return SCENARIOS[name][1](params)
+
+
+__all__ = ["SCENARIOS", "BuiltScenario", "ScenarioParameters", "build_scenario",
+           "scenario_parameters"]

@@ -1,0 +1,23 @@
+"""Driver and vehicle constants shared by SUMO vehicle types and the ``idm`` controller.
+
+The controllable vehicles' SUMO type is IDM with exactly these values, so SUMO's fallback
+and the ``idm`` controller drive alike (``policies.models.idm`` takes its defaults here).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class IDMDefaults:
+    """Intelligent Driver Model values (Treiber; the paper's authors used a = 3)."""
+
+    max_accel: float = 3.0          # a (m/s^2)
+    comfortable_decel: float = 2.0  # b (m/s^2)
+    min_gap: float = 2.0            # s0 (m)
+    delta: float = 4.0              # free-road exponent
+    vehicle_length: float = 5.0     # (m)
+
+
+IDM_DEFAULTS = IDMDefaults()
+HUMAN_TIME_HEADWAY_S = 1.26  # mode of human headways in the Shanghai naturalistic study

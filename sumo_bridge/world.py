@@ -1,0 +1,286 @@
+"""The traffic world over libsumo: the only module that talks to SUMO.
+
+``World`` resets a built scenario with a seed, reports every vehicle's state (leader and
+follower included), applies external accelerations to controllable vehicles with exact
+integration (v' = v + a dt, ballistic position update), enforces actuator limits, rejects
+non-finite commands, lets SUMO's own model drive any controllable vehicle without a valid
+command (the fallback), drives the scripted platoon leader and the noisy ring humans, and
+detects collisions on real overlap.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Iterable, Mapping
+
+import numpy as np
+
+from sumo_bridge.scenarios.common import BuiltScenario
+from sumo_bridge.vehicle_state import VehicleState
+
+SPEED_MODE_EXTERNAL = 0   # no SUMO checks: the command is applied exactly
+SPEED_MODE_SUMO = 31      # SUMO's default: its own model with all safety checks
+
+
+@dataclass
+class StepOutcome:
+    """What happened to the commands of one step (``step`` is the step they answered)."""
+
+    step: int
+    commanded: dict[str, float] = field(default_factory=dict)
+    applied: dict[str, float] = field(default_factory=dict)
+    fallback: set[str] = field(default_factory=set)
+    clipped: set[str] = field(default_factory=set)
+    rejected: set[str] = field(default_factory=set)
+    collisions: list[tuple[str, str]] = field(default_factory=list)
+
+
+@dataclass
+class WorldCounters:
+    """Running totals over the episode."""
+
+    fallback_steps: int = 0
+    clipped_commands: int = 0
+    rejected_commands: int = 0
+    collisions: int = 0
+    departed: list[str] = field(default_factory=list)
+    arrived: list[str] = field(default_factory=list)
+
+
+def sumo_command_line(scenario: BuiltScenario, seed: int, binary: str = "sumo") -> list[str]:
+    """The SUMO arguments every backend uses for ``scenario``."""
+    return [binary, "--net-file", str(scenario.net_file),
+            "--route-files", str(scenario.route_file),
+            "--step-length", repr(scenario.dt), "--step-method.ballistic", "true",
+            "--collision.mingap-factor", "0", "--collision.action", "warn",
+            "--collision.check-junctions", "true", "--seed", str(seed),
+            "--no-step-log", "true", "--no-warnings", "true", "--duration-log.disable", "true",
+            "--time-to-teleport", "-1", "--default.speeddev", "0", *scenario.extra_args]
+
+
+class World:
+    """One SUMO simulation of a built scenario (libsumo: one per process)."""
+
+    def __init__(self, scenario: BuiltScenario) -> None:
+        import libsumo  # the only libsumo import of the project
+        self._sumo = libsumo
+        self.scenario = scenario
+        self.controllable_ids: tuple[str, ...] = scenario.controllable_ids
+        self._controllable = frozenset(scenario.controllable_ids)
+        self._running = False
+        self.step_index = 0
+        self.counters = WorldCounters()
+        self._states: dict[str, VehicleState] = {}
+        self._external: set[str] = set()
+        self._static: dict[str, tuple[float, float]] = {}
+        self._last_collisions: set[tuple[str, str]] = set()
+        self._rng = np.random.default_rng(0)
+
+    # ----------------------------------------------------------------- lifecycle
+    def reset(self, seed: int | None = None) -> dict[str, VehicleState]:
+        """Start the scenario afresh; return the states at step 0."""
+        seed = self.scenario.parameters.seed if seed is None else seed
+        self.close()
+        self._sumo.start(sumo_command_line(self.scenario, seed))
+        self._running = True
+        self._rng = np.random.default_rng(seed)
+        self.step_index = 0
+        self.counters = WorldCounters()
+        self._external = set()
+        self._static = {}
+        self._last_collisions = set()
+        self._sumo.simulationStep()  # inserts the vehicles departing at t = 0
+        self._note_departures_and_arrivals()
+        if self.scenario.leader_id is not None:
+            self._sumo.vehicle.setSpeedMode(self.scenario.leader_id, SPEED_MODE_EXTERNAL)
+        missing = [v for v in self.controllable_ids if v not in self._static]
+        if missing:
+            raise RuntimeError(f"controllable vehicles not inserted at reset: {missing}")
+        self._states = self._read_states()
+        return self._states
+
+    def close(self) -> None:
+        """End the SUMO simulation (safe to call twice)."""
+        if self._running:
+            self._sumo.close()
+            self._running = False
+
+    @property
+    def time_s(self) -> float:
+        """Simulation time of the current step, counted from step 0."""
+        return self.step_index * self.scenario.dt
+
+    @property
+    def done(self) -> bool:
+        """True once the episode's steps are used up."""
+        return self.step_index >= self.scenario.steps
+
+    def states(self) -> dict[str, VehicleState]:
+        """Every vehicle's state at the current step."""
+        return self._states
+
+    # ---------------------------------------------------------------------- step
+    def step(self, commands: Mapping[str, float], sumo_driven: Iterable[str] = ()
+             ) -> StepOutcome:
+        """Apply ``commands`` (m/s^2 per controllable vehicle) and advance one step.
+
+        Vehicles in ``sumo_driven`` are driven by SUMO's model on purpose (controller
+        ``sumo``); any other controllable vehicle without a valid command falls back to it
+        and the step counts as a fallback step.
+        """
+        params = self.scenario.parameters
+        dt = self.scenario.dt
+        outcome = StepOutcome(step=self.step_index)
+        on_purpose = set(sumo_driven)
+        for vehicle_id, value in commands.items():
+            if vehicle_id not in self._controllable or vehicle_id not in self._states:
+                outcome.rejected.add(vehicle_id)
+                continue
+            accel = float(value)
+            outcome.commanded[vehicle_id] = accel
+            if not math.isfinite(accel):
+                outcome.rejected.add(vehicle_id)
+        vehicle = self._sumo.vehicle
+        for vehicle_id in self.controllable_ids:
+            state = self._states.get(vehicle_id)
+            if state is None:
+                continue
+            accel = outcome.commanded.get(vehicle_id)
+            if accel is None or vehicle_id in outcome.rejected:
+                if vehicle_id not in on_purpose:
+                    outcome.fallback.add(vehicle_id)
+                self._hand_to_sumo(vehicle_id)
+                continue
+            limited = min(max(accel, params.accel_min), params.accel_max)
+            if limited != accel:
+                outcome.clipped.add(vehicle_id)
+            if vehicle_id not in self._external:
+                vehicle.setSpeedMode(vehicle_id, SPEED_MODE_EXTERNAL)
+                self._external.add(vehicle_id)
+            vehicle.setSpeed(vehicle_id, max(0.0, state.speed + limited * dt))
+        self._drive_scripted_vehicles()
+        self._sumo.simulationStep()
+        self.step_index += 1
+        self._note_departures_and_arrivals()
+        outcome.collisions = self._new_collisions()
+        self._states = self._read_states()
+        for vehicle_id, state in self._states.items():
+            outcome.applied[vehicle_id] = state.accel
+        counters = self.counters
+        counters.fallback_steps += len(outcome.fallback)
+        counters.clipped_commands += len(outcome.clipped)
+        counters.rejected_commands += len(outcome.rejected)
+        counters.collisions += len(outcome.collisions)
+        return outcome
+
+    def _hand_to_sumo(self, vehicle_id: str) -> None:
+        if vehicle_id in self._external:
+            self._sumo.vehicle.setSpeedMode(vehicle_id, SPEED_MODE_SUMO)
+            self._sumo.vehicle.setSpeed(vehicle_id, -1.0)
+            self._external.discard(vehicle_id)
+
+    def _drive_scripted_vehicles(self) -> None:
+        """The platoon leader follows its profile; ring humans get acceleration noise."""
+        vehicle = self._sumo.vehicle
+        dt = self.scenario.dt
+        leader = self.scenario.leader_id
+        if leader is not None and leader in self._states:
+            vehicle.setSpeed(leader, self.scenario.leader_profile.speed(self.time_s + dt))
+        sigma = self.scenario.human_noise
+        if sigma <= 0.0:
+            return
+        for vehicle_id, state in self._states.items():
+            if vehicle_id in self._controllable or not state.has_leader:
+                continue
+            gap_minus_min_gap = state.leader_gap - self._static[vehicle_id][1]
+            follow = vehicle.getFollowSpeed(vehicle_id, state.speed, gap_minus_min_gap,
+                                            state.leader_speed,
+                                            vehicle.getDecel(state.leader_id), state.leader_id)
+            noise = sigma * math.sqrt(dt) * float(self._rng.standard_normal())
+            if vehicle_id not in self._external:
+                vehicle.setSpeedMode(vehicle_id, SPEED_MODE_EXTERNAL)
+                self._external.add(vehicle_id)
+            vehicle.setSpeed(vehicle_id, max(0.0, follow + noise * dt))
+
+    # ------------------------------------------------------------------ sensing
+    def _note_departures_and_arrivals(self) -> None:
+        simulation, vehicle = self._sumo.simulation, self._sumo.vehicle
+        for vehicle_id in simulation.getDepartedIDList():
+            self.counters.departed.append(vehicle_id)
+            self._static[vehicle_id] = (vehicle.getLength(vehicle_id),
+                                        vehicle.getMinGap(vehicle_id))
+        for vehicle_id in simulation.getArrivedIDList():
+            self.counters.arrived.append(vehicle_id)
+            self._static.pop(vehicle_id, None)
+            self._external.discard(vehicle_id)
+
+    def _new_collisions(self) -> list[tuple[str, str]]:
+        pairs = {(c.collider, c.victim) for c in self._sumo.simulation.getCollisions()}
+        new = sorted(pairs - self._last_collisions)
+        self._last_collisions = pairs
+        return new
+
+    def _merging_leaders(self, raw: dict) -> dict[str, tuple[str, float]]:
+        """Controlled vehicles' nearest merging minor-road vehicle ahead, as (id, gap)."""
+        found: dict[str, tuple[str, float]] = {}
+        vehicle, edge = self._sumo.vehicle, self._sumo.edge
+        sensing = self.scenario.parameters.sensing_range
+        for merge in self.scenario.merges:
+            majors = [v for v in edge.getLastStepVehicleIDs(merge.major_edge)
+                      if v in self._controllable]
+            minors = edge.getLastStepVehicleIDs(merge.minor_edge)
+            if not majors or not minors:
+                continue
+            to_merge = {v: vehicle.getDrivingDistance(v, merge.out_edge, 0.0)
+                        for v in (*majors, *minors)}
+            for major in majors:
+                for minor in minors:
+                    gap = to_merge[major] - to_merge[minor] - raw[minor][3]
+                    if 0.0 <= gap <= sensing:  # wholly ahead; alongside, SUMO's zipper yields
+                        best = found.get(major)
+                        if best is None or gap < best[1]:
+                            found[major] = (minor, gap)
+        return found
+
+    def _read_states(self) -> dict[str, VehicleState]:
+        """Read every vehicle; followers are derived from leaders (reliable on loops)."""
+        vehicle, lane = self._sumo.vehicle, self._sumo.lane
+        sensing = self.scenario.parameters.sensing_range
+        raw = {}
+        for vehicle_id in vehicle.getIDList():
+            length, min_gap = self._static[vehicle_id]
+            leader = vehicle.getLeader(vehicle_id, sensing)
+            if leader is not None and leader[0] and leader[1] + min_gap > sensing:
+                leader = None
+            raw[vehicle_id] = (vehicle.getDistance(vehicle_id), vehicle.getSpeed(vehicle_id),
+                               vehicle.getAcceleration(vehicle_id), length,
+                               lane.getMaxSpeed(vehicle.getLaneID(vehicle_id)),
+                               (leader[0], leader[1] + min_gap) if leader and leader[0] else None)
+        for follower_id, leader in self._merging_leaders(raw).items():
+            current = raw[follower_id][5]
+            if current is None or leader[1] < current[1]:
+                raw[follower_id] = raw[follower_id][:5] + (leader,)
+        followers: dict[str, tuple[str, float]] = {}
+        for vehicle_id, values in raw.items():
+            leader = values[5]
+            if leader is None or leader[0] not in raw:
+                continue
+            best = followers.get(leader[0])
+            if best is None or leader[1] < best[1]:
+                followers[leader[0]] = (vehicle_id, leader[1])
+        states = {}
+        time_s = self.time_s
+        for vehicle_id, (position, speed, accel, length, limit, leader) in raw.items():
+            fields = dict(vehicle_id=vehicle_id, step=self.step_index, time_s=time_s,
+                          position=position, speed=speed, accel=accel, length=length,
+                          speed_limit=limit)
+            if leader is not None and leader[0] in raw:
+                leader_values = raw[leader[0]]
+                fields.update(has_leader=True, leader_id=leader[0], leader_gap=leader[1],
+                              leader_speed=leader_values[1], leader_length=leader_values[3])
+            follower = followers.get(vehicle_id)
+            if follower is not None:
+                fields.update(has_follower=True, follower_id=follower[0],
+                              follower_gap=follower[1], follower_speed=raw[follower[0]][1])
+            states[vehicle_id] = VehicleState(**fields)
+        return states

@@ -1,0 +1,80 @@
+"""Metrics against values computed by hand (DESIGN.md section 6)."""
+import math
+
+import pytest
+
+from policies import metrics
+from policies.episode_metrics import EpisodeMetrics
+from sumo_bridge.vehicle_state import VehicleState
+
+
+def test_time_to_collision_closing_and_not_closing():
+    assert metrics.time_to_collision(20.0, 15.0, 10.0) == pytest.approx(4.0)
+    assert metrics.time_to_collision(20.0, 10.0, 10.0) == math.inf
+    assert metrics.time_to_collision(20.0, 9.0, 10.0) == math.inf
+
+
+def test_time_headway_definition_and_low_speed():
+    assert metrics.time_headway(20.0, 5.0, 20.0) == pytest.approx(1.25)
+    assert metrics.time_headway(20.0, 5.0, 0.5) is None
+
+
+def test_jerk_and_comfort():
+    assert metrics.jerk(1.0, 0.4, 0.1) == pytest.approx(6.0)
+    assert metrics.comfort_term(6.0) == pytest.approx(-36.0 / 3600.0)
+
+
+def test_safety_term_equation_13():
+    assert metrics.safety_term(2.0) == pytest.approx(math.log(0.5))
+    assert metrics.safety_term(4.0) == 0.0
+    assert metrics.safety_term(5.0) == 0.0
+    assert metrics.safety_term(math.inf) == 0.0
+    assert metrics.safety_term(0.0) == 0.0
+
+
+def test_efficiency_term_equation_14_and_target_shift():
+    h = 1.0
+    expected = math.exp(-(math.log(h) - 0.4226) ** 2 / (2 * 0.4365 ** 2)) / (
+        math.sqrt(2 * math.pi) * h * 0.4365)
+    assert metrics.efficiency_term(h) == pytest.approx(expected, abs=1e-12)
+    # paper: maximum near h = 1.26 with value about 0.659
+    assert metrics.efficiency_term(1.26) == pytest.approx(0.659, abs=0.002)
+    mode = math.exp(metrics.lognormal_mu(0.8) - 0.4365 ** 2)
+    assert mode == pytest.approx(0.8, abs=0.002)
+    assert metrics.efficiency_term(None) == 0.0
+
+
+def test_string_stability_ratios():
+    leader = [0.0, 2.0, 0.0, 2.0]        # amplitude sqrt(4 * 1) = 2
+    first = [0.0, 1.0, 0.0, 1.0]         # 1
+    second = [0.0, 1.5, 0.0, 1.5]        # 1.5
+    result = metrics.string_stability([leader, first, second])
+    assert result["amplification"] == pytest.approx([0.5, 0.75])
+    assert result["head_to_tail"] == pytest.approx(0.75)
+    assert result["worst_pairwise"] == pytest.approx(1.5)
+
+
+def state(vehicle_id, step, speed, leader=True, gap=20.0, leader_speed=10.0):
+    return VehicleState(vehicle_id=vehicle_id, step=step, time_s=step * 0.1, position=0.0,
+                        speed=speed, accel=0.0, length=5.0, speed_limit=30.0,
+                        has_leader=leader, leader_id="x" if leader else "",
+                        leader_gap=gap if leader else 0.0,
+                        leader_speed=leader_speed if leader else 0.0,
+                        leader_length=5.0 if leader else 0.0)
+
+
+def test_episode_metrics_by_hand():
+    m = EpisodeMetrics(0.1, ["a"])
+    m.add_step(0, {"a": state("a", 0, 15.0)}, {"a": 1.0})          # TTC 4, H 25/15
+    m.add_step(1, {"a": state("a", 1, 12.0, gap=4.0)}, {"a": 0.5})  # TTC 2, H 9/12
+    m.add_step(2, {"a": state("a", 2, 8.0)}, {"a": 0.5})             # not closing
+    m.add_step(3, {"a": state("a", 3, 8.0, leader=False)}, {"a": 0.0})  # no leader
+    figures = m.summary()["controlled"]
+    assert figures["samples"] == 4
+    assert figures["headway_mean_s"] == pytest.approx((25 / 15 + 9 / 12 + 25 / 8) / 3)
+    assert figures["jerk_abs_mean"] == pytest.approx((5.0 + 0.0 + 5.0) / 3)
+    assert figures["ttc_min_s"] == pytest.approx(2.0)
+    assert figures["ttc_median_s"] == pytest.approx(3.0)
+    assert figures["unsafe_ttc_share"] == pytest.approx(1 / 4)
+    assert figures["safety_mean"] == pytest.approx(math.log(0.5) / 4)
+    assert figures["speed_mean"] == pytest.approx((15 + 12 + 8 + 8) / 4)

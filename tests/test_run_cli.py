@@ -1,0 +1,80 @@
+"""scripts/run.py: a summary with the documented schema; bad input -> one line, exit 2."""
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+RUN = [sys.executable, str(ROOT / "scripts" / "run.py")]
+
+FIGURES = {"headway_mean_s", "jerk_abs_mean", "ttc_min_s", "ttc_p5_s", "ttc_median_s",
+           "unsafe_ttc_share", "safety_mean", "speed_mean"}
+
+
+def run(*args, cwd=None):
+    return subprocess.run([*RUN, *args], capture_output=True, text=True, timeout=120, cwd=cwd)
+
+
+def test_direct_platoon_summary(tmp_path):
+    params = tmp_path / "params.yaml"
+    params.write_text("leader_start_time: 5.0\nbcm:\n  gap_gain: 0.3\n")
+    summary_path = tmp_path / "out" / "summary.json"
+    result = run("--direct", "--scenario", "platoon", "--controller", "bcm", "--steps", "300",
+                 "--seed", "3", "--params-file", str(params), "-p", "num_controlled:=4",
+                 "--summary", str(summary_path))
+    assert result.returncode == 0, result.stderr
+    assert "all controlled" in result.stdout and "string stability" in result.stdout
+    summary = json.loads(summary_path.read_text())
+    for key in ("scenario", "controller", "mode", "steps", "dt", "seed", "params", "wall_s",
+                "steps_per_s", "collisions", "fallback_steps", "clipped_commands",
+                "rejected_commands", "controlled", "vehicles", "string_stability"):
+        assert key in summary
+    assert (summary["scenario"], summary["controller"], summary["mode"]) == (
+        "platoon", "bcm", "direct")
+    assert (summary["steps"], summary["seed"], summary["dt"]) == (300, 3, 0.1)
+    assert summary["params"]["scenario"]["num_controlled"] == 4
+    assert summary["params"]["scenario"]["leader_start_time"] == 5.0
+    assert summary["params"]["controllers"]["bcm"]["gap_gain"] == 0.3
+    assert sorted(summary["vehicles"]) == ["av_0", "av_1", "av_2", "av_3"]
+    assert FIGURES <= set(summary["controlled"]) and FIGURES <= set(summary["vehicles"]["av_2"])
+    assert set(summary["string_stability"]) >= {"head_to_tail", "worst_pairwise"}
+
+
+def test_per_vehicle_controller_mapping(tmp_path):
+    result = run("--direct", "--scenario", "platoon", "--controller", "av_0=bcm,av_1=gipps",
+                 "-p", "num_controlled:=2", "--steps", "50")
+    assert result.returncode == 0, result.stderr
+    assert "av_0=bcm,av_1=gipps" in result.stdout
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--scenario", "highway"], "unknown scenario 'highway'"),
+    (["--controller", "pid"], "unknown model 'pid'"),
+    (["-p", "inflow:=3"], "unknown parameter 'inflow'"),
+    (["-p", "steps:=ten"], "parameter 'steps': expected an integer"),
+    (["-p", "bend_radius:=-5"], "below the minimum"),
+    (["-p", "steps"], "malformed parameter 'steps'"),
+    (["-p", "idm.speed:=3"], "unknown parameter 'speed'"),
+    (["--controller", "av_9=idm"], "no controllable vehicle av_9"),
+    (["--scenario", "ring", "-p", "num_vehicles:=200"], "need at least"),
+    (["--steps", "abc"], "invalid int value"),
+    (["--params-file", "/nonexistent.yaml"], "cannot read params file"),
+])
+def test_bad_input_one_line_exit_2(args, message):
+    result = run("--direct", *args)
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1, result.stderr
+    assert message in lines[0]
+    assert "Traceback" not in result.stderr
+
+
+def test_malformed_yaml_one_line_exit_2(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("steps: [1, 2\n")
+    result = run("--direct", "--params-file", str(bad))
+    assert result.returncode == 2
+    assert result.stderr.strip().count("\n") == 0
+    assert "not valid YAML" in result.stderr
