@@ -8,12 +8,14 @@ STAMP  := $(VENV)/.setup-complete
 
 setup: $(STAMP)
 
-$(STAMP): requirements.txt pyproject.toml scripts/build_msgs.py $(wildcard msgs_schema/* msgs_schema/msg/*)
+$(STAMP): requirements.txt pyproject.toml scripts/build_msgs.py scripts/build_ros_packages.py \
+          $(wildcard msgs_schema/* msgs_schema/msg/* ros2_ws/src/*/setup.py ros2_ws/src/*/package.xml ros2_ws/src/cf_bringup/config/* ros2_ws/src/cf_bringup/launch/*)
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -r requirements.txt
 	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
 	$(PY) scripts/build_msgs.py
+	$(PY) scripts/build_ros_packages.py
 	touch $(STAMP)
 
 test: setup

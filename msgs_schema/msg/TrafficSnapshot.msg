@@ -17,5 +17,10 @@ bool[] fallback                        # true where SUMO's own model drove a con
 bool[] clipped                         # true where the command was clipped to the actuator limits
 bool[] shield_active                   # true where a safety filter overrode the command
 
+uint32 rejected_commands              # commands rejected this step (non-finite, unknown vehicle,
+                                       # future step)
+uint32 late_commands                   # commands for an earlier step that arrived too late and
+                                       # were discarded this step
+
 string[] collision_colliders           # vehicles that started a collision during this step
 string[] collision_victims             # the vehicle each collider ran into (parallel array)

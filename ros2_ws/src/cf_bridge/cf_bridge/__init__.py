@@ -1,0 +1,1 @@
+"""The SUMO bridge node: owns the World and turns it into ROS topics."""

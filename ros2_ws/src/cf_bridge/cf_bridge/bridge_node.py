@@ -1,0 +1,265 @@
+"""SUMO bridge node: the one libsumo World of the graph.
+
+Publishes ``/clock``, ``/vehicles/<id>/state`` per controllable vehicle and
+``/traffic/snapshot`` every step; subscribes ``/vehicles/<id>/cmd_accel``.
+
+Lockstep (default): publish step k, wait until every attached controller (one with a live
+publisher on its command topic) has answered step k or ``command_timeout_s`` (wall clock)
+passed, apply, advance. A vehicle without an answer is driven by SUMO's own model that step
+(a fallback step); late answers for an older step are discarded and counted. Real time:
+step on a wall-clock period (``real_time_factor``) with the freshest command.
+Scheduled swaps (``swap_schedule``: ``"T:VEHICLE=MODEL"``) are made through the controller
+nodes' parameter services just before step round(T/dt) is published, so they land exactly.
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time
+from dataclasses import dataclass
+
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+from rosgraph_msgs.msg import Clock
+
+from cf_common.conversions import sim_time, state_to_msg
+from cf_common.parameters import declare_plain
+from cf_common.process import run_node
+from cf_common.qos import CLOCK_QOS, CONTROL_QOS, SNAPSHOT_QOS, SNAPSHOT_TOPIC, command_topic, state_topic
+from cf_common.scenario_parameters import declare_scenario
+from cf_msgs.msg import AccelCommand, TrafficSnapshot, VehicleState
+from policies.registry import SUMO_MODEL, get_model
+from sumo_bridge.parameters import ParameterError
+from sumo_bridge.scenarios import build_scenario
+from sumo_bridge.world import StepOutcome, World
+
+MODES = ("lockstep", "realtime")
+
+
+@dataclass(frozen=True)
+class ScheduledSwap:
+    """A model change for one vehicle (or all: ``vehicle`` None) before ``step``."""
+
+    step: int
+    vehicle: str | None
+    model: str
+
+
+def parse_swap(text: str, dt: float) -> ScheduledSwap:
+    """``"12.5:av_0=bcm"`` or ``"12.5:bcm"`` -> ScheduledSwap; ParameterError if malformed."""
+    when, sep, what = text.partition(":")
+    try:
+        time_s = float(when)
+    except ValueError:
+        raise ParameterError(f"swap '{text}': time '{when}' is not a number") from None
+    if not sep or not what or not math.isfinite(time_s) or time_s < 0.0:
+        raise ParameterError(f"swap '{text}' must read T:MODEL or T:VEHICLE=MODEL with T >= 0")
+    vehicle, eq, model = what.partition("=")
+    if not eq:
+        vehicle, model = "", what
+    get_model(model.strip())
+    return ScheduledSwap(round(time_s / dt), vehicle.strip() or None, model.strip())
+
+
+class BridgeNode(Node):
+    """Owns the World; publishes states and snapshots; applies commands."""
+
+    def __init__(self) -> None:
+        super().__init__("sumo_bridge")
+        self.scenario_name, self.scenario = declare_scenario(self)
+        self.mode = declare_plain(self, "mode", "lockstep", "lockstep or realtime",
+                                  read_only=True)
+        if self.mode not in MODES:
+            raise ParameterError(f"parameter 'mode': '{self.mode}' is not one of lockstep, realtime")
+        self.command_timeout_s = declare_plain(
+            self, "command_timeout_s", 1.0, "wall-clock wait for a command before the fallback "
+            "drives (s)", minimum=0.001, maximum=60.0)
+        self.attach_timeout_s = declare_plain(
+            self, "attach_timeout_s", 20.0, "wait at start for every controller and the recorder "
+            "to appear (s)", read_only=True, minimum=0.0, maximum=600.0)
+        self.wait_for_recorder = declare_plain(self, "wait_for_recorder", True, "do not start "
+                                               "before a snapshot subscriber exists",
+                                               read_only=True)
+        self.real_time_factor = declare_plain(self, "real_time_factor", 1.0, "realtime mode: "
+                                              "simulated seconds per wall second",
+                                              read_only=True, minimum=0.01, maximum=1000.0)
+        swaps = declare_plain(self, "swap_schedule", [""], "model changes 'T:VEHICLE=MODEL' "
+                              "or 'T:MODEL' (all vehicles)", read_only=True)
+        self.swaps = sorted((parse_swap(s, self.scenario.dt) for s in swaps if s),
+                            key=lambda s: s.step)
+        self.built = build_scenario(self.scenario_name, self.scenario)
+        self.world = World(self.built)
+        self.ids = self.built.controllable_ids
+        self.clock_publisher = self.create_publisher(Clock, "/clock", CLOCK_QOS)
+        self.snapshot_publisher = self.create_publisher(TrafficSnapshot, SNAPSHOT_TOPIC,
+                                                        SNAPSHOT_QOS)
+        self.state_publishers = {v: self.create_publisher(
+            VehicleState,
+            state_topic(v), CONTROL_QOS) for v in self.ids}
+        self.received: dict[str, AccelCommand] = {}
+        self.latest: dict[str, AccelCommand] = {}
+        self.late_commands = 0
+        self.future_commands = 0
+        self.step_late = 0
+        self.step_future = 0
+        for vehicle_id in self.ids:
+            self.create_subscription(AccelCommand, command_topic(vehicle_id),
+                                     lambda m, v=vehicle_id: self._on_command(v, m), CONTROL_QOS)
+        self.executor_ = SingleThreadedExecutor()
+        self.executor_.add_node(self)
+        self.clients_ = {}
+
+    # ---------------------------------------------------------------- commands
+    def _on_command(self, vehicle_id: str, message: AccelCommand) -> None:
+        step = self.world.step_index
+        if message.vehicle_id != vehicle_id or message.step > step:
+            self.step_future += 1
+            return
+        if message.step < step and self.mode == "lockstep":
+            self.step_late += 1
+            return
+        self.received[vehicle_id] = message
+        self.latest[vehicle_id] = message
+
+    def attached(self) -> list[str]:
+        return [v for v in self.ids if self.count_publishers(command_topic(v)) > 0]
+
+    def wait_for_graph(self) -> None:
+        """Wait until every controller and the recorder are matched, or the attach timeout."""
+        deadline = time.monotonic() + self.attach_timeout_s
+        while time.monotonic() < deadline:
+            ready = all(self.count_subscribers(state_topic(v)) > 0
+                        and self.count_publishers(command_topic(v)) > 0 for v in self.ids)
+            recorder = (not self.wait_for_recorder
+                        or self.snapshot_publisher.get_subscription_count() > 0)
+            if ready and recorder:
+                return
+            self.executor_.spin_once(timeout_sec=0.02)
+        missing = [v for v in self.ids if self.count_publishers(command_topic(v)) == 0]
+        self.get_logger().warning(f"starting without controllers for: {', '.join(missing)}"
+                                  if missing else "starting without a recorder")
+
+    # ------------------------------------------------------------------- swaps
+    def _apply_swaps(self, step: int) -> None:
+        while self.swaps and self.swaps[0].step <= step:
+            swap = self.swaps.pop(0)
+            for vehicle_id in ([swap.vehicle] if swap.vehicle else self.ids):
+                node_name = f"controller_{vehicle_id}"
+                client = self.clients_.get(node_name)
+                if client is None:
+                    client = self.clients_[node_name] = AsyncParameterClient(self, node_name)
+                if not client.wait_for_services(timeout_sec=5.0):
+                    self.get_logger().error(f"swap at step {step}: {node_name} not reachable")
+                    continue
+                future = client.set_parameters([Parameter("model", value=swap.model)])
+                self.executor_.spin_until_future_complete(future, timeout_sec=5.0)
+                result = future.result()
+                ok = result is not None and all(r.successful for r in result.results)
+                self.get_logger().info(f"step {step}: {vehicle_id} -> {swap.model}"
+                                       + ("" if ok else " (rejected)"))
+
+    # -------------------------------------------------------------------- loop
+    def _publish_step(self, states: dict) -> None:
+        stamp = sim_time(self.world.time_s)
+        self.clock_publisher.publish(Clock(clock=stamp))
+        for vehicle_id in self.ids:
+            state = states.get(vehicle_id)
+            if state is not None:
+                self.state_publishers[vehicle_id].publish(state_to_msg(state))
+
+    def _wait_lockstep(self, step: int) -> None:
+        attached = self.attached()
+        deadline = time.monotonic() + self.command_timeout_s
+        while any(v not in self.received for v in attached):
+            remaining = deadline - time.monotonic()
+            if remaining <= 0.0:
+                missing = [v for v in attached if v not in self.received]
+                self.get_logger().warning(
+                    f"step {step}: no command from {', '.join(missing)} within "
+                    f"{self.command_timeout_s} s; SUMO drives them", throttle_duration_sec=5.0)
+                return
+            self.executor_.spin_once(timeout_sec=remaining)
+
+    def _commands(self, step: int) -> tuple[dict[str, float], list[str], dict[str, str]]:
+        commands, sumo_driven, names = {}, [], {}
+        source = self.received if self.mode == "lockstep" else {
+            v: m for v, m in self.latest.items() if step - m.step <= 2}
+        for vehicle_id, message in source.items():
+            names[vehicle_id] = message.controller
+            if message.controller == SUMO_MODEL:
+                sumo_driven.append(vehicle_id)
+            else:
+                commands[vehicle_id] = message.accel
+        return commands, sumo_driven, names
+
+    def _snapshot(self, states: dict, outcome: StepOutcome, names: dict[str, str]
+                  ) -> TrafficSnapshot:
+        message = TrafficSnapshot(stamp=sim_time(outcome.step * self.built.dt),
+                                  step=outcome.step, dt=self.built.dt)
+        controllable = set(self.ids)
+        for vehicle_id, state in states.items():
+            is_controlled = vehicle_id in controllable
+            message.vehicles.append(state_to_msg(state))
+            message.controllable.append(is_controlled)
+            message.commanded_accel.append(outcome.commanded.get(vehicle_id, math.nan))
+            message.applied_accel.append(outcome.applied.get(vehicle_id, math.nan))
+            fallback = vehicle_id in outcome.fallback
+            message.controller.append(SUMO_MODEL if fallback or not is_controlled
+                                      else names.get(vehicle_id, SUMO_MODEL))
+            message.fallback.append(fallback)
+            message.clipped.append(vehicle_id in outcome.clipped)
+            message.shield_active.append(False)
+        message.rejected_commands = len(outcome.rejected) + self.step_future
+        message.late_commands = self.step_late
+        message.collision_colliders = [a for a, _ in outcome.collisions]
+        message.collision_victims = [b for _, b in outcome.collisions]
+        return message
+
+    def run(self) -> None:
+        """Run the whole episode, then flush the snapshots."""
+        self.wait_for_graph()
+        states = self.world.reset()
+        period = self.built.dt / self.real_time_factor
+        next_tick = time.monotonic()
+        try:
+            while not self.world.done and rclpy.ok():
+                step = self.world.step_index
+                self._apply_swaps(step)
+                self.received = {}
+                self._publish_step(states)
+                if self.mode == "lockstep":
+                    self._wait_lockstep(step)
+                else:
+                    next_tick += period
+                    while (remaining := next_tick - time.monotonic()) > 0.0:
+                        self.executor_.spin_once(timeout_sec=remaining)
+                commands, sumo_driven, names = self._commands(step)
+                outcome = self.world.step(commands, sumo_driven)
+                self.snapshot_publisher.publish(self._snapshot(states, outcome, names))
+                self.late_commands += self.step_late
+                self.step_late = self.step_future = 0
+                states = self.world.states()
+            self.snapshot_publisher.wait_for_all_acked(rclpy.duration.Duration(seconds=10.0))
+            counters = self.world.counters
+            self.get_logger().info(
+                f"done: {self.world.step_index} steps, {counters.collisions} collisions, "
+                f"{counters.fallback_steps} fallback steps, {self.late_commands} late commands")
+        finally:
+            self.world.close()
+
+
+def main() -> int:
+    def spin() -> None:
+        node = BridgeNode()
+        try:
+            node.run()
+        finally:
+            node.destroy_node()
+    return run_node(spin, "bridge_node")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

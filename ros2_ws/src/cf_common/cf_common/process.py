@@ -1,0 +1,32 @@
+"""The Jazzy ``main()`` shape shared by every node executable."""
+from __future__ import annotations
+
+import os
+import sys
+from typing import Callable
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+
+from sumo_bridge.parameters import ParameterError
+
+
+def default_discovery() -> None:
+    """Localhost-only discovery unless the user chose otherwise."""
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+
+
+def run_node(make_and_spin: Callable[[], None], name: str) -> int:
+    """init, run, and always shut down; a configuration error is one line and exit 2."""
+    default_discovery()
+    rclpy.init(args=sys.argv)
+    try:
+        make_and_spin()
+        return 0
+    except ParameterError as error:
+        print(f"{name}: error: {error}", file=sys.stderr)
+        return 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        return 0
+    finally:
+        rclpy.try_shutdown()

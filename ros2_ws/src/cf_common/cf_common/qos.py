@@ -1,0 +1,28 @@
+"""QoS profiles, chosen per topic.
+
+- state and command: reliable, keep last 10, volatile: one message per step each way; a
+  lost one would cost a fallback step, a deep queue would only hold stale steps.
+- snapshot: reliable, keep all: the recorder must see every step (back-pressure rather
+  than loss).
+- clock: reliable, keep last 1: only the newest time matters.
+"""
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, DurabilityPolicy
+
+CONTROL_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                         history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.VOLATILE)
+SNAPSHOT_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                          history=HistoryPolicy.KEEP_ALL, durability=DurabilityPolicy.VOLATILE)
+CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                       history=HistoryPolicy.KEEP_LAST)
+
+
+def state_topic(vehicle_id: str) -> str:
+    return f"/vehicles/{vehicle_id}/state"
+
+
+def command_topic(vehicle_id: str) -> str:
+    return f"/vehicles/{vehicle_id}/cmd_accel"
+
+
+SNAPSHOT_TOPIC = "/traffic/snapshot"
+FIGURES_TOPIC = "/recorder/figures"

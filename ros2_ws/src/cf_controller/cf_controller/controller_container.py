@@ -1,0 +1,42 @@
+"""Every controller node of a run in one process, spun by one executor.
+
+``--ros-args -p vehicle_ids:="['av_0','av_1']"``; the other parameters (``model``, model
+parameters, a params file) apply to every node, as in a ROS component container.
+"""
+from __future__ import annotations
+
+import sys
+
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+
+from cf_common.parameters import declare_plain
+from cf_common.process import run_node
+from cf_controller.controller_node import ControllerNode
+from sumo_bridge.parameters import ParameterError
+
+
+def main() -> int:
+    def spin() -> None:
+        holder = Node("controller_container")
+        ids = declare_plain(holder, "vehicle_ids", [""], "vehicles to drive, one node each",
+                            read_only=True)
+        ids = [v for v in ids if v]
+        if not ids:
+            raise ParameterError("parameter 'vehicle_ids' must list at least one vehicle")
+        executor = SingleThreadedExecutor()
+        nodes = [ControllerNode(f"controller_{v}", vehicle_id=v) for v in ids]
+        for node in nodes:
+            executor.add_node(node)
+        try:
+            executor.spin()
+        finally:
+            for node in nodes:
+                node.destroy_node()
+            holder.destroy_node()
+    return run_node(spin, "controller_container")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

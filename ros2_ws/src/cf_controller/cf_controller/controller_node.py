@@ -1,0 +1,134 @@
+"""Controller node: subscribes one vehicle's state, publishes its acceleration command.
+
+Parameters: ``vehicle_id`` (read-only), ``model`` (any registry name), ``dt`` and
+``target_headway`` (read-only, from the scenario), and every model's own parameters as
+``MODEL.NAME``. Changing ``model`` or a model parameter while running takes effect from
+the next state; an invalid value is rejected with its reason and the old model keeps
+driving. Each command echoes the state's step and names the model that produced it.
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time
+from typing import Any
+
+import rclpy
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from cf_common.conversions import msg_to_state
+from cf_common.parameters import declare_from_specs, declare_plain
+from cf_common.process import run_node
+from cf_common.qos import CONTROL_QOS, command_topic, state_topic
+from cf_msgs.msg import AccelCommand, VehicleState
+from policies.observation import Observation
+from policies.registry import MODELS, Controller, make_controller
+from sumo_bridge.parameters import ParameterError
+
+MATCH_WAIT_S = 2.0  # first command: wait this long for the bridge to match our publisher
+
+
+class ControllerNode(Node):
+    """One vehicle's controller."""
+
+    def __init__(self, node_name: str = "controller", vehicle_id: str | None = None,
+                 **kwargs: Any) -> None:
+        overrides = kwargs.pop("parameter_overrides", [])
+        if vehicle_id is not None:
+            overrides = [*overrides, Parameter("vehicle_id", value=vehicle_id)]
+        super().__init__(node_name, parameter_overrides=overrides, **kwargs)
+        self.vehicle_id = declare_plain(self, "vehicle_id", "", "SUMO id of the vehicle this "
+                                        "node drives", read_only=True)
+        if not self.vehicle_id:
+            raise ParameterError("parameter 'vehicle_id' must be set (e.g. -p vehicle_id:=av_0)")
+        self.dt = declare_plain(self, "dt", 0.1, "simulation step length (s)", read_only=True,
+                                minimum=0.01, maximum=1.0)
+        self.target_headway = declare_plain(self, "target_headway", 1.26, "the scenario's "
+                                            "target time headway (s)", read_only=True,
+                                            minimum=0.1, maximum=5.0)
+        model = declare_plain(self, "model", "idm", "car-following model: "
+                              + ", ".join(MODELS))
+        for name, spec in MODELS.items():
+            if spec.parameters is not None:
+                defaults = {"time_headway": self.target_headway}
+                declare_from_specs(self, spec.parameters, prefix=f"{name}.", defaults=defaults)
+        self.controller: Controller = self._build(model, {})
+        self.add_on_set_parameters_callback(self._validate)
+        self.add_post_set_parameters_callback(self._apply)
+        self.publisher = self.create_publisher(AccelCommand, command_topic(self.vehicle_id),
+                                               CONTROL_QOS)
+        self.subscription = self.create_subscription(
+            VehicleState, state_topic(self.vehicle_id), self._on_state, CONTROL_QOS)
+        self._matched = False
+        self.get_logger().info(f"driving {self.vehicle_id} with {self.controller.name}")
+
+    # ------------------------------------------------------------- parameters
+    def _model_values(self, model: str, changes: dict[str, Any]) -> dict[str, Any]:
+        spec = MODELS[model]
+        if spec.parameters is None:
+            return {}
+        prefix = f"{model}."
+        values = {}
+        for full, parameter in self._parameters.items():
+            if full.startswith(prefix):
+                values[full[len(prefix):]] = parameter.value
+        for full, value in changes.items():
+            if full.startswith(prefix):
+                values[full[len(prefix):]] = value
+        return values
+
+    def _build(self, model: str, changes: dict[str, Any]) -> Controller:
+        if model not in MODELS:
+            make_controller(model)  # raises the one-line "unknown model" error
+        return make_controller(model, self._model_values(model, changes),
+                               target_headway=self.target_headway)
+
+    def _validate(self, parameters: list[Parameter]) -> SetParametersResult:
+        changes = {p.name: p.value for p in parameters}
+        model = changes.get("model", self.get_parameter("model").value)
+        try:
+            self._build(model, changes)
+            for name in changes:  # a change to a model not in use must be valid too
+                owner = name.split(".", 1)[0]
+                if "." in name and owner != model and owner in MODELS:
+                    self._build(owner, changes)
+        except ParameterError as error:
+            return SetParametersResult(successful=False, reason=str(error))
+        return SetParametersResult(successful=True)
+
+    def _apply(self, parameters: list[Parameter]) -> None:
+        self.controller = self._build(self.get_parameter("model").value, {})
+        self.get_logger().info(f"{self.vehicle_id} now driven by {self.controller.name}")
+
+    # ----------------------------------------------------------------- control
+    def _on_state(self, message: VehicleState) -> None:
+        controller = self.controller
+        if controller.drives_itself:
+            accel = math.nan
+        else:
+            state = msg_to_state(message)
+            accel = controller.command(Observation.from_state(state, self.dt))
+        if not self._matched:
+            deadline = time.monotonic() + MATCH_WAIT_S
+            while self.publisher.get_subscription_count() == 0 and time.monotonic() < deadline:
+                time.sleep(0.005)
+            self._matched = True
+        self.publisher.publish(AccelCommand(stamp=message.stamp, step=message.step,
+                                            vehicle_id=self.vehicle_id, accel=float(accel),
+                                            controller=controller.name))
+
+
+def main() -> int:
+    def spin() -> None:
+        node = ControllerNode()
+        try:
+            rclpy.spin(node)
+        finally:
+            node.destroy_node()
+    return run_node(spin, "controller_node")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

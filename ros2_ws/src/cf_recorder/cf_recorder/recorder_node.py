@@ -1,0 +1,171 @@
+"""Recorder node: metrics online from ``/traffic/snapshot``, the summary and the bag.
+
+Computes the same figures as the direct path (``policies.episode_metrics``) from the
+snapshots, publishes running figures on ``/recorder/figures`` (JSON in std_msgs/String,
+once per simulated second), records ``/clock``, the snapshot and every vehicle's state and
+command topics into a rosbag2 MCAP bag (``bag_path``), and writes the summary JSON
+(``summary_path``, ``mode: ros``) when the last step arrives or on SIGINT/SIGTERM.
+"""
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import rclpy
+from rclpy.node import Node
+from rclpy.serialization import deserialize_message
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import String
+
+from cf_common.conversions import msg_to_state
+from cf_common.parameters import declare_from_specs, declare_plain
+from cf_common.process import run_node
+from cf_common.qos import (CLOCK_QOS, CONTROL_QOS, FIGURES_TOPIC, SNAPSHOT_QOS, SNAPSHOT_TOPIC,
+                           command_topic, state_topic)
+from cf_common.scenario_parameters import declare_scenario
+from cf_msgs.msg import AccelCommand, TrafficSnapshot, VehicleState
+from policies.experiment import (build_summary, make_experiment, new_metrics,
+                                 parse_controller_assignment)
+from policies.registry import MODELS
+from sumo_bridge.scenarios import build_scenario
+
+
+class RecorderNode(Node):
+    """Turns snapshots into the episode summary and a bag."""
+
+    def __init__(self) -> None:
+        super().__init__("recorder")
+        self.scenario_name, self.scenario = declare_scenario(self)
+        controller = declare_plain(self, "controller", "idm", "controller label of the run: "
+                                   "a model or VEHICLE=MODEL,...", read_only=True)
+        assignment = parse_controller_assignment(controller)
+        in_use = set(assignment.values()) if isinstance(assignment, dict) else {assignment}
+        model_values = {}
+        for name in sorted(in_use & set(MODELS)):
+            if MODELS[name].parameters is None:
+                continue
+            changed = declare_from_specs(self, MODELS[name].parameters, prefix=f"{name}.",
+                                         read_only=True,
+                                         defaults={"time_headway": self.scenario.target_headway})
+            model_values.update({f"{name}.{k}": v for k, v in changed.items()})
+        self.summary_path = declare_plain(self, "summary_path", "", "summary JSON to write "
+                                          "('' for none)", read_only=True)
+        self.bag_path = declare_plain(self, "bag_path", "", "bag folder to record into "
+                                      "('' for none)", read_only=True)
+        scenario_values = {k: getattr(self.scenario, k)
+                           for k in self.scenario.__dataclass_fields__}
+        self.experiment = make_experiment(self.scenario_name,
+                                          assignment,
+                                          {**scenario_values, **model_values})
+        built = build_scenario(self.scenario_name, self.scenario)
+        self.metrics = new_metrics(built)
+        self.ids = built.controllable_ids
+        self.counts = {"collisions": 0, "fallback_steps": 0, "clipped": 0, "rejected": 0,
+                       "late": 0}
+        self.timeline: list[dict] = []
+        self.current: dict[str, str] = {}
+        self.last_step = -1
+        self.first_wall: float | None = None
+        self.last_wall = 0.0
+        self.finished = False
+        self.bag = None
+        if self.bag_path:
+            from cf_recorder.bag import BagWriter
+            self.bag = BagWriter(self.bag_path)
+            self.bag.add_topic(SNAPSHOT_TOPIC, "cf_msgs/msg/TrafficSnapshot")
+            self.bag.add_topic("/clock", "rosgraph_msgs/msg/Clock")
+            for vehicle_id in self.ids:
+                self.bag.add_topic(state_topic(vehicle_id), "cf_msgs/msg/VehicleState")
+                self.bag.add_topic(command_topic(vehicle_id), "cf_msgs/msg/AccelCommand")
+            self.create_subscription(Clock, "/clock", self._recorder("/clock"), CLOCK_QOS,
+                                     raw=True)
+            for vehicle_id in self.ids:
+                for topic, kind in ((state_topic(vehicle_id), VehicleState),
+                                    (command_topic(vehicle_id), AccelCommand)):
+                    self.create_subscription(kind, topic, self._recorder(topic), CONTROL_QOS,
+                                             raw=True)
+        self.figures_publisher = self.create_publisher(String, FIGURES_TOPIC, 10)
+        self.create_subscription(TrafficSnapshot, SNAPSHOT_TOPIC, self._on_snapshot,
+                                 SNAPSHOT_QOS, raw=True)
+
+    def _recorder(self, topic: str):
+        def write(data: bytes) -> None:
+            if self.bag is not None:
+                self.bag.write(topic, time.time_ns(), data)
+        return write
+
+    def _on_snapshot(self, data: bytes) -> None:
+        if self.finished:
+            return
+        message = deserialize_message(data, TrafficSnapshot)
+        if self.bag is not None:
+            stamp = message.stamp
+            self.bag.write(SNAPSHOT_TOPIC, stamp.sec * 1_000_000_000 + stamp.nanosec, data)
+        now = time.perf_counter()
+        if self.first_wall is None:
+            self.first_wall = now
+        self.last_wall = now
+        states, applied = {}, {}
+        for index, vehicle in enumerate(message.vehicles):
+            states[vehicle.vehicle_id] = msg_to_state(vehicle)
+            accel = message.applied_accel[index]
+            if math.isfinite(accel):
+                applied[vehicle.vehicle_id] = accel
+            if message.controllable[index]:
+                self.counts["fallback_steps"] += message.fallback[index]
+                self.counts["clipped"] += message.clipped[index]
+                name = message.controller[index]
+                if not message.fallback[index] and self.current.get(vehicle.vehicle_id) != name:
+                    self.current[vehicle.vehicle_id] = name
+                    self.timeline.append({"step": message.step, "vehicle": vehicle.vehicle_id,
+                                          "controller": name})
+        self.counts["collisions"] += len(message.collision_colliders)
+        self.counts["rejected"] += message.rejected_commands
+        self.counts["late"] += message.late_commands
+        self.metrics.add_step(message.step, states, applied)
+        self.last_step = message.step
+        if message.step % max(1, round(1.0 / message.dt)) == 0:
+            figures = self.metrics.summary()["controlled"]
+            figures["step"] = message.step
+            self.figures_publisher.publish(String(data=json.dumps(figures)))
+        if message.step + 1 >= self.scenario.steps:
+            self.finish()
+
+    def finish(self) -> None:
+        """Close the bag and write the summary (once)."""
+        if self.finished:
+            return
+        self.finished = True
+        if self.bag is not None:
+            self.bag.close()
+        if not self.summary_path:
+            return
+        wall = (self.last_wall - self.first_wall) if self.first_wall is not None else 0.0
+        summary = build_summary(self.experiment, "ros", wall, self.counts["fallback_steps"],
+                                self.counts["clipped"], self.counts["rejected"],
+                                self.counts["collisions"], self.metrics)
+        summary["steps_recorded"] = self.last_step + 1
+        summary["late_commands"] = self.counts["late"]
+        summary["controller_timeline"] = self.timeline
+        path = Path(self.summary_path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(summary, indent=2) + "\n")
+
+
+def main() -> int:
+    def spin() -> None:
+        node = RecorderNode()
+        try:
+            while rclpy.ok() and not node.finished:
+                rclpy.spin_once(node, timeout_sec=0.1)
+        finally:
+            node.finish()
+            node.destroy_node()
+    return run_node(spin, "recorder_node")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

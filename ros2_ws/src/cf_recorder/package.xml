@@ -1,0 +1,18 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>cf_recorder</name>
+  <version>0.1.0</version>
+  <description>Recorder node: online metrics, episode summary and rosbag2 MCAP bag</description>
+  <maintainer email="maintainers@example.org">Car-following stack maintainers</maintainer>
+  <license>Apache-2.0</license>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>cf_msgs</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>cf_common</exec_depend>
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>
