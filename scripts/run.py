@@ -3,7 +3,9 @@
 
   scripts/run.py --direct --scenario ring_ramps --controller idm -p steps:=600
 
-``--direct`` runs in-process over libsumo (the ROS graph path comes with the ROS packages).
+Without ``--direct`` the ROS graph runs: the bridge, one controller process per vehicle
+(``--container``: all in one process) and the recorder, over DDS in lockstep. ``--direct``
+runs the same experiment in-process over libsumo; both give the same summary.
 Parameters: scenario ones by name (``-p inflow_vph:=120``), model ones as
 ``MODEL.NAME`` (``-p idm.max_accel:=2.0``); a params file gives the same names.
 """
@@ -17,9 +19,10 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from policies.experiment import (format_table, make_experiment, parse_controller_assignment,
-                                 run_direct)
+                                 run_direct, split_values)
 from policies.run_options import load_params_file, parse_assignments
 from sumo_bridge.parameters import ParameterError
+from policies.swaps import parse_swap
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -46,6 +49,13 @@ def arguments(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--seed", type=int, default=None, help="random seed")
     parser.add_argument("--summary", default=None, help="write the summary JSON here")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument("--container", action="store_true",
+                        help="ROS graph: all controller nodes in one process")
+    parser.add_argument("--swap-at", dest="swaps", action="append", default=[],
+                        metavar="T:[VEHICLE=]MODEL", help="ROS graph: change model at sim time T")
+    parser.add_argument("--bag", default=None, help="ROS graph: record a rosbag2 (MCAP) here")
+    parser.add_argument("--command-timeout", type=float, default=1.0,
+                        help="ROS graph: wall-clock wait for each command (s)")
     return parser.parse_args(argv)
 
 
@@ -67,13 +77,28 @@ def collect_values(args: argparse.Namespace) -> tuple[str, str, dict]:
 def main(argv: list[str] | None = None) -> int:
     args = arguments(argv)
     try:
-        if not args.direct:
-            raise ParameterError("only --direct is available until the ROS graph lands")
         scenario, controller, values = collect_values(args)
         experiment = make_experiment(scenario, parse_controller_assignment(controller), values)
+        if args.direct and (args.swaps or args.container or args.bag):
+            raise ParameterError("--swap-at, --container and --bag need the ROS graph "
+                                 "(drop --direct)")
+        for swap in args.swaps:
+            parse_swap(swap, experiment.scenario.dt)
+        if args.bag and Path(args.bag).exists():
+            raise ParameterError(f"bag folder {args.bag} already exists")
     except ParameterError as error:
         print(f"run.py: error: {error}", file=sys.stderr)
         return 2
+    if not args.direct:
+        from cf_common.graph_runner import GraphOptions, run_graph
+        options = GraphOptions(container=args.container, swaps=args.swaps, bag=args.bag,
+                               command_timeout_s=args.command_timeout)
+        try:
+            summary = run_graph(experiment, split_values(values)[1], options)
+        except (RuntimeError, FileNotFoundError) as error:
+            print(f"run.py: error: {error}", file=sys.stderr)
+            return 1
+        return report(summary, args.summary)
     progress = None
     if not args.quiet and experiment.scenario.steps >= 1000:
         from tqdm import tqdm
@@ -82,10 +107,15 @@ def main(argv: list[str] | None = None) -> int:
     summary = run_direct(experiment, on_step=(lambda _: progress.update(1)) if progress else None)
     if progress is not None:
         progress.close()
+    return report(summary, args.summary)
+
+
+def report(summary: dict, path: str | None) -> int:
+    """Print the table; write the summary JSON if asked."""
     print(format_table(summary))
-    if args.summary:
-        Path(args.summary).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.summary).write_text(json.dumps(summary, indent=2) + "\n")
+    if path:
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        Path(path).write_text(json.dumps(summary, indent=2) + "\n")
     return 0
 
 

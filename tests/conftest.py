@@ -10,3 +10,4 @@ sys.path.insert(0, str(ROOT))
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.setdefault("ROS_DOMAIN_ID", str(10 + os.getpid() % 90))
+os.environ.setdefault("AMENT_PREFIX_PATH", sys.prefix)

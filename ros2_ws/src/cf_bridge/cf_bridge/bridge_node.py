@@ -16,7 +16,6 @@ from __future__ import annotations
 import math
 import sys
 import time
-from dataclasses import dataclass
 
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
@@ -28,40 +27,17 @@ from rosgraph_msgs.msg import Clock
 from cf_common.conversions import sim_time, state_to_msg
 from cf_common.parameters import declare_plain
 from cf_common.process import run_node
-from cf_common.qos import CLOCK_QOS, CONTROL_QOS, SNAPSHOT_QOS, SNAPSHOT_TOPIC, command_topic, state_topic
+from cf_common.qos import (CLOCK_QOS, CONTROL_QOS, SNAPSHOT_QOS, SNAPSHOT_TOPIC, command_topic,
+                           state_topic)
 from cf_common.scenario_parameters import declare_scenario
 from cf_msgs.msg import AccelCommand, TrafficSnapshot, VehicleState
-from policies.registry import SUMO_MODEL, get_model
+from policies.registry import SUMO_MODEL
 from sumo_bridge.parameters import ParameterError
 from sumo_bridge.scenarios import build_scenario
+from policies.swaps import parse_swap
 from sumo_bridge.world import StepOutcome, World
 
 MODES = ("lockstep", "realtime")
-
-
-@dataclass(frozen=True)
-class ScheduledSwap:
-    """A model change for one vehicle (or all: ``vehicle`` None) before ``step``."""
-
-    step: int
-    vehicle: str | None
-    model: str
-
-
-def parse_swap(text: str, dt: float) -> ScheduledSwap:
-    """``"12.5:av_0=bcm"`` or ``"12.5:bcm"`` -> ScheduledSwap; ParameterError if malformed."""
-    when, sep, what = text.partition(":")
-    try:
-        time_s = float(when)
-    except ValueError:
-        raise ParameterError(f"swap '{text}': time '{when}' is not a number") from None
-    if not sep or not what or not math.isfinite(time_s) or time_s < 0.0:
-        raise ParameterError(f"swap '{text}' must read T:MODEL or T:VEHICLE=MODEL with T >= 0")
-    vehicle, eq, model = what.partition("=")
-    if not eq:
-        vehicle, model = "", what
-    get_model(model.strip())
-    return ScheduledSwap(round(time_s / dt), vehicle.strip() or None, model.strip())
 
 
 class BridgeNode(Node):

@@ -10,6 +10,7 @@ import sys
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 
 from cf_common.parameters import declare_plain
 from cf_common.process import run_node
@@ -22,11 +23,19 @@ def main() -> int:
         holder = Node("controller_container")
         ids = declare_plain(holder, "vehicle_ids", [""], "vehicles to drive, one node each",
                             read_only=True)
+        models = declare_plain(holder, "models", [""], "model per vehicle, parallel to "
+                               "vehicle_ids (empty: the shared 'model' parameter)",
+                               read_only=True)
         ids = [v for v in ids if v]
+        models = [m for m in models if m]
         if not ids:
             raise ParameterError("parameter 'vehicle_ids' must list at least one vehicle")
+        if models and len(models) != len(ids):
+            raise ParameterError("parameter 'models' must have one entry per vehicle id")
         executor = SingleThreadedExecutor()
-        nodes = [ControllerNode(f"controller_{v}", vehicle_id=v) for v in ids]
+        nodes = [ControllerNode(f"controller_{v}", vehicle_id=v, parameter_overrides=(
+            [Parameter("model", value=models[i])] if models else []))
+            for i, v in enumerate(ids)]
         for node in nodes:
             executor.add_node(node)
         try:

@@ -142,6 +142,7 @@ class RecorderNode(Node):
         if self.bag is not None:
             self.bag.close()
         if not self.summary_path:
+            self.get_logger().info(f"recorded {self.last_step + 1} steps")
             return
         wall = (self.last_wall - self.first_wall) if self.first_wall is not None else 0.0
         summary = build_summary(self.experiment, "ros", wall, self.counts["fallback_steps"],
@@ -153,6 +154,7 @@ class RecorderNode(Node):
         path = Path(self.summary_path)
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(json.dumps(summary, indent=2) + "\n")
+        self.get_logger().info(f"summary of {self.last_step + 1} steps written to {path}")
 
 
 def main() -> int:

@@ -1,0 +1,135 @@
+"""Start the ROS graph of one experiment as separate processes, wait for it, stop it.
+
+The bridge, one controller process per controllable vehicle (or one container process),
+and the recorder, all from their ``<prefix>/lib/<package>/<executable>`` launchers with a
+generated params file, exactly what ``ros2 launch cf_bringup graph.launch.py`` starts on a
+real ROS 2 install. No rclpy import here: this is process management only.
+"""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from policies.experiment import Experiment
+from sumo_bridge.parameters import as_dict
+
+
+def executable(package: str, name: str) -> str:
+    """The launcher ``ros2 run PACKAGE NAME`` would execute."""
+    for prefix in [*os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep), sys.prefix]:
+        if prefix:
+            candidate = Path(prefix) / "lib" / package / name
+            if candidate.exists():
+                return str(candidate)
+    raise FileNotFoundError(f"no executable lib/{package}/{name}: run `make setup`")
+
+
+@dataclass
+class GraphOptions:
+    """How to run the graph."""
+
+    container: bool = False
+    swaps: list[str] = field(default_factory=list)
+    bag: str | None = None
+    command_timeout_s: float = 1.0
+    timeout_s: float = 3600.0
+    log_dir: Path | None = None
+
+
+def params_document(experiment: Experiment, model_values: dict[str, dict[str, Any]],
+                    options: GraphOptions) -> dict:
+    """The ROS params file of the run: shared ``/**`` part and the bridge's own."""
+    shared: dict[str, Any] = {"scenario": experiment.scenario_name,
+                              **as_dict(experiment.scenario)}
+    for model, values in model_values.items():
+        shared[model] = dict(values)
+    bridge = {"command_timeout_s": options.command_timeout_s}
+    if options.swaps:
+        bridge["swap_schedule"] = list(options.swaps)
+    return {"/**": {"ros__parameters": shared}, "sumo_bridge": {"ros__parameters": bridge}}
+
+
+def _stop(process: subprocess.Popen, grace_s: float = 5.0) -> None:
+    if process.poll() is None:
+        process.send_signal(signal.SIGINT)
+        try:
+            process.wait(timeout=grace_s)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait()
+
+
+def run_graph(experiment: Experiment, model_values: dict[str, dict[str, Any]],
+              options: GraphOptions) -> dict[str, Any]:
+    """Run the experiment through the ROS graph; return the recorder's summary."""
+    env = dict(os.environ)
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    env.setdefault("AMENT_PREFIX_PATH", sys.prefix)
+    with tempfile.TemporaryDirectory(prefix="cf-graph-") as temporary:
+        folder = Path(temporary)
+        logs = options.log_dir or folder
+        logs.mkdir(parents=True, exist_ok=True)
+        params = folder / "params.yaml"
+        params.write_text(yaml.safe_dump(params_document(experiment, model_values, options)))
+        summary_path = folder / "summary.json"
+        common = ["--ros-args", "--params-file", str(params)]
+        processes: list[tuple[str, subprocess.Popen]] = []
+
+        def start(label: str, command: list[str]) -> subprocess.Popen:
+            log = open(logs / f"{label}.log", "w")
+            process = subprocess.Popen(command, env=env, stdout=log, stderr=subprocess.STDOUT)
+            processes.append((label, process))
+            return process
+
+        try:
+            recorder = start("recorder", [
+                executable("cf_recorder", "recorder_node"), *common,
+                "-p", f"controller:={experiment.controller_label}",
+                "-p", f"summary_path:={summary_path}",
+                *(["-p", f"bag_path:={options.bag}"] if options.bag else [])])
+            assignment = {v: c.name for v, c in experiment.controllers.items()}
+            if options.container:
+                ids = list(assignment)
+                start("controllers", [
+                    executable("cf_controller", "controller_container"), *common,
+                    "-p", f"vehicle_ids:={json.dumps(ids)}",
+                    "-p", f"models:={json.dumps([assignment[v] for v in ids])}"])
+            else:
+                for vehicle_id, model in assignment.items():
+                    start(f"controller_{vehicle_id}", [
+                        executable("cf_controller", "controller_node"), *common,
+                        "-r", f"__node:=controller_{vehicle_id}",
+                        "-p", f"vehicle_id:={vehicle_id}", "-p", f"model:={model}"])
+            bridge = start("bridge", [executable("cf_bridge", "bridge_node"), *common])
+            deadline = time.monotonic() + options.timeout_s
+            while bridge.poll() is None and time.monotonic() < deadline:
+                time.sleep(0.02)
+            if bridge.poll() is None:
+                _stop(bridge)
+            try:
+                recorder.wait(timeout=30.0)
+            except subprocess.TimeoutExpired:
+                _stop(recorder)
+            failed = [(label, p.returncode) for label, p in processes[:1] + processes[-1:]
+                      if p.returncode not in (0, None)]
+        finally:
+            for _, process in reversed(processes):
+                _stop(process)
+        if failed or not summary_path.exists():
+            tails = []
+            for label, _ in failed or processes[-1:]:
+                lines = (logs / f"{label}.log").read_text().strip().splitlines()
+                tails.append(f"{label}: {lines[-1] if lines else 'no output'}")
+            codes = ", ".join(f"{label} exited {p.returncode}" for label, p in processes)
+            raise RuntimeError("the ROS graph failed: " + "; ".join(tails) + f" ({codes})")
+        return json.loads(summary_path.read_text())

@@ -1,0 +1,107 @@
+"""The controller node in-process with rclpy: parameters, runtime swap, one command per state."""
+import math
+import time
+
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+
+from cf_controller.controller_node import ControllerNode  # noqa: E402
+from cf_msgs.msg import AccelCommand, VehicleState  # noqa: E402
+from policies.models.idm import IDMParameters, idm_accel  # noqa: E402
+from policies.models.linear import LinearParameters, bcm_accel  # noqa: E402
+from policies.observation import Observation  # noqa: E402
+
+
+@pytest.fixture
+def graph():
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = ControllerNode("controller_av_0", vehicle_id="av_0", context=context,
+                          parameter_overrides=[Parameter("target_headway", value=0.8)])
+    probe = rclpy.create_node("probe", context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    executor.add_node(probe)
+    yield node, probe, executor
+    node.destroy_node()
+    probe.destroy_node()
+    rclpy.shutdown(context=context)
+
+
+def test_parameters_declared_with_descriptors(graph):
+    node, _, _ = graph
+    assert node.get_parameter("model").value == "idm"
+    assert node.get_parameter("idm.time_headway").value == 0.8  # follows the scenario
+    descriptor = node.describe_parameter("idm.max_accel")
+    assert descriptor.floating_point_range[0].from_value == pytest.approx(0.01)
+    assert node.describe_parameter("vehicle_id").read_only
+
+
+@pytest.mark.parametrize("parameter, reason", [
+    (Parameter("model", value="pid"), "unknown model 'pid'"),
+    (Parameter("idm.max_accel", value=-2.0), "out of range"),
+    (Parameter("bcm.gap_gain", value=99.0), "out of range"),
+])
+def test_invalid_changes_rejected_with_reason(graph, parameter, reason):
+    node, _, _ = graph
+    result = node.set_parameters([parameter])[0]
+    assert not result.successful
+    assert reason in result.reason
+    assert node.controller.name == "idm"
+
+
+def test_wrong_type_rejected(graph):
+    node, _, _ = graph
+    result = node.set_parameters([Parameter("idm.max_accel", value="fast")])[0]
+    assert not result.successful
+    assert node.controller.parameters.max_accel == 3.0
+
+
+def test_swap_and_parameter_change_take_effect(graph):
+    node, _, _ = graph
+    assert node.set_parameters([Parameter("model", value="bcm")])[0].successful
+    assert node.controller.name == "bcm"
+    assert node.set_parameters([Parameter("bcm.gap_gain", value=0.4)])[0].successful
+    assert node.controller.parameters.gap_gain == 0.4
+
+
+def state(step, speed=20.0):
+    return VehicleState(step=step, vehicle_id="av_0", speed=speed, accel=0.1, length=5.0,
+                        speed_limit=28.0, has_leader=True, leader_id="x", leader_gap=25.0,
+                        leader_speed=19.0, leader_length=5.0, has_follower=True,
+                        follower_id="y", follower_gap=30.0, follower_speed=20.5)
+
+
+def observation(speed):
+    return Observation(speed=speed, leader_gap=25.0, leader_relative_speed=19.0 - speed,
+                       follower_gap=30.0, follower_relative_speed=speed - 20.5,
+                       target_speed=28.0, previous_accel=0.1, dt=0.1, leader_length=5.0)
+
+
+def test_a_command_for_every_state_echoing_the_step(graph):
+    node, probe, executor = graph
+    commands = []
+    probe.create_subscription(AccelCommand, "/vehicles/av_0/cmd_accel", commands.append, 10)
+    publisher = probe.create_publisher(VehicleState, "/vehicles/av_0/state", 10)
+    deadline = time.monotonic() + 10.0
+    while (publisher.get_subscription_count() == 0 or node.publisher.get_subscription_count() == 0) \
+            and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.05)
+    for step in range(5):
+        if step == 3:
+            assert node.set_parameters([Parameter("model", value="bcm")])[0].successful
+        publisher.publish(state(step, 20.0 + step))
+        deadline = time.monotonic() + 5.0
+        while len(commands) <= step and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+    assert [c.step for c in commands] == [0, 1, 2, 3, 4]
+    assert all(c.vehicle_id == "av_0" for c in commands)
+    assert [c.controller for c in commands] == ["idm", "idm", "idm", "bcm", "bcm"]
+    idm = IDMParameters(time_headway=0.8)
+    assert commands[1].accel == pytest.approx(idm_accel(observation(21.0), idm), abs=1e-12)
+    bcm = LinearParameters(time_headway=0.8)
+    assert commands[4].accel == pytest.approx(bcm_accel(observation(24.0), bcm), abs=1e-12)
+    assert all(math.isfinite(c.accel) for c in commands)

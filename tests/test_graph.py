@@ -1,0 +1,180 @@
+"""The ROS graph in separate processes over DDS on small scenarios."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+
+from cf_common.graph_runner import GraphOptions, executable, params_document, run_graph
+from policies.experiment import make_experiment, run_direct
+from policies.models.linear import LinearParameters, bcm_accel
+from policies.observation import Observation
+from sumo_bridge.vehicle_state import VehicleState
+
+FIGURE_KEYS = ("controlled", "vehicles", "string_stability", "collisions", "fallback_steps",
+               "clipped_commands", "rejected_commands", "params", "steps", "seed", "dt",
+               "scenario", "controller")
+
+
+def assert_same_figures(ros, direct):
+    assert ros["mode"] == "ros" and direct["mode"] == "direct"
+    for key in FIGURE_KEYS:
+        if key in direct:
+            assert ros[key] == direct[key], key
+
+
+@pytest.mark.parametrize("scenario, controller, values, container", [
+    ("platoon", "av_0=bcm,av_1=gipps,av_2=idm", {"steps": 300, "num_controlled": 3}, False),
+    ("ring_ramps", "cfm", {"steps": 300}, True),
+])
+def test_ros_summary_equals_direct_summary(scenario, controller, values, container):
+    from policies.experiment import parse_controller_assignment
+    experiment = make_experiment(scenario, parse_controller_assignment(controller), values)
+    ros = run_graph(experiment, {}, GraphOptions(container=container))
+    direct = run_direct(experiment)
+    assert ros["steps_recorded"] == values["steps"]
+    assert_same_figures(ros, direct)
+
+
+def read_bag(path):
+    from rosbags.rosbag2 import Reader
+    from cf_recorder.bag import typestore_with_cf_msgs
+    store = typestore_with_cf_msgs()
+    out = {}
+    with Reader(path) as reader:
+        for connection, _, raw in reader.messages():
+            out.setdefault(connection.topic, []).append(
+                store.deserialize_cdr(raw, connection.msgtype))
+    return out
+
+
+def test_swap_at_changes_model_at_the_right_step_and_bag_holds_every_step(tmp_path):
+    experiment = make_experiment("platoon", "idm", {"steps": 300, "num_controlled": 2})
+    bag = tmp_path / "bag"
+    summary = run_graph(experiment, {}, GraphOptions(swaps=["15:av_1=bcm"], bag=str(bag)))
+    assert {"step": 150, "vehicle": "av_1", "controller": "bcm"} in summary["controller_timeline"]
+    assert (bag / "metadata.yaml").exists() and list(bag.glob("*.mcap"))
+    topics = read_bag(bag)
+    snapshots = topics["/traffic/snapshot"]
+    assert [s.step for s in snapshots] == list(range(300))
+    assert {v.vehicle_id for v in snapshots[10].vehicles} == {"leader", "av_0", "av_1", "tail"}
+    states = {m.step: m for m in topics["/vehicles/av_1/state"]}
+    commands = topics["/vehicles/av_1/cmd_accel"]
+    assert [c.controller for c in commands if c.step < 150] == ["idm"] * 150
+    after = [c for c in commands if c.step >= 150]
+    assert len(after) == 150 and all(c.controller == "bcm" for c in after)
+    parameters = LinearParameters(time_headway=1.26)
+    for command in after[:20]:
+        message = states[command.step]
+        fields = {name: getattr(message, name) for name in VehicleState.__dataclass_fields__
+                  if name not in ("step", "time_s")}
+        observed = VehicleState(step=message.step, time_s=0.0, **fields)
+        expected = bcm_accel(Observation.from_state(observed, 0.1), parameters)
+        assert command.accel == pytest.approx(expected, abs=1e-12)
+
+
+def start(command, log):
+    return subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT)
+
+
+def wait_for_sim_time(time_s, timeout_s=60.0):
+    """Block until /clock reaches ``time_s`` (a probe node in a private context)."""
+    import rclpy
+    from rosgraph_msgs.msg import Clock
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    seen = []
+    try:
+        probe = rclpy.create_node("clock_probe", context=context)
+        probe.create_subscription(Clock, "/clock", lambda m: seen.append(m.clock.sec), 10)
+        executor = rclpy.executors.SingleThreadedExecutor(context=context)
+        executor.add_node(probe)
+        deadline = time.monotonic() + timeout_s
+        while (not seen or seen[-1] < time_s) and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        probe.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
+    assert seen and seen[-1] >= time_s
+
+
+def test_killed_controller_falls_back_and_run_completes(tmp_path):
+    experiment = make_experiment("platoon", "idm", {"steps": 2000, "num_controlled": 2})
+    options = GraphOptions(command_timeout_s=0.05)
+    params = tmp_path / "params.yaml"
+    params.write_text(yaml.safe_dump(params_document(experiment, {}, options)))
+    common = ["--ros-args", "--params-file", str(params)]
+    summary_path = tmp_path / "summary.json"
+    log = open(tmp_path / "graph.log", "w")
+    processes = [start([executable("cf_recorder", "recorder_node"), *common,
+                        "-p", "controller:=idm", "-p", f"summary_path:={summary_path}"], log)]
+    controllers = {v: start([executable("cf_controller", "controller_node"), *common,
+                             "-r", f"__node:=controller_{v}", "-p", f"vehicle_id:={v}"], log)
+                   for v in ("av_0", "av_1")}
+    processes += controllers.values()
+    try:
+        bridge = start([executable("cf_bridge", "bridge_node"), *common], log)
+        processes.append(bridge)
+        wait_for_sim_time(5.0)  # kill mid-run, at about step 50
+        controllers["av_1"].send_signal(signal.SIGKILL)
+        assert bridge.wait(timeout=120) == 0
+        processes[0].wait(timeout=30)
+    finally:
+        for process in processes:
+            if process.poll() is None:
+                process.send_signal(signal.SIGINT)
+                try:
+                    process.wait(timeout=5)
+                except subprocess.TimeoutExpired:
+                    process.kill()
+    summary = json.loads(summary_path.read_text())
+    assert summary["steps_recorded"] == 2000
+    assert summary["collisions"] == 0
+    assert summary["fallback_steps"] > 0
+    assert "no command from av_1" in (tmp_path / "graph.log").read_text()
+
+
+@pytest.mark.parametrize("package, name, extra", [
+    ("cf_controller", "controller_node", ["-p", "vehicle_id:=av_0", "-r",
+                                          "__node:=controller_av_0"]),
+    ("cf_controller", "controller_container", ["-p", "vehicle_ids:=['av_0','av_1']"]),
+    ("cf_recorder", "recorder_node", ["-p", "scenario:=platoon"]),
+    ("cf_bridge", "bridge_node", ["-p", "scenario:=platoon", "-p", "attach_timeout_s:=30.0"]),
+])
+def test_each_executable_starts_and_answers(package, name, extra):
+    import rclpy
+    path = executable(package, name)
+    assert Path(path).parent.name == package
+    process = subprocess.Popen([path, "--ros-args", *extra], stdout=subprocess.PIPE,
+                               stderr=subprocess.STDOUT)
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        probe = rclpy.create_node("probe", context=context)
+        executor = rclpy.executors.SingleThreadedExecutor(context=context)
+        executor.add_node(probe)
+        expected = {"controller_node": "controller_av_0", "controller_container": "controller_av_1",
+                    "recorder_node": "recorder", "bridge_node": "sumo_bridge"}[name]
+        deadline = time.monotonic() + 20
+        names = []
+        while expected not in names and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.1)
+            names = probe.get_node_names()
+        assert expected in names
+        probe.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
+        process.send_signal(signal.SIGINT)
+        assert process.wait(timeout=10) == 0
+
+
+def test_node_configuration_error_is_one_line_exit_2():
+    result = subprocess.run([executable("cf_bridge", "bridge_node"), "--ros-args", "-p",
+                             "scenario:=highway"], capture_output=True, text=True, timeout=30)
+    assert result.returncode == 2
+    assert "unknown scenario 'highway'" in result.stderr
