@@ -22,7 +22,7 @@ test: setup
 	$(PY) -m pytest -q
 
 run: setup
-	$(PY) scripts/compare.py --direct --scenario ring_ramps
+	$(PY) scripts/compare.py --scenario ring_ramps --out results/make-run
 
 clean:
 	rm -rf build $(VENV)

@@ -9,6 +9,7 @@ import yaml
 from sumo_bridge.parameters import ParameterError
 
 ROS_PARAMETERS_KEY = "ros__parameters"
+SHARED_SECTION = "/**"
 NODE_ONLY_KEYS = {"vehicle_id", "use_sim_time"}
 
 
@@ -33,9 +34,11 @@ def _flatten(prefix: str, mapping: dict, out: dict[str, Any]) -> None:
 
 
 def load_params_file(path: str | Path) -> dict[str, Any]:
-    """Read a flat ``name: value`` YAML or a ROS 2 params file (every node's parameters merged).
+    """Read a flat ``name: value`` YAML or a ROS 2 params file.
 
-    Nested mappings become dotted names (``idm: {max_accel: 2.0}`` -> ``idm.max_accel``).
+    From a ROS 2 params file the ``/**`` section is taken: the scenario and controller
+    parameters every node shares (node sections configure the nodes themselves). Nested
+    mappings become dotted names (``idm: {max_accel: 2.0}`` -> ``idm.max_accel``).
     """
     try:
         text = Path(path).read_text()
@@ -52,9 +55,12 @@ def load_params_file(path: str | Path) -> dict[str, Any]:
     if not isinstance(document, dict):
         raise ParameterError(f"params file {path} must hold a mapping of names to values")
     values: dict[str, Any] = {}
-    ros_sections = [node[ROS_PARAMETERS_KEY] for node in document.values()
-                    if isinstance(node, dict) and ROS_PARAMETERS_KEY in node]
-    if ros_sections:
+    is_ros = any(isinstance(node, dict) and ROS_PARAMETERS_KEY in node
+                 for node in document.values())
+    ros_sections = [node[ROS_PARAMETERS_KEY] for name, node in document.items()
+                    if name == SHARED_SECTION and isinstance(node, dict)
+                    and ROS_PARAMETERS_KEY in node]
+    if is_ros:
         for section in ros_sections:
             if not isinstance(section, dict):
                 raise ParameterError(f"params file {path}: {ROS_PARAMETERS_KEY} must be a mapping")

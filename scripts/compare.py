@@ -1,7 +1,10 @@
 #!/usr/bin/env python3
-"""Run one scenario with every classical controller and print a comparison table.
+"""Run one scenario with every controller model, one after the other; print a comparison.
 
-  scripts/compare.py --direct --scenario ring_ramps [-p steps:=3600] [--out DIR]
+  scripts/compare.py --scenario ring_ramps [--direct] [--container] [-p steps:=3600] [--out DIR]
+
+Through the ROS graph by default (bridge, a controller process per vehicle, recorder);
+``--direct`` runs in-process. ``--out`` keeps each summary JSON (and, for the graph, the bag).
 """
 from __future__ import annotations
 
@@ -12,7 +15,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from policies.experiment import make_experiment, run_direct
+from policies.experiment import make_experiment, run_direct, split_values
 from policies.run_options import parse_assignments
 from sumo_bridge.parameters import ParameterError
 
@@ -25,14 +28,14 @@ COLUMNS = (("headway_mean_s", "headway s"), ("jerk_abs_mean", "|jerk|"),
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--direct", action="store_true", help="in-process over libsumo")
+    parser.add_argument("--container", action="store_true",
+                        help="ROS graph: all controller nodes in one process")
     parser.add_argument("--scenario", default="ring_ramps")
     parser.add_argument("--models", default=",".join(MODELS))
     parser.add_argument("-p", dest="params", action="append", default=[])
     parser.add_argument("--out", default=None, help="folder for one summary JSON per model")
     args = parser.parse_args()
     try:
-        if not args.direct:
-            raise ParameterError("only --direct is available until the ROS graph lands")
         values = parse_assignments(args.params)
         experiments = [make_experiment(args.scenario, m, values) for m in args.models.split(",")]
     except ParameterError as error:
@@ -40,11 +43,24 @@ def main() -> int:
         return 2
     header = f"{'controller':<10}" + "".join(f"{label:>13}" for _, label in COLUMNS) + \
         f"{'collisions':>12}"
-    print(f"{args.scenario}: pooled over the controllable vehicles "
+    mode = "in-process" if args.direct else "ROS graph"
+    print(f"{args.scenario} ({mode}): pooled over the controllable vehicles "
           f"(command: scripts/compare.py {' '.join(sys.argv[1:])})")
     print(header)
     for experiment in experiments:
-        summary = run_direct(experiment)
+        if args.direct:
+            summary = run_direct(experiment)
+        else:
+            from cf_common.graph_runner import GraphOptions, run_graph
+            bag = None
+            if args.out:
+                bag = Path(args.out) / f"{args.scenario}-{experiment.controller_label}-bag"
+                if bag.exists():
+                    print(f"compare.py: error: {bag} already exists", file=sys.stderr)
+                    return 2
+            summary = run_graph(experiment, split_values(values)[1],
+                                GraphOptions(container=args.container,
+                                             bag=str(bag) if bag else None))
         figures = summary["controlled"]
         cells = "".join("{:>13}".format("-" if figures[k] is None else f"{figures[k]:.3f}")
                         for k, _ in COLUMNS)

@@ -178,3 +178,30 @@ def test_node_configuration_error_is_one_line_exit_2():
                              "scenario:=highway"], capture_output=True, text=True, timeout=30)
     assert result.returncode == 2
     assert "unknown scenario 'highway'" in result.stderr
+
+
+def test_swap_script_changes_a_running_graph(tmp_path):
+    summary_path = tmp_path / "summary.json"
+    run = subprocess.Popen([sys.executable, "scripts/run.py", "--scenario", "platoon",
+                            "--controller", "idm", "-p", "num_controlled:=2", "--steps", "6000",
+                            "-p", "road_length:=20000.0",
+                            "--summary", str(summary_path), "--container"],
+                           cwd=Path(__file__).resolve().parent.parent,
+                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        wait_for_sim_time(10.0)
+        rejected = subprocess.run([sys.executable, "scripts/swap.py", "--all", "--model", "pid"],
+                                  capture_output=True, text=True, timeout=60)
+        assert rejected.returncode == 1 and "unknown model 'pid'" in rejected.stdout
+        swapped = subprocess.run([sys.executable, "scripts/swap.py", "--all", "--model", "bcm"],
+                                 capture_output=True, text=True, timeout=60)
+        assert swapped.returncode == 0, swapped.stdout + swapped.stderr
+        assert "controller_av_0: set model" in swapped.stdout
+        output, _ = run.communicate(timeout=120)
+    finally:
+        if run.poll() is None:
+            run.kill()
+    assert run.returncode == 0, output
+    timeline = json.loads(summary_path.read_text())["controller_timeline"]
+    changes = [(e["vehicle"], e["controller"]) for e in timeline if e["step"] > 0]
+    assert sorted(changes) == [("av_0", "bcm"), ("av_1", "bcm")]

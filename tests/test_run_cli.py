@@ -78,3 +78,11 @@ def test_malformed_yaml_one_line_exit_2(tmp_path):
     assert result.returncode == 2
     assert result.stderr.strip().count("\n") == 0
     assert "not valid YAML" in result.stderr
+
+
+@pytest.mark.parametrize("scenario", ["ring_ramps", "ring", "platoon"])
+def test_bringup_params_files_drive_the_direct_run(scenario):
+    params = ROOT / "ros2_ws" / "src" / "cf_bringup" / "config" / f"{scenario}.yaml"
+    result = run("--direct", "--params-file", str(params), "--steps", "60")
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.startswith(f"{scenario} | controller idm")

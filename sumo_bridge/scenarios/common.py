@@ -1,6 +1,7 @@
 """What every scenario shares: common parameters, the built result, vehicle types, cache."""
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import os
@@ -179,9 +180,20 @@ def vehicle_xml(vehicle_id: str, vtype: str, route_edges: list[str], depart_pos:
             f'    <route edges="{" ".join(route_edges)}"/>\n  </vehicle>')
 
 
+@functools.lru_cache(maxsize=1)
+def generator_digest() -> str:
+    """Digest of the code that writes scenario files, so a code change regenerates them."""
+    digest = hashlib.sha256()
+    folder = Path(__file__).resolve().parent
+    for path in sorted([*folder.glob("*.py"), folder.parent / "vehicle_types.py"]):
+        digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
+
+
 def parameters_key(params: ScenarioParameters) -> dict:
-    """What the generated files depend on (everything but the seed)."""
+    """What the generated files depend on: every parameter but the seed, and the code."""
     key = as_dict(params)
     key.pop("seed", None)
     key["type"] = type(params).__name__
+    key["generator"] = generator_digest()
     return key

@@ -136,7 +136,7 @@ def _routes_body(p: RingRampsParameters) -> str:
                                  front - spacing * (i + 1), p.initial_speed))
     lines.append(vehicle_xml("human_follower", HUMAN_TYPE, human_route,
                              front - spacing * (p.num_controlled + 1), p.initial_speed))
-    if p.inflow_vph > 0:
+    if p.inflow_vph > 0 and 3600.0 / p.inflow_vph < p.steps * p.dt:
         period = 3600.0 / p.inflow_vph  # first ramp vehicle one period in: 10 vehicles at t=0
         lines.append(
             f'  <flow id="ramp" type="{HUMAN_TYPE}" begin="{period:.6f}" '

@@ -20,7 +20,7 @@ from sumo_bridge.parameters import ParameterError
 
 def main() -> int:
     def spin() -> None:
-        holder = Node("controller_container")
+        holder = Node("controller_container_host")
         ids = declare_plain(holder, "vehicle_ids", [""], "vehicles to drive, one node each",
                             read_only=True)
         models = declare_plain(holder, "models", [""], "model per vehicle, parallel to "

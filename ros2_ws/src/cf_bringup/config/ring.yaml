@@ -1,0 +1,29 @@
+# Bring-up parameters for the 'ring' scenario (ROS 2 params file).
+# '/**' is shared by every node: the bridge reads the scenario, controllers read dt,
+# target_headway, model and the model parameters, the recorder reads all of it.
+/**:
+  ros__parameters:
+    use_sim_time: true
+    scenario: ring
+    seed: 0
+    steps: 3600
+    dt: 0.1
+    target_headway: 1.26
+    num_controlled: 1
+    ring_length: 260.0
+    num_vehicles: 22
+    human_noise: 0.2
+    model: idm
+    idm:
+      max_accel: 3.0
+      comfortable_decel: 2.0
+      min_gap: 2.0
+sumo_bridge:
+  ros__parameters:
+    use_sim_time: false   # the bridge is the clock
+    mode: lockstep
+    command_timeout_s: 1.0
+    attach_timeout_s: 20.0
+recorder:
+  ros__parameters:
+    controller: idm
