@@ -10,8 +10,7 @@ from dataclasses import dataclass
 from typing import Any, Callable, Mapping
 
 from policies.episode_metrics import EpisodeMetrics
-from policies.observation import Observation
-from policies.registry import Controller, get_model, make_controller
+from policies.registry import Controller, compute_commands, get_model, make_controller
 from sumo_bridge.parameters import ParameterError, as_dict
 from sumo_bridge.scenarios import build_scenario, scenario_parameters
 from sumo_bridge.scenarios.common import BuiltScenario, ScenarioParameters
@@ -78,7 +77,7 @@ def make_experiment(scenario_name: str, controller: str | Mapping[str, str],
         if model not in assignment.values():
             raise ParameterError(f"parameters given for model '{model}' which drives no vehicle")
     built = {}
-    for model in set(assignment.values()):
+    for model in sorted(set(assignment.values())):
         built[model] = make_controller(model, model_values.get(model),
                                        target_headway=scenario.target_headway)
     return Experiment(scenario_name, scenario,
@@ -109,17 +108,12 @@ def run_direct(experiment: Experiment,
     world = World(built)
     metrics = new_metrics(built)
     sumo_driven = [v for v, c in experiment.controllers.items() if c.drives_itself]
-    commanded = [(v, c) for v, c in experiment.controllers.items() if not c.drives_itself]
     dt = built.dt
     started = time.perf_counter()
     try:
         states = world.reset()
         while not world.done:
-            commands = {}
-            for vehicle_id, controller in commanded:
-                state = states.get(vehicle_id)
-                if state is not None:
-                    commands[vehicle_id] = controller.command(Observation.from_state(state, dt))
+            commands = compute_commands(experiment.controllers, states, dt)
             step = world.step_index
             outcome = world.step(commands, sumo_driven)
             metrics.add_step(step, states, outcome.applied)

@@ -8,8 +8,11 @@ from typing import Any, Callable, Mapping
 from policies.models.gipps import GippsParameters, gipps_accel
 from policies.models.idm import IDMParameters, idm_accel
 from policies.models.linear import LinearParameters, bcm_accel, cfm_accel
+from policies.models.rl import (RLParameters, centralized_accels, decentralized_accel,
+                                resolve_policy)
 from policies.observation import Observation
 from sumo_bridge.parameters import ParameterError, from_values, specs
+from sumo_bridge.vehicle_state import VehicleState
 
 SUMO_MODEL = "sumo"
 
@@ -22,6 +25,7 @@ class ModelSpec:
     description: str
     parameters: type | None
     accel: Callable[[Observation, Any], float] | None
+    learned: bool = False   # a trained policy, loaded from a checkpoint
 
 
 MODELS: dict[str, ModelSpec] = {
@@ -33,6 +37,12 @@ MODELS: dict[str, ModelSpec] = {
                      LinearParameters, cfm_accel),
     SUMO_MODEL: ModelSpec(SUMO_MODEL, "no external command: SUMO's own model drives",
                           None, None),
+    "cfm_clrl": ModelSpec("cfm_clrl", "unilateral deep-RL, centralized training (eq. 16)",
+                          RLParameters, None, learned=True),
+    "bcm_clrl": ModelSpec("bcm_clrl", "bilateral deep-RL, centralized training (eq. 17)",
+                          RLParameters, None, learned=True),
+    "bcm_dlrl": ModelSpec("bcm_dlrl", "bilateral deep-RL, decentralized shared policy "
+                          "(eq. 17; the paper's method)", RLParameters, None, learned=True),
 }
 
 
@@ -49,6 +59,7 @@ class Controller:
 
     spec: ModelSpec
     parameters: Any
+    policy: Any = None  # the loaded network of a learned model
 
     @property
     def name(self) -> str:
@@ -57,13 +68,50 @@ class Controller:
     @property
     def drives_itself(self) -> bool:
         """True for ``sumo``: no command is sent, SUMO's model drives."""
-        return self.spec.accel is None
+        return self.spec.accel is None and self.policy is None
+
+    @property
+    def joint(self) -> bool:
+        """True for a centralized policy: it needs its group's states (``command_group``)."""
+        return self.policy is not None and self.policy.centralized
 
     def command(self, obs: Observation) -> float:
-        """Acceleration (m/s^2) for ``obs``."""
+        """Acceleration (m/s^2) for ``obs`` (not for centralized policies)."""
+        if self.policy is not None:
+            if self.policy.centralized:
+                raise RuntimeError(f"{self.name} is centralized: use command_group")
+            return decentralized_accel(self.policy, obs)
         if self.spec.accel is None:
             raise RuntimeError("the sumo model sends no commands")
         return self.spec.accel(obs, self.parameters)
+
+    def command_group(self, members: list[str], states: Mapping[str, VehicleState],
+                      dt: float) -> dict[str, float]:
+        """Accelerations of a centralized policy's vehicles from all their states."""
+        return centralized_accels(self.policy, members, states, dt)
+
+
+def compute_commands(controllers: Mapping[str, Controller], states: Mapping[str, VehicleState],
+                     dt: float) -> dict[str, float]:
+    """Every externally driven vehicle's command from the states of this step."""
+    commands: dict[str, float] = {}
+    groups: dict[int, list[str]] = {}
+    for vehicle_id, controller in controllers.items():
+        if controller.drives_itself or vehicle_id not in states:
+            continue
+        if controller.joint:
+            groups.setdefault(id(controller), []).append(vehicle_id)
+        else:
+            commands[vehicle_id] = controller.command(
+                Observation.from_state(states[vehicle_id], dt))
+    for members in groups.values():
+        commands.update(controllers[members[0]].command_group(members, states, dt))
+    return commands
+
+
+def rl_controller(name: str, policy: Any) -> Controller:
+    """A learned model bound to an in-memory policy (used to evaluate during training)."""
+    return Controller(get_model(name), RLParameters(), policy)
 
 
 def make_controller(name: str, values: Mapping[str, Any] | None = None,
@@ -78,4 +126,7 @@ def make_controller(name: str, values: Mapping[str, Any] | None = None,
     base = spec.parameters()
     if target_headway is not None and "time_headway" in specs(spec.parameters):
         base = dataclasses.replace(base, time_headway=target_headway)
-    return Controller(spec, from_values(spec.parameters, values, base=base))
+    parameters = from_values(spec.parameters, values, base=base)
+    if spec.learned:
+        return Controller(spec, parameters, resolve_policy(name, parameters))
+    return Controller(spec, parameters)

@@ -1,0 +1,145 @@
+"""DDPG (Lillicrap et al. 2016, the paper's learner) and TD3 (Fujimoto et al. 2018).
+
+Each is a small class: networks, optimisers and one ``update`` on a sampled batch. TD3 is
+written out on its own (twin critics, target policy smoothing, delayed actor updates),
+not as DDPG with switches.
+"""
+from __future__ import annotations
+
+import copy
+from dataclasses import asdict, dataclass
+from typing import Sequence
+
+import numpy as np
+import torch
+from torch import nn
+
+from policies.learning.networks import Actor, Critic
+
+
+@dataclass(frozen=True)
+class LearnerConfig:
+    """Hyper-parameters shared by both learners (defaults: the authors' DDPG, see docs)."""
+
+    hidden: tuple[int, ...] = (128, 128)
+    actor_lr: float = 1e-4
+    critic_lr: float = 1e-3
+    critic_weight_decay: float = 1e-2
+    gamma: float = 0.99
+    tau: float = 0.005
+    max_action: float = 3.0
+    policy_noise: float = 0.2      # TD3: target smoothing noise, fraction of max_action
+    noise_clip: float = 0.5        # TD3: its clip, fraction of max_action
+    policy_delay: int = 2          # TD3: critic updates per actor update
+
+    def to_dict(self) -> dict:
+        return {**asdict(self), "hidden": list(self.hidden)}
+
+
+def soft_update(target: nn.Module, source: nn.Module, tau: float) -> None:
+    """target <- tau * source + (1 - tau) * target."""
+    with torch.no_grad():
+        for t, s in zip(target.parameters(), source.parameters()):
+            t.mul_(1.0 - tau).add_(s, alpha=tau)
+
+
+def _tensors(batch: Sequence[np.ndarray]) -> list[torch.Tensor]:
+    return [torch.from_numpy(np.ascontiguousarray(x)) for x in batch]
+
+
+class DDPG:
+    """Deep deterministic policy gradient."""
+
+    name = "ddpg"
+
+    def __init__(self, observation_size: int, action_size: int, config: LearnerConfig) -> None:
+        self.config = config
+        self.actor = Actor(observation_size, action_size, config.hidden, config.max_action)
+        self.critic = Critic(observation_size, action_size, config.hidden)
+        self.actor_target = copy.deepcopy(self.actor)
+        self.critic_target = copy.deepcopy(self.critic)
+        self.actor_optimizer = torch.optim.Adam(self.actor.parameters(), lr=config.actor_lr)
+        self.critic_optimizer = torch.optim.Adam(self.critic.parameters(), lr=config.critic_lr,
+                                                 weight_decay=config.critic_weight_decay)
+        self.updates = 0
+
+    def update(self, batch: Sequence[np.ndarray]) -> dict[str, float]:
+        observation, action, reward, next_observation, done = _tensors(batch)
+        with torch.no_grad():
+            next_q = self.critic_target(next_observation, self.actor_target(next_observation))
+            target = reward + self.config.gamma * (1.0 - done) * next_q
+        critic_loss = nn.functional.mse_loss(self.critic(observation, action), target)
+        self.critic_optimizer.zero_grad()
+        critic_loss.backward()
+        self.critic_optimizer.step()
+        actor_loss = -self.critic(observation, self.actor(observation)).mean()
+        self.actor_optimizer.zero_grad()
+        actor_loss.backward()
+        self.actor_optimizer.step()
+        soft_update(self.actor_target, self.actor, self.config.tau)
+        soft_update(self.critic_target, self.critic, self.config.tau)
+        self.updates += 1
+        return {"critic_loss": critic_loss.item(), "actor_loss": actor_loss.item()}
+
+    def modules(self) -> dict[str, nn.Module | torch.optim.Optimizer]:
+        return {"actor": self.actor, "critic": self.critic, "actor_target": self.actor_target,
+                "critic_target": self.critic_target, "actor_optimizer": self.actor_optimizer,
+                "critic_optimizer": self.critic_optimizer}
+
+
+class TD3:
+    """Twin delayed DDPG."""
+
+    name = "td3"
+
+    def __init__(self, observation_size: int, action_size: int, config: LearnerConfig) -> None:
+        self.config = config
+        self.actor = Actor(observation_size, action_size, config.hidden, config.max_action)
+        self.critic_1 = Critic(observation_size, action_size, config.hidden)
+        self.critic_2 = Critic(observation_size, action_size, config.hidden)
+        self.actor_target = copy.deepcopy(self.actor)
+        self.critic_1_target = copy.deepcopy(self.critic_1)
+        self.critic_2_target = copy.deepcopy(self.critic_2)
+        self.actor_optimizer = torch.optim.Adam(self.actor.parameters(), lr=config.actor_lr)
+        self.critic_optimizer = torch.optim.Adam(
+            [*self.critic_1.parameters(), *self.critic_2.parameters()], lr=config.critic_lr)
+        self.updates = 0
+        self._last_actor_loss = 0.0
+
+    def update(self, batch: Sequence[np.ndarray]) -> dict[str, float]:
+        observation, action, reward, next_observation, done = _tensors(batch)
+        max_action = self.config.max_action
+        with torch.no_grad():
+            noise = (torch.randn_like(action) * self.config.policy_noise * max_action).clamp(
+                -self.config.noise_clip * max_action, self.config.noise_clip * max_action)
+            next_action = (self.actor_target(next_observation) + noise).clamp(-max_action,
+                                                                               max_action)
+            next_q = torch.min(self.critic_1_target(next_observation, next_action),
+                               self.critic_2_target(next_observation, next_action))
+            target = reward + self.config.gamma * (1.0 - done) * next_q
+        critic_loss = (nn.functional.mse_loss(self.critic_1(observation, action), target)
+                       + nn.functional.mse_loss(self.critic_2(observation, action), target))
+        self.critic_optimizer.zero_grad()
+        critic_loss.backward()
+        self.critic_optimizer.step()
+        self.updates += 1
+        if self.updates % self.config.policy_delay == 0:
+            actor_loss = -self.critic_1(observation, self.actor(observation)).mean()
+            self.actor_optimizer.zero_grad()
+            actor_loss.backward()
+            self.actor_optimizer.step()
+            self._last_actor_loss = actor_loss.item()
+            soft_update(self.actor_target, self.actor, self.config.tau)
+            soft_update(self.critic_1_target, self.critic_1, self.config.tau)
+            soft_update(self.critic_2_target, self.critic_2, self.config.tau)
+        return {"critic_loss": critic_loss.item(), "actor_loss": self._last_actor_loss}
+
+    def modules(self) -> dict[str, nn.Module | torch.optim.Optimizer]:
+        return {"actor": self.actor, "critic_1": self.critic_1, "critic_2": self.critic_2,
+                "actor_target": self.actor_target, "critic_1_target": self.critic_1_target,
+                "critic_2_target": self.critic_2_target,
+                "actor_optimizer": self.actor_optimizer,
+                "critic_optimizer": self.critic_optimizer}
+
+
+LEARNERS = {"ddpg": DDPG, "td3": TD3}

@@ -1,0 +1,81 @@
+"""Multi-agent car-following environment over the ``World`` (Gymnasium API).
+
+Every controllable vehicle is an agent: the observation is an (agents x state) array, the
+action an (agents,) array of accelerations in m/s^2. ``step`` returns the team reward
+(the sum) as the Gymnasium reward and each agent's own reward in ``info["agent_rewards"]``.
+A collision ends the episode (``terminated``) with ``collision_penalty`` for the vehicles
+involved; the scenario's step budget truncates it.
+"""
+from __future__ import annotations
+
+from typing import Any, Mapping
+
+import gymnasium
+import numpy as np
+
+from policies.learning.observation_vector import BILATERAL, ObservationSpec, vectorize
+from policies.learning.reward import reward
+from policies.observation import Observation
+from sumo_bridge.scenarios import build_scenario, scenario_parameters
+
+
+class CarFollowingEnv(gymnasium.Env):
+    """Controllable vehicles of one scenario as agents."""
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, scenario: str = "ring_ramps", scenario_values: Mapping[str, Any] | None = None,
+                 observation: str = BILATERAL, bilateral_reward: bool = True,
+                 collision_penalty: float = -100.0) -> None:
+        from sumo_bridge.world import World
+        self.parameters = scenario_parameters(scenario, scenario_values or {})
+        self.built = build_scenario(scenario, self.parameters)
+        self.world = World(self.built)
+        self.ids = self.built.controllable_ids
+        self.spec_ = ObservationSpec(kind=observation,
+                                     sensing_range=self.parameters.sensing_range)
+        self.bilateral_reward = bilateral_reward
+        self.collision_penalty = collision_penalty
+        self.target_headway = self.parameters.target_headway
+        self.dt = self.parameters.dt
+        limit = max(-self.parameters.accel_min, self.parameters.accel_max)
+        self.action_space = gymnasium.spaces.Box(-limit, limit, shape=(len(self.ids),),
+                                                 dtype=np.float64)
+        self.observation_space = gymnasium.spaces.Box(
+            -np.inf, np.inf, shape=(len(self.ids), self.spec_.size), dtype=np.float64)
+        self._states: dict = {}
+
+    def _observe(self) -> np.ndarray:
+        rows = []
+        for vehicle_id in self.ids:
+            state = self._states[vehicle_id]
+            rows.append(vectorize(Observation.from_state(state, self.dt), self.spec_))
+        return np.stack(rows)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None
+              ) -> tuple[np.ndarray, dict]:
+        super().reset(seed=seed)
+        self._states = self.world.reset(seed if seed is not None else self.parameters.seed)
+        return self._observe(), {"step": 0}
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
+        action = np.clip(np.asarray(action, dtype=np.float64).reshape(len(self.ids)),
+                         self.action_space.low, self.action_space.high)
+        previous = {v: self._states[v].accel for v in self.ids}
+        outcome = self.world.step({v: float(a) for v, a in zip(self.ids, action)})
+        self._states = self.world.states()
+        rewards = np.array([
+            reward(self._states[v], outcome.applied[v], previous[v], self.dt,
+                   self.target_headway, self.bilateral_reward) for v in self.ids])
+        involved = {name for pair in outcome.collisions for name in pair}
+        for index, vehicle_id in enumerate(self.ids):
+            if vehicle_id in involved:
+                rewards[index] += self.collision_penalty
+        terminated = bool(outcome.collisions)
+        truncated = self.world.done and not terminated
+        info = {"agent_rewards": rewards, "collisions": outcome.collisions,
+                "step": self.world.step_index}
+        return self._observe(), float(rewards.sum()), terminated, truncated, info
+
+    def close(self) -> None:
+        self.world.close()

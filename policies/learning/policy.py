@@ -1,0 +1,107 @@
+"""A trained actor for deployment: loaded with ``torch.load(weights_only=True)``, run in numpy.
+
+Inference in numpy keeps the controller fast and makes the direct path and the controller
+node compute bit-identical commands from the same observation.
+"""
+from __future__ import annotations
+
+import functools
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from policies.learning.observation_vector import ObservationSpec
+from sumo_bridge.parameters import ParameterError
+
+CHECKPOINT_FORMAT = "cf-stack-policy/1"
+
+
+@dataclass(frozen=True)
+class Layer:
+    weight: np.ndarray
+    bias: np.ndarray
+    norm_weight: np.ndarray | None = None
+    norm_bias: np.ndarray | None = None
+
+
+class LoadedPolicy:
+    """Actor MLP (Linear -> LayerNorm -> ReLU ..., Linear, scale * tanh) in numpy."""
+
+    def __init__(self, layers: list[Layer], action_scale: float, metadata: dict) -> None:
+        self.layers = layers
+        self.action_scale = action_scale
+        self.metadata = metadata
+        spec = metadata["observation"]
+        self.spec = ObservationSpec(**{k: spec[k] for k in (
+            "kind", "sensing_range", "speed_scale", "gap_scale", "relative_speed_scale",
+            "accel_scale")})
+        self.agents = int(metadata["agents"])          # joint size (1 for DL)
+        self.centralized = bool(metadata["agent"]["centralized"])
+
+    def act(self, vectors: np.ndarray) -> np.ndarray:
+        """Actions for a batch of observation vectors (rows)."""
+        x = np.asarray(vectors, dtype=np.float64)
+        for layer in self.layers[:-1]:
+            x = x @ layer.weight.T + layer.bias
+            mean = x.mean(axis=-1, keepdims=True)
+            var = x.var(axis=-1, keepdims=True)
+            x = (x - mean) / np.sqrt(var + 1e-5) * layer.norm_weight + layer.norm_bias
+            x = np.maximum(x, 0.0)
+        last = self.layers[-1]
+        return self.action_scale * np.tanh(x @ last.weight.T + last.bias)
+
+
+def metadata_path(checkpoint: Path) -> Path:
+    return checkpoint.with_suffix(".json")
+
+
+def policy_from_state(state: dict, metadata: dict) -> LoadedPolicy:
+    """Build the numpy policy from an actor state dict (tensors or arrays)."""
+    def array(name: str) -> np.ndarray:
+        value = state[name]
+        return value.detach().cpu().numpy().astype(np.float64) if hasattr(value, "detach") \
+            else np.asarray(value, dtype=np.float64)
+    indices = sorted({int(k.split(".")[1]) for k in state if k.startswith("body.")})
+    layers, pending = [], None
+    for index in indices:
+        prefix = f"body.{index}"
+        weight = array(f"{prefix}.weight")
+        if weight.ndim == 2:
+            if pending is not None:
+                layers.append(pending)
+            pending = Layer(weight, array(f"{prefix}.bias"))
+        else:  # LayerNorm after the pending linear layer
+            pending = Layer(pending.weight, pending.bias, weight, array(f"{prefix}.bias"))
+    layers.append(pending)
+    return LoadedPolicy(layers, float(array("action_scale")), metadata)
+
+
+@functools.lru_cache(maxsize=32)
+def _load(path: str, modified: float) -> LoadedPolicy:
+    import torch
+    file = Path(path)
+    try:
+        state = torch.load(file, map_location="cpu", weights_only=True)
+    except Exception as error:  # unpickling refused, truncated file, not a torch file
+        reason = str(error).strip().splitlines()[0][:120] if str(error).strip() else type(error).__name__
+        raise ParameterError(f"checkpoint {file} cannot be loaded safely: {reason}") from None
+    if not isinstance(state, dict) or "body.0.weight" not in state or "action_scale" not in state:
+        raise ParameterError(f"checkpoint {file} is not an actor checkpoint of this project")
+    meta_file = metadata_path(file)
+    try:
+        metadata = json.loads(meta_file.read_text())
+    except (OSError, ValueError):
+        raise ParameterError(f"checkpoint {file} has no readable metadata {meta_file.name}") from None
+    if metadata.get("format") != CHECKPOINT_FORMAT:
+        raise ParameterError(f"checkpoint {file}: metadata format is not {CHECKPOINT_FORMAT}")
+    return policy_from_state(state, metadata)
+
+
+def load_policy(path: str | Path) -> LoadedPolicy:
+    """Load and cache a policy checkpoint; ParameterError (one line) if it is not one."""
+    file = Path(path)
+    if not file.is_file():
+        raise ParameterError(f"checkpoint {file} does not exist")
+    return _load(str(file.resolve()), file.stat().st_mtime)

@@ -1,0 +1,273 @@
+"""The training loop: decentralized shared policy (DL) or one centralized agent (CL).
+
+DL: every controllable vehicle acts with the same actor on its own observation and every
+vehicle's transition trains it. CL: one agent maps the joint observation (vehicles in id
+order) to the joint action; its reward is the mean of the vehicles' rewards.
+
+Compute budget (2 CPU cores, no GPU): one gradient update every ``train_every`` environment
+steps, batch ``batch_size``, networks ``hidden`` wide; see docs/LEARNING.md for the choice.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import random
+import subprocess
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+import torch
+
+from policies.learning.agents import AGENTS
+from policies.learning.algorithms import LEARNERS, LearnerConfig
+from policies.learning.env import CarFollowingEnv
+from policies.learning.noise import OrnsteinUhlenbeck
+from policies.learning.policy import CHECKPOINT_FORMAT, policy_from_state
+from policies.learning.replay import ReplayBuffer
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """One training run."""
+
+    agent: str = "bcm_dlrl"
+    algo: str = "td3"
+    scenario: str = "ring_ramps"
+    target_headway: float = 1.26
+    episodes: int = 120            # the budget is episodes x steps environment steps
+    steps: int = 3600               # episode length; a collision ends an episode early
+    seed: int = 0
+    out: str = "runs/train"
+    learner: LearnerConfig = field(default_factory=LearnerConfig)
+    batch_size: int = 128
+    train_every: int = 4            # environment steps per gradient update
+    warmup_steps: int = 1000        # environment steps before the first update
+    replay_capacity: int = 1_000_000
+    exploration: str = "gaussian"   # "gaussian" (TD3's) or "ou" (Ornstein-Uhlenbeck, DDPG's)
+    exploration_sigma: float = 0.1  # noise scale as a fraction of the action bound
+    collision_penalty: float = -100.0
+    eval_every: int = 10            # episodes between deterministic evaluations
+    save_every: int = 10            # episodes between resumable checkpoints
+    scenario_values: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        out = asdict(self)
+        out["learner"] = self.learner.to_dict()
+        return out
+
+
+def git_commit() -> str:
+    try:
+        return subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True,
+                              text=True, timeout=5).stdout.strip() or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def seed_everything(seed: int) -> np.random.Generator:
+    random.seed(seed)
+    np.random.seed(seed)
+    torch.manual_seed(seed)
+    return np.random.default_rng(seed)
+
+
+class Trainer:
+    """Runs episodes, fills the replay buffer, updates the learner, evaluates, saves."""
+
+    def __init__(self, config: TrainConfig) -> None:
+        torch.set_num_threads(1)
+        self.config = config
+        self.kind = AGENTS[config.agent]
+        self.rng = seed_everything(config.seed)
+        values = {"steps": config.steps, "target_headway": config.target_headway,
+                  **config.scenario_values}
+        self.env = CarFollowingEnv(config.scenario, values, observation=self.kind.observation,
+                                   bilateral_reward=self.kind.bilateral_reward,
+                                   collision_penalty=config.collision_penalty)
+        self.agents = len(self.env.ids)
+        size = self.env.spec_.size
+        self.observation_size = size * self.agents if self.kind.centralized else size
+        self.action_size = self.agents if self.kind.centralized else 1
+        self.learner = LEARNERS[config.algo](self.observation_size, self.action_size,
+                                             config.learner)
+        self.buffer = ReplayBuffer(config.replay_capacity, self.observation_size,
+                                   self.action_size)
+        self.noise = OrnsteinUhlenbeck(self.agents, config.exploration_sigma
+                                       * config.learner.max_action)
+        self.episode = 0
+        self.env_steps = 0
+        self.train_seconds = 0.0
+        self.history: list[dict] = []
+        self.out = Path(config.out)
+
+    # ------------------------------------------------------------------ acting
+    def act(self, observation: np.ndarray, explore: bool) -> np.ndarray:
+        x = observation.reshape(1, -1) if self.kind.centralized else observation
+        with torch.no_grad():
+            action = self.learner.actor(torch.as_tensor(x, dtype=torch.float32)).numpy()
+        action = action.reshape(self.agents).astype(np.float64)
+        if explore:
+            if self.config.exploration == "ou":
+                action = action + self.noise.sample(self.rng)
+            else:
+                action = action + self.config.exploration_sigma * \
+                    self.config.learner.max_action * self.rng.standard_normal(self.agents)
+        bound = self.config.learner.max_action
+        return np.clip(action, -bound, bound)
+
+    def _store(self, observation, action, rewards, next_observation, done) -> None:
+        if self.kind.centralized:
+            self.buffer.add_batch(observation.reshape(1, -1), action.reshape(1, -1),
+                                  np.array([[rewards.mean()]]), next_observation.reshape(1, -1),
+                                  np.array([[float(done)]]))
+        else:
+            n = self.agents
+            self.buffer.add_batch(observation, action.reshape(n, 1), rewards.reshape(n, 1),
+                                  next_observation, np.full((n, 1), float(done)))
+
+    # ---------------------------------------------------------------- episodes
+    def run_episode(self) -> dict[str, Any]:
+        config = self.config
+        observation, _ = self.env.reset(seed=config.seed * 100_003 + self.episode)
+        self.noise.reset()
+        episode_return, losses, collisions, steps = 0.0, {}, 0, 0
+        while True:
+            action = self.act(observation, explore=True)
+            next_observation, _, terminated, truncated, info = self.env.step(action)
+            rewards = info["agent_rewards"]
+            self._store(observation, action, rewards, next_observation, terminated)
+            episode_return += float(rewards.mean())
+            collisions += len(info["collisions"])
+            self.env_steps += 1
+            steps += 1
+            if self.env_steps > config.warmup_steps and self.env_steps % config.train_every == 0:
+                losses = self.learner.update(self.buffer.sample(config.batch_size, self.rng))
+            observation = next_observation
+            if terminated or truncated:
+                break
+        self.episode += 1
+        return {"episode": self.episode, "steps": steps, "env_steps": self.env_steps,
+                "updates": self.learner.updates, "return": episode_return,
+                "collisions": collisions, **losses}
+
+    def evaluate(self) -> dict[str, Any]:
+        """A deterministic episode with the current actor: the recorder's figures."""
+        from policies.experiment import make_experiment, run_direct
+        from policies.registry import rl_controller
+        self.env.close()
+        policy = self.current_policy()
+        values = {"steps": self.config.steps, "target_headway": self.config.target_headway,
+                  "seed": self.config.seed, **self.config.scenario_values}
+        experiment = make_experiment(self.config.scenario, "idm", values)
+        controller = rl_controller(self.config.agent, policy)
+        experiment = type(experiment)(experiment.scenario_name, experiment.scenario,
+                                      {v: controller for v in experiment.controllers},
+                                      self.config.agent)
+        summary = run_direct(experiment)
+        figures = summary["controlled"]
+        return {"eval_collisions": summary["collisions"],
+                "eval_headway_mean_s": figures["headway_mean_s"],
+                "eval_jerk_abs_mean": figures["jerk_abs_mean"],
+                "eval_unsafe_ttc_share": figures["unsafe_ttc_share"],
+                "eval_safety_mean": figures["safety_mean"],
+                "eval_speed_mean": figures["speed_mean"]}
+
+    # ------------------------------------------------------------- checkpoints
+    def metadata(self, evaluation: dict | None, command: str) -> dict:
+        return {
+            "format": CHECKPOINT_FORMAT,
+            "agent": self.kind.to_dict(),
+            "algorithm": self.config.algo,
+            "agents": self.agents if self.kind.centralized else 1,
+            "vehicle_ids": list(self.env.ids),
+            "observation": self.env.spec_.to_dict(),
+            "action": {"low": -self.config.learner.max_action,
+                       "high": self.config.learner.max_action, "unit": "m/s^2"},
+            "target_headway": self.config.target_headway,
+            "training": self.config.to_dict(),
+            "seed": self.config.seed,
+            "episodes_trained": self.episode,
+            "env_steps": self.env_steps,
+            "gradient_updates": self.learner.updates,
+            "training_wall_s": self.train_seconds,
+            "git_commit": git_commit(),
+            "command": command,
+            "evaluation": evaluation or {},
+        }
+
+    def current_policy(self):
+        return policy_from_state(self.learner.actor.state_dict(), self.metadata(None, ""))
+
+    def save_policy(self, path: Path, evaluation: dict | None, command: str) -> None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        state = {k: v.detach().clone() for k, v in self.learner.actor.state_dict().items()}
+        torch.save(state, path)
+        path.with_suffix(".json").write_text(
+            json.dumps(self.metadata(evaluation, command), indent=2) + "\n")
+
+    def save_resume(self) -> None:
+        self.out.mkdir(parents=True, exist_ok=True)
+        state = {f"{name}": module.state_dict() for name, module in self.learner.modules().items()}
+        torch.save({"modules": state, "episode": self.episode, "env_steps": self.env_steps,
+                    "updates": self.learner.updates, "train_seconds": self.train_seconds,
+                    "noise": torch.as_tensor(self.noise.state),
+                    "rng": json.dumps(self.rng.bit_generator.state),
+                    "torch_rng": torch.get_rng_state()}, self.out / "resume.pt")
+        np.savez(self.out / "replay.npz", **self.buffer.state())
+        (self.out / "history.json").write_text(json.dumps(self.history))
+
+    def load_resume(self) -> bool:
+        path = self.out / "resume.pt"
+        if not path.exists():
+            return False
+        state = torch.load(path, map_location="cpu", weights_only=True)
+        for name, module in self.learner.modules().items():
+            module.load_state_dict(state["modules"][name])
+        self.episode = int(state["episode"])
+        self.env_steps = int(state["env_steps"])
+        self.learner.updates = int(state["updates"])
+        self.train_seconds = float(state["train_seconds"])
+        self.noise.state = state["noise"].numpy()
+        self.rng.bit_generator.state = json.loads(state["rng"])
+        torch.set_rng_state(state["torch_rng"])
+        with np.load(self.out / "replay.npz") as replay:
+            self.buffer.load({k: replay[k] for k in replay.files})
+        self.history = json.loads((self.out / "history.json").read_text())
+        return True
+
+    # -------------------------------------------------------------------- run
+    def train(self, on_episode: Callable[[dict], None] | None = None) -> list[dict]:
+        config = self.config
+        self.out.mkdir(parents=True, exist_ok=True)
+        log_path = self.out / "log.csv"
+        budget = config.episodes * config.steps
+        while self.env_steps < budget:
+            started = time.perf_counter()
+            row = self.run_episode()
+            self.train_seconds += time.perf_counter() - started
+            last = self.env_steps >= budget
+            if config.eval_every and (self.episode % config.eval_every == 0 or last):
+                row.update(self.evaluate())
+            row["wall_s"] = self.train_seconds
+            self.history.append(row)
+            self._write_log(log_path)
+            if config.save_every and self.episode % config.save_every == 0:
+                self.save_resume()
+            if on_episode is not None:
+                on_episode(row)
+        self.env.close()
+        return self.history
+
+    def _write_log(self, path: Path) -> None:
+        columns: list[str] = []
+        for row in self.history:
+            columns += [k for k in row if k not in columns]
+        with path.open("w", newline="") as handle:
+            writer = csv.DictWriter(handle, fieldnames=columns)
+            writer.writeheader()
+            writer.writerows(self.history)

@@ -1,0 +1,81 @@
+"""Trained deep-RL controllers (``cfm_clrl``, ``bcm_clrl``, ``bcm_dlrl``) for the registry.
+
+The checkpoint is chosen by the ``checkpoint`` parameter or, when that is empty, the
+shipped one of this agent whose target headway matches ``time_headway`` (the scenario's
+``target_headway``). A centralized (CL) policy acts on the joint observation of a group of
+vehicles (its training size, in id order) and each vehicle takes its share of the joint
+action; groups are formed from the vehicles it drives, the last one padded with empty rows.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Mapping, Sequence
+
+import numpy as np
+
+from policies.learning.observation_vector import vectorize
+from policies.learning.policy import LoadedPolicy, load_policy
+from policies.observation import Observation
+from sumo_bridge.parameters import ParameterError, parameter
+from sumo_bridge.vehicle_state import VehicleState
+
+CHECKPOINT_DIR = Path(__file__).resolve().parent.parent / "checkpoints"
+
+
+@dataclass(frozen=True)
+class RLParameters:
+    """Which trained policy drives."""
+
+    checkpoint: str = parameter("", "policy checkpoint (.pt with its .json); empty: the "
+                                "shipped one for time_headway")
+    time_headway: float = parameter(1.26, "target headway the policy was trained for (s); "
+                                    "selects the shipped checkpoint", minimum=0.1, maximum=5.0)
+
+
+def shipped_checkpoint(agent: str, time_headway: float) -> Path:
+    """``policies/checkpoints/<agent>_h<T>.pt``; ParameterError naming what exists."""
+    path = CHECKPOINT_DIR / f"{agent}_h{time_headway:.2f}.pt"
+    if not path.exists():
+        have = sorted(p.name for p in CHECKPOINT_DIR.glob(f"{agent}_h*.pt"))
+        raise ParameterError(f"no shipped {agent} checkpoint for target headway "
+                             f"{time_headway:.2f} s (have: {', '.join(have) or 'none'})")
+    return path
+
+
+def resolve_policy(agent: str, parameters: RLParameters) -> LoadedPolicy:
+    """Load the policy the parameters name, checking it is of the right agent."""
+    path = Path(parameters.checkpoint) if parameters.checkpoint else shipped_checkpoint(
+        agent, parameters.time_headway)
+    policy = load_policy(path)
+    trained_as = policy.metadata["agent"]["name"]
+    if trained_as != agent:
+        raise ParameterError(f"checkpoint {path.name} is a {trained_as} policy, not {agent}")
+    return policy
+
+
+def empty_vector(policy: LoadedPolicy) -> np.ndarray:
+    """A padding row for an absent group member."""
+    return np.zeros(policy.spec.size)
+
+
+def decentralized_accel(policy: LoadedPolicy, obs: Observation) -> float:
+    """DL: the shared actor on the vehicle's own observation."""
+    return float(policy.act(vectorize(obs, policy.spec)[None, :])[0, 0])
+
+
+def centralized_accels(policy: LoadedPolicy, members: Sequence[str],
+                       states: Mapping[str, VehicleState], dt: float) -> dict[str, float]:
+    """CL: joint action for ``members`` in groups of the policy's training size."""
+    out: dict[str, float] = {}
+    size = policy.agents
+    for start in range(0, len(members), size):
+        group = list(members[start:start + size])
+        rows = [vectorize(Observation.from_state(states[v], dt), policy.spec) if v in states
+                else empty_vector(policy) for v in group]
+        rows += [empty_vector(policy)] * (size - len(rows))
+        actions = policy.act(np.concatenate(rows)[None, :])[0]
+        for index, vehicle_id in enumerate(group):
+            if vehicle_id in states:
+                out[vehicle_id] = float(actions[index])
+    return out

@@ -1,0 +1,128 @@
+#!/usr/bin/env python3
+"""Train a car-following policy of the paper and save it as a checkpoint.
+
+  scripts/train.py --agent bcm_dlrl --algo td3 --scenario ring_ramps --target-headway 1.26 \\
+      [--episodes 120] [--steps 3600] [--seed 0] [--out runs/bcm_dlrl] [--ship]
+
+The budget is EPISODES x STEPS environment steps (the paper: 120 x 3600); an episode ends
+at STEPS or at a collision, so a run may hold more, shorter episodes. Writes to --out: log.csv (one row per episode: return, collisions, losses, evaluation
+figures), resume.pt + replay.npz (resumable: rerun the same command to continue) and the
+final policy.pt + policy.json. ``--ship`` also copies the policy to
+policies/checkpoints/<agent>_h<T>.pt, where the registry finds it.
+"""
+from __future__ import annotations
+
+import argparse
+import shlex
+import shutil
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from policies.learning.agents import AGENTS
+from policies.learning.algorithms import LEARNERS, LearnerConfig
+from policies.learning.trainer import TrainConfig, Trainer
+from policies.models.rl import CHECKPOINT_DIR
+from policies.run_options import parse_assignments
+from sumo_bridge.parameters import ParameterError
+from sumo_bridge.scenarios import SCENARIOS, scenario_parameters
+
+
+class OneLineParser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # type: ignore[override]
+        print(f"{self.prog}: error: {message}", file=sys.stderr)
+        sys.exit(2)
+
+
+def main() -> int:
+    parser = OneLineParser(prog="train.py", description=__doc__,
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--agent", required=True, choices=sorted(AGENTS))
+    parser.add_argument("--algo", default="td3", choices=sorted(LEARNERS))
+    parser.add_argument("--scenario", default="ring_ramps", choices=sorted(SCENARIOS))
+    parser.add_argument("--target-headway", type=float, default=1.26)
+    parser.add_argument("--episodes", type=int, default=120)
+    parser.add_argument("--steps", type=int, default=3600)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", default=None, help="run folder (default runs/AGENT_ALGO_hT)")
+    parser.add_argument("--hidden", default="128,128", help="hidden layer widths")
+    parser.add_argument("--batch-size", type=int, default=128)
+    parser.add_argument("--train-every", type=int, default=4,
+                        help="environment steps per gradient update")
+    parser.add_argument("--eval-every", type=int, default=10)
+    parser.add_argument("--exploration", choices=("gaussian", "ou"), default=None,
+                        help="exploration noise (default: ou for ddpg, gaussian for td3)")
+    parser.add_argument("--exploration-sigma", type=float, default=None,
+                        help="noise scale, fraction of the action bound (default 0.1, ou 0.05)")
+    parser.add_argument("-p", dest="params", action="append", default=[],
+                        metavar="NAME:=VALUE", help="scenario parameter")
+    parser.add_argument("--ship", action="store_true",
+                        help="copy the final policy to policies/checkpoints/")
+    parser.add_argument("--quiet", action="store_true")
+    args = parser.parse_args()
+    try:
+        hidden = tuple(int(x) for x in args.hidden.split(","))
+        values = parse_assignments(args.params)
+        scenario_parameters(args.scenario, {**values, "steps": args.steps,
+                                            "target_headway": args.target_headway})
+        if args.episodes < 1:
+            raise ParameterError("--episodes must be at least 1")
+    except ValueError as error:
+        print(f"train.py: error: {error}", file=sys.stderr)
+        return 2
+    exploration = args.exploration or ("ou" if args.algo == "ddpg" else "gaussian")
+    sigma = args.exploration_sigma if args.exploration_sigma is not None else (
+        0.05 if exploration == "ou" else 0.1)
+    out = args.out or f"runs/{args.agent}_{args.algo}_h{args.target_headway:.2f}"
+    config = TrainConfig(agent=args.agent, algo=args.algo, scenario=args.scenario,
+                         target_headway=args.target_headway, episodes=args.episodes,
+                         steps=args.steps, seed=args.seed, out=out,
+                         learner=LearnerConfig(hidden=hidden), batch_size=args.batch_size,
+                         train_every=args.train_every, eval_every=args.eval_every,
+                         exploration=exploration, exploration_sigma=sigma,
+                         scenario_values=values)
+    command = "scripts/train.py " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    trainer = Trainer(config)
+    if trainer.load_resume():
+        print(f"resuming {out} after episode {trainer.episode}", file=sys.stderr)
+    progress = None
+    if not args.quiet:
+        from tqdm import tqdm
+        progress = tqdm(total=config.episodes * config.steps, initial=trainer.env_steps,
+                        unit="step", unit_scale=True, file=sys.stderr)
+
+    def report(row: dict) -> None:
+        if progress is not None:
+            progress.update(row["steps"])
+            progress.set_postfix(episode=row["episode"], ret=f"{row['return']:.0f}",
+                                 jerk=row.get("eval_jerk_abs_mean", "-"))
+    started = time.perf_counter()
+    history = trainer.train(on_episode=report)
+    if progress is not None:
+        progress.close()
+    evaluation = {k: v for k, v in history[-1].items() if k.startswith("eval_")}
+    if not evaluation:
+        evaluation = trainer.evaluate()
+    policy = Path(out) / "policy.pt"
+    trainer.save_policy(policy, evaluation, command)
+    wall = time.perf_counter() - started
+    rate = trainer.env_steps / trainer.train_seconds if trainer.train_seconds else 0.0
+    updates = trainer.learner.updates / trainer.train_seconds if trainer.train_seconds else 0.0
+    print(f"trained {config.agent} ({config.algo}) for {trainer.episode} episodes, "
+          f"{trainer.env_steps} environment steps, {trainer.learner.updates} updates in "
+          f"{trainer.train_seconds:.1f} s ({rate:.0f} env steps/s, {updates:.0f} updates/s; "
+          f"this invocation {wall:.1f} s)")
+    print("final evaluation: " + ", ".join(f"{k[5:]}={v:.4g}" if isinstance(v, float)
+                                           else f"{k[5:]}={v}" for k, v in evaluation.items()))
+    if args.ship:
+        target = CHECKPOINT_DIR / f"{config.agent}_h{config.target_headway:.2f}.pt"
+        shutil.copy2(policy, target)
+        shutil.copy2(policy.with_suffix(".json"), target.with_suffix(".json"))
+        print(f"shipped to {target}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,142 @@
+"""Learning: environment contract, reward terms, reproducible training, checkpoints."""
+import math
+import pickle
+
+import numpy as np
+import pytest
+import torch
+
+from policies import metrics
+from policies.learning.algorithms import LearnerConfig
+from policies.learning.env import CarFollowingEnv
+from policies.learning.policy import load_policy
+from policies.learning.reward import back_terms, front_terms, reward
+from policies.learning.trainer import TrainConfig, Trainer
+from policies.observation import Observation
+from policies.registry import make_controller
+from sumo_bridge.parameters import ParameterError
+from sumo_bridge.vehicle_state import VehicleState
+
+
+def test_environment_passes_the_gymnasium_checker():
+    from gymnasium.utils.env_checker import check_env
+    env = CarFollowingEnv("ring_ramps", {"steps": 100})
+    try:
+        check_env(env, skip_render_check=True)
+        observation, info = env.reset(seed=3)
+        assert observation.shape == (5, 7)
+        _, total, terminated, truncated, info = env.step(np.zeros(5))
+        assert info["agent_rewards"].shape == (5,)
+        assert total == pytest.approx(info["agent_rewards"].sum())
+    finally:
+        env.close()
+    unilateral = CarFollowingEnv("platoon", {"steps": 50, "num_controlled": 3},
+                                 observation="unilateral", bilateral_reward=False)
+    try:
+        assert unilateral.reset(seed=0)[0].shape == (3, 5)
+    finally:
+        unilateral.close()
+
+
+def make_state(**kw):
+    base = dict(vehicle_id="a", step=1, time_s=0.1, position=0.0, speed=20.0, accel=0.5,
+                length=5.0, speed_limit=28.0, has_leader=True, leader_id="l", leader_gap=30.0,
+                leader_speed=15.0, leader_length=5.0, has_follower=True, follower_id="f",
+                follower_gap=12.0, follower_speed=24.0)
+    base.update(kw)
+    return VehicleState(**base)
+
+
+def test_reward_terms_by_hand():
+    state = make_state()
+    # front: TTC = 30 / 5 = 6 (> 4: no penalty); H = 35 / 20 = 1.75
+    safety, efficiency = front_terms(state, 1.26)
+    assert safety == 0.0
+    assert efficiency == pytest.approx(
+        math.exp(-(math.log(1.75) - 0.4226) ** 2 / (2 * 0.4365 ** 2))
+        / (math.sqrt(2 * math.pi) * 1.75 * 0.4365), abs=1e-12)
+    # back: follower closes at 4 m/s over 12 m: TTC 3 -> ln(3/4); its H = (12 + 5) / 24
+    back_safety, back_efficiency = back_terms(state, 1.26)
+    assert back_safety == pytest.approx(math.log(0.75), abs=1e-12)
+    assert back_efficiency == pytest.approx(metrics.efficiency_term(17 / 24, 1.26), abs=1e-12)
+    jerk = (1.1 - 0.5) / 0.1
+    comfort = -jerk ** 2 / 3600
+    assert reward(state, 1.1, 0.5, 0.1, 1.26, bilateral=False) == pytest.approx(
+        efficiency + comfort, abs=1e-12)
+    assert reward(state, 1.1, 0.5, 0.1, 1.26, bilateral=True) == pytest.approx(
+        efficiency + back_safety + back_efficiency + comfort, abs=1e-12)
+    lonely = make_state(has_leader=False, has_follower=False)
+    assert reward(lonely, 0.5, 0.5, 0.1, 1.26, bilateral=True) == 0.0
+
+
+def small_config(tmp_path, agent="bcm_dlrl", algo="td3", name="run"):
+    return TrainConfig(agent=agent, algo=algo, scenario="platoon", episodes=2, steps=120,
+                       seed=5, out=str(tmp_path / name), warmup_steps=40, train_every=2,
+                       batch_size=32, eval_every=0, save_every=1,
+                       learner=LearnerConfig(hidden=(16, 16)),
+                       scenario_values={"num_controlled": 3, "leader_start_time": 2.0})
+
+
+@pytest.mark.parametrize("agent, algo", [("bcm_dlrl", "td3"), ("bcm_clrl", "ddpg"),
+                                         ("cfm_clrl", "td3")])
+def test_seeded_training_is_reproducible(tmp_path, agent, algo):
+    first = Trainer(small_config(tmp_path, agent, algo, "a")).train()
+    second = Trainer(small_config(tmp_path, agent, algo, "b")).train()
+    strip = lambda rows: [{k: v for k, v in r.items() if k != "wall_s"} for r in rows]  # noqa: E731
+    assert strip(first) == strip(second)
+    assert first[-1]["updates"] > 0
+    assert (tmp_path / "a" / "log.csv").read_text().count("\n") == 3
+
+
+def test_checkpoint_round_trip_and_registry(tmp_path):
+    trainer = Trainer(small_config(tmp_path))
+    trainer.train()
+    path = tmp_path / "policy.pt"
+    trainer.save_policy(path, {"eval_collisions": 0}, "test")
+    policy = load_policy(path)
+    assert policy.metadata["agent"]["name"] == "bcm_dlrl"
+    assert policy.metadata["observation"]["size"] == 7
+    vectors = np.random.default_rng(0).normal(size=(4, 7))
+    with torch.no_grad():
+        expected = trainer.learner.actor(torch.as_tensor(vectors, dtype=torch.float32)).numpy()
+    assert np.allclose(policy.act(vectors), expected, atol=1e-5)
+    controller = make_controller("bcm_dlrl", {"checkpoint": str(path)})
+    obs = Observation(speed=20.0, leader_gap=30.0, leader_relative_speed=-1.0, follower_gap=25.0,
+                      follower_relative_speed=0.5, target_speed=28.0, previous_accel=0.2, dt=0.1)
+    value = controller.command(obs)
+    assert math.isfinite(value) and abs(value) <= 3.0
+    with pytest.raises(ParameterError, match="is a bcm_dlrl policy, not bcm_clrl"):
+        make_controller("bcm_clrl", {"checkpoint": str(path)})
+
+
+def test_resume_continues_the_same_run(tmp_path):
+    config = small_config(tmp_path, name="straight")
+    straight = Trainer(TrainConfig(**{**config.__dict__, "episodes": 3})).train()
+    resumed_config = TrainConfig(**{**config.__dict__, "episodes": 2,
+                                    "out": str(tmp_path / "resumed")})
+    Trainer(resumed_config).train()
+    continued = Trainer(TrainConfig(**{**resumed_config.__dict__, "episodes": 3}))
+    assert continued.load_resume() and continued.episode == 2
+    rows = continued.train()
+    strip = lambda r: {k: v for k, v in r.items() if k != "wall_s"}  # noqa: E731
+    assert strip(rows[-1]) == strip(straight[-1])
+
+
+class Malicious:
+    def __reduce__(self):
+        return (print, ("code ran",))
+
+
+@pytest.mark.parametrize("content", [b"not a checkpoint", "pickle", "tensor"])
+def test_non_checkpoint_files_are_refused(tmp_path, content):
+    path = tmp_path / "bad.pt"
+    if content == "pickle":
+        path.write_bytes(pickle.dumps({"body.0.weight": Malicious()}))
+    elif content == "tensor":
+        torch.save({"weights": torch.zeros(3)}, path)
+    else:
+        path.write_bytes(content)
+    with pytest.raises(ParameterError, match="bad.pt"):
+        make_controller("bcm_dlrl", {"checkpoint": str(path)})
+    with pytest.raises(ParameterError, match="does not exist"):
+        make_controller("bcm_dlrl", {"checkpoint": str(tmp_path / "missing.pt")})
