@@ -16,12 +16,17 @@ PAPER_LOGNORMAL_MU = 0.4226    # eq. 14, mode about 1.26 s
 PAPER_LOGNORMAL_SIGMA = 0.4365
 PAPER_TARGET_HEADWAY_S = 1.26
 JERK_COMFORT_SCALE = 3600.0    # eq. 15
+CLOSING_SPEED_EPSILON = 1e-6   # m/s; below, equal speeds up to rounding are not "closing"
 
 
 def time_to_collision(gap: float, speed: float, leader_speed: float) -> float:
-    """TTC = gap / (v - v_leader) while closing in (eq. 4); ``math.inf`` otherwise."""
+    """TTC = gap / (v - v_leader) while closing in (eq. 4); ``math.inf`` otherwise.
+
+    A closing speed below ``CLOSING_SPEED_EPSILON`` is floating-point noise between equal
+    speeds, not an approach (it would give TTCs of 1e15 s).
+    """
     closing = speed - leader_speed
-    if closing <= 0.0:
+    if closing <= CLOSING_SPEED_EPSILON:
         return math.inf
     return max(gap, 0.0) / closing
 

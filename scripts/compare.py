@@ -19,7 +19,21 @@ from policies.experiment import make_experiment, run_direct, split_values
 from policies.run_options import parse_assignments
 from sumo_bridge.parameters import ParameterError
 
-MODELS = ("idm", "gipps", "bcm", "cfm", "sumo")
+CLASSICAL = ("idm", "gipps", "bcm", "cfm", "sumo")
+LEARNED = ("cfm_clrl", "bcm_clrl", "bcm_dlrl")
+
+
+def available_models(target_headway: float) -> list[str]:
+    """Every classical model, and each learned one with a shipped checkpoint for T."""
+    from policies.models.rl import shipped_checkpoint
+    models = list(CLASSICAL)
+    for name in LEARNED:
+        try:
+            shipped_checkpoint(name, target_headway)
+            models.append(name)
+        except ParameterError:
+            pass
+    return models
 COLUMNS = (("headway_mean_s", "headway s"), ("jerk_abs_mean", "|jerk|"),
            ("ttc_median_s", "TTC med s"), ("ttc_min_s", "TTC min s"),
            ("unsafe_ttc_share", "TTC<4 share"), ("speed_mean", "speed m/s"))
@@ -31,13 +45,17 @@ def main() -> int:
     parser.add_argument("--container", action="store_true",
                         help="ROS graph: all controller nodes in one process")
     parser.add_argument("--scenario", default="ring_ramps")
-    parser.add_argument("--models", default=",".join(MODELS))
+    parser.add_argument("--models", default=None,
+                        help="comma-separated models (default: every available one)")
     parser.add_argument("-p", dest="params", action="append", default=[])
     parser.add_argument("--out", default=None, help="folder for one summary JSON per model")
     args = parser.parse_args()
     try:
         values = parse_assignments(args.params)
-        experiments = [make_experiment(args.scenario, m, values) for m in args.models.split(",")]
+        base = make_experiment(args.scenario, "idm", values)
+        models = args.models.split(",") if args.models else available_models(
+            base.scenario.target_headway)
+        experiments = [make_experiment(args.scenario, m, values) for m in models]
     except ParameterError as error:
         print(f"compare.py: error: {error}", file=sys.stderr)
         return 2

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
 from pathlib import Path
 
@@ -74,7 +75,12 @@ def collect_values(args: argparse.Namespace) -> tuple[str, str, dict]:
     return scenario, controller, values
 
 
+def _terminate(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt  # unwinds run_graph, which stops every node it started
+
+
 def main(argv: list[str] | None = None) -> int:
+    signal.signal(signal.SIGTERM, _terminate)
     args = arguments(argv)
     try:
         scenario, controller, values = collect_values(args)
@@ -98,6 +104,9 @@ def main(argv: list[str] | None = None) -> int:
         except (RuntimeError, FileNotFoundError) as error:
             print(f"run.py: error: {error}", file=sys.stderr)
             return 1
+        except KeyboardInterrupt:
+            print("run.py: interrupted; the graph was stopped", file=sys.stderr)
+            return 130
         return report(summary, args.summary)
     progress = None
     if not args.quiet and experiment.scenario.steps >= 1000:

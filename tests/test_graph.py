@@ -187,7 +187,8 @@ def test_swap_script_changes_a_running_graph(tmp_path):
                             "-p", "road_length:=20000.0",
                             "--summary", str(summary_path), "--container"],
                            cwd=Path(__file__).resolve().parent.parent,
-                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                           start_new_session=True)
     try:
         wait_for_sim_time(10.0)
         rejected = subprocess.run([sys.executable, "scripts/swap.py", "--all", "--model", "pid"],
@@ -200,8 +201,75 @@ def test_swap_script_changes_a_running_graph(tmp_path):
         output, _ = run.communicate(timeout=120)
     finally:
         if run.poll() is None:
-            run.kill()
+            os.killpg(run.pid, signal.SIGKILL)  # run.py and every node it started
+            run.wait()
     assert run.returncode == 0, output
     timeline = json.loads(summary_path.read_text())["controller_timeline"]
     changes = [(e["vehicle"], e["controller"]) for e in timeline if e["step"] > 0]
     assert sorted(changes) == [("av_0", "bcm"), ("av_1", "bcm")]
+
+
+@pytest.fixture(scope="module")
+def tiny_policies(tmp_path_factory):
+    """A DL and a CL policy trained for a few steps on a 3-vehicle platoon."""
+    from policies.learning.algorithms import LearnerConfig
+    from policies.learning.trainer import TrainConfig, Trainer
+    folder = tmp_path_factory.mktemp("policies")
+    paths = {}
+    for agent in ("bcm_dlrl", "bcm_clrl"):
+        config = TrainConfig(agent=agent, algo="td3", scenario="platoon", episodes=1, steps=100,
+                             seed=1, out=str(folder / agent), warmup_steps=20, batch_size=16,
+                             eval_every=0, save_every=0, learner=LearnerConfig(hidden=(16, 16)),
+                             scenario_values={"num_controlled": 3})
+        trainer = Trainer(config)
+        trainer.train()
+        paths[agent] = folder / f"{agent}.pt"
+        trainer.save_policy(paths[agent], {}, "test")
+    return paths
+
+
+@pytest.mark.parametrize("agent", ["bcm_dlrl", "bcm_clrl"])
+def test_learned_controllers_through_the_graph_equal_direct(tiny_policies, agent):
+    values = {"steps": 200, "num_controlled": 3, f"{agent}.checkpoint": str(tiny_policies[agent])}
+    experiment = make_experiment("platoon", agent, values)
+    ros = run_graph(experiment, {agent: {"checkpoint": str(tiny_policies[agent])}},
+                    GraphOptions())
+    direct = run_direct(experiment)
+    assert ros["fallback_steps"] == 0
+    assert_same_figures(ros, direct)
+
+
+@pytest.mark.parametrize("signal_number", [signal.SIGINT, signal.SIGTERM])
+def test_interrupted_recorder_closes_bag_and_summary(tmp_path, signal_number):
+    experiment = make_experiment("platoon", "idm", {"steps": 20000, "num_controlled": 2,
+                                                    "road_length": 60000.0})
+    params = tmp_path / "params.yaml"
+    params.write_text(yaml.safe_dump(params_document(experiment, {}, GraphOptions())))
+    common = ["--ros-args", "--params-file", str(params)]
+    summary_path, bag = tmp_path / "summary.json", tmp_path / "bag"
+    log = open(tmp_path / "graph.log", "w")
+    recorder = start([executable("cf_recorder", "recorder_node"), *common, "-p",
+                      f"summary_path:={summary_path}", "-p", f"bag_path:={bag}"], log)
+    processes = [recorder] + [
+        start([executable("cf_controller", "controller_node"), *common,
+               "-r", f"__node:=controller_{v}", "-p", f"vehicle_id:={v}"], log)
+        for v in ("av_0", "av_1")]
+    try:
+        processes.append(start([executable("cf_bridge", "bridge_node"), *common], log))
+        wait_for_sim_time(5.0)
+        recorder.send_signal(signal_number)
+        assert recorder.wait(timeout=30) == 0
+    finally:
+        for process in processes:
+            if process.poll() is None:
+                process.send_signal(signal.SIGINT)
+                try:
+                    process.wait(timeout=10)
+                except subprocess.TimeoutExpired:
+                    process.kill()
+    summary = json.loads(summary_path.read_text())
+    recorded = summary["steps_recorded"]
+    assert 50 <= recorded < 20000
+    assert summary["controlled"]["samples"] == 2 * recorded
+    snapshots = read_bag(bag)["/traffic/snapshot"]
+    assert [s.step for s in snapshots] == list(range(recorded))

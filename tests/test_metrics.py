@@ -12,6 +12,7 @@ def test_time_to_collision_closing_and_not_closing():
     assert metrics.time_to_collision(20.0, 15.0, 10.0) == pytest.approx(4.0)
     assert metrics.time_to_collision(20.0, 10.0, 10.0) == math.inf
     assert metrics.time_to_collision(20.0, 9.0, 10.0) == math.inf
+    assert metrics.time_to_collision(20.0, 10.0 + 4e-15, 10.0) == math.inf  # rounding noise
 
 
 def test_time_headway_definition_and_low_speed():

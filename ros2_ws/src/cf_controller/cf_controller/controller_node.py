@@ -1,5 +1,10 @@
 """Controller node: subscribes one vehicle's state, publishes its acceleration command.
 
+A centralized (CL) policy needs its whole group's states: with such a model the node also
+subscribes to the other group members' state topics (the group: its policy's training
+size of consecutive vehicles av_<i>, of ``num_controlled``) and answers once it holds every
+member's state of the step, sending only its own vehicle's share of the joint action.
+
 Parameters: ``vehicle_id`` (read-only), ``model`` (any registry name), ``dt`` and
 ``target_headway`` (read-only, from the scenario), and every model's own parameters as
 ``MODEL.NAME``. Changing ``model`` or a model parameter while running takes effect from
@@ -48,6 +53,9 @@ class ControllerNode(Node):
         self.target_headway = declare_plain(self, "target_headway", 1.26, "the scenario's "
                                             "target time headway (s)", read_only=True,
                                             minimum=0.1, maximum=5.0)
+        self.num_controlled = declare_plain(self, "num_controlled", 5, "controllable vehicles "
+                                            "of the scenario (groups of centralized policies)",
+                                            read_only=True, minimum=1, maximum=100000)
         model = declare_plain(self, "model", "idm", "car-following model: "
                               + ", ".join(MODELS))
         for name, spec in MODELS.items():
@@ -62,6 +70,10 @@ class ControllerNode(Node):
         self.subscription = self.create_subscription(
             VehicleState, state_topic(self.vehicle_id), self._on_state, CONTROL_QOS)
         self._matched = False
+        self._group_subscriptions: dict[str, Any] = {}
+        self._group_states: dict[int, dict[str, VehicleState]] = {}
+        self._answered_step = -1
+        self._update_group()
         self.get_logger().info(f"driving {self.vehicle_id} with {self.controller.name}")
 
     # ------------------------------------------------------------- parameters
@@ -100,16 +112,62 @@ class ControllerNode(Node):
 
     def _apply(self, parameters: list[Parameter]) -> None:
         self.controller = self._build(self.get_parameter("model").value, {})
+        self._update_group()
         self.get_logger().info(f"{self.vehicle_id} now driven by {self.controller.name}")
 
+    def group(self) -> list[str]:
+        """The vehicles whose joint observation a centralized policy needs (ours included)."""
+        if not self.controller.joint:
+            return [self.vehicle_id]
+        size = self.controller.policy.agents
+        index = int(self.vehicle_id.rsplit("_", 1)[-1]) if self.vehicle_id.rsplit(
+            "_", 1)[-1].isdigit() else 0
+        start = (index // size) * size
+        return [f"av_{j}" for j in range(start, min(start + size, self.num_controlled))]
+
+    def _update_group(self) -> None:
+        wanted = set(self.group()) - {self.vehicle_id}
+        for vehicle_id in list(self._group_subscriptions):
+            if vehicle_id not in wanted:
+                self.destroy_subscription(self._group_subscriptions.pop(vehicle_id))
+        for vehicle_id in wanted - set(self._group_subscriptions):
+            self._group_subscriptions[vehicle_id] = self.create_subscription(
+                VehicleState, state_topic(vehicle_id), self._on_group_state, CONTROL_QOS)
+        self._group_states.clear()
+
     # ----------------------------------------------------------------- control
+    def _on_group_state(self, message: VehicleState) -> None:
+        self._collect(message)
+
     def _on_state(self, message: VehicleState) -> None:
+        if self.controller.joint:
+            self._collect(message)
+            return
         controller = self.controller
         if controller.drives_itself:
             accel = math.nan
         else:
             state = msg_to_state(message)
             accel = controller.command(Observation.from_state(state, self.dt))
+        self._publish(message, accel, controller.name)
+
+    def _collect(self, message: VehicleState) -> None:
+        """Gather the group's states of one step; answer when all are there."""
+        step = message.step
+        if step <= self._answered_step or not self.controller.joint:
+            return
+        states = self._group_states.setdefault(step, {})
+        states[message.vehicle_id] = msg_to_state(message)
+        members = self.group()
+        if self.vehicle_id not in states or any(v not in states for v in members):
+            return
+        for old in [s for s in self._group_states if s <= step]:
+            del self._group_states[old]
+        accel = self.controller.command_group(members, states, self.dt)[self.vehicle_id]
+        self._answered_step = step
+        self._publish(message, accel, self.controller.name)  # same stamp and step for all
+
+    def _publish(self, message: VehicleState, accel: float, name: str) -> None:
         if not self._matched:
             deadline = time.monotonic() + MATCH_WAIT_S
             while self.publisher.get_subscription_count() == 0 and time.monotonic() < deadline:
@@ -117,7 +175,7 @@ class ControllerNode(Node):
             self._matched = True
         self.publisher.publish(AccelCommand(stamp=message.stamp, step=message.step,
                                             vehicle_id=self.vehicle_id, accel=float(accel),
-                                            controller=controller.name))
+                                            controller=name))
 
 
 def main() -> int:

@@ -162,7 +162,12 @@ def main() -> int:
         node = RecorderNode()
         try:
             while rclpy.ok() and not node.finished:
-                rclpy.spin_once(node, timeout_sec=0.1)
+                try:
+                    rclpy.spin_once(node, timeout_sec=0.1)
+                except Exception:
+                    if rclpy.ok():
+                        raise
+                    break  # SIGINT/SIGTERM shut the context down mid-wait
         finally:
             node.finish()
             node.destroy_node()

@@ -1,0 +1,115 @@
+#!/usr/bin/env python3
+"""Measure the shipped learned policies against the classical models, in one run.
+
+  scripts/quality_check.py [--out docs/QUALITY.md] [--steps 3600]
+
+Runs (in-process, seed 0) ring_ramps at 1.26 s and the bang-bang platoon at 1.26 s and
+0.8 s with idm, gipps, bcm, cfm and every learned model that has a shipped checkpoint for
+the headway, then checks the quality bar of the learning issue and prints/writes a table
+with PASS/MISS per criterion. Nothing is tuned here: the figures are what the runs give.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from policies.experiment import make_experiment, run_direct
+from policies.models.rl import shipped_checkpoint
+from sumo_bridge.parameters import ParameterError
+
+CLASSICAL = ("idm", "gipps", "bcm", "cfm")
+LEARNED = ("cfm_clrl", "bcm_clrl", "bcm_dlrl")
+CASES = (("ring_ramps", 1.26, {}), ("platoon", 1.26, {"leader_profile": "bangbang"}),
+         ("platoon", 0.8, {"leader_profile": "bangbang"}))
+
+
+def learned_available(headway: float) -> list[str]:
+    out = []
+    for name in LEARNED:
+        try:
+            shipped_checkpoint(name, headway)
+            out.append(name)
+        except ParameterError:
+            pass
+    return out
+
+
+def figures(summary: dict) -> dict:
+    c = summary["controlled"]
+    stability = summary.get("string_stability") or {}
+    return {"headway": c["headway_mean_s"], "jerk": c["jerk_abs_mean"],
+            "unsafe": c["unsafe_ttc_share"], "safety": c["safety_mean"],
+            "collisions": summary["collisions"], "head_to_tail": stability.get("head_to_tail")}
+
+
+def fmt(value) -> str:
+    return "-" if value is None else (f"{value:.3f}" if isinstance(value, float) else str(value))
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--steps", type=int, default=3600)
+    parser.add_argument("--out", default=None, help="also write the Markdown here")
+    args = parser.parse_args()
+    lines = [f"Produced by `scripts/quality_check.py --steps {args.steps}` (in-process, seed 0).",
+             ""]
+    checks: list[tuple[str, bool]] = []
+    for scenario, headway, extra in CASES:
+        values = {"steps": args.steps, "target_headway": headway, **extra}
+        results = {}
+        for model in (*CLASSICAL, *learned_available(headway)):
+            results[model] = figures(run_direct(make_experiment(scenario, model, values)))
+        lines += [f"### {scenario}, target headway {headway} s", "",
+                  "| model | headway s | mean abs jerk | TTC<4 share | safety | collisions | "
+                  "head-to-tail |", "|---|---|---|---|---|---|---|"]
+        for model, f in results.items():
+            lines.append(f"| {model} | {fmt(f['headway'])} | {fmt(f['jerk'])} | "
+                         f"{fmt(f['unsafe'])} | {fmt(f['safety'])} | {f['collisions']} | "
+                         f"{fmt(f['head_to_tail'])} |")
+        lines.append("")
+        dl = results.get("bcm_dlrl")
+        if dl is None:
+            continue
+        tag = f"{scenario} {headway}"
+        checks.append((f"{tag}: bcm_dlrl has zero collisions", dl["collisions"] == 0))
+        best_jerk = min(results[m]["jerk"] for m in CLASSICAL)
+        checks.append((f"{tag}: bcm_dlrl jerk {fmt(dl['jerk'])} below every classical "
+                       f"(best {fmt(best_jerk)})", dl["jerk"] < best_jerk))
+        if scenario == "ring_ramps":
+            for model in ("idm", "gipps", "bcm"):
+                other = results[model]["headway"]
+                checks.append((f"{tag}: bcm_dlrl headway {fmt(dl['headway'])} closer to "
+                               f"{headway} than {model} ({fmt(other)})",
+                               abs(dl["headway"] - headway) < abs(other - headway)))
+            checks.append((f"{tag}: bcm_dlrl TTC<4 share {fmt(dl['unsafe'])} no worse than "
+                           f"idm ({fmt(results['idm']['unsafe'])})",
+                           dl["unsafe"] <= results["idm"]["unsafe"]))
+        else:
+            checks.append((f"{tag}: bcm_dlrl string stable (head-to-tail "
+                           f"{fmt(dl['head_to_tail'])} < 1)",
+                           dl["head_to_tail"] is not None and dl["head_to_tail"] < 1.0))
+            checks.append((f"{tag}: bcm_dlrl headway {fmt(dl['headway'])} below idm "
+                           f"({fmt(results['idm']['headway'])})",
+                           dl["headway"] < results["idm"]["headway"]))
+            cfm_rl = results.get("cfm_clrl")
+            if headway == 0.8 and cfm_rl is not None:
+                checks.append((f"{tag}: bcm_dlrl beats cfm_clrl on jerk",
+                               dl["jerk"] < cfm_rl["jerk"]))
+                checks.append((f"{tag}: bcm_dlrl beats cfm_clrl on safety",
+                               dl["safety"] > cfm_rl["safety"]))
+    lines += ["### Quality bar", ""] + [f"- {'PASS' if ok else 'MISS'}: {text}"
+                                         for text, ok in checks]
+    text = "\n".join(lines) + "\n"
+    print(text)
+    if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.out).write_text("# Learned policies against the classical models\n\n" + text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
