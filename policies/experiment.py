@@ -11,6 +11,7 @@ from typing import Any, Callable, Mapping
 
 from policies.episode_metrics import EpisodeMetrics
 from policies.registry import Controller, compute_commands, get_model, make_controller
+from policies.trajectory import Trajectory, vehicles_of_interest
 from sumo_bridge.parameters import ParameterError, as_dict
 from sumo_bridge.scenarios import build_scenario, scenario_parameters
 from sumo_bridge.scenarios.common import BuiltScenario, ScenarioParameters
@@ -93,20 +94,29 @@ def effective_parameters(experiment: Experiment) -> dict[str, Any]:
     return {"scenario": as_dict(experiment.scenario), "controllers": controllers}
 
 
+def new_trajectory(built: BuiltScenario) -> Trajectory:
+    """An empty trace of the scenario's leader (if scripted) and controllable vehicles."""
+    return Trajectory(vehicles_of_interest(built.controllable_ids, built.leader_id), built.dt)
+
+
 def new_metrics(built: BuiltScenario) -> EpisodeMetrics:
     """The metrics accumulator for a built scenario."""
     return EpisodeMetrics(built.dt, built.controllable_ids, built.platoon_order,
                           built.warmup_steps)
 
 
-def run_direct(experiment: Experiment,
-               on_step: Callable[[int], None] | None = None) -> dict[str, Any]:
-    """Run the experiment in-process over libsumo and return its summary."""
+def run_direct(experiment: Experiment, on_step: Callable[[int], None] | None = None,
+               trajectory: Trajectory | None = None) -> dict[str, Any]:
+    """Run the experiment in-process over libsumo and return its summary.
+
+    ``trajectory`` (see ``new_trajectory``) is filled step by step when given.
+    """
     from sumo_bridge.world import World
 
     built = build_scenario(experiment.scenario_name, experiment.scenario)
     world = World(built)
     metrics = new_metrics(built)
+    names = {v: c.name for v, c in experiment.controllers.items()}
     sumo_driven = [v for v, c in experiment.controllers.items() if c.drives_itself]
     dt = built.dt
     started = time.perf_counter()
@@ -117,6 +127,10 @@ def run_direct(experiment: Experiment,
             step = world.step_index
             outcome = world.step(commands, sumo_driven)
             metrics.add_step(step, states, outcome.applied)
+            if trajectory is not None:
+                trajectory.add(step, states, outcome.applied,
+                               {v: ("sumo" if v in outcome.fallback else n)
+                                for v, n in names.items()})
             states = world.states()
             if on_step is not None:
                 on_step(step)

@@ -14,7 +14,7 @@ from cf_common.graph_runner import GraphOptions, executable, params_document, ru
 from policies.experiment import make_experiment, run_direct
 from policies.models.linear import LinearParameters, bcm_accel
 from policies.observation import Observation
-from sumo_bridge.vehicle_state import VehicleState
+from sumo_bridge.vehicle_state import state_from_message
 
 FIGURE_KEYS = ("controlled", "vehicles", "string_stability", "collisions", "fallback_steps",
                "clipped_commands", "rejected_commands", "params", "steps", "seed", "dt",
@@ -43,7 +43,7 @@ def test_ros_summary_equals_direct_summary(scenario, controller, values, contain
 
 def read_bag(path):
     from rosbags.rosbag2 import Reader
-    from cf_recorder.bag import typestore_with_cf_msgs
+    from policies.reporting.bags import typestore_with_cf_msgs
     store = typestore_with_cf_msgs()
     out = {}
     with Reader(path) as reader:
@@ -70,10 +70,7 @@ def test_swap_at_changes_model_at_the_right_step_and_bag_holds_every_step(tmp_pa
     assert len(after) == 150 and all(c.controller == "bcm" for c in after)
     parameters = LinearParameters(time_headway=1.26)
     for command in after[:20]:
-        message = states[command.step]
-        fields = {name: getattr(message, name) for name in VehicleState.__dataclass_fields__
-                  if name not in ("step", "time_s")}
-        observed = VehicleState(step=message.step, time_s=0.0, **fields)
+        observed = state_from_message(states[command.step])
         expected = bcm_accel(Observation.from_state(observed, 0.1), parameters)
         assert command.accel == pytest.approx(expected, abs=1e-12)
 

@@ -1,14 +1,10 @@
-"""cf_msgs <-> the pure packages' dataclasses, one field list for both directions."""
+"""cf_msgs <-> the pure packages' dataclasses (one field list, in sumo_bridge.vehicle_state)."""
 from __future__ import annotations
 
 from builtin_interfaces.msg import Time
 
 from cf_msgs.msg import VehicleState as VehicleStateMsg
-from sumo_bridge.vehicle_state import VehicleState
-
-STATE_FIELDS = ("vehicle_id", "position", "speed", "accel", "length", "speed_limit",
-                "has_leader", "leader_id", "leader_gap", "leader_speed", "leader_length",
-                "has_follower", "follower_id", "follower_gap", "follower_speed")
+from sumo_bridge.vehicle_state import MESSAGE_FIELDS, VehicleState
 
 
 def sim_time(time_s: float) -> Time:
@@ -19,12 +15,8 @@ def sim_time(time_s: float) -> Time:
 
 def state_to_msg(state: VehicleState) -> VehicleStateMsg:
     message = VehicleStateMsg(stamp=sim_time(state.time_s), step=state.step)
-    for name in STATE_FIELDS:
+    for name in MESSAGE_FIELDS:
         setattr(message, name, getattr(state, name))
     return message
 
 
-def msg_to_state(message: VehicleStateMsg) -> VehicleState:
-    stamp = message.stamp
-    return VehicleState(step=message.step, time_s=stamp.sec + stamp.nanosec * 1e-9,
-                        **{name: getattr(message, name) for name in STATE_FIELDS})

@@ -23,7 +23,6 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from cf_common.conversions import msg_to_state
 from cf_common.parameters import declare_from_specs, declare_plain
 from cf_common.process import run_node
 from cf_common.qos import CONTROL_QOS, command_topic, state_topic
@@ -31,6 +30,7 @@ from cf_msgs.msg import AccelCommand, VehicleState
 from policies.observation import Observation
 from policies.registry import MODELS, Controller, make_controller
 from sumo_bridge.parameters import ParameterError
+from sumo_bridge.vehicle_state import state_from_message
 
 MATCH_WAIT_S = 2.0  # first command: wait this long for the bridge to match our publisher
 
@@ -147,7 +147,7 @@ class ControllerNode(Node):
         if controller.drives_itself:
             accel = math.nan
         else:
-            state = msg_to_state(message)
+            state = state_from_message(message)
             accel = controller.command(Observation.from_state(state, self.dt))
         self._publish(message, accel, controller.name)
 
@@ -157,7 +157,7 @@ class ControllerNode(Node):
         if step <= self._answered_step or not self.controller.joint:
             return
         states = self._group_states.setdefault(step, {})
-        states[message.vehicle_id] = msg_to_state(message)
+        states[message.vehicle_id] = state_from_message(message)
         members = self.group()
         if self.vehicle_id not in states or any(v not in states for v in members):
             return

@@ -3,20 +3,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ament_index_python.packages import get_package_share_directory
 from rosbags.rosbag2 import StoragePlugin, Writer
-from rosbags.typesys import Stores, get_typestore, get_types_from_msg
 
-
-def typestore_with_cf_msgs():
-    """The Jazzy typestore plus cf_msgs, read from the installed .msg files."""
-    store = get_typestore(Stores.ROS2_JAZZY)
-    share = Path(get_package_share_directory("cf_msgs")) / "msg"
-    types = {}
-    for path in sorted(share.glob("*.msg")):
-        types.update(get_types_from_msg(path.read_text(), f"cf_msgs/msg/{path.stem}"))
-    store.register(types)
-    return store
+from policies.reporting.bags import typestore_with_cf_msgs
 
 
 class BagWriter:

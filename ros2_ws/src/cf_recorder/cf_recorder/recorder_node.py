@@ -20,7 +20,6 @@ from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 
-from cf_common.conversions import msg_to_state
 from cf_common.parameters import declare_from_specs, declare_plain
 from cf_common.process import run_node
 from cf_common.qos import (CLOCK_QOS, CONTROL_QOS, FIGURES_TOPIC, SNAPSHOT_QOS, SNAPSHOT_TOPIC,
@@ -31,6 +30,7 @@ from policies.experiment import (build_summary, make_experiment, new_metrics,
                                  parse_controller_assignment)
 from policies.registry import MODELS
 from sumo_bridge.scenarios import build_scenario
+from sumo_bridge.vehicle_state import state_from_message
 
 
 class RecorderNode(Node):
@@ -110,7 +110,7 @@ class RecorderNode(Node):
         self.last_wall = now
         states, applied = {}, {}
         for index, vehicle in enumerate(message.vehicles):
-            states[vehicle.vehicle_id] = msg_to_state(vehicle)
+            states[vehicle.vehicle_id] = state_from_message(vehicle)
             accel = message.applied_accel[index]
             if math.isfinite(accel):
                 applied[vehicle.vehicle_id] = accel

@@ -1,0 +1,1 @@
+"""Tables and figures of the evaluation suites (matplotlib, no ROS)."""

@@ -1,0 +1,72 @@
+#!/usr/bin/env python3
+"""Draw the evaluation figures from recorded runs: bag folders or summary JSON files.
+
+  scripts/plot.py out/platoon-bag out/ring_ramps-idm.json ... [--out plots] [--target-headway 1.26]
+
+A summary is drawn from the bag (``bag``) or trace (``trace``) it names. Writes
+ttc_distribution.png, headway_over_time.png, accel_over_time.png, and, when a run has a
+scripted leader, space_time.png (and string_stability.png from summaries that have it).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from policies.reporting import figures
+from policies.reporting.bags import trajectory_from_bag
+from policies.trajectory import Trajectory
+
+
+def load(source: Path) -> tuple[str, Trajectory, dict | None]:
+    if source.is_dir():
+        return source.name, trajectory_from_bag(source), None
+    summary = json.loads(source.read_text())
+    label = summary.get("controller", source.stem)
+    if summary.get("bag"):
+        return label, trajectory_from_bag(summary["bag"]), summary
+    if summary.get("trace"):
+        return label, Trajectory.load(summary["trace"]), summary
+    raise ValueError(f"{source} names neither a bag nor a trace to draw from")
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("sources", nargs="+", help="bag folders or summary JSON files")
+    parser.add_argument("--out", default="plots")
+    parser.add_argument("--target-headway", type=float, default=1.26)
+    args = parser.parse_args()
+    traces, summaries = {}, {}
+    try:
+        for source in map(Path, args.sources):
+            if not source.exists():
+                raise ValueError(f"{source} does not exist")
+            label, trace, summary = load(source)
+            while label in traces:
+                label += "'"
+            traces[label] = trace
+            if summary is not None:
+                summaries[label] = summary
+    except (ValueError, OSError, KeyError) as error:
+        print(f"plot.py: error: {error}", file=sys.stderr)
+        return 2
+    out = Path(args.out)
+    written = [figures.ttc_distribution(traces, out / "ttc_distribution.png"),
+               figures.headway_over_time(traces, out / "headway_over_time.png",
+                                         args.target_headway),
+               figures.accel_over_time(traces, out / "accel_over_time.png")]
+    if any("leader" in t.vehicles for t in traces.values()):
+        written.append(figures.space_time(traces, out / "space_time.png"))
+    if any((s.get("string_stability") or {}).get("amplification") for s in summaries.values()):
+        written.append(figures.string_stability(summaries, out / "string_stability.png"))
+    for path in written:
+        print(path)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
