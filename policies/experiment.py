@@ -10,7 +10,9 @@ from dataclasses import dataclass
 from typing import Any, Callable, Mapping
 
 from policies.episode_metrics import EpisodeMetrics
+from policies.observation import Observation
 from policies.registry import Controller, compute_commands, get_model, make_controller
+from policies.safety import ShieldParameters, shield
 from policies.trajectory import Trajectory, vehicles_of_interest
 from sumo_bridge.parameters import ParameterError, as_dict
 from sumo_bridge.scenarios import build_scenario, scenario_parameters
@@ -119,13 +121,17 @@ def run_direct(experiment: Experiment, on_step: Callable[[int], None] | None = N
     names = {v: c.name for v, c in experiment.controllers.items()}
     sumo_driven = [v for v, c in experiment.controllers.items() if c.drives_itself]
     dt = built.dt
+    interventions = 0
     started = time.perf_counter()
     try:
         states = world.reset()
         while not world.done:
             commands = compute_commands(experiment.controllers, states, dt)
+            shielded = shield_commands(commands, states, experiment.scenario) \
+                if experiment.scenario.safety_shield else set()
+            interventions += len(shielded)
             step = world.step_index
-            outcome = world.step(commands, sumo_driven)
+            outcome = world.step(commands, sumo_driven, shielded)
             metrics.add_step(step, states, outcome.applied)
             if trajectory is not None:
                 trajectory.add(step, states, outcome.applied,
@@ -140,12 +146,33 @@ def run_direct(experiment: Experiment, on_step: Callable[[int], None] | None = N
         world.close()
     return build_summary(experiment, "direct", wall, counters.fallback_steps,
                          counters.clipped_commands, counters.rejected_commands,
-                         counters.collisions, metrics)
+                         counters.collisions, metrics, interventions)
+
+
+def shield_parameters(scenario: ScenarioParameters) -> ShieldParameters:
+    """The shield's assumptions for a scenario's vehicles."""
+    return ShieldParameters(emergency_decel=scenario.emergency_decel,
+                            leader_decel=scenario.emergency_decel,
+                            accel_min=scenario.accel_min)
+
+
+def shield_commands(commands: dict[str, float], states: Mapping[str, Any],
+                    scenario: ScenarioParameters) -> set[str]:
+    """Filter ``commands`` in place through the shield; return the vehicles it overrode."""
+    p = shield_parameters(scenario)
+    overridden = set()
+    for vehicle_id, accel in commands.items():
+        obs = Observation.from_state(states[vehicle_id], scenario.dt)
+        safe, active = shield(obs, accel, p)
+        if active:
+            commands[vehicle_id] = safe
+            overridden.add(vehicle_id)
+    return overridden
 
 
 def build_summary(experiment: Experiment, mode: str, wall_s: float, fallback_steps: int,
                   clipped: int, rejected: int, collisions: int,
-                  metrics: EpisodeMetrics) -> dict[str, Any]:
+                  metrics: EpisodeMetrics, shield_interventions: int = 0) -> dict[str, Any]:
     """The summary record shared by the direct and the ROS path."""
     scenario = experiment.scenario
     summary: dict[str, Any] = {
@@ -163,6 +190,7 @@ def build_summary(experiment: Experiment, mode: str, wall_s: float, fallback_ste
         "fallback_steps": fallback_steps,
         "clipped_commands": clipped,
         "rejected_commands": rejected,
+        "shield_interventions": shield_interventions,
     }
     summary.update(metrics.summary())
     return summary
@@ -194,7 +222,9 @@ def format_table(summary: Mapping[str, Any]) -> str:
     lines.append(f"collisions {summary['collisions']}  fallback steps "
                  f"{summary['fallback_steps']}  clipped {summary['clipped_commands']}  "
                  f"rejected {summary['rejected_commands']}  wall {summary['wall_s']:.2f} s  "
-                 f"({_cell(summary['steps_per_s'])} steps/s)")
+                 f"({_cell(summary['steps_per_s'])} steps/s)"
+                 + (f"  shield interventions {summary['shield_interventions']}"
+                    if summary.get("shield_interventions") else ""))
     stability = summary.get("string_stability")
     if stability and stability.get("head_to_tail") is not None:
         lines.append(f"string stability: head-to-tail {stability['head_to_tail']:.3f}, "

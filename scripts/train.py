@@ -85,6 +85,7 @@ def main() -> int:
                          scenario_values=values)
     command = "scripts/train.py " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     trainer = Trainer(config)
+    trainer.command = command
     if trainer.load_resume():
         print(f"resuming {out} after episode {trainer.episode}", file=sys.stderr)
     progress = None
@@ -105,8 +106,10 @@ def main() -> int:
     evaluation = {k: v for k, v in history[-1].items() if k.startswith("eval_")}
     if not evaluation:
         evaluation = trainer.evaluate()
-    policy = Path(out) / "policy.pt"
-    trainer.save_policy(policy, evaluation, command)
+    trainer.save_policy(Path(out) / "policy.pt", evaluation, command)
+    # ship the evaluation-best actor (highest deterministic episode return), else the last
+    best = Path(out) / "best_policy.pt"
+    policy = best if best.exists() else Path(out) / "policy.pt"
     wall = time.perf_counter() - started
     rate = trainer.env_steps / trainer.train_seconds if trainer.train_seconds else 0.0
     updates = trainer.learner.updates / trainer.train_seconds if trainer.train_seconds else 0.0
@@ -114,7 +117,8 @@ def main() -> int:
           f"{trainer.env_steps} environment steps, {trainer.learner.updates} updates in "
           f"{trainer.train_seconds:.1f} s ({rate:.0f} env steps/s, {updates:.0f} updates/s; "
           f"this invocation {wall:.1f} s)")
-    print("final evaluation: " + ", ".join(f"{k[5:]}={v:.4g}" if isinstance(v, float)
+    print(f"selected {policy.name} (episode {trainer.best_episode or trainer.episode}); "
+          "final evaluation: " + ", ".join(f"{k[5:]}={v:.4g}" if isinstance(v, float)
                                            else f"{k[5:]}={v}" for k, v in evaluation.items()))
     if args.ship:
         target = CHECKPOINT_DIR / f"{config.agent}_h{config.target_headway:.2f}.pt"

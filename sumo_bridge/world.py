@@ -120,18 +120,20 @@ class World:
         return self._states
 
     # ---------------------------------------------------------------------- step
-    def step(self, commands: Mapping[str, float], sumo_driven: Iterable[str] = ()
-             ) -> StepOutcome:
+    def step(self, commands: Mapping[str, float], sumo_driven: Iterable[str] = (),
+             shielded: Iterable[str] = ()) -> StepOutcome:
         """Apply ``commands`` (m/s^2 per controllable vehicle) and advance one step.
 
         Vehicles in ``sumo_driven`` are driven by SUMO's model on purpose (controller
         ``sumo``); any other controllable vehicle without a valid command falls back to it
-        and the step counts as a fallback step.
+        and the step counts as a fallback step. Commands of vehicles in ``shielded`` come
+        from the safety shield and may brake down to ``emergency_decel``.
         """
         params = self.scenario.parameters
         dt = self.scenario.dt
         outcome = StepOutcome(step=self.step_index)
         on_purpose = set(sumo_driven)
+        emergency = set(shielded)
         for vehicle_id, value in commands.items():
             if vehicle_id not in self._controllable or vehicle_id not in self._states:
                 outcome.rejected.add(vehicle_id)
@@ -151,7 +153,8 @@ class World:
                     outcome.fallback.add(vehicle_id)
                 self._hand_to_sumo(vehicle_id)
                 continue
-            limited = min(max(accel, params.accel_min), params.accel_max)
+            floor = -params.emergency_decel if vehicle_id in emergency else params.accel_min
+            limited = min(max(accel, floor), params.accel_max)
             if limited != accel:
                 outcome.clipped.add(vehicle_id)
             if vehicle_id not in self._external:

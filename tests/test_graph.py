@@ -31,6 +31,9 @@ def assert_same_figures(ros, direct):
 @pytest.mark.parametrize("scenario, controller, values, container", [
     ("platoon", "av_0=bcm,av_1=gipps,av_2=idm", {"steps": 300, "num_controlled": 3}, False),
     ("ring_ramps", "cfm", {"steps": 300}, True),
+    ("platoon", "gipps", {"steps": 300, "num_controlled": 3, "safety_shield": True,
+                          "leader_profile": "brake", "leader_brake_time": 5.0,
+                          "leader_brake_decel": 6.0}, False),
 ])
 def test_ros_summary_equals_direct_summary(scenario, controller, values, container):
     from policies.experiment import parse_controller_assignment
@@ -39,6 +42,9 @@ def test_ros_summary_equals_direct_summary(scenario, controller, values, contain
     direct = run_direct(experiment)
     assert ros["steps_recorded"] == values["steps"]
     assert_same_figures(ros, direct)
+    assert ros["shield_interventions"] == direct["shield_interventions"]
+    if values.get("safety_shield"):
+        assert direct["shield_interventions"] > 0
 
 
 def read_bag(path):

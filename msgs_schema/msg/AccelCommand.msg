@@ -7,3 +7,5 @@ string vehicle_id               # vehicle this command is for; must match the to
 float64 accel                   # requested acceleration (m/s^2); the bridge clips it to the
                                 # vehicle's actuator limits and rejects non-finite values
 string controller               # name of the model that produced it, e.g. "idm", "bcm_dlrl"
+bool shield_active              # true: the safety shield replaced the model's command; the
+                                # bridge then allows braking down to the emergency limit

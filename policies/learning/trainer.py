@@ -104,6 +104,9 @@ class Trainer:
         self.train_seconds = 0.0
         self.history: list[dict] = []
         self.out = Path(config.out)
+        self.best_return = -float("inf")
+        self.best_episode = 0
+        self.command = ""
 
     # ------------------------------------------------------------------ acting
     def act(self, observation: np.ndarray, explore: bool) -> np.ndarray:
@@ -155,10 +158,23 @@ class Trainer:
                 "updates": self.learner.updates, "return": episode_return,
                 "collisions": collisions, **losses}
 
+    def evaluation_return(self) -> float:
+        """Mean per-vehicle reward per step of one deterministic episode (collision ends it,
+        penalty included), on the evaluation seed; the checkpoint-selection score."""
+        observation, _ = self.env.reset(seed=self.config.seed)
+        total = 0.0
+        while True:
+            observation, _, terminated, truncated, info = self.env.step(
+                self.act(observation, explore=False))
+            total += float(info["agent_rewards"].mean())
+            if terminated or truncated:
+                return total / self.config.steps
+
     def evaluate(self) -> dict[str, Any]:
-        """A deterministic episode with the current actor: the recorder's figures."""
+        """Deterministic episodes with the current actor: the score and the recorder's figures."""
         from policies.experiment import make_experiment, run_direct
         from policies.registry import rl_controller
+        score = self.evaluation_return()
         self.env.close()
         policy = self.current_policy()
         values = {"steps": self.config.steps, "target_headway": self.config.target_headway,
@@ -170,7 +186,7 @@ class Trainer:
                                       self.config.agent)
         summary = run_direct(experiment)
         figures = summary["controlled"]
-        return {"eval_collisions": summary["collisions"],
+        return {"eval_return": score, "eval_collisions": summary["collisions"],
                 "eval_headway_mean_s": figures["headway_mean_s"],
                 "eval_jerk_abs_mean": figures["jerk_abs_mean"],
                 "eval_unsafe_ttc_share": figures["unsafe_ttc_share"],
@@ -192,6 +208,7 @@ class Trainer:
             "training": self.config.to_dict(),
             "seed": self.config.seed,
             "episodes_trained": self.episode,
+            "selected_at_episode": self.best_episode or self.episode,
             "env_steps": self.env_steps,
             "gradient_updates": self.learner.updates,
             "training_wall_s": self.train_seconds,
@@ -216,6 +233,7 @@ class Trainer:
         torch.save({"modules": state, "episode": self.episode, "env_steps": self.env_steps,
                     "updates": self.learner.updates, "train_seconds": self.train_seconds,
                     "noise": torch.as_tensor(self.noise.state),
+                    "best_return": self.best_return, "best_episode": self.best_episode,
                     "rng": json.dumps(self.rng.bit_generator.state),
                     "torch_rng": torch.get_rng_state()}, self.out / "resume.pt")
         np.savez(self.out / "replay.npz", **self.buffer.state())
@@ -232,6 +250,8 @@ class Trainer:
         self.env_steps = int(state["env_steps"])
         self.learner.updates = int(state["updates"])
         self.train_seconds = float(state["train_seconds"])
+        self.best_return = float(state.get("best_return", -float("inf")))
+        self.best_episode = int(state.get("best_episode", 0))
         self.noise.state = state["noise"].numpy()
         self.rng.bit_generator.state = json.loads(state["rng"])
         torch.set_rng_state(state["torch_rng"])
@@ -253,6 +273,11 @@ class Trainer:
             last = self.env_steps >= budget
             if config.eval_every and (self.episode % config.eval_every == 0 or last):
                 row.update(self.evaluate())
+                if row["eval_return"] > self.best_return:
+                    self.best_return = row["eval_return"]
+                    self.best_episode = self.episode
+                    evaluation = {k: v for k, v in row.items() if k.startswith("eval_")}
+                    self.save_policy(self.out / "best_policy.pt", evaluation, self.command)
             row["wall_s"] = self.train_seconds
             self.history.append(row)
             self._write_log(log_path)

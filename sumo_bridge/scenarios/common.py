@@ -42,11 +42,18 @@ class ScenarioParameters:
         minimum=1.0, maximum=10000.0)
     human_headway: float = parameter(HUMAN_TIME_HEADWAY_S, "time headway of human IDM drivers (s)",
                                      minimum=0.1, maximum=5.0)
+    emergency_decel: float = parameter(6.0, "strongest braking the vehicles can do, used only "
+                                       "by the safety shield (m/s^2)", minimum=0.5, maximum=15.0)
+    safety_shield: bool = parameter(False, "filter every command through the safe-distance "
+                                    "shield (off: the models are measured raw, as in the paper)")
 
     def validate(self) -> None:
         """Cross-field checks; raise ParameterError with a one-line reason."""
         if self.accel_min >= self.accel_max:
             raise ParameterError("accel_min must be below accel_max")
+        if self.emergency_decel < -self.accel_min:
+            raise ParameterError("emergency_decel cannot be weaker than the actuator limit "
+                                 "-accel_min")
 
 
 @dataclass(frozen=True)

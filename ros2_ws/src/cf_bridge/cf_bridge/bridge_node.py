@@ -159,8 +159,9 @@ class BridgeNode(Node):
                 return
             self.executor_.spin_once(timeout_sec=remaining)
 
-    def _commands(self, step: int) -> tuple[dict[str, float], list[str], dict[str, str]]:
-        commands, sumo_driven, names = {}, [], {}
+    def _commands(self, step: int
+                  ) -> tuple[dict[str, float], list[str], dict[str, str], list[str]]:
+        commands, sumo_driven, names, shielded = {}, [], {}, []
         source = self.received if self.mode == "lockstep" else {
             v: m for v, m in self.latest.items() if step - m.step <= 2}
         for vehicle_id, message in source.items():
@@ -169,10 +170,12 @@ class BridgeNode(Node):
                 sumo_driven.append(vehicle_id)
             else:
                 commands[vehicle_id] = message.accel
-        return commands, sumo_driven, names
+                if message.shield_active:
+                    shielded.append(vehicle_id)
+        return commands, sumo_driven, names, shielded
 
-    def _snapshot(self, states: dict, outcome: StepOutcome, names: dict[str, str]
-                  ) -> TrafficSnapshot:
+    def _snapshot(self, states: dict, outcome: StepOutcome, names: dict[str, str],
+                  shielded: list[str]) -> TrafficSnapshot:
         message = TrafficSnapshot(stamp=sim_time(outcome.step * self.built.dt),
                                   step=outcome.step, dt=self.built.dt)
         controllable = set(self.ids)
@@ -187,7 +190,7 @@ class BridgeNode(Node):
                                       else names.get(vehicle_id, SUMO_MODEL))
             message.fallback.append(fallback)
             message.clipped.append(vehicle_id in outcome.clipped)
-            message.shield_active.append(False)
+            message.shield_active.append(vehicle_id in shielded and not fallback)
         message.rejected_commands = len(outcome.rejected) + self.step_future
         message.late_commands = self.step_late
         message.collision_colliders = [a for a, _ in outcome.collisions]
@@ -212,9 +215,10 @@ class BridgeNode(Node):
                     next_tick += period
                     while (remaining := next_tick - time.monotonic()) > 0.0:
                         self.executor_.spin_once(timeout_sec=remaining)
-                commands, sumo_driven, names = self._commands(step)
-                outcome = self.world.step(commands, sumo_driven)
-                self.snapshot_publisher.publish(self._snapshot(states, outcome, names))
+                commands, sumo_driven, names, shielded = self._commands(step)
+                outcome = self.world.step(commands, sumo_driven, shielded)
+                self.snapshot_publisher.publish(self._snapshot(states, outcome, names,
+                                                               shielded))
                 self.late_commands += self.step_late
                 self.step_late = self.step_future = 0
                 states = self.world.states()

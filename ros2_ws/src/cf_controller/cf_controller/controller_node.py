@@ -29,6 +29,7 @@ from cf_common.qos import CONTROL_QOS, command_topic, state_topic
 from cf_msgs.msg import AccelCommand, VehicleState
 from policies.observation import Observation
 from policies.registry import MODELS, Controller, make_controller
+from policies.safety import ShieldParameters, shield
 from sumo_bridge.parameters import ParameterError
 from sumo_bridge.vehicle_state import state_from_message
 
@@ -56,6 +57,14 @@ class ControllerNode(Node):
         self.num_controlled = declare_plain(self, "num_controlled", 5, "controllable vehicles "
                                             "of the scenario (groups of centralized policies)",
                                             read_only=True, minimum=1, maximum=100000)
+        self.safety_shield = declare_plain(self, "safety_shield", False, "filter commands "
+                                           "through the safe-distance shield")
+        self.emergency_decel = declare_plain(self, "emergency_decel", 6.0, "strongest braking "
+                                             "the shield may command (m/s^2)", read_only=True,
+                                             minimum=0.5, maximum=15.0)
+        self.accel_min = declare_plain(self, "accel_min", -3.0, "actuator braking limit the "
+                                       "bridge clips to (m/s^2)", read_only=True,
+                                       minimum=-20.0, maximum=0.0)
         model = declare_plain(self, "model", "idm", "car-following model: "
                               + ", ".join(MODELS))
         for name, spec in MODELS.items():
@@ -111,6 +120,7 @@ class ControllerNode(Node):
         return SetParametersResult(successful=True)
 
     def _apply(self, parameters: list[Parameter]) -> None:
+        self.safety_shield = self.get_parameter("safety_shield").value
         self.controller = self._build(self.get_parameter("model").value, {})
         self._update_group()
         self.get_logger().info(f"{self.vehicle_id} now driven by {self.controller.name}")
@@ -145,11 +155,10 @@ class ControllerNode(Node):
             return
         controller = self.controller
         if controller.drives_itself:
-            accel = math.nan
-        else:
-            state = state_from_message(message)
-            accel = controller.command(Observation.from_state(state, self.dt))
-        self._publish(message, accel, controller.name)
+            self._publish(message, math.nan, controller.name)
+            return
+        obs = Observation.from_state(state_from_message(message), self.dt)
+        self._publish(message, controller.command(obs), controller.name, obs)
 
     def _collect(self, message: VehicleState) -> None:
         """Gather the group's states of one step; answer when all are there."""
@@ -165,9 +174,16 @@ class ControllerNode(Node):
             del self._group_states[old]
         accel = self.controller.command_group(members, states, self.dt)[self.vehicle_id]
         self._answered_step = step
-        self._publish(message, accel, self.controller.name)  # same stamp and step for all
+        obs = Observation.from_state(states[self.vehicle_id], self.dt)
+        self._publish(message, accel, self.controller.name, obs)  # same stamp and step for all
 
-    def _publish(self, message: VehicleState, accel: float, name: str) -> None:
+    def _publish(self, message: VehicleState, accel: float, name: str,
+                 obs: Observation | None = None) -> None:
+        active = False
+        if self.safety_shield and obs is not None and math.isfinite(accel):
+            accel, active = shield(obs, accel, ShieldParameters(
+                emergency_decel=self.emergency_decel, leader_decel=self.emergency_decel,
+                accel_min=self.accel_min))
         if not self._matched:
             deadline = time.monotonic() + MATCH_WAIT_S
             while self.publisher.get_subscription_count() == 0 and time.monotonic() < deadline:
@@ -175,7 +191,7 @@ class ControllerNode(Node):
             self._matched = True
         self.publisher.publish(AccelCommand(stamp=message.stamp, step=message.step,
                                             vehicle_id=self.vehicle_id, accel=float(accel),
-                                            controller=name))
+                                            controller=name, shield_active=active))
 
 
 def main() -> int:

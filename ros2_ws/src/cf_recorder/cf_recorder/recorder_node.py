@@ -64,7 +64,7 @@ class RecorderNode(Node):
         self.metrics = new_metrics(built)
         self.ids = built.controllable_ids
         self.counts = {"collisions": 0, "fallback_steps": 0, "clipped": 0, "rejected": 0,
-                       "late": 0}
+                       "late": 0, "shield": 0}
         self.timeline: list[dict] = []
         self.current: dict[str, str] = {}
         self.last_step = -1
@@ -117,6 +117,7 @@ class RecorderNode(Node):
             if message.controllable[index]:
                 self.counts["fallback_steps"] += message.fallback[index]
                 self.counts["clipped"] += message.clipped[index]
+                self.counts["shield"] += message.shield_active[index]
                 name = message.controller[index]
                 if not message.fallback[index] and self.current.get(vehicle.vehicle_id) != name:
                     self.current[vehicle.vehicle_id] = name
@@ -147,7 +148,7 @@ class RecorderNode(Node):
         wall = (self.last_wall - self.first_wall) if self.first_wall is not None else 0.0
         summary = build_summary(self.experiment, "ros", wall, self.counts["fallback_steps"],
                                 self.counts["clipped"], self.counts["rejected"],
-                                self.counts["collisions"], self.metrics)
+                                self.counts["collisions"], self.metrics, self.counts["shield"])
         summary["steps_recorded"] = self.last_step + 1
         summary["late_commands"] = self.counts["late"]
         summary["controller_timeline"] = self.timeline
