@@ -44,6 +44,7 @@ class GraphOptions:
     command_timeout_s: float = 1.0
     timeout_s: float = 3600.0
     log_dir: Path | None = None
+    domain_id: int | None = None  # ROS_DOMAIN_ID for this graph (default: inherited)
 
 
 def params_document(experiment: Experiment, model_values: dict[str, dict[str, Any]],
@@ -75,6 +76,8 @@ def run_graph(experiment: Experiment, model_values: dict[str, dict[str, Any]],
     env = dict(os.environ)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     env.setdefault("AMENT_PREFIX_PATH", sys.prefix)
+    if options.domain_id is not None:
+        env["ROS_DOMAIN_ID"] = str(options.domain_id)
     with tempfile.TemporaryDirectory(prefix="cf-graph-") as temporary:
         folder = Path(temporary)
         logs = options.log_dir or folder

@@ -1,0 +1,210 @@
+"""Faults and bad input on the running graph: what the bridge, controllers and recorder do."""
+import json
+import math
+import os
+import signal
+import subprocess
+import threading
+import time
+
+import pytest
+import yaml
+
+rclpy = pytest.importorskip("rclpy")
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+
+from cf_common.graph_runner import GraphOptions, executable, params_document, run_graph  # noqa: E402
+from cf_common.qos import CONTROL_QOS  # noqa: E402
+from cf_msgs.msg import AccelCommand, VehicleState  # noqa: E402
+from policies.experiment import make_experiment, run_direct  # noqa: E402
+from test_graph import FIGURE_KEYS, read_bag, start, wait_for_sim_time  # noqa: E402
+
+
+class FakeController:
+    """A real DDS peer on av_0's topics whose answers a test scripts step by step."""
+
+    def __init__(self, answer):
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node("controller_av_0", context=self.context)
+        self.publisher = self.node.create_publisher(AccelCommand, "/vehicles/av_0/cmd_accel",
+                                                    CONTROL_QOS)
+        self.node.create_subscription(VehicleState, "/vehicles/av_0/state", self.on_state,
+                                      CONTROL_QOS)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.answer = answer
+        self.delayed = []
+
+    def send(self, step, accel, vehicle="av_0"):
+        self.publisher.publish(AccelCommand(step=step, vehicle_id=vehicle, accel=accel,
+                                            controller="fake"))
+
+    def on_state(self, message):
+        self.answer(self, message.step)
+
+    def spin_until(self, process, timeout=120.0):
+        deadline = time.monotonic() + timeout
+        while process.poll() is None and time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.01)
+            now = time.monotonic()
+            for item in [d for d in self.delayed if d[0] <= now]:
+                self.delayed.remove(item)
+                self.send(*item[1:])
+
+    def close(self):
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.context)
+
+
+def graph_without_controllers(tmp_path, steps, timeout):
+    experiment = make_experiment("platoon", "idm", {"steps": steps, "num_controlled": 1})
+    params = tmp_path / "params.yaml"
+    params.write_text(yaml.safe_dump(params_document(
+        experiment, {}, GraphOptions(command_timeout_s=timeout))))
+    common = ["--ros-args", "--params-file", str(params)]
+    log = open(tmp_path / "graph.log", "w")
+    summary, bag = tmp_path / "summary.json", tmp_path / "bag"
+    recorder = start([executable("cf_recorder", "recorder_node"), *common, "-p",
+                      "controller:=idm", "-p", f"summary_path:={summary}", "-p",
+                      f"bag_path:={bag}"], log)
+    return common, log, recorder, summary, bag
+
+
+def finish(processes):
+    for process in processes:
+        if process.poll() is None:
+            process.send_signal(signal.SIGINT)
+            try:
+                process.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                process.kill()
+
+
+def test_bad_commands_are_rejected_clipped_or_discarded_and_counted(tmp_path):
+    def answer(fake, step):
+        kind = step % 5
+        if kind == 0:
+            fake.send(step, math.nan)
+        elif kind == 1:
+            fake.send(step, math.inf if step % 2 else -math.inf)
+        elif kind == 2:
+            fake.send(step, 1e9)
+        elif kind == 3:
+            fake.send(step, 0.5, vehicle="av_1")  # wrong vehicle on av_0's topic
+            fake.send(step, 0.25)
+        else:
+            fake.send(step + 1, 0.5)              # a future step
+            fake.send(step - 1, 0.5)              # a past step: late
+            fake.send(step, 0.125)
+    common, log, recorder, summary_path, bag = graph_without_controllers(tmp_path, 100, 0.5)
+    fake = FakeController(answer)
+    bridge = start([executable("cf_bridge", "bridge_node"), *common], log)
+    try:
+        fake.spin_until(recorder)
+    finally:
+        finish([bridge, recorder])
+        fake.close()
+    summary = json.loads(summary_path.read_text())
+    assert summary["steps_recorded"] == 100
+    assert summary["rejected_commands"] == 80      # NaN, inf, wrong id, future: 20 each
+    assert summary["clipped_commands"] == 20
+    assert summary["late_commands"] == 20
+    assert summary["fallback_steps"] == 40          # NaN and inf steps: SUMO drove
+    assert summary["collisions"] == 0
+    snapshots = read_bag(bag)["/traffic/snapshot"]
+    for snapshot in snapshots:
+        index = [v.vehicle_id for v in snapshot.vehicles].index("av_0")
+        applied = snapshot.applied_accel[index]
+        assert math.isfinite(applied) and -3.0 - 1e-9 <= applied <= 3.0 + 1e-9
+        if snapshot.step % 5 in (3, 4):
+            assert snapshot.commanded_accel[index] == (0.25 if snapshot.step % 5 == 3 else 0.125)
+
+
+def test_slow_controller_answers_are_never_applied_to_a_later_step(tmp_path):
+    slow_steps = {5, 10, 15}
+
+    def answer(fake, step):
+        value = 0.01 * step
+        if step in slow_steps:
+            fake.delayed.append((time.monotonic() + 0.3, step, value))
+        else:
+            fake.send(step, value)
+    common, log, recorder, summary_path, bag = graph_without_controllers(tmp_path, 400, 0.1)
+    fake = FakeController(answer)
+    bridge = start([executable("cf_bridge", "bridge_node"), *common], log)
+    try:
+        fake.spin_until(recorder)
+    finally:
+        finish([bridge, recorder])
+        fake.close()
+    summary = json.loads(summary_path.read_text())
+    assert summary["fallback_steps"] == 3
+    assert summary["late_commands"] == 3
+    for snapshot in read_bag(bag)["/traffic/snapshot"]:
+        index = [v.vehicle_id for v in snapshot.vehicles].index("av_0")
+        commanded = snapshot.commanded_accel[index]
+        if snapshot.step in slow_steps:
+            assert math.isnan(commanded) and snapshot.fallback[index]
+        else:
+            assert commanded == pytest.approx(0.01 * snapshot.step)
+
+
+def cpu_seconds(pid):
+    fields = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def test_controllers_and_recorder_idle_and_exit_cleanly_when_the_bridge_dies(tmp_path):
+    experiment = make_experiment("platoon", "idm", {"steps": 20000, "num_controlled": 2,
+                                                    "road_length": 60000.0})
+    params = tmp_path / "params.yaml"
+    params.write_text(yaml.safe_dump(params_document(experiment, {}, GraphOptions())))
+    common = ["--ros-args", "--params-file", str(params)]
+    log = open(tmp_path / "graph.log", "w")
+    others = [start([executable("cf_recorder", "recorder_node"), *common, "-p",
+                     f"summary_path:={tmp_path / 'summary.json'}"], log)]
+    others += [start([executable("cf_controller", "controller_node"), *common, "-r",
+                      f"__node:=controller_{v}", "-p", f"vehicle_id:={v}"], log)
+               for v in ("av_0", "av_1")]
+    bridge = start([executable("cf_bridge", "bridge_node"), *common], log)
+    try:
+        wait_for_sim_time(3.0)
+        bridge.send_signal(signal.SIGKILL)
+        bridge.wait(timeout=10)
+        time.sleep(1.0)
+        before = [cpu_seconds(p.pid) for p in others]
+        time.sleep(2.0)
+        used = [cpu_seconds(p.pid) - b for p, b in zip(others, before)]
+        assert all(u < 0.2 for u in used), used   # waiting, not spinning
+        assert all(p.poll() is None for p in others)
+        for process in others:
+            process.send_signal(signal.SIGINT)
+        assert [p.wait(timeout=10) for p in others] == [0, 0, 0]
+    finally:
+        finish([bridge, *others])
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert 0 < summary["steps_recorded"] < 20000
+
+
+def test_two_graphs_on_different_domains_do_not_see_each_other():
+    base = int(os.environ["ROS_DOMAIN_ID"])
+    experiments = [make_experiment("platoon", model, {"steps": 300, "num_controlled": 2})
+                   for model in ("idm", "bcm")]
+    results = [None, None]
+
+    def run(index):
+        results[index] = run_graph(experiments[index], {},
+                                   GraphOptions(domain_id=(base + 1 + index) % 100 + 1))
+    threads = [threading.Thread(target=run, args=(i,)) for i in range(2)]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join(timeout=300)
+    for experiment, ros in zip(experiments, results):
+        direct = run_direct(experiment)
+        assert ros["fallback_steps"] == 0 and ros["rejected_commands"] == 0
+        assert ros["late_commands"] == 0
+        for key in FIGURE_KEYS:
+            if key in direct:
+                assert ros[key] == direct[key], key
