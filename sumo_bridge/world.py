@@ -10,7 +10,9 @@ detects collisions on real overlap.
 from __future__ import annotations
 
 import math
+import shutil
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Iterable, Mapping
 
 import numpy as np
@@ -58,12 +60,35 @@ def sumo_command_line(scenario: BuiltScenario, seed: int, binary: str = "sumo") 
             "--time-to-teleport", "-1", "--default.speeddev", "0", *scenario.extra_args]
 
 
+def sumo_binary(gui: bool) -> str:
+    """The sumo (or sumo-gui) executable that ships with eclipse-sumo, else from PATH."""
+    name = "sumo-gui" if gui else "sumo"
+    try:
+        import sumo  # eclipse-sumo wheel
+        candidate = Path(sumo.SUMO_HOME) / "bin" / name
+        if candidate.exists():
+            return str(candidate)
+    except ImportError:
+        pass
+    return shutil.which(name) or name
+
+
 class World:
-    """One SUMO simulation of a built scenario (libsumo: one per process)."""
+    """One SUMO simulation of a built scenario.
+
+    ``backend`` ``libsumo`` (default) runs SUMO in this process (one per process);
+    ``traci`` drives a separate SUMO process over a socket (what FLOW and the paper's code
+    do), and with ``gui`` that process is sumo-gui, to watch a run where a display exists.
+    """
 
     def __init__(self, scenario: BuiltScenario) -> None:
-        import libsumo  # the only libsumo import of the project
-        self._sumo = libsumo
+        self.backend = scenario.parameters.backend
+        if self.backend == "traci":
+            import traci
+            self._sumo = traci
+        else:
+            import libsumo  # SUMO is imported here only, nowhere else in the project
+            self._sumo = libsumo
         self.scenario = scenario
         self.controllable_ids: tuple[str, ...] = scenario.controllable_ids
         self._controllable = frozenset(scenario.controllable_ids)
@@ -81,7 +106,8 @@ class World:
         """Start the scenario afresh; return the states at step 0."""
         seed = self.scenario.parameters.seed if seed is None else seed
         self.close()
-        self._sumo.start(sumo_command_line(self.scenario, seed))
+        gui = self.scenario.parameters.gui and self.backend == "traci"
+        self._sumo.start(sumo_command_line(self.scenario, seed, sumo_binary(gui)))
         self._running = True
         self._rng = np.random.default_rng(seed)
         self.step_index = 0

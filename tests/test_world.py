@@ -133,3 +133,12 @@ def test_same_seed_same_summary():
     assert first == second
     other = run_direct(make_experiment("ring", "idm", {"steps": 800, "seed": 1}))
     assert other["controlled"] != first["controlled"]  # the seed drives the human noise
+
+
+def test_traci_backend_gives_the_same_summary_as_libsumo():
+    values = {"steps": 200}
+    in_process = run_direct(make_experiment("ring_ramps", "idm", values))
+    over_socket = run_direct(make_experiment("ring_ramps", "idm", {**values, "backend": "traci"}))
+    for key in ("controlled", "vehicles", "collisions", "clipped_commands"):
+        assert over_socket[key] == in_process[key]
+    assert over_socket["params"]["scenario"]["backend"] == "traci"

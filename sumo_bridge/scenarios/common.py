@@ -44,6 +44,9 @@ class ScenarioParameters:
                                      minimum=0.1, maximum=5.0)
     emergency_decel: float = parameter(6.0, "strongest braking the vehicles can do, used only "
                                        "by the safety shield (m/s^2)", minimum=0.5, maximum=15.0)
+    backend: str = parameter("libsumo", "how the World drives SUMO: in-process libsumo or "
+                             "TraCI over a socket", choices=("libsumo", "traci"))
+    gui: bool = parameter(False, "with backend traci: run sumo-gui to watch (needs a display)")
     safety_shield: bool = parameter(False, "filter every command through the safe-distance "
                                     "shield (off: the models are measured raw, as in the paper)")
 
@@ -200,7 +203,8 @@ def generator_digest() -> str:
 def parameters_key(params: ScenarioParameters) -> dict:
     """What the generated files depend on: every parameter but the seed, and the code."""
     key = as_dict(params)
-    key.pop("seed", None)
+    for runtime_only in ("seed", "backend", "gui", "safety_shield"):
+        key.pop(runtime_only, None)
     key["type"] = type(params).__name__
     key["generator"] = generator_digest()
     return key
