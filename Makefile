@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.setup-complete
 
-.PHONY: setup test run clean
+.PHONY: setup test run reproduce clean
 
 setup: $(STAMP)
 
@@ -23,6 +23,11 @@ test: setup
 
 run: setup
 	$(PY) scripts/compare.py --scenario ring_ramps --out results/make-run
+
+reproduce: setup
+	rm -rf results/evaluation
+	$(PY) scripts/evaluate.py --suite all --out results/evaluation
+	$(PY) scripts/results_report.py --results results/evaluation --doc docs/RESULTS.md
 
 clean:
 	rm -rf build $(VENV)

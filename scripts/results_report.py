@@ -1,0 +1,64 @@
+#!/usr/bin/env python3
+"""Write the generated part of docs/RESULTS.md from an evaluate.py output folder.
+
+  scripts/results_report.py [--results results] [--doc docs/RESULTS.md]
+
+Copies each suite's table and figures (to docs/figures/SUITE/) between the
+``<!-- generated:begin -->`` and ``<!-- generated:end -->`` markers; the hand-written
+reading around them is kept as it is.
+"""
+from __future__ import annotations
+
+import argparse
+import shutil
+import sys
+from pathlib import Path
+
+BEGIN, END = "<!-- generated:begin -->", "<!-- generated:end -->"
+SUITES = ("closed_loop", "perturbation", "perturbation_080", "ring_waves")
+FIGURES = {"ttc_distribution": "TTC distribution (paper Fig. 3)",
+           "headway_over_time": "Headway over time (Fig. 4)",
+           "accel_over_time": "Acceleration over time (Fig. 5)",
+           "space_time": "Space-time diagram (Fig. 6)",
+           "string_stability": "String stability along the platoon",
+           "speed_spread": "Speed spread across the ring (stop-and-go waves)"}
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--results", default="results")
+    parser.add_argument("--doc", default="docs/RESULTS.md")
+    args = parser.parse_args()
+    results, doc = Path(args.results), Path(args.doc)
+    parts = []
+    for suite in SUITES:
+        folder = results / suite
+        if not (folder / "table.md").exists():
+            continue
+        parts.append(folder.joinpath("table.md").read_text().replace("## ", "### ", 1))
+        target = doc.parent / "figures" / suite
+        target.mkdir(parents=True, exist_ok=True)
+        for name, caption in FIGURES.items():
+            figure = folder / f"{name}.png"
+            if figure.exists():
+                shutil.copy2(figure, target / figure.name)
+                parts.append(f"![{caption}](figures/{suite}/{figure.name})\n")
+    if not parts:
+        print(f"results_report.py: error: no suite tables under {results}", file=sys.stderr)
+        return 2
+    generated = f"{BEGIN}\n\n" + "\n".join(parts) + f"\n{END}"
+    text = doc.read_text() if doc.exists() else f"# Results\n\n{BEGIN}\n{END}\n"
+    if BEGIN in text and END in text:
+        head, rest = text.split(BEGIN, 1)
+        tail = rest.split(END, 1)[1]
+        text = head + generated + tail
+    else:
+        text = text.rstrip() + "\n\n" + generated + "\n"
+    doc.write_text(text)
+    print(f"wrote {doc}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
