@@ -13,6 +13,7 @@ nodes' parameter services just before step round(T/dt) is published, so they lan
 """
 from __future__ import annotations
 
+import json
 import math
 import sys
 import time
@@ -40,6 +41,20 @@ from sumo_bridge.world import StepOutcome, World
 MODES = ("lockstep", "realtime")
 
 
+def write_step_stats(path: str, step_times: list[float], wait_times: list[float]) -> None:
+    """Median and p99 of the wall time per step and of the wait for commands (ms)."""
+    def figures(values: list[float]) -> dict:
+        if not values:
+            return {}
+        ordered = sorted(values)
+        pick = lambda q: ordered[min(len(ordered) - 1, int(q * len(ordered)))] * 1e3  # noqa: E731
+        return {"median_ms": pick(0.5), "p99_ms": pick(0.99), "mean_ms":
+                sum(values) / len(values) * 1e3, "max_ms": ordered[-1] * 1e3}
+    with open(path, "w") as handle:
+        json.dump({"steps": len(step_times), "step": figures(step_times),
+                   "wait_for_commands": figures(wait_times)}, handle, indent=2)
+
+
 class BridgeNode(Node):
     """Owns the World; publishes states and snapshots; applies commands."""
 
@@ -62,6 +77,9 @@ class BridgeNode(Node):
         self.real_time_factor = declare_plain(self, "real_time_factor", 1.0, "realtime mode: "
                                               "simulated seconds per wall second",
                                               read_only=True, minimum=0.01, maximum=1000.0)
+        self.stats_path = declare_plain(self, "stats_path", "", "write per-step timing "
+                                        "statistics (JSON) here at the end ('' for none)",
+                                        read_only=True)
         swaps = declare_plain(self, "swap_schedule", [""], "model changes 'T:VEHICLE=MODEL' "
                               "or 'T:MODEL' (all vehicles)", read_only=True)
         self.swaps = sorted((parse_swap(s, self.scenario.dt) for s in swaps if s),
@@ -203,14 +221,17 @@ class BridgeNode(Node):
         states = self.world.reset()
         period = self.built.dt / self.real_time_factor
         next_tick = time.monotonic()
+        step_times, wait_times = [], []
         try:
             while not self.world.done and rclpy.ok():
                 step = self.world.step_index
                 self._apply_swaps(step)
                 self.received = {}
+                started = time.perf_counter()
                 self._publish_step(states)
                 if self.mode == "lockstep":
                     self._wait_lockstep(step)
+                    wait_times.append(time.perf_counter() - started)
                 else:
                     next_tick += period
                     while (remaining := next_tick - time.monotonic()) > 0.0:
@@ -222,11 +243,14 @@ class BridgeNode(Node):
                 self.late_commands += self.step_late
                 self.step_late = self.step_future = 0
                 states = self.world.states()
+                step_times.append(time.perf_counter() - started)
             self.snapshot_publisher.wait_for_all_acked(rclpy.duration.Duration(seconds=10.0))
             counters = self.world.counters
             self.get_logger().info(
                 f"done: {self.world.step_index} steps, {counters.collisions} collisions, "
                 f"{counters.fallback_steps} fallback steps, {self.late_commands} late commands")
+            if self.stats_path:
+                write_step_stats(self.stats_path, step_times, wait_times)
         finally:
             self.world.close()
 

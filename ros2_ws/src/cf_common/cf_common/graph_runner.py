@@ -45,6 +45,7 @@ class GraphOptions:
     timeout_s: float = 3600.0
     log_dir: Path | None = None
     domain_id: int | None = None  # ROS_DOMAIN_ID for this graph (default: inherited)
+    profile: bool = False         # add "graph_stats": step timing, start-up, peak memory
 
 
 def params_document(experiment: Experiment, model_values: dict[str, dict[str, Any]],
@@ -58,6 +59,17 @@ def params_document(experiment: Experiment, model_values: dict[str, dict[str, An
     if options.swaps:
         bridge["swap_schedule"] = list(options.swaps)
     return {"/**": {"ros__parameters": shared}, "sumo_bridge": {"ros__parameters": bridge}}
+
+
+def _peak_kb(pid: int) -> int:
+    """VmHWM (peak resident memory) of a live process, in kB; 0 once it is gone."""
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1])
+    except OSError:
+        pass
+    return 0
 
 
 def _stop(process: subprocess.Popen, grace_s: float = 5.0) -> None:
@@ -85,6 +97,7 @@ def run_graph(experiment: Experiment, model_values: dict[str, dict[str, Any]],
         params = folder / "params.yaml"
         params.write_text(yaml.safe_dump(params_document(experiment, model_values, options)))
         summary_path = folder / "summary.json"
+        started_unix = time.time()
         common = ["--ros-args", "--params-file", str(params)]
         processes: list[tuple[str, subprocess.Popen]] = []
 
@@ -113,9 +126,16 @@ def run_graph(experiment: Experiment, model_values: dict[str, dict[str, Any]],
                         executable("cf_controller", "controller_node"), *common,
                         "-r", f"__node:=controller_{vehicle_id}",
                         "-p", f"vehicle_id:={vehicle_id}", "-p", f"model:={model}"])
-            bridge = start("bridge", [executable("cf_bridge", "bridge_node"), *common])
+            stats_path = folder / "bridge_stats.json"
+            bridge = start("bridge", [executable("cf_bridge", "bridge_node"), *common,
+                                      *(["-p", f"stats_path:={stats_path}"]
+                                        if options.profile else [])])
             deadline = time.monotonic() + options.timeout_s
+            peak_kb: dict[str, int] = {}
             while bridge.poll() is None and time.monotonic() < deadline:
+                if options.profile:
+                    for label, process in processes:
+                        peak_kb[label] = max(peak_kb.get(label, 0), _peak_kb(process.pid))
                 time.sleep(0.02)
             if bridge.poll() is None:
                 _stop(bridge)
@@ -135,4 +155,11 @@ def run_graph(experiment: Experiment, model_values: dict[str, dict[str, Any]],
                 tails.append(f"{label}: {lines[-1] if lines else 'no output'}")
             codes = ", ".join(f"{label} exited {p.returncode}" for label, p in processes)
             raise RuntimeError("the ROS graph failed: " + "; ".join(tails) + f" ({codes})")
-        return json.loads(summary_path.read_text())
+        summary = json.loads(summary_path.read_text())
+        if options.profile:
+            first = summary.get("first_snapshot_unix")
+            summary["graph_stats"] = {
+                "startup_s": (first - started_unix) if first else None,
+                "peak_rss_mb": {k: v / 1024 for k, v in peak_kb.items()},
+                **(json.loads(stats_path.read_text()) if stats_path.exists() else {})}
+        return summary

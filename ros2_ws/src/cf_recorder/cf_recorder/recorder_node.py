@@ -69,6 +69,7 @@ class RecorderNode(Node):
         self.current: dict[str, str] = {}
         self.last_step = -1
         self.first_wall: float | None = None
+        self.first_unix: float | None = None
         self.last_wall = 0.0
         self.finished = False
         self.bag = None
@@ -107,6 +108,7 @@ class RecorderNode(Node):
         now = time.perf_counter()
         if self.first_wall is None:
             self.first_wall = now
+            self.first_unix = time.time()
         self.last_wall = now
         states, applied = {}, {}
         for index, vehicle in enumerate(message.vehicles):
@@ -152,6 +154,7 @@ class RecorderNode(Node):
         summary["steps_recorded"] = self.last_step + 1
         summary["late_commands"] = self.counts["late"]
         summary["controller_timeline"] = self.timeline
+        summary["first_snapshot_unix"] = self.first_unix
         path = Path(self.summary_path)
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(json.dumps(summary, indent=2) + "\n")
