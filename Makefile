@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.setup-complete
 
-.PHONY: setup test run reproduce clean
+.PHONY: setup test run reproduce bench clean
 
 setup: $(STAMP)
 
@@ -20,6 +20,9 @@ $(STAMP): requirements.txt pyproject.toml scripts/build_msgs.py scripts/build_ro
 
 test: setup
 	$(PY) -m pytest -q
+
+bench: setup
+	$(PY) scripts/bench.py
 
 run: setup
 	$(PY) scripts/compare.py --scenario ring_ramps --out results/make-run

@@ -42,6 +42,11 @@ class ScenarioParameters:
         minimum=1.0, maximum=10000.0)
     human_headway: float = parameter(HUMAN_TIME_HEADWAY_S, "time headway of human IDM drivers (s)",
                                      minimum=0.1, maximum=5.0)
+    human_max_accel: float = parameter(IDM_DEFAULTS.max_accel, "IDM a of the human drivers "
+                                       "(m/s^2)", minimum=0.1, maximum=10.0)
+    human_comfortable_decel: float = parameter(IDM_DEFAULTS.comfortable_decel, "IDM b of the "
+                                               "human drivers (m/s^2)", minimum=0.1,
+                                               maximum=10.0)
     emergency_decel: float = parameter(6.0, "strongest braking the vehicles can do, used only "
                                        "by the safety shield (m/s^2)", minimum=0.5, maximum=15.0)
     backend: str = parameter("libsumo", "how the World drives SUMO: in-process libsumo or "
@@ -108,16 +113,20 @@ def vehicle_types_xml(params: ScenarioParameters) -> str:
     are the actuator limits so SUMO's fallback respects the same vehicle limits.
     """
     idm = IDM_DEFAULTS
-    common = (f'carFollowModel="IDM" accel="{idm.max_accel}" decel="{idm.comfortable_decel}" '
-              f'minGap="{idm.min_gap}" delta="{idm.delta}" length="{idm.vehicle_length}" '
-              'speedFactor="1" speedDev="0" sigma="0" maxSpeed="60" ')
+
+    def idm_type(accel: float, decel: float) -> str:
+        return (f'carFollowModel="IDM" accel="{accel}" decel="{decel}" '
+                f'minGap="{idm.min_gap}" delta="{idm.delta}" length="{idm.vehicle_length}" '
+                'speedFactor="1" speedDev="0" sigma="0" maxSpeed="60" ')
+    controlled = idm_type(idm.max_accel, idm.comfortable_decel)
+    human = idm_type(params.human_max_accel, params.human_comfortable_decel)
     brake = -params.accel_min
     return "\n".join([
-        f'  <vType id="{CONTROLLED_TYPE}" {common}tau="{params.target_headway}" '
+        f'  <vType id="{CONTROLLED_TYPE}" {controlled}tau="{params.target_headway}" '
         f'emergencyDecel="{max(brake, idm.comfortable_decel)}" color="1,0,0"/>',
-        f'  <vType id="{HUMAN_TYPE}" {common}tau="{params.human_headway}" '
+        f'  <vType id="{HUMAN_TYPE}" {human}tau="{params.human_headway}" '
         f'emergencyDecel="9" color="0.6,0.6,0.6"/>',
-        f'  <vType id="{LEADER_TYPE}" {common}tau="{params.human_headway}" '
+        f'  <vType id="{LEADER_TYPE}" {controlled}tau="{params.human_headway}" '
         f'emergencyDecel="9" color="0,0,1"/>',
     ])
 

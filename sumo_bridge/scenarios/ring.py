@@ -36,6 +36,13 @@ class RingParameters(ScenarioParameters):
                                    maximum=50.0)
     initial_speed: float = parameter(0.0, "initial speed of every vehicle (m/s)", minimum=0.0,
                                      maximum=50.0)
+    # FLOW's human IDM (a = 1, b = 1.5, T = 1 s): string-unstable, so waves grow
+    human_headway: float = parameter(1.0, "time headway of the human IDM drivers (s)",
+                                     minimum=0.1, maximum=5.0)
+    human_max_accel: float = parameter(1.0, "IDM a of the human drivers (m/s^2)", minimum=0.1,
+                                       maximum=10.0)
+    human_comfortable_decel: float = parameter(1.5, "IDM b of the human drivers (m/s^2)",
+                                               minimum=0.1, maximum=10.0)
 
     def validate(self) -> None:
         super().validate()

@@ -1,0 +1,142 @@
+#!/usr/bin/env python3
+"""Measure the stack against its anchors in one run; write docs/PERFORMANCE.md and a JSON record.
+
+  scripts/bench.py [--steps 2000] [--out docs/PERFORMANCE.md] [--json results/bench.json]
+
+Measures, on this machine and in this run: steps/s of the in-process loop over libsumo and
+over TraCI (the peers' way), of the lockstep ROS graph on ring_ramps with 5 controller
+processes + the recorder and with all controllers in one container process; the same
+graph on long rings of 50 and 200 vehicles (half controllable, container); per-step latency
+(median, p99) and the bridge's wait for commands; controller inference time per model;
+graph start-up time and peak memory per node; training throughput.
+Runs vary by about ±40 % on a 2-core machine: compare figures of one run only.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+import numpy as np
+
+from policies.experiment import make_experiment, run_direct
+from policies.observation import Observation
+from policies.registry import MODELS, make_controller
+from policies.models.rl import shipped_checkpoint
+from sumo_bridge.parameters import ParameterError
+
+
+def inference_us(name: str, repeats: int = 3000) -> float | None:
+    try:
+        controller = make_controller(name, target_headway=1.26)
+    except ParameterError:
+        return None
+    rng = np.random.default_rng(0)
+    observations = [Observation(speed=float(v), leader_gap=float(g),
+                                leader_relative_speed=float(d), follower_gap=float(g) + 3.0,
+                                follower_relative_speed=float(-d), target_speed=28.0,
+                                previous_accel=0.0, dt=0.1)
+                    for v, g, d in zip(rng.uniform(0, 30, repeats), rng.uniform(5, 100, repeats),
+                                       rng.uniform(-5, 5, repeats))]
+    if controller.joint:
+        from sumo_bridge.vehicle_state import VehicleState
+        states = {f"av_{i}": VehicleState(f"av_{i}", 0, 0.0, 0.0, 20.0, 0.0, 5.0, 28.0,
+                                          True, "x", 30.0, 19.0, 5.0, True, "y", 30.0, 20.0)
+                  for i in range(5)}
+        members = list(states)
+        started = time.perf_counter()
+        for _ in range(repeats // 5):
+            controller.command_group(members, states, 0.1)
+        return (time.perf_counter() - started) / (repeats // 5) / 5 * 1e6
+    started = time.perf_counter()
+    for obs in observations:
+        controller.command(obs)
+    return (time.perf_counter() - started) / repeats * 1e6
+
+
+def training_rate(steps: int = 3000) -> dict:
+    from policies.learning.trainer import TrainConfig, Trainer
+    import tempfile
+    with tempfile.TemporaryDirectory() as folder:
+        config = TrainConfig(agent="bcm_dlrl", algo="td3", episodes=1, steps=steps, out=folder,
+                             warmup_steps=200, eval_every=0, save_every=0, train_every=2)
+        trainer = Trainer(config)
+        started = time.perf_counter()
+        trainer.train()
+        wall = time.perf_counter() - started
+    return {"env_steps_per_s": trainer.env_steps / wall,
+            "updates_per_s": trainer.learner.updates / wall,
+            "note": "bcm_dlrl TD3, 128-128, batch 128, one update per 2 environment steps"}
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--steps", type=int, default=2000)
+    parser.add_argument("--out", default="docs/PERFORMANCE.md")
+    parser.add_argument("--json", default="results/bench.json")
+    args = parser.parse_args()
+    from cf_common.graph_runner import GraphOptions, run_graph
+    record: dict = {"machine": {"python": platform.python_version(), "cpus": __import__("os").cpu_count()},
+                    "steps": args.steps}
+    base = {"steps": args.steps}
+    ring_ramps = make_experiment("ring_ramps", "idm", base)
+    record["direct_libsumo"] = run_direct(ring_ramps)["steps_per_s"]
+    traci_steps = min(args.steps, 1000)
+    record["direct_traci"] = run_direct(make_experiment(
+        "ring_ramps", "idm", {"steps": traci_steps, "backend": "traci"}))["steps_per_s"]
+    graphs = {}
+    for label, container in (("ros_processes", False), ("ros_container", True)):
+        summary = run_graph(ring_ramps, {}, GraphOptions(container=container, profile=True))
+        graphs[label] = {"steps_per_s": summary["steps_per_s"], **summary["graph_stats"]}
+    for vehicles in (50, 200):
+        experiment = make_experiment("ring", "idm", {
+            "steps": max(300, args.steps // 4), "num_vehicles": vehicles,
+            "num_controlled": vehicles // 2, "ring_length": 12.0 * vehicles})
+        summary = run_graph(experiment, {}, GraphOptions(container=True, profile=True))
+        graphs[f"ring_{vehicles}_container"] = {"steps_per_s": summary["steps_per_s"],
+                                                "real_time_factor": summary["steps_per_s"] * 0.1,
+                                                **summary["graph_stats"]}
+    record["graphs"] = graphs
+    record["inference_us"] = {name: inference_us(name) for name in MODELS if name != "sumo"}
+    record["training"] = training_rate()
+    direct, traci_rate = record["direct_libsumo"], record["direct_traci"]
+    ros = graphs["ros_processes"]["steps_per_s"]
+    lines = ["# Performance", "",
+             f"Produced by `scripts/bench.py --steps {args.steps}` on a {record['machine']['cpus']}-core "
+             "machine, all figures from one run (runs vary by about ±40 %: compare within a run).", "",
+             "| loop | steps/s | vs direct libsumo | vs direct TraCI |", "|---|---|---|---|",
+             f"| direct, libsumo (ring_ramps, 5 idm) | {direct:.0f} | 1 | {direct / traci_rate:.1f} |",
+             f"| direct, TraCI (the peers' way) | {traci_rate:.0f} | {traci_rate / direct:.3f} | 1 |"]
+    for label, figures in graphs.items():
+        rate = figures["steps_per_s"]
+        lines.append(f"| {label} | {rate:.0f} | {rate / direct:.3f} | {rate / traci_rate:.2f} |")
+    lines += ["", "| graph | step median ms | step p99 ms | bridge wait median ms | start-up s | "
+              "peak memory MB (bridge / one controller / recorder) |", "|---|---|---|---|---|---|"]
+    for label, f in graphs.items():
+        peak = f.get("peak_rss_mb", {})
+        controller = next((v for k, v in peak.items() if k.startswith("controller")), 0.0)
+        lines.append(f"| {label} | {f['step']['median_ms']:.2f} | {f['step']['p99_ms']:.2f} | "
+                     f"{f['wait_for_commands']['median_ms']:.2f} | {f['startup_s']:.2f} | "
+                     f"{peak.get('bridge', 0):.0f} / {controller:.0f} / {peak.get('recorder', 0):.0f} |")
+    lines += ["", "| model | inference µs per vehicle and step |", "|---|---|"]
+    for name, value in record["inference_us"].items():
+        lines.append(f"| {name} | {'-' if value is None else f'{value:.1f}'} |")
+    t = record["training"]
+    lines += ["", f"Training: {t['env_steps_per_s']:.0f} environment steps/s, "
+              f"{t['updates_per_s']:.0f} gradient updates/s ({t['note']}).", ""]
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text("\n".join(lines) + "\n")
+    Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.json).write_text(json.dumps(record, indent=2))
+    print("\n".join(lines))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
