@@ -16,24 +16,16 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from policies.experiment import make_experiment, run_direct, split_values
+from policies.models.rl import shipped_models
 from policies.run_options import parse_assignments
 from sumo_bridge.parameters import ParameterError
 
 CLASSICAL = ("idm", "gipps", "bcm", "cfm", "sumo")
-LEARNED = ("cfm_clrl", "bcm_clrl", "bcm_dlrl")
 
 
 def available_models(target_headway: float) -> list[str]:
     """Every classical model, and each learned one with a shipped checkpoint for T."""
-    from policies.models.rl import shipped_checkpoint
-    models = list(CLASSICAL)
-    for name in LEARNED:
-        try:
-            shipped_checkpoint(name, target_headway)
-            models.append(name)
-        except ParameterError:
-            pass
-    return models
+    return [*CLASSICAL, *shipped_models(target_headway)]
 COLUMNS = (("headway_mean_s", "headway s"), ("jerk_abs_mean", "|jerk|"),
            ("ttc_median_s", "TTC med s"), ("ttc_min_s", "TTC min s"),
            ("unsafe_ttc_share", "TTC<4 share"), ("speed_mean", "speed m/s"))

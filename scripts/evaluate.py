@@ -23,7 +23,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 import numpy as np
 
 from policies.experiment import make_experiment, new_trajectory, run_direct, split_values
-from policies.models.rl import shipped_checkpoint
+from policies.models.rl import LEARNED_MODELS, shipped_models
 from policies.reporting import figures
 from policies.reporting.tables import aggregate, markdown
 from policies.run_options import parse_assignments
@@ -33,7 +33,6 @@ from sumo_bridge.scenarios import build_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 CLASSICAL = ("idm", "gipps", "bcm", "cfm")
-LEARNED = ("cfm_clrl", "bcm_clrl", "bcm_dlrl")
 
 
 @dataclass(frozen=True)
@@ -70,15 +69,14 @@ SUITES = {
 
 
 def models_for(headway: float, wanted: list[str] | None) -> list[str]:
+    """The wanted models (default all), the learned ones only where a checkpoint exists."""
+    available = shipped_models(headway)
     out = []
-    for name in wanted or [*CLASSICAL, *LEARNED]:
-        if name in LEARNED:
-            try:
-                shipped_checkpoint(name, headway)
-            except ParameterError:
-                print(f"evaluate.py: skipping {name}: no checkpoint for {headway} s",
-                      file=sys.stderr)
-                continue
+    for name in wanted or [*CLASSICAL, *LEARNED_MODELS]:
+        if name in LEARNED_MODELS and name not in available:
+            print(f"evaluate.py: skipping {name}: no checkpoint for {headway} s",
+                  file=sys.stderr)
+            continue
         out.append(name)
     return out
 

@@ -17,24 +17,11 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from policies.experiment import make_experiment, run_direct
-from policies.models.rl import shipped_checkpoint
-from sumo_bridge.parameters import ParameterError
+from policies.models.rl import shipped_models
 
 CLASSICAL = ("idm", "gipps", "bcm", "cfm")
-LEARNED = ("cfm_clrl", "bcm_clrl", "bcm_dlrl")
 CASES = (("ring_ramps", 1.26, {}), ("platoon", 1.26, {"leader_profile": "bangbang"}),
          ("platoon", 0.8, {"leader_profile": "bangbang"}))
-
-
-def learned_available(headway: float) -> list[str]:
-    out = []
-    for name in LEARNED:
-        try:
-            shipped_checkpoint(name, headway)
-            out.append(name)
-        except ParameterError:
-            pass
-    return out
 
 
 def figures(summary: dict) -> dict:
@@ -61,7 +48,7 @@ def main() -> int:
     for scenario, headway, extra in CASES:
         values = {"steps": args.steps, "target_headway": headway, **extra}
         results = {}
-        for model in (*CLASSICAL, *learned_available(headway)):
+        for model in (*CLASSICAL, *shipped_models(headway)):
             results[model] = figures(run_direct(make_experiment(scenario, model, values)))
         lines += [f"### {scenario}, target headway {headway} s", "",
                   "| model | headway s | mean abs jerk | TTC<4 share | safety | collisions | "

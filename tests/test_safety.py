@@ -7,11 +7,10 @@ from hypothesis import strategies as st
 
 from policies import metrics
 from policies.experiment import make_experiment, run_direct
-from policies.models.rl import shipped_checkpoint
+from policies.models.rl import shipped_models
 from policies.observation import Observation
 from policies.registry import make_controller
 from policies.safety import ShieldParameters, shield, stopping_slack
-from sumo_bridge.parameters import ParameterError
 
 speeds = st.floats(0.0, 45.0)
 gaps = st.floats(-5.0, 400.0)
@@ -70,18 +69,7 @@ def test_metrics_never_raise_and_stay_in_range(gap, speed, leader_speed, length)
     assert metrics.comfort_term(metrics.jerk(3.0, -3.0, 0.1)) == pytest.approx(-1.0)
 
 
-def learned_models(headway):
-    out = []
-    for name in ("cfm_clrl", "bcm_clrl", "bcm_dlrl"):
-        try:
-            shipped_checkpoint(name, headway)
-            out.append(name)
-        except ParameterError:
-            pass
-    return out
-
-
-@pytest.mark.parametrize("model", [*CLASSICAL, *learned_models(1.26)])
+@pytest.mark.parametrize("model", [*CLASSICAL, *shipped_models(1.26)])
 def test_shield_prevents_collisions_under_hardest_leader_braking(model):
     values = {"steps": 1200, "leader_profile": "brake", "leader_brake_decel": 6.0,
               "emergency_decel": 6.0, "leader_brake_time": 40.0}

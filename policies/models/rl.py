@@ -21,6 +21,7 @@ from sumo_bridge.parameters import ParameterError, parameter
 from sumo_bridge.vehicle_state import VehicleState
 
 CHECKPOINT_DIR = Path(__file__).resolve().parent.parent / "checkpoints"
+LEARNED_MODELS = ("cfm_clrl", "bcm_clrl", "bcm_dlrl")
 
 
 @dataclass(frozen=True)
@@ -41,6 +42,12 @@ def shipped_checkpoint(agent: str, time_headway: float) -> Path:
         raise ParameterError(f"no shipped {agent} checkpoint for target headway "
                              f"{time_headway:.2f} s (have: {', '.join(have) or 'none'})")
     return path
+
+
+def shipped_models(time_headway: float) -> list[str]:
+    """The learned models that have a shipped checkpoint for ``time_headway``."""
+    return [name for name in LEARNED_MODELS
+            if (CHECKPOINT_DIR / f"{name}_h{time_headway:.2f}.pt").exists()]
 
 
 def resolve_policy(agent: str, parameters: RLParameters) -> LoadedPolicy:
