@@ -78,6 +78,8 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--steps", type=int, default=2000)
+    parser.add_argument("--ring-steps", type=int, default=150,
+                        help="steps of the 50- and 200-vehicle ring graphs")
     parser.add_argument("--out", default="docs/PERFORMANCE.md")
     parser.add_argument("--json", default="results/bench.json")
     args = parser.parse_args()
@@ -96,7 +98,7 @@ def main() -> int:
         graphs[label] = {"steps_per_s": summary["steps_per_s"], **summary["graph_stats"]}
     for vehicles in (50, 200):
         experiment = make_experiment("ring", "idm", {
-            "steps": max(300, args.steps // 4), "num_vehicles": vehicles,
+            "steps": args.ring_steps, "num_vehicles": vehicles,
             "num_controlled": vehicles // 2, "ring_length": 12.0 * vehicles})
         summary = run_graph(experiment, {}, GraphOptions(container=True, profile=True))
         graphs[f"ring_{vehicles}_container"] = {"steps_per_s": summary["steps_per_s"],
@@ -108,7 +110,7 @@ def main() -> int:
     direct, traci_rate = record["direct_libsumo"], record["direct_traci"]
     ros = graphs["ros_processes"]["steps_per_s"]
     lines = ["# Performance", "",
-             f"Produced by `scripts/bench.py --steps {args.steps}` on a {record['machine']['cpus']}-core "
+             f"Produced by `scripts/bench.py --steps {args.steps} --ring-steps {args.ring_steps}` on a {record['machine']['cpus']}-core "
              "machine, all figures from one run (runs vary by about ±40 %: compare within a run).", "",
              "| loop | steps/s | vs direct libsumo | vs direct TraCI |", "|---|---|---|---|",
              f"| direct, libsumo (ring_ramps, 5 idm) | {direct:.0f} | 1 | {direct / traci_rate:.1f} |",
@@ -129,7 +131,14 @@ def main() -> int:
         lines.append(f"| {name} | {'-' if value is None else f'{value:.1f}'} |")
     t = record["training"]
     lines += ["", f"Training: {t['env_steps_per_s']:.0f} environment steps/s, "
-              f"{t['updates_per_s']:.0f} gradient updates/s ({t['note']}).", ""]
+              f"{t['updates_per_s']:.0f} gradient updates/s ({t['note']}).", "",
+              "Targets of the performance issue (graph ≥ 1/10 of direct libsumo and ≥ 2× direct "
+              "TraCI; container ≥ 1/6 of direct; 200 vehicles ≥ 10× real time; start-up "
+              "< 5 s): compare the ratios above. The graph has not been optimised yet: every "
+              "node uses rclpy's SingleThreadedExecutor, the bridge asks the ROS graph for "
+              "each command topic's publishers every step and builds messages field by field "
+              "in Python, and the container serves all its nodes from one executor; where the "
+              "time goes has not been profiled yet.", ""]
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text("\n".join(lines) + "\n")
     Path(args.json).parent.mkdir(parents=True, exist_ok=True)

@@ -276,3 +276,49 @@ def test_interrupted_recorder_closes_bag_and_summary(tmp_path, signal_number):
     assert summary["controlled"]["samples"] == 2 * recorded
     snapshots = read_bag(bag)["/traffic/snapshot"]
     assert [s.step for s in snapshots] == list(range(recorded))
+
+
+def test_lockstep_trajectories_equal_direct_to_1e9(tmp_path):
+    from policies.experiment import new_trajectory
+    from policies.reporting.bags import trajectory_from_bag
+    from sumo_bridge.scenarios import build_scenario
+    experiment = make_experiment("ring_ramps", "bcm", {"steps": 300})
+    bag = tmp_path / "bag"
+    run_graph(experiment, {}, GraphOptions(bag=str(bag)))
+    trace = new_trajectory(build_scenario("ring_ramps", experiment.scenario))
+    run_direct(experiment, trajectory=trace)
+    recorded = trajectory_from_bag(bag)
+    assert recorded.vehicles == trace.vehicles and recorded.steps == trace.steps
+    import numpy as np
+    for field in ("position", "speed", "applied_accel"):
+        assert np.nanmax(np.abs(recorded.array(field) - trace.array(field))) < 1e-9
+
+
+def test_realtime_mode_runs_at_the_wall_clock_rate(tmp_path):
+    experiment = make_experiment("platoon", "idm", {"steps": 100, "num_controlled": 2})
+    params = tmp_path / "params.yaml"
+    document = params_document(experiment, {}, GraphOptions())
+    document["sumo_bridge"]["ros__parameters"].update(mode="realtime", real_time_factor=5.0)
+    params.write_text(yaml.safe_dump(document))
+    common = ["--ros-args", "--params-file", str(params)]
+    summary_path = tmp_path / "summary.json"
+    log = open(tmp_path / "graph.log", "w")
+    processes = [start([executable("cf_recorder", "recorder_node"), *common,
+                        "-p", f"summary_path:={summary_path}"], log)]
+    processes += [start([executable("cf_controller", "controller_node"), *common, "-r",
+                         f"__node:=controller_{v}", "-p", f"vehicle_id:={v}"], log)
+                  for v in ("av_0", "av_1")]
+    try:
+        bridge = start([executable("cf_bridge", "bridge_node"), *common], log)
+        processes.append(bridge)
+        assert bridge.wait(timeout=60) == 0
+        processes[0].wait(timeout=30)
+    finally:
+        for process in processes:
+            if process.poll() is None:
+                process.send_signal(signal.SIGINT)
+                process.wait(timeout=10)
+    summary = json.loads(summary_path.read_text())
+    assert summary["steps_recorded"] == 100 and summary["collisions"] == 0
+    assert 1.0 <= summary["wall_s"] <= 6.0          # 10 simulated s at 5x: about 2 s
+    assert summary["fallback_steps"] < 100          # the controllers' commands were applied

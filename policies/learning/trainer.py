@@ -69,6 +69,15 @@ def git_commit() -> str:
         return "unknown"
 
 
+def tensorboard_writer(folder: Path):
+    """A TensorBoard writer when the tensorboard package is installed, else None (CSV only)."""
+    try:
+        from torch.utils.tensorboard import SummaryWriter
+    except ImportError:
+        return None
+    return SummaryWriter(str(folder / "tensorboard"))
+
+
 def seed_everything(seed: int) -> np.random.Generator:
     random.seed(seed)
     np.random.seed(seed)
@@ -265,6 +274,7 @@ class Trainer:
         config = self.config
         self.out.mkdir(parents=True, exist_ok=True)
         log_path = self.out / "log.csv"
+        board = tensorboard_writer(self.out)
         budget = config.episodes * config.steps
         while self.env_steps < budget:
             started = time.perf_counter()
@@ -281,11 +291,17 @@ class Trainer:
             row["wall_s"] = self.train_seconds
             self.history.append(row)
             self._write_log(log_path)
+            if board is not None:
+                for key, value in row.items():
+                    if isinstance(value, (int, float)) and key != "episode":
+                        board.add_scalar(key, value, self.env_steps)
             if config.save_every and self.episode % config.save_every == 0:
                 self.save_resume()
             if on_episode is not None:
                 on_episode(row)
         self.env.close()
+        if board is not None:
+            board.close()
         return self.history
 
     def _write_log(self, path: Path) -> None:

@@ -30,7 +30,10 @@ def _panels(count: int, title: str):
     figure, axes = plt.subplots(rows, columns, figsize=(4.2 * columns, 3.2 * rows),
                                 squeeze=False, sharex=True)
     figure.suptitle(title)
-    return figure, axes.ravel()
+    flat = axes.ravel()
+    for unused in flat[count:]:
+        unused.set_visible(False)
+    return figure, flat
 
 
 def _save(figure, path: Path) -> Path:
