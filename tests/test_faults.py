@@ -3,7 +3,6 @@ import json
 import math
 import os
 import signal
-import subprocess
 import threading
 import time
 
@@ -17,7 +16,7 @@ from cf_common.graph_runner import GraphOptions, executable, params_document, ru
 from cf_common.qos import CONTROL_QOS  # noqa: E402
 from cf_msgs.msg import AccelCommand, VehicleState  # noqa: E402
 from policies.experiment import make_experiment, run_direct  # noqa: E402
-from test_graph import FIGURE_KEYS, read_bag, start, wait_for_sim_time  # noqa: E402
+from test_graph import FIGURE_KEYS, read_bag, start, stop_all, wait_for_sim_time  # noqa: E402
 
 
 class FakeController:
@@ -71,16 +70,6 @@ def graph_without_controllers(tmp_path, steps, timeout):
     return common, log, recorder, summary, bag
 
 
-def finish(processes):
-    for process in processes:
-        if process.poll() is None:
-            process.send_signal(signal.SIGINT)
-            try:
-                process.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                process.kill()
-
-
 def test_bad_commands_are_rejected_clipped_or_discarded_and_counted(tmp_path):
     def answer(fake, step):
         kind = step % 5
@@ -103,7 +92,7 @@ def test_bad_commands_are_rejected_clipped_or_discarded_and_counted(tmp_path):
     try:
         fake.spin_until(recorder)
     finally:
-        finish([bridge, recorder])
+        stop_all([bridge, recorder])
         fake.close()
     summary = json.loads(summary_path.read_text())
     assert summary["steps_recorded"] == 100
@@ -136,7 +125,7 @@ def test_slow_controller_answers_are_never_applied_to_a_later_step(tmp_path):
     try:
         fake.spin_until(recorder)
     finally:
-        finish([bridge, recorder])
+        stop_all([bridge, recorder])
         fake.close()
     summary = json.loads(summary_path.read_text())
     assert summary["fallback_steps"] == 3
@@ -182,7 +171,7 @@ def test_controllers_and_recorder_idle_and_exit_cleanly_when_the_bridge_dies(tmp
             process.send_signal(signal.SIGINT)
         assert [p.wait(timeout=10) for p in others] == [0, 0, 0]
     finally:
-        finish([bridge, *others])
+        stop_all([bridge, *others])
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert 0 < summary["steps_recorded"] < 20000
 

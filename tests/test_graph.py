@@ -85,6 +85,18 @@ def start(command, log):
     return subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT)
 
 
+def stop_all(processes, grace_s=10.0):
+    """SIGINT every process still running; SIGKILL what does not exit in time."""
+    for process in processes:
+        if process.poll() is None:
+            process.send_signal(signal.SIGINT)
+            try:
+                process.wait(timeout=grace_s)
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait()
+
+
 def wait_for_sim_time(time_s, timeout_s=60.0):
     """Block until /clock reaches ``time_s`` (a probe node in a private context)."""
     import rclpy
@@ -128,13 +140,7 @@ def test_killed_controller_falls_back_and_run_completes(tmp_path):
         assert bridge.wait(timeout=120) == 0
         processes[0].wait(timeout=30)
     finally:
-        for process in processes:
-            if process.poll() is None:
-                process.send_signal(signal.SIGINT)
-                try:
-                    process.wait(timeout=5)
-                except subprocess.TimeoutExpired:
-                    process.kill()
+        stop_all(processes)
     summary = json.loads(summary_path.read_text())
     assert summary["steps_recorded"] == 2000
     assert summary["collisions"] == 0
@@ -263,13 +269,7 @@ def test_interrupted_recorder_closes_bag_and_summary(tmp_path, signal_number):
         recorder.send_signal(signal_number)
         assert recorder.wait(timeout=30) == 0
     finally:
-        for process in processes:
-            if process.poll() is None:
-                process.send_signal(signal.SIGINT)
-                try:
-                    process.wait(timeout=10)
-                except subprocess.TimeoutExpired:
-                    process.kill()
+        stop_all(processes)
     summary = json.loads(summary_path.read_text())
     recorded = summary["steps_recorded"]
     assert 50 <= recorded < 20000
@@ -314,10 +314,7 @@ def test_realtime_mode_runs_at_the_wall_clock_rate(tmp_path):
         assert bridge.wait(timeout=60) == 0
         processes[0].wait(timeout=30)
     finally:
-        for process in processes:
-            if process.poll() is None:
-                process.send_signal(signal.SIGINT)
-                process.wait(timeout=10)
+        stop_all(processes)
     summary = json.loads(summary_path.read_text())
     assert summary["steps_recorded"] == 100 and summary["collisions"] == 0
     assert 1.0 <= summary["wall_s"] <= 6.0          # 10 simulated s at 5x: about 2 s
