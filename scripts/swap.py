@@ -33,7 +33,7 @@ def main() -> int:
     target.add_argument("--all", action="store_true", help="every controller node found")
     parser.add_argument("-p", dest="params", action="append", default=[],
                         metavar="NAME:=VALUE", help="also set a model parameter")
-    parser.add_argument("--timeout", type=float, default=5.0, help="discovery/service wait (s)")
+    parser.add_argument("--timeout", type=float, default=10.0, help="discovery/service wait (s)")
     args = parser.parse_args()
     try:
         changes = parse_assignments(args.params)
@@ -55,12 +55,17 @@ def main() -> int:
         deadline = time.monotonic() + args.timeout
         wanted = [f"{PREFIX}{v}" for v in args.vehicle]
         names: list[str] = []
+        settle = None  # with --all: keep listening 1 s after the first controller appears
         while time.monotonic() < deadline:
             rclpy.spin_once(node, timeout_sec=0.1)
             names = sorted(n for n in node.get_node_names()
                            if n.startswith(PREFIX) and n != HOST_NODE)
-            if (wanted and set(wanted) <= set(names)) or (args.all and names):
+            if wanted and set(wanted) <= set(names):
                 break
+            if args.all and names:
+                settle = settle or time.monotonic() + 1.0
+                if time.monotonic() >= settle:
+                    break
         targets = wanted or names
         missing = [t for t in targets if t not in names]
         if not targets or missing:

@@ -200,10 +200,12 @@ def test_swap_script_changes_a_running_graph(tmp_path):
                            start_new_session=True)
     try:
         wait_for_sim_time(10.0)
-        rejected = subprocess.run([sys.executable, "scripts/swap.py", "--all", "--model", "pid"],
+        rejected = subprocess.run([sys.executable, "scripts/swap.py", "--all", "--model", "pid",
+                                   "--timeout", "30"],
                                   capture_output=True, text=True, timeout=60)
         assert rejected.returncode == 1 and "unknown model 'pid'" in rejected.stdout
-        swapped = subprocess.run([sys.executable, "scripts/swap.py", "--all", "--model", "bcm"],
+        swapped = subprocess.run([sys.executable, "scripts/swap.py", "--all", "--model", "bcm",
+                                  "--timeout", "30"],
                                  capture_output=True, text=True, timeout=60)
         assert swapped.returncode == 0, swapped.stdout + swapped.stderr
         assert "controller_av_0: set model" in swapped.stdout
