@@ -25,6 +25,7 @@ bench: setup
 	$(PY) scripts/bench.py
 
 run: setup
+	rm -rf results/make-run
 	$(PY) scripts/compare.py --scenario ring_ramps --out results/make-run
 
 reproduce: setup
