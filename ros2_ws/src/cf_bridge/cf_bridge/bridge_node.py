@@ -164,8 +164,9 @@ class BridgeNode(Node):
             if state is not None:
                 self.state_publishers[vehicle_id].publish(state_to_msg(state))
 
-    def _wait_lockstep(self, step: int) -> None:
-        attached = self.attached()
+    def _wait_lockstep(self, step: int, present: dict) -> None:
+        """Wait for every attached controller whose vehicle is in the network this step."""
+        attached = [v for v in self.attached() if v in present]
         deadline = time.monotonic() + self.command_timeout_s
         while any(v not in self.received for v in attached):
             remaining = deadline - time.monotonic()
@@ -230,7 +231,7 @@ class BridgeNode(Node):
                 started = time.perf_counter()
                 self._publish_step(states)
                 if self.mode == "lockstep":
-                    self._wait_lockstep(step)
+                    self._wait_lockstep(step, states)
                     wait_times.append(time.perf_counter() - started)
                 else:
                     next_tick += period

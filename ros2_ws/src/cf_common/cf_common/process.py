@@ -16,10 +16,18 @@ def default_discovery() -> None:
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
 
-def run_node(make_and_spin: Callable[[], None], name: str) -> int:
-    """init, run, and always shut down; a configuration error is one line and exit 2."""
+def run_node(make_and_spin: Callable[[], None], name: str, own_signals: bool = False) -> int:
+    """init, run, and always shut down; a configuration error is one line and exit 2.
+
+    ``own_signals``: rclpy installs no signal handlers; the node handles SIGINT/SIGTERM
+    itself (to stop between callbacks rather than inside one).
+    """
     default_discovery()
-    rclpy.init(args=sys.argv)
+    if own_signals:
+        from rclpy.signals import SignalHandlerOptions
+        rclpy.init(args=sys.argv, signal_handler_options=SignalHandlerOptions.NO)
+    else:
+        rclpy.init(args=sys.argv)
     try:
         make_and_spin()
         return 0

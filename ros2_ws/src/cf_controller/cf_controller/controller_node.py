@@ -34,6 +34,7 @@ from sumo_bridge.parameters import ParameterError
 from sumo_bridge.vehicle_state import state_from_message
 
 MATCH_WAIT_S = 2.0  # first command: wait this long for the bridge to match our publisher
+MEMBER_WAIT_S = 0.2  # CL: after our own state, wait this long for missing group members
 
 
 class ControllerNode(Node):
@@ -82,6 +83,8 @@ class ControllerNode(Node):
         self._group_subscriptions: dict[str, Any] = {}
         self._group_states: dict[int, dict[str, VehicleState]] = {}
         self._answered_step = -1
+        self._absent: set[str] = set()   # group members that stopped sending states
+        self._member_timer = None
         self._update_group()
         self.get_logger().info(f"driving {self.vehicle_id} with {self.controller.name}")
 
@@ -167,12 +170,36 @@ class ControllerNode(Node):
             return
         states = self._group_states.setdefault(step, {})
         states[message.vehicle_id] = state_from_message(message)
-        members = self.group()
-        if self.vehicle_id not in states or any(v not in states for v in members):
+        self._absent.discard(message.vehicle_id)
+        if self.vehicle_id not in states:
             return
+        waiting = [v for v in self.group() if v not in states and v not in self._absent]
+        if not waiting:
+            self._answer_group(step, message)
+        elif self._member_timer is None:
+            self._member_timer = self.create_timer(
+                MEMBER_WAIT_S, lambda: self._give_up_waiting(step, message))
+
+    def _give_up_waiting(self, step: int, message: VehicleState) -> None:
+        """Members still missing after MEMBER_WAIT_S have left: answer without them."""
+        self._cancel_member_timer()
+        if step <= self._answered_step or step not in self._group_states:
+            return
+        states = self._group_states[step]
+        self._absent.update(v for v in self.group() if v not in states)
+        self._answer_group(step, message)
+
+    def _cancel_member_timer(self) -> None:
+        if self._member_timer is not None:
+            self.destroy_timer(self._member_timer)
+            self._member_timer = None
+
+    def _answer_group(self, step: int, message: VehicleState) -> None:
+        self._cancel_member_timer()
+        states = self._group_states[step]
         for old in [s for s in self._group_states if s <= step]:
             del self._group_states[old]
-        accel = self.controller.command_group(members, states, self.dt)[self.vehicle_id]
+        accel = self.controller.command_group(self.group(), states, self.dt)[self.vehicle_id]
         self._answered_step = step
         obs = Observation.from_state(states[self.vehicle_id], self.dt)
         self._publish(message, accel, self.controller.name, obs)  # same stamp and step for all

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import math
+import signal
 import sys
 import time
 from pathlib import Path
@@ -162,20 +163,22 @@ class RecorderNode(Node):
 
 
 def main() -> int:
+    stop = []
+
+    def request_stop(signum: int, frame: object) -> None:
+        stop.append(signum)  # acted on between callbacks: a snapshot is never half-recorded
+
     def spin() -> None:
+        signal.signal(signal.SIGINT, request_stop)
+        signal.signal(signal.SIGTERM, request_stop)
         node = RecorderNode()
         try:
-            while rclpy.ok() and not node.finished:
-                try:
-                    rclpy.spin_once(node, timeout_sec=0.1)
-                except Exception:
-                    if rclpy.ok():
-                        raise
-                    break  # SIGINT/SIGTERM shut the context down mid-wait
+            while not stop and not node.finished:
+                rclpy.spin_once(node, timeout_sec=0.1)
         finally:
             node.finish()
             node.destroy_node()
-    return run_node(spin, "recorder_node")
+    return run_node(spin, "recorder_node", own_signals=True)
 
 
 if __name__ == "__main__":
