@@ -70,6 +70,20 @@ def graph_without_controllers(tmp_path, steps, timeout):
     return common, log, recorder, summary, bag
 
 
+def run_with_fake_controller(tmp_path, steps, timeout, answer):
+    """Recorder and bridge in processes, av_0 answered by ``answer``; (summary, bag)."""
+    common, log, recorder, summary_path, bag = graph_without_controllers(tmp_path, steps,
+                                                                         timeout)
+    fake = FakeController(answer)
+    bridge = start([executable("cf_bridge", "bridge_node"), *common], log)
+    try:
+        fake.spin_until(recorder)
+    finally:
+        stop_all([bridge, recorder])
+        fake.close()
+    return json.loads(summary_path.read_text()), bag
+
+
 def test_bad_commands_are_rejected_clipped_or_discarded_and_counted(tmp_path):
     def answer(fake, step):
         kind = step % 5
@@ -86,15 +100,7 @@ def test_bad_commands_are_rejected_clipped_or_discarded_and_counted(tmp_path):
             fake.send(step + 1, 0.5)              # a future step
             fake.send(step - 1, 0.5)              # a past step: late
             fake.send(step, 0.125)
-    common, log, recorder, summary_path, bag = graph_without_controllers(tmp_path, 100, 0.5)
-    fake = FakeController(answer)
-    bridge = start([executable("cf_bridge", "bridge_node"), *common], log)
-    try:
-        fake.spin_until(recorder)
-    finally:
-        stop_all([bridge, recorder])
-        fake.close()
-    summary = json.loads(summary_path.read_text())
+    summary, bag = run_with_fake_controller(tmp_path, 100, 0.5, answer)
     assert summary["steps_recorded"] == 100
     assert summary["rejected_commands"] == 80      # NaN, inf, wrong id, future: 20 each
     assert summary["clipped_commands"] == 20
@@ -119,15 +125,7 @@ def test_slow_controller_answers_are_never_applied_to_a_later_step(tmp_path):
             fake.delayed.append((time.monotonic() + 0.3, step, value))
         else:
             fake.send(step, value)
-    common, log, recorder, summary_path, bag = graph_without_controllers(tmp_path, 400, 0.1)
-    fake = FakeController(answer)
-    bridge = start([executable("cf_bridge", "bridge_node"), *common], log)
-    try:
-        fake.spin_until(recorder)
-    finally:
-        stop_all([bridge, recorder])
-        fake.close()
-    summary = json.loads(summary_path.read_text())
+    summary, bag = run_with_fake_controller(tmp_path, 400, 0.1, answer)
     assert summary["fallback_steps"] == 3
     assert summary["late_commands"] == 3
     for snapshot in read_bag(bag)["/traffic/snapshot"]:

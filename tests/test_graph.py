@@ -10,7 +10,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from cf_common.graph_runner import GraphOptions, executable, params_document, run_graph
+from cf_common.graph_runner import (GraphOptions, executable, params_document, run_graph,
+                                    stop_process)
 from policies.experiment import make_experiment, run_direct
 from policies.models.linear import LinearParameters, bcm_accel
 from policies.observation import Observation
@@ -88,13 +89,7 @@ def start(command, log):
 def stop_all(processes, grace_s=10.0):
     """SIGINT every process still running; SIGKILL what does not exit in time."""
     for process in processes:
-        if process.poll() is None:
-            process.send_signal(signal.SIGINT)
-            try:
-                process.wait(timeout=grace_s)
-            except subprocess.TimeoutExpired:
-                process.kill()
-                process.wait()
+        stop_process(process, grace_s)
 
 
 def wait_for_sim_time(time_s, timeout_s=60.0):

@@ -72,7 +72,8 @@ def _peak_kb(pid: int) -> int:
     return 0
 
 
-def _stop(process: subprocess.Popen, grace_s: float = 5.0) -> None:
+def stop_process(process: subprocess.Popen, grace_s: float = 5.0) -> None:
+    """SIGINT a process still running; SIGKILL it if it does not exit within ``grace_s``."""
     if process.poll() is None:
         process.send_signal(signal.SIGINT)
         try:
@@ -138,16 +139,16 @@ def run_graph(experiment: Experiment, model_values: dict[str, dict[str, Any]],
                         peak_kb[label] = max(peak_kb.get(label, 0), _peak_kb(process.pid))
                 time.sleep(0.02)
             if bridge.poll() is None:
-                _stop(bridge)
+                stop_process(bridge)
             try:
                 recorder.wait(timeout=30.0)
             except subprocess.TimeoutExpired:
-                _stop(recorder)
+                stop_process(recorder)
             failed = [(label, p.returncode) for label, p in processes[:1] + processes[-1:]
                       if p.returncode not in (0, None)]
         finally:
             for _, process in reversed(processes):
-                _stop(process)
+                stop_process(process)
         if failed or not summary_path.exists():
             tails = []
             for label, _ in failed or processes[-1:]:
