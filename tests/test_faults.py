@@ -13,10 +13,11 @@ rclpy = pytest.importorskip("rclpy")
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 
 from cf_common.graph_runner import GraphOptions, executable, params_document, run_graph  # noqa: E402
-from cf_common.qos import CONTROL_QOS  # noqa: E402
+from cf_common.qos import CONTROL_QOS, FIGURES_TOPIC  # noqa: E402
 from cf_msgs.msg import AccelCommand, VehicleState  # noqa: E402
 from policies.experiment import make_experiment, run_direct  # noqa: E402
-from test_graph import FIGURE_KEYS, read_bag, start, stop_all, wait_for_sim_time  # noqa: E402
+from test_graph import (FIGURE_KEYS, read_bag, start, stop_all, wait_for_message,  # noqa: E402
+                        wait_for_sim_time)
 
 
 class FakeController:
@@ -156,7 +157,9 @@ def test_controllers_and_recorder_idle_and_exit_cleanly_when_the_bridge_dies(tmp
                for v in ("av_0", "av_1")]
     bridge = start([executable("cf_bridge", "bridge_node"), *common], log)
     try:
-        wait_for_sim_time(3.0)
+        from std_msgs.msg import String
+        # the recorder's running figures prove it has recorded steps before the bridge dies
+        wait_for_message(FIGURES_TOPIC, String, lambda m: json.loads(m.data)["step"] >= 30)
         bridge.send_signal(signal.SIGKILL)
         bridge.wait(timeout=10)
         time.sleep(1.0)
@@ -171,7 +174,7 @@ def test_controllers_and_recorder_idle_and_exit_cleanly_when_the_bridge_dies(tmp
     finally:
         stop_all([bridge, *others])
     summary = json.loads((tmp_path / "summary.json").read_text())
-    assert 0 < summary["steps_recorded"] < 20000
+    assert 31 <= summary["steps_recorded"] < 20000
 
 
 def test_two_graphs_on_different_domains_do_not_see_each_other():

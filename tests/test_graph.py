@@ -92,25 +92,32 @@ def stop_all(processes, grace_s=10.0):
         stop_process(process, grace_s)
 
 
-def wait_for_sim_time(time_s, timeout_s=60.0):
-    """Block until /clock reaches ``time_s`` (a probe node in a private context)."""
+def wait_for_message(topic, kind, done, timeout_s=60.0):
+    """Block until ``done(message)`` holds for a message on ``topic`` (a probe node in a
+    private context); returns that message."""
     import rclpy
-    from rosgraph_msgs.msg import Clock
     context = rclpy.Context()
     rclpy.init(context=context)
     seen = []
     try:
-        probe = rclpy.create_node("clock_probe", context=context)
-        probe.create_subscription(Clock, "/clock", lambda m: seen.append(m.clock.sec), 10)
+        probe = rclpy.create_node("topic_probe", context=context)
+        probe.create_subscription(kind, topic, seen.append, 10)
         executor = rclpy.executors.SingleThreadedExecutor(context=context)
         executor.add_node(probe)
         deadline = time.monotonic() + timeout_s
-        while (not seen or seen[-1] < time_s) and time.monotonic() < deadline:
+        while not (seen and done(seen[-1])) and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.05)
         probe.destroy_node()
     finally:
         rclpy.shutdown(context=context)
-    assert seen and seen[-1] >= time_s
+    assert seen and done(seen[-1]), f"no matching message on {topic} in {timeout_s} s"
+    return seen[-1]
+
+
+def wait_for_sim_time(time_s, timeout_s=60.0):
+    """Block until /clock reaches ``time_s``."""
+    from rosgraph_msgs.msg import Clock
+    wait_for_message("/clock", Clock, lambda m: m.clock.sec >= time_s, timeout_s)
 
 
 def test_killed_controller_falls_back_and_run_completes(tmp_path):

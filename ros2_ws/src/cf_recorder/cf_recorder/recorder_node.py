@@ -56,6 +56,10 @@ class RecorderNode(Node):
                                           "('' for none)", read_only=True)
         self.bag_path = declare_plain(self, "bag_path", "", "bag folder to record into "
                                       "('' for none)", read_only=True)
+        self.attach_timeout_s = declare_plain(
+            self, "attach_timeout_s", 10.0, "once the bridge appears, wait this long for every "
+            "recorded topic's publisher before taking snapshots (s); keep it below the "
+            "bridge's own attach_timeout_s", read_only=True, minimum=0.0, maximum=600.0)
         scenario_values = {k: getattr(self.scenario, k)
                            for k in self.scenario.__dataclass_fields__}
         self.experiment = make_experiment(self.scenario_name,
@@ -74,6 +78,7 @@ class RecorderNode(Node):
         self.last_wall = 0.0
         self.finished = False
         self.bag = None
+        self.recorded_subscriptions = []
         if self.bag_path:
             from cf_recorder.bag import BagWriter
             self.bag = BagWriter(self.bag_path)
@@ -82,16 +87,42 @@ class RecorderNode(Node):
             for vehicle_id in self.ids:
                 self.bag.add_topic(state_topic(vehicle_id), "cf_msgs/msg/VehicleState")
                 self.bag.add_topic(command_topic(vehicle_id), "cf_msgs/msg/AccelCommand")
-            self.create_subscription(Clock, "/clock", self._recorder("/clock"), CLOCK_QOS,
-                                     raw=True)
+            self.recorded_subscriptions.append(self.create_subscription(
+                Clock, "/clock", self._recorder("/clock"), CLOCK_QOS, raw=True))
             for vehicle_id in self.ids:
                 for topic, kind in ((state_topic(vehicle_id), VehicleState),
                                     (command_topic(vehicle_id), AccelCommand)):
-                    self.create_subscription(kind, topic, self._recorder(topic), CONTROL_QOS,
-                                             raw=True)
+                    self.recorded_subscriptions.append(self.create_subscription(
+                        kind, topic, self._recorder(topic), CONTROL_QOS, raw=True))
         self.figures_publisher = self.create_publisher(String, FIGURES_TOPIC, 10)
-        self.create_subscription(TrafficSnapshot, SNAPSHOT_TOPIC, self._on_snapshot,
-                                 SNAPSHOT_QOS, raw=True)
+        self.snapshot_subscription = None
+        self.bridge_seen_at: float | None = None
+        self.readiness_timer = self.create_timer(
+            0.02, self._subscribe_when_ready,
+            clock=rclpy.clock.Clock(clock_type=rclpy.clock.ClockType.STEADY_TIME))
+
+    def _subscribe_when_ready(self) -> None:
+        """Subscribe to the snapshots only once the bridge and the recorded topics are matched.
+
+        The bridge starts stepping when it sees this subscription, so creating it last means
+        the first steps' snapshots, states and commands are not lost to discovery that is
+        still under way (a reader only accepts samples from writers it has matched).
+        Controllers that never appear are given up on after ``attach_timeout_s``.
+        """
+        if self.count_publishers(SNAPSHOT_TOPIC) == 0:
+            return
+        now = time.monotonic()
+        if self.bridge_seen_at is None:
+            self.bridge_seen_at = now
+        unmatched = [s.topic_name for s in self.recorded_subscriptions
+                     if s.get_publisher_count() == 0]
+        if unmatched and now - self.bridge_seen_at < self.attach_timeout_s:
+            return
+        if unmatched:
+            self.get_logger().warning(f"recording without publishers on: {', '.join(unmatched)}")
+        self.readiness_timer.cancel()
+        self.snapshot_subscription = self.create_subscription(
+            TrafficSnapshot, SNAPSHOT_TOPIC, self._on_snapshot, SNAPSHOT_QOS, raw=True)
 
     def _recorder(self, topic: str):
         def write(data: bytes) -> None:
