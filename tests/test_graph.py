@@ -1,5 +1,6 @@
 """The ROS graph in separate processes over DDS on small scenarios."""
 import json
+import math
 import os
 import signal
 import subprocess
@@ -120,25 +121,33 @@ def wait_for_sim_time(time_s, timeout_s=60.0):
     wait_for_message("/clock", Clock, lambda m: m.clock.sec >= time_s, timeout_s)
 
 
-def test_killed_controller_falls_back_and_run_completes(tmp_path):
+def test_killed_controller_falls_back_and_a_restarted_one_reattaches(tmp_path):
     experiment = make_experiment("platoon", "idm", {"steps": 2000, "num_controlled": 2})
     options = GraphOptions(command_timeout_s=0.05)
     params = tmp_path / "params.yaml"
     params.write_text(yaml.safe_dump(params_document(experiment, {}, options)))
     common = ["--ros-args", "--params-file", str(params)]
     summary_path = tmp_path / "summary.json"
+    bag = tmp_path / "bag"
     log = open(tmp_path / "graph.log", "w")
     processes = [start([executable("cf_recorder", "recorder_node"), *common,
-                        "-p", "controller:=idm", "-p", f"summary_path:={summary_path}"], log)]
-    controllers = {v: start([executable("cf_controller", "controller_node"), *common,
-                             "-r", f"__node:=controller_{v}", "-p", f"vehicle_id:={v}"], log)
-                   for v in ("av_0", "av_1")}
+                        "-p", "controller:=idm", "-p", f"summary_path:={summary_path}",
+                        "-p", f"bag_path:={bag}"], log)]
+
+    def controller(vehicle_id):
+        return start([executable("cf_controller", "controller_node"), *common,
+                      "-r", f"__node:=controller_{vehicle_id}", "-p", f"vehicle_id:={vehicle_id}"],
+                     log)
+    controllers = {v: controller(v) for v in ("av_0", "av_1")}
     processes += controllers.values()
     try:
         bridge = start([executable("cf_bridge", "bridge_node"), *common], log)
         processes.append(bridge)
         wait_for_sim_time(5.0)  # kill mid-run, at about step 50
         controllers["av_1"].send_signal(signal.SIGKILL)
+        controllers["av_1"].wait(timeout=10)
+        wait_for_sim_time(10.0)  # at least 50 steps driven by the fallback
+        processes.append(controller("av_1"))
         assert bridge.wait(timeout=120) == 0
         processes[0].wait(timeout=30)
     finally:
@@ -146,7 +155,16 @@ def test_killed_controller_falls_back_and_run_completes(tmp_path):
     summary = json.loads(summary_path.read_text())
     assert summary["steps_recorded"] == 2000
     assert summary["collisions"] == 0
-    assert summary["fallback_steps"] > 0
+    snapshots = read_bag(bag)["/traffic/snapshot"]
+    fallback = [s.step for s in snapshots
+                if s.fallback[[v.vehicle_id for v in s.vehicles].index("av_1")]]
+    assert summary["fallback_steps"] == len(fallback) >= 50
+    # one outage: from the kill until the restarted controller's first command, then it drives
+    assert fallback == list(range(fallback[0], fallback[-1] + 1))
+    assert 40 <= fallback[0] and fallback[-1] < 1900
+    last = snapshots[-1]
+    index = [v.vehicle_id for v in last.vehicles].index("av_1")
+    assert last.controller[index] == "idm" and math.isfinite(last.commanded_accel[index])
     assert "no command from av_1" in (tmp_path / "graph.log").read_text()
 
 
