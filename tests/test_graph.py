@@ -300,6 +300,50 @@ def test_interrupted_recorder_closes_bag_and_summary(tmp_path, signal_number):
     assert [s.step for s in snapshots] == list(range(recorded))
 
 
+def test_killed_recorder_leaves_a_bag_recoverable_up_to_its_last_chunk(tmp_path):
+    from std_msgs.msg import String
+
+    from cf_common.qos import FIGURES_TOPIC
+    from policies.reporting.bag_recovery import recover_bag
+    experiment = make_experiment("platoon", "idm", {"steps": 20000, "num_controlled": 2,
+                                                    "road_length": 60000.0})
+    params = tmp_path / "params.yaml"
+    params.write_text(yaml.safe_dump(params_document(experiment, {}, GraphOptions())))
+    common = ["--ros-args", "--params-file", str(params)]
+    bag = tmp_path / "bag"
+    log = open(tmp_path / "graph.log", "w")
+    recorder = start([executable("cf_recorder", "recorder_node"), *common, "-p",
+                      f"bag_path:={bag}"], log)
+    processes = [recorder] + [
+        start([executable("cf_controller", "controller_node"), *common,
+               "-r", f"__node:=controller_{v}", "-p", f"vehicle_id:={v}"], log)
+        for v in ("av_0", "av_1")]
+    try:
+        processes.append(start([executable("cf_bridge", "bridge_node"), *common], log))
+        figures = wait_for_message(FIGURES_TOPIC, String,
+                                   lambda m: json.loads(m.data)["step"] >= 3000, 120.0)
+        recorder.send_signal(signal.SIGKILL)
+        recorder.wait(timeout=10)
+        killed_at = json.loads(figures.data)["step"]
+        # the graph goes on without its recorder
+        wait_for_sim_time(killed_at * 0.1 + 5.0)
+        assert processes[-1].poll() is None
+    finally:
+        stop_all(processes)
+    assert not (bag / "metadata.yaml").exists()
+    with pytest.raises(Exception):
+        read_bag(bag)
+    content = recover_bag(bag, tmp_path / "recovered")
+    assert content.complete_chunks >= 2
+    topics = read_bag(tmp_path / "recovered")
+    steps = [s.step for s in topics["/traffic/snapshot"]]
+    assert 500 <= len(steps) <= killed_at + 1
+    assert steps == list(range(len(steps)))   # every step up to the last complete chunk
+    for vehicle_id in ("av_0", "av_1"):
+        commands = [c.step for c in topics[f"/vehicles/{vehicle_id}/cmd_accel"]]
+        assert commands[:len(steps) - 50] == list(range(len(steps) - 50))
+
+
 def test_lockstep_trajectories_equal_direct_to_1e9(tmp_path):
     from policies.experiment import new_trajectory
     from policies.reporting.bags import trajectory_from_bag

@@ -36,8 +36,12 @@ def typestore_with_cf_msgs():
 def snapshots(bag: str | Path):
     """Every decoded /traffic/snapshot of a bag, in order."""
     from rosbags.rosbag2 import Reader
+    bag = Path(bag)
+    if bag.is_dir() and not (bag / "metadata.yaml").exists() and list(bag.glob("*.mcap")):
+        raise ValueError(f"bag {bag} was not closed (its recorder was killed?): recover it "
+                         f"with scripts/reindex_bag.py {bag}")
     store = typestore_with_cf_msgs()
-    with Reader(Path(bag)) as reader:
+    with Reader(bag) as reader:
         wanted = [c for c in reader.connections if c.topic == "/traffic/snapshot"]
         for connection, _, raw in reader.messages(connections=wanted):
             yield store.deserialize_cdr(raw, connection.msgtype)

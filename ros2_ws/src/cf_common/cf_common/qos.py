@@ -5,6 +5,8 @@
 - snapshot: reliable, keep all: the recorder must see every step (back-pressure rather
   than loss).
 - clock: reliable, keep last 1: only the newest time matters.
+- recording (the recorder's subscriptions to state, command and clock): reliable, keep all:
+  a recorder that falls behind for a moment must not drop messages from a short queue.
 """
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, DurabilityPolicy
 
@@ -12,6 +14,8 @@ CONTROL_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                          history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.VOLATILE)
 SNAPSHOT_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                           history=HistoryPolicy.KEEP_ALL, durability=DurabilityPolicy.VOLATILE)
+RECORD_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                        history=HistoryPolicy.KEEP_ALL, durability=DurabilityPolicy.VOLATILE)
 CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                        history=HistoryPolicy.KEEP_LAST)
 

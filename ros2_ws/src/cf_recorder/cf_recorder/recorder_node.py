@@ -23,7 +23,7 @@ from std_msgs.msg import String
 
 from cf_common.parameters import declare_from_specs, declare_plain
 from cf_common.process import run_node
-from cf_common.qos import (CLOCK_QOS, CONTROL_QOS, FIGURES_TOPIC, SNAPSHOT_QOS, SNAPSHOT_TOPIC,
+from cf_common.qos import (FIGURES_TOPIC, RECORD_QOS, SNAPSHOT_QOS, SNAPSHOT_TOPIC,
                            command_topic, state_topic)
 from cf_common.scenario_parameters import declare_scenario
 from cf_msgs.msg import AccelCommand, TrafficSnapshot, VehicleState
@@ -88,12 +88,12 @@ class RecorderNode(Node):
                 self.bag.add_topic(state_topic(vehicle_id), "cf_msgs/msg/VehicleState")
                 self.bag.add_topic(command_topic(vehicle_id), "cf_msgs/msg/AccelCommand")
             self.recorded_subscriptions.append(self.create_subscription(
-                Clock, "/clock", self._recorder("/clock"), CLOCK_QOS, raw=True))
+                Clock, "/clock", self._recorder("/clock"), RECORD_QOS, raw=True))
             for vehicle_id in self.ids:
                 for topic, kind in ((state_topic(vehicle_id), VehicleState),
                                     (command_topic(vehicle_id), AccelCommand)):
                     self.recorded_subscriptions.append(self.create_subscription(
-                        kind, topic, self._recorder(topic), CONTROL_QOS, raw=True))
+                        kind, topic, self._recorder(topic), RECORD_QOS, raw=True))
         self.figures_publisher = self.create_publisher(String, FIGURES_TOPIC, 10)
         self.snapshot_subscription = None
         self.bridge_seen_at: float | None = None
