@@ -56,6 +56,12 @@ def main() -> int:
                         help="exploration noise (default: ou for ddpg, gaussian for td3)")
     parser.add_argument("--exploration-sigma", type=float, default=None,
                         help="noise scale, fraction of the action bound (default 0.1, ou 0.05)")
+    parser.add_argument("--temporal-smoothness", type=float, default=0.0,
+                        help="CAPS weight of the action change between consecutive states "
+                        "in the actor loss (0: off, the paper's learner)")
+    parser.add_argument("--spatial-smoothness", type=float, default=0.0,
+                        help="CAPS weight of the action change under a small state "
+                        "perturbation (0: off)")
     parser.add_argument("-p", dest="params", action="append", default=[],
                         metavar="NAME:=VALUE", help="scenario parameter")
     parser.add_argument("--ship", action="store_true",
@@ -69,6 +75,8 @@ def main() -> int:
                                             "target_headway": args.target_headway})
         if args.episodes < 1:
             raise ParameterError("--episodes must be at least 1")
+        if args.temporal_smoothness < 0 or args.spatial_smoothness < 0:
+            raise ParameterError("smoothness weights must be non-negative")
     except ValueError as error:
         print(f"train.py: error: {error}", file=sys.stderr)
         return 2
@@ -79,7 +87,9 @@ def main() -> int:
     config = TrainConfig(agent=args.agent, algo=args.algo, scenario=args.scenario,
                          target_headway=args.target_headway, episodes=args.episodes,
                          steps=args.steps, seed=args.seed, out=out,
-                         learner=LearnerConfig(hidden=hidden), batch_size=args.batch_size,
+                         learner=LearnerConfig(hidden=hidden,
+                                               temporal_smoothness=args.temporal_smoothness,
+                                               spatial_smoothness=args.spatial_smoothness), batch_size=args.batch_size,
                          train_every=args.train_every, eval_every=args.eval_every,
                          exploration=exploration, exploration_sigma=sigma,
                          scenario_values=values)

@@ -31,6 +31,9 @@ class LearnerConfig:
     policy_noise: float = 0.2      # TD3: target smoothing noise, fraction of max_action
     noise_clip: float = 0.5        # TD3: its clip, fraction of max_action
     policy_delay: int = 2          # TD3: critic updates per actor update
+    temporal_smoothness: float = 0.0  # CAPS λ_T: weight of |π(s) − π(s')| in the actor loss
+    spatial_smoothness: float = 0.0   # CAPS λ_S: weight of |π(s) − π(s + ε)|, ε ~ N(0, σ)
+    smoothness_sigma: float = 0.05    # CAPS σ, in normalised observation units
 
     def to_dict(self) -> dict:
         return {**asdict(self), "hidden": list(self.hidden)}
@@ -45,6 +48,25 @@ def soft_update(target: nn.Module, source: nn.Module, tau: float) -> None:
 
 def _tensors(batch: Sequence[np.ndarray]) -> list[torch.Tensor]:
     return [torch.from_numpy(np.ascontiguousarray(x)) for x in batch]
+
+
+def smoothness_penalty(actor: nn.Module, observation: torch.Tensor,
+                       next_observation: torch.Tensor, config: LearnerConfig) -> torch.Tensor:
+    """Action-smoothness regularisation of the actor (CAPS, Mysore et al. 2021).
+
+    The rewards' comfort term (eq. 15, jerk²/3600) is too small to stop a policy from
+    alternating its action step by step; this term penalises, in units of the action
+    bound, how much the action changes from one state to the next (temporal) and under a
+    small perturbation of the state (spatial). It shapes the learner, not the reward.
+    """
+    if config.temporal_smoothness == 0.0 and config.spatial_smoothness == 0.0:
+        return torch.zeros(())
+    action = actor(observation)
+    temporal = (action - actor(next_observation)).abs().mean()
+    noisy = observation + torch.randn_like(observation) * config.smoothness_sigma
+    spatial = (action - actor(noisy)).abs().mean()
+    return (config.temporal_smoothness * temporal
+            + config.spatial_smoothness * spatial) / config.max_action
 
 
 class DDPG:
@@ -72,7 +94,9 @@ class DDPG:
         self.critic_optimizer.zero_grad()
         critic_loss.backward()
         self.critic_optimizer.step()
-        actor_loss = -self.critic(observation, self.actor(observation)).mean()
+        actor_loss = (-self.critic(observation, self.actor(observation)).mean()
+                      + smoothness_penalty(self.actor, observation, next_observation,
+                                           self.config))
         self.actor_optimizer.zero_grad()
         actor_loss.backward()
         self.actor_optimizer.step()
@@ -124,7 +148,9 @@ class TD3:
         self.critic_optimizer.step()
         self.updates += 1
         if self.updates % self.config.policy_delay == 0:
-            actor_loss = -self.critic_1(observation, self.actor(observation)).mean()
+            actor_loss = (-self.critic_1(observation, self.actor(observation)).mean()
+                          + smoothness_penalty(self.actor, observation, next_observation,
+                                               self.config))
             self.actor_optimizer.zero_grad()
             actor_loss.backward()
             self.actor_optimizer.step()

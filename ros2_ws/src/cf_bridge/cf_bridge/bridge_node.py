@@ -193,8 +193,16 @@ class BridgeNode(Node):
                     shielded.append(vehicle_id)
         return commands, sumo_driven, names, shielded
 
+    def _start_step(self, states: dict) -> float:
+        """Apply the step's swaps, forget the last step's commands, publish; the start time."""
+        self._apply_swaps(self.world.step_index)
+        self.received = {}
+        started = time.perf_counter()
+        self._publish_step(states)
+        return started
+
     def _snapshot(self, states: dict, outcome: StepOutcome, names: dict[str, str],
-                  shielded: list[str]) -> TrafficSnapshot:
+                  shielded: list[str], rejected: int, late: int) -> TrafficSnapshot:
         message = TrafficSnapshot(stamp=sim_time(outcome.step * self.built.dt),
                                   step=outcome.step, dt=self.built.dt)
         controllable = set(self.ids)
@@ -210,26 +218,27 @@ class BridgeNode(Node):
             message.fallback.append(fallback)
             message.clipped.append(vehicle_id in outcome.clipped)
             message.shield_active.append(vehicle_id in shielded and not fallback)
-        message.rejected_commands = len(outcome.rejected) + self.step_future
-        message.late_commands = self.step_late
+        message.rejected_commands = rejected
+        message.late_commands = late
         message.collision_colliders = [a for a, _ in outcome.collisions]
         message.collision_victims = [b for _, b in outcome.collisions]
         return message
 
     def run(self) -> None:
-        """Run the whole episode, then flush the snapshots."""
+        """Run the whole episode, then flush the snapshots.
+
+        Step k's snapshot is built and published after step k+1's states have gone out, so
+        its cost overlaps the controllers' work instead of adding to the step's round trip.
+        """
         self.wait_for_graph()
         states = self.world.reset()
         period = self.built.dt / self.real_time_factor
         next_tick = time.monotonic()
         step_times, wait_times = [], []
         try:
+            started = self._start_step(states)
             while not self.world.done and rclpy.ok():
                 step = self.world.step_index
-                self._apply_swaps(step)
-                self.received = {}
-                started = time.perf_counter()
-                self._publish_step(states)
                 if self.mode == "lockstep":
                     self._wait_lockstep(step, states)
                     wait_times.append(time.perf_counter() - started)
@@ -239,12 +248,15 @@ class BridgeNode(Node):
                         self.executor_.spin_once(timeout_sec=remaining)
                 commands, sumo_driven, names, shielded = self._commands(step)
                 outcome = self.world.step(commands, sumo_driven, shielded)
-                self.snapshot_publisher.publish(self._snapshot(states, outcome, names,
-                                                               shielded))
+                snapshot_states, states = states, self.world.states()
+                rejected, late = len(outcome.rejected) + self.step_future, self.step_late
                 self.late_commands += self.step_late
                 self.step_late = self.step_future = 0
-                states = self.world.states()
                 step_times.append(time.perf_counter() - started)
+                if not self.world.done:
+                    started = self._start_step(states)
+                self.snapshot_publisher.publish(self._snapshot(snapshot_states, outcome, names,
+                                                               shielded, rejected, late))
             self.snapshot_publisher.wait_for_all_acked(rclpy.duration.Duration(seconds=10.0))
             counters = self.world.counters
             self.get_logger().info(

@@ -21,6 +21,8 @@ def run_node(make_and_spin: Callable[[], None], name: str, own_signals: bool = F
 
     ``own_signals``: rclpy installs no signal handlers; the node handles SIGINT/SIGTERM
     itself (to stop between callbacks rather than inside one).
+    ``CF_PROFILE_DIR`` in the environment: the node runs under cProfile and writes
+    ``NAME-PID.prof`` there when it ends (``scripts/bench.py --profile`` reads them).
     """
     default_discovery()
     if own_signals:
@@ -28,6 +30,12 @@ def run_node(make_and_spin: Callable[[], None], name: str, own_signals: bool = F
         rclpy.init(args=sys.argv, signal_handler_options=SignalHandlerOptions.NO)
     else:
         rclpy.init(args=sys.argv)
+    profile_dir = os.environ.get("CF_PROFILE_DIR")
+    profiler = None
+    if profile_dir:
+        import cProfile
+        profiler = cProfile.Profile()
+        profiler.enable()
     try:
         make_and_spin()
         return 0
@@ -38,3 +46,7 @@ def run_node(make_and_spin: Callable[[], None], name: str, own_signals: bool = F
         return 0
     finally:
         rclpy.try_shutdown()
+        if profiler is not None:
+            profiler.disable()
+            os.makedirs(profile_dir, exist_ok=True)
+            profiler.dump_stats(os.path.join(profile_dir, f"{name}-{os.getpid()}.prof"))
