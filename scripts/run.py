@@ -57,6 +57,9 @@ def arguments(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--bag", default=None, help="ROS graph: record a rosbag2 (MCAP) here")
     parser.add_argument("--command-timeout", type=float, default=1.0,
                         help="ROS graph: wall-clock wait for each command (s)")
+    parser.add_argument("--real-time-factor", type=float, default=None, metavar="X",
+                        help="ROS graph: step at X simulated seconds per wall second "
+                        "(the bridge's realtime mode) instead of lockstep")
     return parser.parse_args(argv)
 
 
@@ -85,9 +88,13 @@ def main(argv: list[str] | None = None) -> int:
     try:
         scenario, controller, values = collect_values(args)
         experiment = make_experiment(scenario, parse_controller_assignment(controller), values)
-        if args.direct and (args.swaps or args.container or args.bag):
-            raise ParameterError("--swap-at, --container and --bag need the ROS graph "
-                                 "(drop --direct)")
+        if args.direct and (args.swaps or args.container or args.bag
+                            or args.real_time_factor is not None):
+            raise ParameterError("--swap-at, --container, --bag and --real-time-factor need "
+                                 "the ROS graph (drop --direct)")
+        if args.real_time_factor is not None and not 0.01 <= args.real_time_factor <= 1000.0:
+            raise ParameterError(f"--real-time-factor {args.real_time_factor} is outside "
+                                 "0.01…1000")
         for swap in args.swaps:
             parse_swap(swap, experiment.scenario.dt)
         if args.bag and Path(args.bag).exists():
@@ -98,7 +105,8 @@ def main(argv: list[str] | None = None) -> int:
     if not args.direct:
         from cf_common.graph_runner import GraphOptions, run_graph
         options = GraphOptions(container=args.container, swaps=args.swaps, bag=args.bag,
-                               command_timeout_s=args.command_timeout)
+                               command_timeout_s=args.command_timeout,
+                               real_time_factor=args.real_time_factor)
         try:
             summary = run_graph(experiment, split_values(values)[1], options)
         except (RuntimeError, FileNotFoundError) as error:

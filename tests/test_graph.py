@@ -122,7 +122,9 @@ def wait_for_sim_time(time_s, timeout_s=60.0):
 
 
 def test_killed_controller_falls_back_and_a_restarted_one_reattaches(tmp_path):
-    experiment = make_experiment("platoon", "idm", {"steps": 2000, "num_controlled": 2})
+    from rosgraph_msgs.msg import Clock
+    experiment = make_experiment("platoon", "idm", {"steps": 20000, "num_controlled": 2,
+                                                    "road_length": 60000.0})
     options = GraphOptions(command_timeout_s=0.05)
     params = tmp_path / "params.yaml"
     params.write_text(yaml.safe_dump(params_document(experiment, {}, options)))
@@ -143,29 +145,31 @@ def test_killed_controller_falls_back_and_a_restarted_one_reattaches(tmp_path):
     try:
         bridge = start([executable("cf_bridge", "bridge_node"), *common], log)
         processes.append(bridge)
-        wait_for_sim_time(5.0)  # kill mid-run, at about step 50
+        wait_for_sim_time(5.0)  # kill mid-run
         controllers["av_1"].send_signal(signal.SIGKILL)
         controllers["av_1"].wait(timeout=10)
-        wait_for_sim_time(10.0)  # at least 50 steps driven by the fallback
+        time.sleep(0.5)         # the fallback drives av_1 meanwhile
         processes.append(controller("av_1"))
-        assert bridge.wait(timeout=120) == 0
-        processes[0].wait(timeout=30)
+        time.sleep(3.0)         # the new controller starts, attaches and drives
+        now = wait_for_message("/clock", Clock, lambda m: True).clock.sec
+        wait_for_sim_time(now + 20.0)
+        assert bridge.poll() is None
     finally:
-        stop_all(processes)
+        stop_all([bridge, *processes[1:], processes[0]])  # the bridge first, the recorder last
     summary = json.loads(summary_path.read_text())
-    assert summary["steps_recorded"] == 2000
     assert summary["collisions"] == 0
     snapshots = read_bag(bag)["/traffic/snapshot"]
+    assert [s.step for s in snapshots] == list(range(len(snapshots)))
     fallback = [s.step for s in snapshots
                 if s.fallback[[v.vehicle_id for v in s.vehicles].index("av_1")]]
-    assert summary["fallback_steps"] == len(fallback) >= 50
-    # one outage: from the kill until the restarted controller's first command, then it drives
+    assert summary["fallback_steps"] == len(fallback) >= 5
+    # one outage, from the kill until the restarted controller's first command
     assert fallback == list(range(fallback[0], fallback[-1] + 1))
-    assert 40 <= fallback[0] and fallback[-1] < 1900
-    last = snapshots[-1]
-    index = [v.vehicle_id for v in last.vehicles].index("av_1")
-    assert last.controller[index] == "idm" and math.isfinite(last.commanded_accel[index])
+    assert 40 <= fallback[0] and fallback[-1] < len(snapshots) - 150
     assert "no command from av_1" in (tmp_path / "graph.log").read_text()
+    for snapshot in snapshots[fallback[-1] + 1:]:  # then it drives every step
+        index = [v.vehicle_id for v in snapshot.vehicles].index("av_1")
+        assert snapshot.controller[index] == "idm" and not snapshot.fallback[index]
 
 
 @pytest.mark.parametrize("package, name, extra", [
@@ -212,8 +216,8 @@ def test_node_configuration_error_is_one_line_exit_2():
 def test_swap_script_changes_a_running_graph(tmp_path):
     summary_path = tmp_path / "summary.json"
     run = subprocess.Popen([sys.executable, "scripts/run.py", "--scenario", "platoon",
-                            "--controller", "idm", "-p", "num_controlled:=2", "--steps", "6000",
-                            "-p", "road_length:=20000.0",
+                            "--controller", "idm", "-p", "num_controlled:=2", "--steps", "4000",
+                            "-p", "road_length:=20000.0", "--real-time-factor", "10",
                             "--summary", str(summary_path), "--container"],
                            cwd=Path(__file__).resolve().parent.parent,
                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,

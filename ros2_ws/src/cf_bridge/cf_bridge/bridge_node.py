@@ -19,7 +19,7 @@ import sys
 import time
 
 import rclpy
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
@@ -27,7 +27,7 @@ from rosgraph_msgs.msg import Clock
 
 from cf_common.conversions import sim_time, state_to_msg
 from cf_common.parameters import declare_plain
-from cf_common.process import run_node
+from cf_common.process import interrupt_on_sigterm, run_node
 from cf_common.qos import (CLOCK_QOS, CONTROL_QOS, SNAPSHOT_QOS, SNAPSHOT_TOPIC, command_topic,
                            state_topic)
 from cf_common.scenario_parameters import declare_scenario
@@ -102,7 +102,7 @@ class BridgeNode(Node):
         for vehicle_id in self.ids:
             self.create_subscription(AccelCommand, command_topic(vehicle_id),
                                      lambda m, v=vehicle_id: self._on_command(v, m), CONTROL_QOS)
-        self.executor_ = SingleThreadedExecutor()
+        self.executor_ = EventsExecutor()  # C++ dispatch: see cf_common.process.spin_events
         self.executor_.add_node(self)
         self.clients_ = {}
 
@@ -270,12 +270,14 @@ class BridgeNode(Node):
 
 def main() -> int:
     def spin() -> None:
+        interrupt_on_sigterm()
         node = BridgeNode()
         try:
             node.run()
         finally:
+            node.executor_.shutdown()
             node.destroy_node()
-    return run_node(spin, "bridge_node")
+    return run_node(spin, "bridge_node", own_signals=True)
 
 
 if __name__ == "__main__":

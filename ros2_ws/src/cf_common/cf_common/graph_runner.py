@@ -42,6 +42,7 @@ class GraphOptions:
     swaps: list[str] = field(default_factory=list)
     bag: str | None = None
     command_timeout_s: float = 1.0
+    real_time_factor: float | None = None  # None: lockstep; else the bridge's realtime mode
     timeout_s: float = 3600.0
     log_dir: Path | None = None
     domain_id: int | None = None  # ROS_DOMAIN_ID for this graph (default: inherited)
@@ -58,6 +59,8 @@ def params_document(experiment: Experiment, model_values: dict[str, dict[str, An
     bridge = {"command_timeout_s": options.command_timeout_s}
     if options.swaps:
         bridge["swap_schedule"] = list(options.swaps)
+    if options.real_time_factor is not None:
+        bridge.update(mode="realtime", real_time_factor=options.real_time_factor)
     return {"/**": {"ros__parameters": shared}, "sumo_bridge": {"ros__parameters": bridge}}
 
 

@@ -1,4 +1,4 @@
-"""Every controller node of a run in one process, spun by one executor.
+"""Every controller node of a run in one process, spun by one (events) executor.
 
 ``--ros-args -p vehicle_ids:="['av_0','av_1']"``; the other parameters (``model``, model
 parameters, a params file) apply to every node, as in a ROS component container.
@@ -7,13 +7,11 @@ from __future__ import annotations
 
 import sys
 
-import rclpy
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from cf_common.parameters import declare_plain
-from cf_common.process import run_node
+from cf_common.process import run_node, spin_events
 from cf_controller.controller_node import ControllerNode
 from sumo_bridge.parameters import ParameterError
 
@@ -32,19 +30,16 @@ def main() -> int:
             raise ParameterError("parameter 'vehicle_ids' must list at least one vehicle")
         if models and len(models) != len(ids):
             raise ParameterError("parameter 'models' must have one entry per vehicle id")
-        executor = SingleThreadedExecutor()
         nodes = [ControllerNode(f"controller_{v}", vehicle_id=v, parameter_overrides=(
             [Parameter("model", value=models[i])] if models else []))
             for i, v in enumerate(ids)]
-        for node in nodes:
-            executor.add_node(node)
         try:
-            executor.spin()
+            spin_events(*nodes, holder)
         finally:
             for node in nodes:
                 node.destroy_node()
             holder.destroy_node()
-    return run_node(spin, "controller_container")
+    return run_node(spin, "controller_container", own_signals=True)
 
 
 if __name__ == "__main__":

@@ -18,13 +18,13 @@ import sys
 import time
 from typing import Any
 
-import rclpy
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from cf_common.parameters import declare_from_specs, declare_plain
-from cf_common.process import run_node
+from cf_common.process import run_node, spin_events
 from cf_common.qos import CONTROL_QOS, command_topic, state_topic
 from cf_msgs.msg import AccelCommand, VehicleState
 from policies.observation import Observation
@@ -35,6 +35,7 @@ from sumo_bridge.vehicle_state import state_from_message
 
 MATCH_WAIT_S = 2.0  # first command: wait this long for the bridge to match our publisher
 MEMBER_WAIT_S = 0.2  # CL: after our own state, wait this long for missing group members
+STEADY_CLOCK = Clock(clock_type=ClockType.STEADY_TIME)
 
 
 class ControllerNode(Node):
@@ -177,8 +178,8 @@ class ControllerNode(Node):
         if not waiting:
             self._answer_group(step, message)
         elif self._member_timer is None:
-            self._member_timer = self.create_timer(
-                MEMBER_WAIT_S, lambda: self._give_up_waiting(step, message))
+            self._member_timer = self.create_timer(  # a wall-clock wait: sim time stands still
+                MEMBER_WAIT_S, lambda: self._give_up_waiting(step, message), clock=STEADY_CLOCK)
 
     def _give_up_waiting(self, step: int, message: VehicleState) -> None:
         """Members still missing after MEMBER_WAIT_S have left: answer without them."""
@@ -225,10 +226,10 @@ def main() -> int:
     def spin() -> None:
         node = ControllerNode()
         try:
-            rclpy.spin(node)
+            spin_events(node)
         finally:
             node.destroy_node()
-    return run_node(spin, "controller_node")
+    return run_node(spin, "controller_node", own_signals=True)
 
 
 if __name__ == "__main__":
