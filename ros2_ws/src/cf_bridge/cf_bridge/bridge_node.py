@@ -39,6 +39,7 @@ from policies.swaps import parse_swap
 from sumo_bridge.world import StepOutcome, World
 
 MODES = ("lockstep", "realtime")
+ATTACHED_REFRESH_S = 0.25  # how often the bridge asks DDS which controllers are alive
 
 
 def write_step_stats(path: str, step_times: list[float], wait_times: list[float]) -> None:
@@ -99,9 +100,11 @@ class BridgeNode(Node):
         self.future_commands = 0
         self.step_late = 0
         self.step_future = 0
-        for vehicle_id in self.ids:
-            self.create_subscription(AccelCommand, command_topic(vehicle_id),
-                                     lambda m, v=vehicle_id: self._on_command(v, m), CONTROL_QOS)
+        self.command_subscriptions = {v: self.create_subscription(
+            AccelCommand, command_topic(v), lambda m, v=v: self._on_command(v, m), CONTROL_QOS)
+            for v in self.ids}
+        self._attached: set[str] = set()
+        self._attached_at = -math.inf
         self.executor_ = EventsExecutor()  # C++ dispatch: see cf_common.process.spin_events
         self.executor_.add_node(self)
         self.clients_ = {}
@@ -118,8 +121,18 @@ class BridgeNode(Node):
         self.received[vehicle_id] = message
         self.latest[vehicle_id] = message
 
-    def attached(self) -> list[str]:
-        return [v for v in self.ids if self.count_publishers(command_topic(v)) > 0]
+    def attached(self) -> set[str]:
+        """Vehicles with a live controller (a matched publisher on their command topic).
+
+        Asked of DDS at most every ATTACHED_REFRESH_S of wall time, not every step: with
+        100 controlled vehicles the per-step graph queries cost more than the step.
+        """
+        now = time.monotonic()
+        if now >= self._attached_at + ATTACHED_REFRESH_S:
+            self._attached = {v for v, subscription in self.command_subscriptions.items()
+                              if subscription.get_publisher_count() > 0}
+            self._attached_at = now
+        return self._attached
 
     def wait_for_graph(self) -> None:
         """Wait until every controller and the recorder are matched, or the attach timeout."""
