@@ -62,6 +62,9 @@ def main() -> int:
     parser.add_argument("--spatial-smoothness", type=float, default=0.0,
                         help="CAPS weight of the action change under a small state "
                         "perturbation (0: off)")
+    parser.add_argument("--init-from", default="", metavar="RUN",
+                        help="start from another run's networks (its folder or resume.pt); "
+                        "episodes, replay and checkpoint selection start afresh")
     parser.add_argument("-p", dest="params", action="append", default=[],
                         metavar="NAME:=VALUE", help="scenario parameter")
     parser.add_argument("--ship", action="store_true",
@@ -92,12 +95,18 @@ def main() -> int:
                                                spatial_smoothness=args.spatial_smoothness), batch_size=args.batch_size,
                          train_every=args.train_every, eval_every=args.eval_every,
                          exploration=exploration, exploration_sigma=sigma,
-                         scenario_values=values)
+                         scenario_values=values, init_from=args.init_from)
     command = "scripts/train.py " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     trainer = Trainer(config)
     trainer.command = command
     if trainer.load_resume():
         print(f"resuming {out} after episode {trainer.episode}", file=sys.stderr)
+    elif args.init_from:
+        try:
+            trainer.initialise_from(args.init_from)
+        except ValueError as error:
+            print(f"train.py: error: {error}", file=sys.stderr)
+            return 2
     progress = None
     if not args.quiet:
         from tqdm import tqdm

@@ -54,6 +54,7 @@ class TrainConfig:
     eval_every: int = 10            # episodes between deterministic evaluations
     save_every: int = 10            # episodes between resumable checkpoints
     scenario_values: dict = field(default_factory=dict)
+    init_from: str = ""             # start from another run's networks (its resume.pt)
 
     def to_dict(self) -> dict:
         out = asdict(self)
@@ -247,6 +248,22 @@ class Trainer:
                     "torch_rng": torch.get_rng_state()}, self.out / "resume.pt")
         np.savez(self.out / "replay.npz", **self.buffer.state())
         (self.out / "history.json").write_text(json.dumps(self.history))
+
+    def initialise_from(self, path: str | Path) -> None:
+        """Start this (new) run from another run's networks and optimisers, not from scratch.
+
+        Episodes, replay, budget and best-checkpoint selection are this run's own: used to
+        fine-tune a trained policy under a changed learner (e.g. the smoothness terms).
+        """
+        path = Path(path)
+        if path.is_dir():
+            path = path / "resume.pt"
+        try:
+            state = torch.load(path, map_location="cpu", weights_only=True)
+            for name, module in self.learner.modules().items():
+                module.load_state_dict(state["modules"][name])
+        except (OSError, RuntimeError, KeyError, TypeError) as error:
+            raise ValueError(f"cannot initialise from {path}: {error}") from None
 
     def load_resume(self) -> bool:
         path = self.out / "resume.pt"
