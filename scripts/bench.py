@@ -25,6 +25,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 import numpy as np
 
 from policies.experiment import make_experiment, run_direct
+from policies.reporting.documents import replace_generated
 from policies.observation import Observation
 from policies.registry import MODELS, make_controller
 from policies.models.rl import shipped_checkpoint
@@ -96,10 +97,12 @@ def main() -> int:
     for label, container in (("ros_processes", False), ("ros_container", True)):
         summary = run_graph(ring_ramps, {}, GraphOptions(container=container, profile=True))
         graphs[label] = {"steps_per_s": summary["steps_per_s"], **summary["graph_stats"]}
+    record["direct_rings"] = {}
     for vehicles in (50, 200):
         experiment = make_experiment("ring", "idm", {
             "steps": args.ring_steps, "num_vehicles": vehicles,
             "num_controlled": vehicles // 2, "ring_length": 12.0 * vehicles})
+        record["direct_rings"][vehicles] = run_direct(experiment)["steps_per_s"]
         summary = run_graph(experiment, {}, GraphOptions(container=True, profile=True))
         graphs[f"ring_{vehicles}_container"] = {"steps_per_s": summary["steps_per_s"],
                                                 "real_time_factor": summary["steps_per_s"] * 0.1,
@@ -115,6 +118,9 @@ def main() -> int:
              "| loop | steps/s | vs direct libsumo | vs direct TraCI |", "|---|---|---|---|",
              f"| direct, libsumo (ring_ramps, 5 idm) | {direct:.0f} | 1 | {direct / traci_rate:.1f} |",
              f"| direct, TraCI (the peers' way) | {traci_rate:.0f} | {traci_rate / direct:.3f} | 1 |"]
+    for vehicles, rate in record["direct_rings"].items():
+        lines.append(f"| direct, libsumo, ring of {vehicles} ({vehicles // 2} idm) | {rate:.0f} | "
+                     f"{rate / direct:.3f} | {rate / traci_rate:.2f} |")
     for label, figures in graphs.items():
         rate = figures["steps_per_s"]
         lines.append(f"| {label} | {rate:.0f} | {rate / direct:.3f} | {rate / traci_rate:.2f} |")
@@ -126,21 +132,41 @@ def main() -> int:
         lines.append(f"| {label} | {f['step']['median_ms']:.2f} | {f['step']['p99_ms']:.2f} | "
                      f"{f['wait_for_commands']['median_ms']:.2f} | {f['startup_s']:.2f} | "
                      f"{peak.get('bridge', 0):.0f} / {controller:.0f} / {peak.get('recorder', 0):.0f} |")
+    lines += ["", "CPU time per simulated step of each node (ms; whole run, start-up included, "
+              "summed over the controller processes), against the wall time per step:", "",
+              "| graph | wall ms/step | bridge | controllers | recorder |", "|---|---|---|---|---|"]
+    for label, f in graphs.items():
+        cpu = f.get("cpu_s", {})
+        steps = f.get("steps") or 1
+        controllers = sum(v for k, v in cpu.items() if k.startswith("controller"))
+        lines.append(f"| {label} | {1e3 / f['steps_per_s']:.2f} | "
+                     f"{1e3 * cpu.get('bridge', 0.0) / steps:.2f} | "
+                     f"{1e3 * controllers / steps:.2f} | {1e3 * cpu.get('recorder', 0.0) / steps:.2f} |")
     lines += ["", "| model | inference µs per vehicle and step |", "|---|---|"]
     for name, value in record["inference_us"].items():
         lines.append(f"| {name} | {'-' if value is None else f'{value:.1f}'} |")
     t = record["training"]
     lines += ["", f"Training: {t['env_steps_per_s']:.0f} environment steps/s, "
-              f"{t['updates_per_s']:.0f} gradient updates/s ({t['note']}).", "",
-              "Targets of the performance issue (graph ≥ 1/10 of direct libsumo and ≥ 2× direct "
-              "TraCI; container ≥ 1/6 of direct; 200 vehicles ≥ 10× real time; start-up "
-              "< 5 s): compare the ratios above. The graph has not been optimised yet: every "
-              "node uses rclpy's SingleThreadedExecutor, the bridge asks the ROS graph for "
-              "each command topic's publishers every step and builds messages field by field "
-              "in Python, and the container serves all its nodes from one executor; where the "
-              "time goes has not been profiled yet.", ""]
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text("\n".join(lines) + "\n")
+              f"{t['updates_per_s']:.0f} gradient updates/s ({t['note']}).", ""]
+    ring_200 = graphs["ring_200_container"]
+    container = graphs["ros_container"]["steps_per_s"]
+    startup = max(f["startup_s"] or 0.0 for f in graphs.values())
+    targets = [
+        ("graph (5 processes + recorder) ≥ 1/10 of direct libsumo", ros >= direct / 10,
+         f"{ros:.0f} vs {direct / 10:.0f} steps/s"),
+        ("graph ≥ 2× direct TraCI", ros >= 2 * traci_rate,
+         f"{ros:.0f} vs {2 * traci_rate:.0f} steps/s"),
+        ("container ≥ 1/6 of direct libsumo", container >= direct / 6,
+         f"{container:.0f} vs {direct / 6:.0f} steps/s"),
+        ("200 vehicles (100 controlled), container, ≥ 10× real time",
+         ring_200["real_time_factor"] >= 10, f"{ring_200['real_time_factor']:.1f}× real time"),
+        ("graph start-up < 5 s", startup < 5.0, f"slowest {startup:.2f} s"),
+    ]
+    record["targets"] = [{"target": t, "met": bool(ok), "measured": m} for t, ok, m in targets]
+    lines += ["| target | measured | met |", "|---|---|---|"]
+    lines += [f"| {t} | {m} | {'yes' if ok else 'no'} |" for t, ok, m in targets]
+    lines.append("")
+    replace_generated(Path(args.out), "\n".join(lines[2:]), "Performance")
     Path(args.json).parent.mkdir(parents=True, exist_ok=True)
     Path(args.json).write_text(json.dumps(record, indent=2))
     print("\n".join(lines))

@@ -14,7 +14,10 @@ import shutil
 import sys
 from pathlib import Path
 
-BEGIN, END = "<!-- generated:begin -->", "<!-- generated:end -->"
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from policies.reporting.documents import replace_generated
+
 SUITES = ("closed_loop", "perturbation", "perturbation_080", "ring_waves")
 FIGURES = {"ttc_distribution": "TTC distribution (paper Fig. 3)",
            "headway_over_time": "Headway over time (Fig. 4)",
@@ -47,15 +50,7 @@ def main() -> int:
     if not parts:
         print(f"results_report.py: error: no suite tables under {results}", file=sys.stderr)
         return 2
-    generated = f"{BEGIN}\n\n" + "\n".join(parts) + f"\n{END}"
-    text = doc.read_text() if doc.exists() else f"# Results\n\n{BEGIN}\n{END}\n"
-    if BEGIN in text and END in text:
-        head, rest = text.split(BEGIN, 1)
-        tail = rest.split(END, 1)[1]
-        text = head + generated + tail
-    else:
-        text = text.rstrip() + "\n\n" + generated + "\n"
-    doc.write_text(text)
+    replace_generated(doc, "\n".join(parts), "Results")
     print(f"wrote {doc}")
     return 0
 

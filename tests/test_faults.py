@@ -12,7 +12,8 @@ import yaml
 rclpy = pytest.importorskip("rclpy")
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 
-from cf_common.graph_runner import GraphOptions, executable, params_document, run_graph  # noqa: E402
+from cf_common.graph_runner import (GraphOptions, cpu_seconds, executable,  # noqa: E402
+                                    params_document, run_graph)
 from cf_common.qos import CONTROL_QOS, FIGURES_TOPIC  # noqa: E402
 from cf_msgs.msg import AccelCommand, VehicleState  # noqa: E402
 from policies.experiment import make_experiment, run_direct  # noqa: E402
@@ -136,11 +137,6 @@ def test_slow_controller_answers_are_never_applied_to_a_later_step(tmp_path):
             assert math.isnan(commanded) and snapshot.fallback[index]
         else:
             assert commanded == pytest.approx(0.01 * snapshot.step)
-
-
-def cpu_seconds(pid):
-    fields = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def test_controllers_and_recorder_idle_and_exit_cleanly_when_the_bridge_dies(tmp_path):

@@ -75,6 +75,15 @@ def _peak_kb(pid: int) -> int:
     return 0
 
 
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time of a live process so far (s); 0 once it is gone."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError):
+        return 0.0
+
+
 def stop_process(process: subprocess.Popen, grace_s: float = 5.0) -> None:
     """SIGINT a process still running; SIGKILL it if it does not exit within ``grace_s``."""
     if process.poll() is None:
@@ -136,10 +145,12 @@ def run_graph(experiment: Experiment, model_values: dict[str, dict[str, Any]],
                                         if options.profile else [])])
             deadline = time.monotonic() + options.timeout_s
             peak_kb: dict[str, int] = {}
+            cpu_s: dict[str, float] = {}
             while bridge.poll() is None and time.monotonic() < deadline:
                 if options.profile:
                     for label, process in processes:
                         peak_kb[label] = max(peak_kb.get(label, 0), _peak_kb(process.pid))
+                        cpu_s[label] = max(cpu_s.get(label, 0.0), cpu_seconds(process.pid))
                 time.sleep(0.02)
             if bridge.poll() is None:
                 stop_process(bridge)
@@ -165,5 +176,6 @@ def run_graph(experiment: Experiment, model_values: dict[str, dict[str, Any]],
             summary["graph_stats"] = {
                 "startup_s": (first - started_unix) if first else None,
                 "peak_rss_mb": {k: v / 1024 for k, v in peak_kb.items()},
+                "cpu_s": cpu_s,  # CPU time of each node, start-up included
                 **(json.loads(stats_path.read_text()) if stats_path.exists() else {})}
         return summary
