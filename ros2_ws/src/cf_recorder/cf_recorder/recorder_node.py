@@ -202,12 +202,16 @@ def main() -> int:
     def spin() -> None:
         signal.signal(signal.SIGINT, request_stop)
         signal.signal(signal.SIGTERM, request_stop)
+        from rclpy.experimental import EventsExecutor
         node = RecorderNode()
+        executor = EventsExecutor(context=node.context)  # see cf_common.process.spin_events
+        executor.add_node(node)
         try:
             while not stop and not node.finished:
-                rclpy.spin_once(node, timeout_sec=0.1)
+                executor.spin_once(timeout_sec=0.1)
         finally:
             node.finish()
+            executor.shutdown()
             node.destroy_node()
     return run_node(spin, "recorder_node", own_signals=True)
 
