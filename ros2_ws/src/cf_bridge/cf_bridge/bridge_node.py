@@ -25,7 +25,9 @@ from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from rosgraph_msgs.msg import Clock
 
-from cf_common.conversions import sim_time, state_to_msg
+from cf_common.cdr import (Command, Snapshot, decode_command, encode_snapshot,
+                           encode_vehicle_state, time_parts)
+from cf_common.conversions import sim_time
 from cf_common.parameters import declare_plain
 from cf_common.process import interrupt_on_sigterm, run_node
 from cf_common.qos import (CLOCK_QOS, CONTROL_QOS, SNAPSHOT_QOS, SNAPSHOT_TOPIC, command_topic,
@@ -100,8 +102,9 @@ class BridgeNode(Node):
         self.future_commands = 0
         self.step_late = 0
         self.step_future = 0
-        self.command_subscriptions = {v: self.create_subscription(
-            AccelCommand, command_topic(v), lambda m, v=v: self._on_command(v, m), CONTROL_QOS)
+        self.command_subscriptions = {v: self.create_subscription(  # raw: cf_common.cdr
+            AccelCommand, command_topic(v), lambda data, v=v: self._on_command(
+                v, decode_command(data)), CONTROL_QOS, raw=True)
             for v in self.ids}
         self._attached: set[str] = set()
         self._attached_at = -math.inf
@@ -110,7 +113,7 @@ class BridgeNode(Node):
         self.clients_ = {}
 
     # ---------------------------------------------------------------- commands
-    def _on_command(self, vehicle_id: str, message: AccelCommand) -> None:
+    def _on_command(self, vehicle_id: str, message: Command) -> None:
         step = self.world.step_index
         if message.vehicle_id != vehicle_id or message.step > step:
             self.step_future += 1
@@ -175,7 +178,7 @@ class BridgeNode(Node):
         for vehicle_id in self.ids:
             state = states.get(vehicle_id)
             if state is not None:
-                self.state_publishers[vehicle_id].publish(state_to_msg(state))
+                self.state_publishers[vehicle_id].publish(encode_vehicle_state(state))
 
     def _wait_lockstep(self, step: int, present: dict) -> None:
         """Wait for every attached controller whose vehicle is in the network this step."""
@@ -215,27 +218,27 @@ class BridgeNode(Node):
         return started
 
     def _snapshot(self, states: dict, outcome: StepOutcome, names: dict[str, str],
-                  shielded: list[str], rejected: int, late: int) -> TrafficSnapshot:
-        message = TrafficSnapshot(stamp=sim_time(outcome.step * self.built.dt),
-                                  step=outcome.step, dt=self.built.dt)
+                  shielded: list[str], rejected: int, late: int) -> bytes:
+        """The serialized /traffic/snapshot of a step (cf_common.cdr: no message objects)."""
+        sec, nanosec = time_parts(outcome.step * self.built.dt)
+        snapshot = Snapshot(sec, nanosec, outcome.step, self.built.dt,
+                            rejected_commands=rejected, late_commands=late)
         controllable = set(self.ids)
         for vehicle_id, state in states.items():
             is_controlled = vehicle_id in controllable
-            message.vehicles.append(state_to_msg(state))
-            message.controllable.append(is_controlled)
-            message.commanded_accel.append(outcome.commanded.get(vehicle_id, math.nan))
-            message.applied_accel.append(outcome.applied.get(vehicle_id, math.nan))
+            snapshot.vehicles.append(state)
+            snapshot.controllable.append(is_controlled)
+            snapshot.commanded_accel.append(outcome.commanded.get(vehicle_id, math.nan))
+            snapshot.applied_accel.append(outcome.applied.get(vehicle_id, math.nan))
             fallback = vehicle_id in outcome.fallback
-            message.controller.append(SUMO_MODEL if fallback or not is_controlled
-                                      else names.get(vehicle_id, SUMO_MODEL))
-            message.fallback.append(fallback)
-            message.clipped.append(vehicle_id in outcome.clipped)
-            message.shield_active.append(vehicle_id in shielded and not fallback)
-        message.rejected_commands = rejected
-        message.late_commands = late
-        message.collision_colliders = [a for a, _ in outcome.collisions]
-        message.collision_victims = [b for _, b in outcome.collisions]
-        return message
+            snapshot.controller.append(SUMO_MODEL if fallback or not is_controlled
+                                       else names.get(vehicle_id, SUMO_MODEL))
+            snapshot.fallback.append(fallback)
+            snapshot.clipped.append(vehicle_id in outcome.clipped)
+            snapshot.shield_active.append(vehicle_id in shielded and not fallback)
+        snapshot.collision_colliders = [a for a, _ in outcome.collisions]
+        snapshot.collision_victims = [b for _, b in outcome.collisions]
+        return encode_snapshot(snapshot)
 
     def run(self) -> None:
         """Run the whole episode, then flush the snapshots.

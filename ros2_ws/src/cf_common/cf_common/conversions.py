@@ -3,14 +3,15 @@ from __future__ import annotations
 
 from builtin_interfaces.msg import Time
 
+from cf_common.cdr import time_parts
 from cf_msgs.msg import VehicleState as VehicleStateMsg
 from sumo_bridge.vehicle_state import MESSAGE_FIELDS, VehicleState
 
 
 def sim_time(time_s: float) -> Time:
     """builtin_interfaces/Time of a simulation time in seconds (rounded to the nanosecond)."""
-    nanoseconds = round(time_s * 1e9)
-    return Time(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
+    sec, nanosec = time_parts(time_s)
+    return Time(sec=sec, nanosec=nanosec)
 
 
 def state_to_msg(state: VehicleState) -> VehicleStateMsg:

@@ -23,15 +23,17 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from cf_common.cdr import Command, decode_vehicle_state, encode_command, time_parts
 from cf_common.parameters import declare_from_specs, declare_plain
 from cf_common.process import run_node, spin_events
 from cf_common.qos import CONTROL_QOS, command_topic, state_topic
-from cf_msgs.msg import AccelCommand, VehicleState
+from cf_msgs.msg import AccelCommand
+from cf_msgs.msg import VehicleState as VehicleStateMsg
 from policies.observation import Observation
 from policies.registry import MODELS, Controller, make_controller
 from policies.safety import ShieldParameters, shield
 from sumo_bridge.parameters import ParameterError
-from sumo_bridge.vehicle_state import state_from_message
+from sumo_bridge.vehicle_state import VehicleState
 
 MATCH_WAIT_S = 2.0  # first command: wait this long for the bridge to match our publisher
 MEMBER_WAIT_S = 0.2  # CL: after our own state, wait this long for missing group members
@@ -78,8 +80,9 @@ class ControllerNode(Node):
         self.add_post_set_parameters_callback(self._apply)
         self.publisher = self.create_publisher(AccelCommand, command_topic(self.vehicle_id),
                                                CONTROL_QOS)
-        self.subscription = self.create_subscription(
-            VehicleState, state_topic(self.vehicle_id), self._on_state, CONTROL_QOS)
+        self.subscription = self.create_subscription(  # raw: decoded by cf_common.cdr
+            VehicleStateMsg, state_topic(self.vehicle_id),
+            lambda data: self._on_state(decode_vehicle_state(data)), CONTROL_QOS, raw=True)
         self._matched = False
         self._group_subscriptions: dict[str, Any] = {}
         self._group_states: dict[int, dict[str, VehicleState]] = {}
@@ -146,66 +149,65 @@ class ControllerNode(Node):
                 self.destroy_subscription(self._group_subscriptions.pop(vehicle_id))
         for vehicle_id in wanted - set(self._group_subscriptions):
             self._group_subscriptions[vehicle_id] = self.create_subscription(
-                VehicleState, state_topic(vehicle_id), self._on_group_state, CONTROL_QOS)
+                VehicleStateMsg, state_topic(vehicle_id),
+                lambda data: self._collect(decode_vehicle_state(data)), CONTROL_QOS, raw=True)
         self._group_states.clear()
 
     # ----------------------------------------------------------------- control
-    def _on_group_state(self, message: VehicleState) -> None:
-        self._collect(message)
-
-    def _on_state(self, message: VehicleState) -> None:
+    def _on_state(self, state: VehicleState) -> None:
         if self.controller.joint:
-            self._collect(message)
+            self._collect(state)
             return
         controller = self.controller
         if controller.drives_itself:
-            self._publish(message, math.nan, controller.name)
+            self._publish(state, math.nan, controller.name)
             return
-        obs = Observation.from_state(state_from_message(message), self.dt)
-        self._publish(message, controller.command(obs), controller.name, obs)
+        obs = Observation.from_state(state, self.dt)
+        self._publish(state, controller.command(obs), controller.name, obs)
 
-    def _collect(self, message: VehicleState) -> None:
+    def _collect(self, state: VehicleState) -> None:
         """Gather the group's states of one step; answer when all are there."""
-        step = message.step
+        step = state.step
         if step <= self._answered_step or not self.controller.joint:
             return
         states = self._group_states.setdefault(step, {})
-        states[message.vehicle_id] = state_from_message(message)
-        self._absent.discard(message.vehicle_id)
+        states[state.vehicle_id] = state
+        self._absent.discard(state.vehicle_id)
         if self.vehicle_id not in states:
             return
+        own = states[self.vehicle_id]
         waiting = [v for v in self.group() if v not in states and v not in self._absent]
         if not waiting:
-            self._answer_group(step, message)
+            self._answer_group(step, own)
         elif self._member_timer is None:
             self._member_timer = self.create_timer(  # a wall-clock wait: sim time stands still
-                MEMBER_WAIT_S, lambda: self._give_up_waiting(step, message), clock=STEADY_CLOCK)
+                MEMBER_WAIT_S, lambda: self._give_up_waiting(step, own), clock=STEADY_CLOCK)
 
-    def _give_up_waiting(self, step: int, message: VehicleState) -> None:
+    def _give_up_waiting(self, step: int, own: VehicleState) -> None:
         """Members still missing after MEMBER_WAIT_S have left: answer without them."""
         self._cancel_member_timer()
         if step <= self._answered_step or step not in self._group_states:
             return
         states = self._group_states[step]
         self._absent.update(v for v in self.group() if v not in states)
-        self._answer_group(step, message)
+        self._answer_group(step, own)
 
     def _cancel_member_timer(self) -> None:
         if self._member_timer is not None:
             self.destroy_timer(self._member_timer)
             self._member_timer = None
 
-    def _answer_group(self, step: int, message: VehicleState) -> None:
+    def _answer_group(self, step: int, own: VehicleState) -> None:
         self._cancel_member_timer()
         states = self._group_states[step]
         for old in [s for s in self._group_states if s <= step]:
             del self._group_states[old]
         accel = self.controller.command_group(self.group(), states, self.dt)[self.vehicle_id]
         self._answered_step = step
-        obs = Observation.from_state(states[self.vehicle_id], self.dt)
-        self._publish(message, accel, self.controller.name, obs)  # same stamp and step for all
+        obs = Observation.from_state(own, self.dt)
+        self._publish(own, accel, self.controller.name, obs)
 
-    def _publish(self, message: VehicleState, accel: float, name: str,
+    def _publish(self, state: VehicleState, accel: float, name: str,
                  obs: Observation | None = None) -> None:
         active = False
         if self.safety_shield and obs is not None and math.isfinite(accel):
@@ -217,9 +219,9 @@ class ControllerNode(Node):
             while self.publisher.get_subscription_count() == 0 and time.monotonic() < deadline:
                 time.sleep(0.005)
             self._matched = True
-        self.publisher.publish(AccelCommand(stamp=message.stamp, step=message.step,
-                                            vehicle_id=self.vehicle_id, accel=float(accel),
-                                            controller=name, shield_active=active))
+        sec, nanosec = time_parts(state.time_s)  # the state's stamp and step, echoed
+        self.publisher.publish(encode_command(Command(sec, nanosec, state.step, self.vehicle_id,
+                                                      float(accel), name, active)))
 
 
 def main() -> int:

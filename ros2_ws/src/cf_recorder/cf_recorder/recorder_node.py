@@ -17,10 +17,10 @@ from pathlib import Path
 
 import rclpy
 from rclpy.node import Node
-from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 
+from cf_common.cdr import decode_snapshot
 from cf_common.parameters import declare_from_specs, declare_plain
 from cf_common.process import run_node
 from cf_common.qos import (FIGURES_TOPIC, RECORD_QOS, SNAPSHOT_QOS, SNAPSHOT_TOPIC,
@@ -31,7 +31,6 @@ from policies.experiment import (build_summary, make_experiment, new_metrics,
                                  parse_controller_assignment)
 from policies.registry import MODELS
 from sumo_bridge.scenarios import build_scenario
-from sumo_bridge.vehicle_state import state_from_message
 
 
 class RecorderNode(Node):
@@ -133,10 +132,9 @@ class RecorderNode(Node):
     def _on_snapshot(self, data: bytes) -> None:
         if self.finished:
             return
-        message = deserialize_message(data, TrafficSnapshot)
+        message = decode_snapshot(data)
         if self.bag is not None:
-            stamp = message.stamp
-            self.bag.write(SNAPSHOT_TOPIC, stamp.sec * 1_000_000_000 + stamp.nanosec, data)
+            self.bag.write(SNAPSHOT_TOPIC, message.sec * 1_000_000_000 + message.nanosec, data)
         now = time.perf_counter()
         if self.first_wall is None:
             self.first_wall = now
@@ -144,7 +142,7 @@ class RecorderNode(Node):
         self.last_wall = now
         states, applied = {}, {}
         for index, vehicle in enumerate(message.vehicles):
-            states[vehicle.vehicle_id] = state_from_message(vehicle)
+            states[vehicle.vehicle_id] = vehicle
             accel = message.applied_accel[index]
             if math.isfinite(accel):
                 applied[vehicle.vehicle_id] = accel
