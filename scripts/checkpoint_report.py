@@ -13,6 +13,15 @@ from pathlib import Path
 FOLDER = Path(__file__).resolve().parent.parent / "policies" / "checkpoints"
 
 
+def commands(meta: dict) -> str:
+    """The command of the run, then of every run it was initialised from (oldest last)."""
+    parts, origin = [f"`{meta.get('command', '')}`"], meta.get("initialised_from")
+    while origin:
+        parts.append(f"initialised from `{origin.get('command') or origin.get('run')}`")
+        origin = origin.get("initialised_from")
+    return "; ".join(parts)
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--out", default=None)
@@ -37,7 +46,7 @@ def main() -> int:
             f"{meta['gradient_updates']} | {wall:.0f} | {rate:.0f} | "
             f"{meta.get('selected_at_episode', '-')} | {fmt(ev.get('eval_return'))} | "
             f"{fmt(ev.get('eval_collisions'))} | {fmt(ev.get('eval_headway_mean_s'))} | "
-            f"{fmt(ev.get('eval_jerk_abs_mean'))} | `{meta.get('command', '')}` |")
+            f"{fmt(ev.get('eval_jerk_abs_mean'))} | {commands(meta)} |")
     text = "\n".join(lines) + "\n"
     print(text)
     if args.out:

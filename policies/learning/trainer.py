@@ -117,6 +117,7 @@ class Trainer:
         self.best_return = -float("inf")
         self.best_episode = 0
         self.command = ""
+        self.initialised_from: dict | None = None  # the run this one started from
 
     # ------------------------------------------------------------------ acting
     def act(self, observation: np.ndarray, explore: bool) -> np.ndarray:
@@ -224,6 +225,7 @@ class Trainer:
             "training_wall_s": self.train_seconds,
             "git_commit": git_commit(),
             "command": command,
+            "initialised_from": self.initialised_from,
             "evaluation": evaluation or {},
         }
 
@@ -264,6 +266,12 @@ class Trainer:
                 module.load_state_dict(state["modules"][name])
         except (OSError, RuntimeError, KeyError, TypeError) as error:
             raise ValueError(f"cannot initialise from {path}: {error}") from None
+        earlier = path.parent / "policy.json"
+        record = json.loads(earlier.read_text()) if earlier.exists() else {}
+        self.initialised_from = {
+            "run": str(path.parent), "env_steps": int(state.get("env_steps", 0)),
+            "command": record.get("command", ""),
+            "initialised_from": record.get("initialised_from")}
 
     def load_resume(self) -> bool:
         path = self.out / "resume.pt"
