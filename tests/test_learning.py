@@ -7,7 +7,8 @@ import pytest
 import torch
 
 from policies import metrics
-from policies.learning.algorithms import LearnerConfig
+from policies.learning.algorithms import LearnerConfig, smoothness_penalty
+from policies.learning.networks import Actor
 from policies.learning.env import CarFollowingEnv
 from policies.learning.policy import load_policy
 from policies.learning.reward import back_terms, front_terms, reward
@@ -120,6 +121,41 @@ def test_resume_continues_the_same_run(tmp_path):
     rows = continued.train()
     strip = lambda r: {k: v for k, v in r.items() if k != "wall_s"}  # noqa: E731
     assert strip(rows[-1]) == strip(straight[-1])
+
+
+def test_smoothness_penalty_by_hand():
+    actor = Actor(2, 1, (4,), 3.0)
+    with torch.no_grad():
+        for parameter in actor.parameters():
+            parameter.zero_()
+    s = torch.zeros((3, 2))
+    off = LearnerConfig(max_action=3.0)
+    assert smoothness_penalty(actor, s, s + 1.0, off).item() == 0.0
+    on = LearnerConfig(max_action=3.0, temporal_smoothness=1.0, spatial_smoothness=0.0)
+    assert smoothness_penalty(actor, s, s + 1.0, on).item() == 0.0  # a constant actor is smooth
+    torch.manual_seed(0)
+    varied = Actor(2, 1, (8,), 3.0)
+    with torch.no_grad():
+        expected = (varied(s) - varied(s + 1.0)).abs().mean().item() / 3.0
+    penalty = smoothness_penalty(varied, s, s + 1.0, on)
+    assert penalty.item() == pytest.approx(expected, rel=1e-6) and penalty.item() > 0
+    penalty.backward()
+    assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in varied.parameters())
+
+
+def test_a_run_initialised_from_another_starts_from_its_networks(tmp_path):
+    first = Trainer(small_config(tmp_path, name="first"))
+    first.train()
+    config = TrainConfig(**{**small_config(tmp_path, name="second").__dict__,
+                            "init_from": str(tmp_path / "first")})
+    second = Trainer(config)
+    second.initialise_from(tmp_path / "first")
+    for a, b in zip(first.learner.actor.parameters(), second.learner.actor.parameters()):
+        assert torch.equal(a, b)
+    assert second.episode == 0 and second.initialised_from["run"] == str(tmp_path / "first")
+    assert second.metadata(None, "x")["initialised_from"]["env_steps"] == first.env_steps
+    with pytest.raises(ValueError, match="cannot initialise from"):
+        second.initialise_from(tmp_path / "missing")
 
 
 class Malicious:

@@ -61,6 +61,7 @@ def test_per_vehicle_controller_mapping(tmp_path):
     (["--scenario", "ring", "-p", "num_vehicles:=200"], "need at least"),
     (["--steps", "abc"], "invalid int value"),
     (["--params-file", "/nonexistent.yaml"], "cannot read params file"),
+    (["--real-time-factor", "5"], "need the ROS graph"),
 ])
 def test_bad_input_one_line_exit_2(args, message):
     result = run("--direct", *args)
