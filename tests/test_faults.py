@@ -17,8 +17,8 @@ from cf_common.graph_runner import (GraphOptions, cpu_seconds, executable,  # no
 from cf_common.qos import CONTROL_QOS, FIGURES_TOPIC  # noqa: E402
 from cf_msgs.msg import AccelCommand, VehicleState  # noqa: E402
 from policies.experiment import make_experiment, run_direct  # noqa: E402
-from test_graph import (FIGURE_KEYS, read_bag, start, stop_all, wait_for_message,  # noqa: E402
-                        wait_for_sim_time)
+from test_graph import (FIGURE_KEYS, read_bag, start, start_long_platoon,  # noqa: E402
+                        stop_all, wait_for_message, wait_for_sim_time)
 
 
 class FakeController:
@@ -140,18 +140,10 @@ def test_slow_controller_answers_are_never_applied_to_a_later_step(tmp_path):
 
 
 def test_controllers_and_recorder_idle_and_exit_cleanly_when_the_bridge_dies(tmp_path):
-    experiment = make_experiment("platoon", "idm", {"steps": 20000, "num_controlled": 2,
-                                                    "road_length": 60000.0})
-    params = tmp_path / "params.yaml"
-    params.write_text(yaml.safe_dump(params_document(experiment, {}, GraphOptions())))
-    common = ["--ros-args", "--params-file", str(params)]
-    log = open(tmp_path / "graph.log", "w")
-    others = [start([executable("cf_recorder", "recorder_node"), *common, "-p",
-                     f"summary_path:={tmp_path / 'summary.json'}"], log)]
-    others += [start([executable("cf_controller", "controller_node"), *common, "-r",
-                      f"__node:=controller_{v}", "-p", f"vehicle_id:={v}"], log)
-               for v in ("av_0", "av_1")]
-    bridge = start([executable("cf_bridge", "bridge_node"), *common], log)
+    recorder, controllers, bridge_command, log = start_long_platoon(
+        tmp_path, f"summary_path:={tmp_path / 'summary.json'}")
+    others = [recorder, *controllers]
+    bridge = start(bridge_command, log)
     try:
         from std_msgs.msg import String
         # the recorder's running figures prove it has recorded steps before the bridge dies

@@ -274,23 +274,32 @@ def test_learned_controllers_through_the_graph_equal_direct(tiny_policies, agent
     assert_same_figures(ros, direct)
 
 
-@pytest.mark.parametrize("signal_number", [signal.SIGINT, signal.SIGTERM])
-def test_interrupted_recorder_closes_bag_and_summary(tmp_path, signal_number):
+def start_long_platoon(tmp_path, *recorder_params):
+    """A 2-controller platoon long enough to interrupt: the recorder (with ``-p`` for each
+    of ``recorder_params``) and the controllers started; returns them, the bridge's command
+    (not started yet) and the log."""
     experiment = make_experiment("platoon", "idm", {"steps": 20000, "num_controlled": 2,
                                                     "road_length": 60000.0})
     params = tmp_path / "params.yaml"
     params.write_text(yaml.safe_dump(params_document(experiment, {}, GraphOptions())))
     common = ["--ros-args", "--params-file", str(params)]
-    summary_path, bag = tmp_path / "summary.json", tmp_path / "bag"
     log = open(tmp_path / "graph.log", "w")
-    recorder = start([executable("cf_recorder", "recorder_node"), *common, "-p",
-                      f"summary_path:={summary_path}", "-p", f"bag_path:={bag}"], log)
-    processes = [recorder] + [
-        start([executable("cf_controller", "controller_node"), *common,
-               "-r", f"__node:=controller_{v}", "-p", f"vehicle_id:={v}"], log)
-        for v in ("av_0", "av_1")]
+    recorder = start([executable("cf_recorder", "recorder_node"), *common,
+                      *[part for value in recorder_params for part in ("-p", value)]], log)
+    controllers = [start([executable("cf_controller", "controller_node"), *common,
+                          "-r", f"__node:=controller_{v}", "-p", f"vehicle_id:={v}"], log)
+                   for v in ("av_0", "av_1")]
+    return recorder, controllers, [executable("cf_bridge", "bridge_node"), *common], log
+
+
+@pytest.mark.parametrize("signal_number", [signal.SIGINT, signal.SIGTERM])
+def test_interrupted_recorder_closes_bag_and_summary(tmp_path, signal_number):
+    summary_path, bag = tmp_path / "summary.json", tmp_path / "bag"
+    recorder, controllers, bridge, log = start_long_platoon(
+        tmp_path, f"summary_path:={summary_path}", f"bag_path:={bag}")
+    processes = [recorder, *controllers]
     try:
-        processes.append(start([executable("cf_bridge", "bridge_node"), *common], log))
+        processes.append(start(bridge, log))
         wait_for_sim_time(5.0)
         recorder.send_signal(signal_number)
         assert recorder.wait(timeout=30) == 0
@@ -309,21 +318,11 @@ def test_killed_recorder_leaves_a_bag_recoverable_up_to_its_last_chunk(tmp_path)
 
     from cf_common.qos import FIGURES_TOPIC
     from policies.reporting.bag_recovery import recover_bag
-    experiment = make_experiment("platoon", "idm", {"steps": 20000, "num_controlled": 2,
-                                                    "road_length": 60000.0})
-    params = tmp_path / "params.yaml"
-    params.write_text(yaml.safe_dump(params_document(experiment, {}, GraphOptions())))
-    common = ["--ros-args", "--params-file", str(params)]
     bag = tmp_path / "bag"
-    log = open(tmp_path / "graph.log", "w")
-    recorder = start([executable("cf_recorder", "recorder_node"), *common, "-p",
-                      f"bag_path:={bag}"], log)
-    processes = [recorder] + [
-        start([executable("cf_controller", "controller_node"), *common,
-               "-r", f"__node:=controller_{v}", "-p", f"vehicle_id:={v}"], log)
-        for v in ("av_0", "av_1")]
+    recorder, controllers, bridge, log = start_long_platoon(tmp_path, f"bag_path:={bag}")
+    processes = [recorder, *controllers]
     try:
-        processes.append(start([executable("cf_bridge", "bridge_node"), *common], log))
+        processes.append(start(bridge, log))
         figures = wait_for_message(FIGURES_TOPIC, String,
                                    lambda m: json.loads(m.data)["step"] >= 3000, 120.0)
         recorder.send_signal(signal.SIGKILL)
