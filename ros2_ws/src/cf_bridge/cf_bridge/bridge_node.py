@@ -173,12 +173,12 @@ class BridgeNode(Node):
 
     # -------------------------------------------------------------------- loop
     def _publish_step(self, states: dict) -> None:
-        stamp = sim_time(self.world.time_s)
-        self.clock_publisher.publish(Clock(clock=stamp))
+        """The step's states (each carries its own stamp), then /clock for everyone else."""
         for vehicle_id in self.ids:
             state = states.get(vehicle_id)
             if state is not None:
                 self.state_publishers[vehicle_id].publish(encode_vehicle_state(state))
+        self.clock_publisher.publish(Clock(clock=sim_time(self.world.time_s)))
 
     def _wait_lockstep(self, step: int, present: dict) -> None:
         """Wait for every attached controller whose vehicle is in the network this step."""
