@@ -43,9 +43,7 @@ class Encoder:
         self.buffer += _U32.pack(value)
 
     def time(self, time_s: float) -> None:
-        sec, nanosec = time_parts(time_s)
-        self._align(4)
-        self.buffer += _I32.pack(sec) + _U32.pack(nanosec)
+        self.stamp(*time_parts(time_s))
 
     def stamp(self, sec: int, nanosec: int) -> None:
         self._align(4)
