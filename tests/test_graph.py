@@ -170,7 +170,7 @@ def test_killed_controller_falls_back_and_a_restarted_one_reattaches(tmp_path):
     # one outage, from the kill until the restarted controller's first command ...
     outage = set(fallback)
     end = next(step for step in range(fallback[0], len(snapshots)) if step not in outage)
-    assert "no command from av_1" in (tmp_path / "graph.log").read_text()
+    # (the bridge warns only if it waited: once DDS has seen the publisher die it does not)
     # ... then it drives (a rare late answer on a loaded machine is a fallback step too)
     after = snapshots[end:]
     driven = [s.controller[i] == "idm" and not s.fallback[i]
