@@ -62,6 +62,9 @@ def main() -> int:
     parser.add_argument("--spatial-smoothness", type=float, default=0.0,
                         help="CAPS weight of the action change under a small state "
                         "perturbation (0: off)")
+    parser.add_argument("--jacobian-smoothness", type=float, default=0.0,
+                        help="weight of the squared gradient of the action with respect to "
+                        "the normalised state (the policy's feedback gains; 0: off)")
     parser.add_argument("--init-from", default="", metavar="RUN",
                         help="start from another run's networks (its folder or resume.pt); "
                         "episodes, replay and checkpoint selection start afresh")
@@ -78,7 +81,8 @@ def main() -> int:
                                             "target_headway": args.target_headway})
         if args.episodes < 1:
             raise ParameterError("--episodes must be at least 1")
-        if args.temporal_smoothness < 0 or args.spatial_smoothness < 0:
+        if min(args.temporal_smoothness, args.spatial_smoothness,
+               args.jacobian_smoothness) < 0:
             raise ParameterError("smoothness weights must be non-negative")
     except ValueError as error:
         print(f"train.py: error: {error}", file=sys.stderr)
@@ -92,7 +96,9 @@ def main() -> int:
                          steps=args.steps, seed=args.seed, out=out,
                          learner=LearnerConfig(hidden=hidden,
                                                temporal_smoothness=args.temporal_smoothness,
-                                               spatial_smoothness=args.spatial_smoothness), batch_size=args.batch_size,
+                                               spatial_smoothness=args.spatial_smoothness,
+                                               jacobian_smoothness=args.jacobian_smoothness),
+                         batch_size=args.batch_size,
                          train_every=args.train_every, eval_every=args.eval_every,
                          exploration=exploration, exploration_sigma=sigma,
                          scenario_values=values, init_from=args.init_from)

@@ -143,6 +143,23 @@ def test_smoothness_penalty_by_hand():
     assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in varied.parameters())
 
 
+def test_jacobian_smoothness_is_the_squared_gain_by_finite_differences():
+    torch.manual_seed(1)
+    actor = Actor(3, 1, (8,), 3.0).double()
+    s = torch.randn((4, 3), dtype=torch.float64)
+    config = LearnerConfig(max_action=3.0, jacobian_smoothness=2.0)
+    step = 1e-6
+    with torch.no_grad():
+        gains = torch.stack([(actor(s + step * torch.eye(3, dtype=torch.float64)[i])
+                              - actor(s - step * torch.eye(3, dtype=torch.float64)[i]))[:, 0]
+                             / (2 * step) for i in range(3)], dim=1)
+    expected = 2.0 * gains.pow(2).sum(dim=1).mean().item() / 9.0
+    penalty = smoothness_penalty(actor, s, s, config)
+    assert expected > 0 and penalty.item() == pytest.approx(expected, rel=1e-5)
+    penalty.backward()  # differentiable in the weights: it can train the actor
+    assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in actor.parameters())
+
+
 def test_a_run_initialised_from_another_starts_from_its_networks(tmp_path):
     first = Trainer(small_config(tmp_path, name="first"))
     first.train()

@@ -34,6 +34,7 @@ class LearnerConfig:
     temporal_smoothness: float = 0.0  # CAPS λ_T: weight of |π(s) − π(s')| in the actor loss
     spatial_smoothness: float = 0.0   # CAPS λ_S: weight of |π(s) − π(s + ε)|, ε ~ N(0, σ)
     smoothness_sigma: float = 0.05    # CAPS σ, in normalised observation units
+    jacobian_smoothness: float = 0.0  # λ_J: weight of the squared gradient ‖∂π/∂s‖²
 
     def to_dict(self) -> dict:
         return {**asdict(self), "hidden": list(self.hidden)}
@@ -52,21 +53,35 @@ def _tensors(batch: Sequence[np.ndarray]) -> list[torch.Tensor]:
 
 def smoothness_penalty(actor: nn.Module, observation: torch.Tensor,
                        next_observation: torch.Tensor, config: LearnerConfig) -> torch.Tensor:
-    """Action-smoothness regularisation of the actor (CAPS, Mysore et al. 2021).
+    """Action-smoothness regularisation of the actor (CAPS, Mysore et al. 2021, and a gain term).
 
     The rewards' comfort term (eq. 15, jerk²/3600) is too small to stop a policy from
     alternating its action step by step; this term penalises, in units of the action
-    bound, how much the action changes from one state to the next (temporal) and under a
-    small perturbation of the state (spatial). It shapes the learner, not the reward.
+    bound, how much the action changes from one state to the next (temporal), under a
+    small perturbation of the state (spatial), and the squared gradient of the action with
+    respect to the (normalised) state: the policy's feedback gains. Squaring makes the
+    gain term bite where the policy is steepest, at the switching surfaces where it
+    chatters. It shapes the learner, not the reward.
     """
-    if config.temporal_smoothness == 0.0 and config.spatial_smoothness == 0.0:
+    if (config.temporal_smoothness == 0.0 and config.spatial_smoothness == 0.0
+            and config.jacobian_smoothness == 0.0):
         return torch.zeros(())
+    if config.jacobian_smoothness != 0.0:
+        observation = observation.detach().requires_grad_(True)
     action = actor(observation)
-    temporal = (action - actor(next_observation)).abs().mean()
-    noisy = observation + torch.randn_like(observation) * config.smoothness_sigma
-    spatial = (action - actor(noisy)).abs().mean()
-    return (config.temporal_smoothness * temporal
-            + config.spatial_smoothness * spatial) / config.max_action
+    penalty = torch.zeros(())
+    if config.temporal_smoothness != 0.0:
+        temporal = (action - actor(next_observation)).abs().mean()
+        penalty = penalty + config.temporal_smoothness * temporal / config.max_action
+    if config.spatial_smoothness != 0.0:
+        noisy = observation + torch.randn_like(observation) * config.smoothness_sigma
+        spatial = (action - actor(noisy)).abs().mean()
+        penalty = penalty + config.spatial_smoothness * spatial / config.max_action
+    if config.jacobian_smoothness != 0.0:
+        (gradient,) = torch.autograd.grad(action.sum(), observation, create_graph=True)
+        gains = gradient.pow(2).sum(dim=-1).mean()
+        penalty = penalty + config.jacobian_smoothness * gains / config.max_action ** 2
+    return penalty
 
 
 class DDPG:
