@@ -49,6 +49,8 @@ def main() -> int:
     parser.add_argument("--out", default=None, help="run folder (default runs/AGENT_ALGO_hT)")
     parser.add_argument("--hidden", default="128,128", help="hidden layer widths")
     parser.add_argument("--batch-size", type=int, default=128)
+    parser.add_argument("--actor-lr", type=float, default=LearnerConfig.actor_lr,
+                        help="actor learning rate (lower it to fine-tune gently)")
     parser.add_argument("--train-every", type=int, default=4,
                         help="environment steps per gradient update")
     parser.add_argument("--eval-every", type=int, default=10)
@@ -79,6 +81,8 @@ def main() -> int:
         values = parse_assignments(args.params)
         scenario_parameters(args.scenario, {**values, "steps": args.steps,
                                             "target_headway": args.target_headway})
+        if not 0 < args.actor_lr < 1:
+            raise ParameterError("--actor-lr must be in (0, 1)")
         if args.episodes < 1:
             raise ParameterError("--episodes must be at least 1")
         if min(args.temporal_smoothness, args.spatial_smoothness,
@@ -94,7 +98,7 @@ def main() -> int:
     config = TrainConfig(agent=args.agent, algo=args.algo, scenario=args.scenario,
                          target_headway=args.target_headway, episodes=args.episodes,
                          steps=args.steps, seed=args.seed, out=out,
-                         learner=LearnerConfig(hidden=hidden,
+                         learner=LearnerConfig(hidden=hidden, actor_lr=args.actor_lr,
                                                temporal_smoothness=args.temporal_smoothness,
                                                spatial_smoothness=args.spatial_smoothness,
                                                jacobian_smoothness=args.jacobian_smoothness),

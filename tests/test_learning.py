@@ -163,12 +163,20 @@ def test_jacobian_smoothness_is_the_squared_gain_by_finite_differences():
 def test_a_run_initialised_from_another_starts_from_its_networks(tmp_path):
     first = Trainer(small_config(tmp_path, name="first"))
     first.train()
+    selected = {k: v + 0.5 for k, v in first.learner.actor.state_dict().items()}
+    torch.save(selected, tmp_path / "first" / "best_policy.pt")  # differs from the last actor
     config = TrainConfig(**{**small_config(tmp_path, name="second").__dict__,
                             "init_from": str(tmp_path / "first")})
+    config = TrainConfig(**{**config.__dict__, "learner": LearnerConfig(
+        **{**config.learner.__dict__, "actor_lr": 3e-5})})
     second = Trainer(config)
     second.initialise_from(tmp_path / "first")
-    for a, b in zip(first.learner.actor.parameters(), second.learner.actor.parameters()):
+    for name, tensor in second.learner.actor.state_dict().items():
+        assert torch.equal(tensor, selected[name])  # the evaluation-selected actor
+    for a, b in zip(first.learner.critic_1.parameters(), second.learner.critic_1.parameters()):
         assert torch.equal(a, b)
+    assert [g["lr"] for g in second.learner.actor_optimizer.param_groups] == [3e-5]
+    assert second.initialised_from["actor"] == "best_policy.pt"
     assert second.episode == 0 and second.initialised_from["run"] == str(tmp_path / "first")
     assert second.metadata(None, "x")["initialised_from"]["env_steps"] == first.env_steps
     with pytest.raises(ValueError, match="cannot initialise from"):

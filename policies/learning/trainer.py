@@ -254,24 +254,43 @@ class Trainer:
     def initialise_from(self, path: str | Path) -> None:
         """Start this (new) run from another run's networks and optimisers, not from scratch.
 
-        Episodes, replay, budget and best-checkpoint selection are this run's own: used to
-        fine-tune a trained policy under a changed learner (e.g. the smoothness terms).
+        The actor is the run's evaluation-selected one (``best_policy.pt``, what ``--ship``
+        ships) when it has one; critics and optimisers are its last state, with this run's
+        learning rates. Episodes, replay, budget and best-checkpoint selection are this
+        run's own: used to fine-tune a trained policy under a changed learner (e.g. the
+        smoothness terms).
         """
         path = Path(path)
         if path.is_dir():
             path = path / "resume.pt"
+        best = path.parent / "best_policy.pt"
         try:
             state = torch.load(path, map_location="cpu", weights_only=True)
             for name, module in self.learner.modules().items():
                 module.load_state_dict(state["modules"][name])
+            if best.exists():  # the run's selected actor, not its last one
+                actor = torch.load(best, map_location="cpu", weights_only=True)
+                self.learner.actor.load_state_dict(actor)
+                self.learner.actor_target.load_state_dict(actor)
         except (OSError, RuntimeError, KeyError, TypeError) as error:
             raise ValueError(f"cannot initialise from {path}: {error}") from None
+        self._use_configured_learning_rates()
         earlier = path.parent / "policy.json"
         record = json.loads(earlier.read_text()) if earlier.exists() else {}
         self.initialised_from = {
             "run": str(path.parent), "env_steps": int(state.get("env_steps", 0)),
+            "actor": best.name if best.exists() else "resume.pt",
             "command": record.get("command", ""),
             "initialised_from": record.get("initialised_from")}
+
+    def _use_configured_learning_rates(self) -> None:
+        """A loaded optimiser state carries the source run's rates; this run's config wins."""
+        rates = {"actor_optimizer": self.config.learner.actor_lr,
+                 "critic_optimizer": self.config.learner.critic_lr}
+        for name, module in self.learner.modules().items():
+            if name in rates:
+                for group in module.param_groups:
+                    group["lr"] = rates[name]
 
     def load_resume(self) -> bool:
         path = self.out / "resume.pt"
