@@ -70,6 +70,8 @@ def main() -> int:
     parser.add_argument("--init-from", default="", metavar="RUN",
                         help="start from another run's networks (its folder or resume.pt); "
                         "episodes, replay and checkpoint selection start afresh")
+    parser.add_argument("--init-replay", action="store_true",
+                        help="with --init-from: also start from that run's replay buffer")
     parser.add_argument("-p", dest="params", action="append", default=[],
                         metavar="NAME:=VALUE", help="scenario parameter")
     parser.add_argument("--ship", action="store_true",
@@ -83,6 +85,8 @@ def main() -> int:
                                             "target_headway": args.target_headway})
         if not 0 < args.actor_lr < 1:
             raise ParameterError("--actor-lr must be in (0, 1)")
+        if args.init_replay and not args.init_from:
+            raise ParameterError("--init-replay needs --init-from RUN")
         if args.episodes < 1:
             raise ParameterError("--episodes must be at least 1")
         if min(args.temporal_smoothness, args.spatial_smoothness,
@@ -105,7 +109,8 @@ def main() -> int:
                          batch_size=args.batch_size,
                          train_every=args.train_every, eval_every=args.eval_every,
                          exploration=exploration, exploration_sigma=sigma,
-                         scenario_values=values, init_from=args.init_from)
+                         scenario_values=values, init_from=args.init_from,
+                         init_replay=args.init_replay)
     command = "scripts/train.py " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     trainer = Trainer(config)
     trainer.command = command

@@ -105,3 +105,49 @@ def test_a_command_for_every_state_echoing_the_step(graph):
     bcm = LinearParameters(time_headway=0.8)
     assert commands[4].accel == pytest.approx(bcm_accel(observation(24.0), bcm), abs=1e-12)
     assert all(math.isfinite(c.accel) for c in commands)
+
+
+def test_centralized_node_leaves_out_a_member_the_bridge_announced_departed(graph):
+    """A CL node answers once every member sent its state or was announced departed: no
+    wall-clock wait decides it (the last-resort timeout is set far beyond the test)."""
+    from std_msgs.msg import UInt64
+
+    from cf_common.conversions import state_to_msg
+    from cf_common.qos import DEPARTURE_QOS
+    from policies.models.rl import centralized_accels
+    from sumo_bridge.vehicle_state import VehicleState as State
+
+    node, probe, executor = graph
+    results = node.set_parameters([Parameter("model", value="bcm_clrl"),
+                                   Parameter("member_timeout_s", value=600.0)])
+    assert all(r.successful for r in results)
+    assert node.group() == ["av_0", "av_1", "av_2", "av_3", "av_4"]
+    commands = []
+    probe.create_subscription(AccelCommand, "/vehicles/av_0/cmd_accel", commands.append, 10)
+    present = {f"av_{i}": State(vehicle_id=f"av_{i}", step=7, time_s=0.7,
+                                position=100.0 - 25.0 * i, speed=20.0 + 0.5 * i, accel=0.1 * i,
+                                length=5.0, speed_limit=28.0, has_leader=True,
+                                leader_id=f"av_{i - 1}", leader_gap=20.0 + i, leader_speed=20.0,
+                                leader_length=5.0) for i in range(4)}
+    publishers = {v: probe.create_publisher(VehicleState, f"/vehicles/{v}/state", 10)
+                  for v in present}
+    departure = probe.create_publisher(UInt64, "/vehicles/av_4/departed", DEPARTURE_QOS)
+    everyone = [*publishers.values(), departure]
+    deadline = time.monotonic() + 10.0
+    while (any(p.get_subscription_count() == 0 for p in everyone)
+           or node.publisher.get_subscription_count() == 0) and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.05)
+    for vehicle_id, publisher in publishers.items():
+        publisher.publish(state_to_msg(present[vehicle_id]))
+    waited = time.monotonic() + 1.0
+    while time.monotonic() < waited:
+        executor.spin_once(timeout_sec=0.05)
+    assert commands == []  # av_4 neither sent step 7 nor was announced: the node waits
+    departure.publish(UInt64(data=7))
+    deadline = time.monotonic() + 10.0
+    while not commands and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.05)
+    assert [c.step for c in commands] == [7]
+    expected = centralized_accels(node.controller.policy, node.group(), present, 0.1)["av_0"]
+    assert commands[0].accel == pytest.approx(expected, abs=1e-12)
+    assert commands[0].controller == "bcm_clrl"

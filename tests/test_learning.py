@@ -168,7 +168,7 @@ def test_a_run_initialised_from_another_starts_from_its_networks(tmp_path):
     config = TrainConfig(**{**small_config(tmp_path, name="second").__dict__,
                             "init_from": str(tmp_path / "first")})
     config = TrainConfig(**{**config.__dict__, "learner": LearnerConfig(
-        **{**config.learner.__dict__, "actor_lr": 3e-5})})
+        **{**config.learner.__dict__, "actor_lr": 3e-5}), "init_replay": True})
     second = Trainer(config)
     second.initialise_from(tmp_path / "first")
     for name, tensor in second.learner.actor.state_dict().items():
@@ -177,6 +177,9 @@ def test_a_run_initialised_from_another_starts_from_its_networks(tmp_path):
         assert torch.equal(a, b)
     assert [g["lr"] for g in second.learner.actor_optimizer.param_groups] == [3e-5]
     assert second.initialised_from["actor"] == "best_policy.pt"
+    assert second.buffer.size == first.buffer.size > 0  # the critics' data came along
+    assert np.array_equal(second.buffer.rewards[:first.buffer.size],
+                          first.buffer.rewards[:first.buffer.size])
     assert second.episode == 0 and second.initialised_from["run"] == str(tmp_path / "first")
     assert second.metadata(None, "x")["initialised_from"]["env_steps"] == first.env_steps
     with pytest.raises(ValueError, match="cannot initialise from"):

@@ -55,6 +55,7 @@ class TrainConfig:
     save_every: int = 10            # episodes between resumable checkpoints
     scenario_values: dict = field(default_factory=dict)
     init_from: str = ""             # start from another run's networks (its resume.pt)
+    init_replay: bool = False       # ... and its replay buffer (the critics' data)
 
     def to_dict(self) -> dict:
         out = asdict(self)
@@ -256,8 +257,9 @@ class Trainer:
 
         The actor is the run's evaluation-selected one (``best_policy.pt``, what ``--ship``
         ships) when it has one; critics and optimisers are its last state, with this run's
-        learning rates. Episodes, replay, budget and best-checkpoint selection are this
-        run's own: used to fine-tune a trained policy under a changed learner (e.g. the
+        learning rates. With ``init_replay`` its replay buffer comes too, so the critics
+        keep the data they were fitted on. Episodes, budget and best-checkpoint selection
+        are this run's own: used to fine-tune a trained policy under a changed learner (e.g. the
         smoothness terms).
         """
         path = Path(path)
@@ -275,11 +277,18 @@ class Trainer:
         except (OSError, RuntimeError, KeyError, TypeError) as error:
             raise ValueError(f"cannot initialise from {path}: {error}") from None
         self._use_configured_learning_rates()
+        if self.config.init_replay:
+            try:
+                with np.load(path.parent / "replay.npz") as replay:
+                    self.buffer.load({k: replay[k] for k in replay.files})
+            except (OSError, ValueError, KeyError) as error:
+                raise ValueError(f"cannot take the replay of {path.parent}: {error}") from None
         earlier = path.parent / "policy.json"
         record = json.loads(earlier.read_text()) if earlier.exists() else {}
         self.initialised_from = {
             "run": str(path.parent), "env_steps": int(state.get("env_steps", 0)),
             "actor": best.name if best.exists() else "resume.pt",
+            "replay_transitions": self.buffer.size if self.config.init_replay else 0,
             "command": record.get("command", ""),
             "initialised_from": record.get("initialised_from")}
 
