@@ -1,7 +1,9 @@
 """SUMO bridge node: the one libsumo World of the graph.
 
 Publishes ``/clock``, ``/vehicles/<id>/state`` per controllable vehicle and
-``/traffic/snapshot`` every step; subscribes ``/vehicles/<id>/cmd_accel``.
+``/traffic/snapshot`` every step; subscribes ``/vehicles/<id>/cmd_accel``. When a
+controllable vehicle leaves the network it publishes, once and before that step's states,
+the step on ``/vehicles/<id>/departed``: centralized controllers then stop waiting for it.
 
 Lockstep (default): publish step k, wait until every attached controller (one with a live
 publisher on its command topic) has answered step k or ``command_timeout_s`` (wall clock)
@@ -17,6 +19,7 @@ import json
 import math
 import sys
 import time
+from typing import Container, Sequence
 
 import rclpy
 from rclpy.experimental import EventsExecutor
@@ -24,14 +27,15 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from rosgraph_msgs.msg import Clock
+from std_msgs.msg import UInt64
 
 from cf_common.cdr import (Command, Snapshot, decode_command, encode_snapshot,
                            encode_vehicle_state, time_parts)
 from cf_common.conversions import sim_time
 from cf_common.parameters import declare_plain
 from cf_common.process import interrupt_on_sigterm, run_node
-from cf_common.qos import (CLOCK_QOS, CONTROL_QOS, SNAPSHOT_QOS, SNAPSHOT_TOPIC, command_topic,
-                           state_topic)
+from cf_common.qos import (CLOCK_QOS, CONTROL_QOS, DEPARTURE_QOS, SNAPSHOT_QOS, SNAPSHOT_TOPIC,
+                           command_topic, departure_topic, state_topic)
 from cf_common.scenario_parameters import declare_scenario
 from cf_msgs.msg import AccelCommand, TrafficSnapshot, VehicleState
 from policies.registry import SUMO_MODEL
@@ -42,6 +46,16 @@ from sumo_bridge.world import StepOutcome, World
 
 MODES = ("lockstep", "realtime")
 ATTACHED_REFRESH_S = 0.25  # how often the bridge asks DDS which controllers are alive
+
+
+def newly_departed(ids: Sequence[str], present: Container[str],
+                   announced: Container[str]) -> list[str]:
+    """Controllable vehicles not in the network this step and not yet announced as gone.
+
+    All of them are inserted at reset and teleporting is off, so a vehicle that is missing
+    has left for good.
+    """
+    return [v for v in ids if v not in present and v not in announced]
 
 
 def write_step_stats(path: str, step_times: list[float], wait_times: list[float]) -> None:
@@ -96,6 +110,9 @@ class BridgeNode(Node):
         self.state_publishers = {v: self.create_publisher(
             VehicleState,
             state_topic(v), CONTROL_QOS) for v in self.ids}
+        self.departure_publishers = {v: self.create_publisher(
+            UInt64, departure_topic(v), DEPARTURE_QOS) for v in self.ids}
+        self.departed: set[str] = set()
         self.received: dict[str, AccelCommand] = {}
         self.latest: dict[str, AccelCommand] = {}
         self.late_commands = 0
@@ -173,7 +190,10 @@ class BridgeNode(Node):
 
     # -------------------------------------------------------------------- loop
     def _publish_step(self, states: dict) -> None:
-        """The step's states (each carries its own stamp), then /clock for everyone else."""
+        """Departures, the step's states (each carries its own stamp), then /clock."""
+        for vehicle_id in newly_departed(self.ids, states, self.departed):
+            self.departed.add(vehicle_id)
+            self.departure_publishers[vehicle_id].publish(UInt64(data=self.world.step_index))
         for vehicle_id in self.ids:
             state = states.get(vehicle_id)
             if state is not None:

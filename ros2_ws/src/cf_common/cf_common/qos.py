@@ -5,6 +5,8 @@
 - snapshot: reliable, keep all: the recorder must see every step (back-pressure rather
   than loss).
 - clock: reliable, keep last 1: only the newest time matters.
+- departure notice: reliable, keep last 1, transient local: sent once when a vehicle
+  leaves the network; a centralized controller that subscribes later must still get it.
 - recording (the recorder's subscriptions to state, command and clock): reliable, keep all:
   a recorder that falls behind for a moment must not drop messages from a short queue.
 """
@@ -18,6 +20,9 @@ RECORD_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                         history=HistoryPolicy.KEEP_ALL, durability=DurabilityPolicy.VOLATILE)
 CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                        history=HistoryPolicy.KEEP_LAST)
+DEPARTURE_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                           history=HistoryPolicy.KEEP_LAST,
+                           durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def state_topic(vehicle_id: str) -> str:
@@ -26,6 +31,11 @@ def state_topic(vehicle_id: str) -> str:
 
 def command_topic(vehicle_id: str) -> str:
     return f"/vehicles/{vehicle_id}/cmd_accel"
+
+
+def departure_topic(vehicle_id: str) -> str:
+    """std_msgs/UInt64: the first step at which the vehicle is no longer in the network."""
+    return f"/vehicles/{vehicle_id}/departed"
 
 
 SNAPSHOT_TOPIC = "/traffic/snapshot"

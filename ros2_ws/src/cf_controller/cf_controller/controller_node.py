@@ -3,7 +3,10 @@
 A centralized (CL) policy needs its whole group's states: with such a model the node also
 subscribes to the other group members' state topics (the group: its policy's training
 size of consecutive vehicles av_<i>, of ``num_controlled``) and answers once it holds every
-member's state of the step, sending only its own vehicle's share of the joint action.
+member's state of the step, sending only its own vehicle's share of the joint action. A
+member the bridge has announced on ``/vehicles/<id>/departed`` is left out from that step
+on, so the answer never depends on a wall-clock wait; ``member_timeout_s`` is only the
+last resort for a member that neither sends states nor is announced.
 
 Parameters: ``vehicle_id`` (read-only), ``model`` (any registry name), ``dt`` and
 ``target_headway`` (read-only, from the scenario), and every model's own parameters as
@@ -22,11 +25,13 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from std_msgs.msg import UInt64
 
 from cf_common.cdr import Command, decode_vehicle_state, encode_command, time_parts
 from cf_common.parameters import declare_from_specs, declare_plain
 from cf_common.process import run_node, spin_events
-from cf_common.qos import CONTROL_QOS, command_topic, state_topic
+from cf_common.qos import (CONTROL_QOS, DEPARTURE_QOS, command_topic, departure_topic,
+                           state_topic)
 from cf_msgs.msg import AccelCommand
 from cf_msgs.msg import VehicleState as VehicleStateMsg
 from policies.observation import Observation
@@ -36,7 +41,6 @@ from sumo_bridge.parameters import ParameterError
 from sumo_bridge.vehicle_state import VehicleState
 
 MATCH_WAIT_S = 2.0  # first command: wait this long for the bridge to match our publisher
-MEMBER_WAIT_S = 0.2  # CL: after our own state, wait this long for missing group members
 STEADY_CLOCK = Clock(clock_type=ClockType.STEADY_TIME)
 
 
@@ -66,6 +70,10 @@ class ControllerNode(Node):
         self.emergency_decel = declare_plain(self, "emergency_decel", 6.0, "strongest braking "
                                              "the shield may command (m/s^2)", read_only=True,
                                              minimum=0.5, maximum=15.0)
+        self.member_timeout_s = declare_plain(
+            self, "member_timeout_s", 1.0, "centralized models: wall-clock wait for a group "
+            "member that neither sent its state nor was announced departed (s)",
+            minimum=0.01, maximum=600.0)
         self.accel_min = declare_plain(self, "accel_min", -3.0, "actuator braking limit the "
                                        "bridge clips to (m/s^2)", read_only=True,
                                        minimum=-20.0, maximum=0.0)
@@ -87,7 +95,9 @@ class ControllerNode(Node):
         self._group_subscriptions: dict[str, Any] = {}
         self._group_states: dict[int, dict[str, VehicleState]] = {}
         self._answered_step = -1
-        self._absent: set[str] = set()   # group members that stopped sending states
+        self._absent: set[str] = set()   # members given up on after member_timeout_s
+        self._departed: dict[str, int] = {}  # member -> first step it is out of the network
+        self._departure_subscriptions: dict[str, Any] = {}
         self._member_timer = None
         self._update_group()
         self.get_logger().info(f"driving {self.vehicle_id} with {self.controller.name}")
@@ -128,6 +138,7 @@ class ControllerNode(Node):
 
     def _apply(self, parameters: list[Parameter]) -> None:
         self.safety_shield = self.get_parameter("safety_shield").value
+        self.member_timeout_s = self.get_parameter("member_timeout_s").value
         self.controller = self._build(self.get_parameter("model").value, {})
         self._update_group()
         self.get_logger().info(f"{self.vehicle_id} now driven by {self.controller.name}")
@@ -147,10 +158,14 @@ class ControllerNode(Node):
         for vehicle_id in list(self._group_subscriptions):
             if vehicle_id not in wanted:
                 self.destroy_subscription(self._group_subscriptions.pop(vehicle_id))
+                self.destroy_subscription(self._departure_subscriptions.pop(vehicle_id))
         for vehicle_id in wanted - set(self._group_subscriptions):
             self._group_subscriptions[vehicle_id] = self.create_subscription(
                 VehicleStateMsg, state_topic(vehicle_id),
                 lambda data: self._collect(decode_vehicle_state(data)), CONTROL_QOS, raw=True)
+            self._departure_subscriptions[vehicle_id] = self.create_subscription(
+                UInt64, departure_topic(vehicle_id),
+                lambda message, v=vehicle_id: self._on_departed(v, message.data), DEPARTURE_QOS)
         self._group_states.clear()
 
     # ----------------------------------------------------------------- control
@@ -170,26 +185,44 @@ class ControllerNode(Node):
         step = state.step
         if step <= self._answered_step or not self.controller.joint:
             return
-        states = self._group_states.setdefault(step, {})
-        states[state.vehicle_id] = state
+        self._group_states.setdefault(step, {})[state.vehicle_id] = state
         self._absent.discard(state.vehicle_id)
-        if self.vehicle_id not in states:
+        self._try_answer(step)
+
+    def _on_departed(self, vehicle_id: str, step: int) -> None:
+        """The bridge says ``vehicle_id`` is out of the network from ``step`` on."""
+        self._departed[vehicle_id] = step
+        for pending in sorted(s for s in self._group_states if s > self._answered_step):
+            self._try_answer(pending)
+
+    def _gone(self, vehicle_id: str, step: int) -> bool:
+        departed = self._departed.get(vehicle_id)
+        return (departed is not None and departed <= step) or vehicle_id in self._absent
+
+    def _try_answer(self, step: int) -> None:
+        """Answer ``step`` if our state and every member still in the network are there."""
+        states = self._group_states.get(step)
+        if step <= self._answered_step or states is None or self.vehicle_id not in states:
             return
         own = states[self.vehicle_id]
-        waiting = [v for v in self.group() if v not in states and v not in self._absent]
-        if not waiting:
+        if all(v in states or self._gone(v, step) for v in self.group()):
             self._answer_group(step, own)
         elif self._member_timer is None:
             self._member_timer = self.create_timer(  # a wall-clock wait: sim time stands still
-                MEMBER_WAIT_S, lambda: self._give_up_waiting(step, own), clock=STEADY_CLOCK)
+                self.member_timeout_s, lambda: self._give_up_waiting(step, own),
+                clock=STEADY_CLOCK)
 
     def _give_up_waiting(self, step: int, own: VehicleState) -> None:
-        """Members still missing after MEMBER_WAIT_S have left: answer without them."""
+        """Last resort: members neither heard of nor announced departed are left out."""
         self._cancel_member_timer()
         if step <= self._answered_step or step not in self._group_states:
             return
         states = self._group_states[step]
-        self._absent.update(v for v in self.group() if v not in states)
+        missing = [v for v in self.group() if v not in states and not self._gone(v, step)]
+        self.get_logger().warning(
+            f"step {step}: no state from {', '.join(missing)} within {self.member_timeout_s} s "
+            "and no departure notice; answering without them", throttle_duration_sec=5.0)
+        self._absent.update(missing)
         self._answer_group(step, own)
 
     def _cancel_member_timer(self) -> None:
