@@ -9,6 +9,7 @@ from policies.models.gipps import GippsParameters, gipps_accel
 from policies.models.idm import IDMParameters, idm_accel
 from policies.models.linear import LinearParameters, bcm_accel, cfm_accel
 from policies.models.rl import (RLParameters, centralized_accels, decentralized_accel,
+                                group_members,
                                 resolve_policy)
 from policies.observation import Observation
 from sumo_bridge.parameters import ParameterError, from_values, specs
@@ -93,19 +94,23 @@ class Controller:
 
 def compute_commands(controllers: Mapping[str, Controller], states: Mapping[str, VehicleState],
                      dt: float) -> dict[str, float]:
-    """Every externally driven vehicle's command from the states of this step."""
+    """Every externally driven vehicle's command from the states of this step.
+
+    A centralized policy answers for each index block of vehicles (``group_members``) at
+    once, from the states of the block's members still in the network.
+    """
     commands: dict[str, float] = {}
-    groups: dict[int, list[str]] = {}
     for vehicle_id, controller in controllers.items():
-        if controller.drives_itself or vehicle_id not in states:
+        if controller.drives_itself or vehicle_id not in states or vehicle_id in commands:
             continue
         if controller.joint:
-            groups.setdefault(id(controller), []).append(vehicle_id)
+            members = group_members(vehicle_id, controller.policy.agents, len(controllers))
+            accels = controller.command_group(members, states, dt)
+            commands.update({v: a for v, a in accels.items()
+                             if controllers.get(v) is controller})
         else:
             commands[vehicle_id] = controller.command(
                 Observation.from_state(states[vehicle_id], dt))
-    for members in groups.values():
-        commands.update(controllers[members[0]].command_group(members, states, dt))
     return commands
 
 

@@ -369,6 +369,29 @@ def test_lockstep_trajectories_equal_direct_to_1e9(tmp_path):
         assert np.nanmax(np.abs(recorded.array(field) - trace.array(field))) < 1e-9
 
 
+def test_centralized_policy_equals_direct_when_group_members_leave_the_network(tmp_path):
+    """The shipped cfm_clrl (0.8 s) drives av_4 off the end of the platoon road at step 963:
+    its group's node learns it from the bridge's departure notice, not from a wall-clock
+    wait, so the graph still equals the in-process run."""
+    from policies.experiment import new_trajectory
+    from policies.reporting.bags import trajectory_from_bag
+    from sumo_bridge.scenarios import build_scenario
+    import numpy as np
+    experiment = make_experiment("platoon", "cfm_clrl", {"steps": 1000, "target_headway": 0.8})
+    bag = tmp_path / "bag"
+    run_graph(experiment, {}, GraphOptions(bag=str(bag)))
+    trace = new_trajectory(build_scenario("platoon", experiment.scenario))
+    run_direct(experiment, trajectory=trace)
+    recorded = trajectory_from_bag(bag)
+    positions = trace.array("position")
+    left = [v for i, v in enumerate(trace.vehicles) if np.isnan(positions[-1, i])]
+    assert "av_4" in left  # the premise: a member of the first group has left
+    assert recorded.vehicles == trace.vehicles and recorded.steps == trace.steps
+    for field in ("position", "applied_accel"):
+        assert np.nanmax(np.abs(recorded.array(field) - trace.array(field))) < 1e-9
+        assert np.array_equal(np.isnan(recorded.array(field)), np.isnan(trace.array(field)))
+
+
 def test_realtime_mode_runs_at_the_wall_clock_rate(tmp_path):
     experiment = make_experiment("platoon", "idm", {"steps": 100, "num_controlled": 2})
     params = tmp_path / "params.yaml"

@@ -3,8 +3,10 @@
 The checkpoint is chosen by the ``checkpoint`` parameter or, when that is empty, the
 shipped one of this agent whose target headway matches ``time_headway`` (the scenario's
 ``target_headway``). A centralized (CL) policy acts on the joint observation of a group of
-vehicles (its training size, in id order) and each vehicle takes its share of the joint
-action; groups are formed from the vehicles it drives, the last one padded with empty rows.
+vehicles and each vehicle takes its share of the joint action. The groups are fixed by
+index, ``av_0 … av_{n-1}`` in blocks of the policy's training size (``group_members``),
+the same in-process and in the graph; a member that is not in the network (it has left,
+or the last block is short) is an empty row.
 """
 from __future__ import annotations
 
@@ -59,6 +61,14 @@ def resolve_policy(agent: str, parameters: RLParameters) -> LoadedPolicy:
     if trained_as != agent:
         raise ParameterError(f"checkpoint {path.name} is a {trained_as} policy, not {agent}")
     return policy
+
+
+def group_members(vehicle_id: str, size: int, num_controlled: int) -> list[str]:
+    """The block of ``size`` consecutive ``av_<j>`` (of ``num_controlled``) holding ``vehicle_id``."""
+    suffix = vehicle_id.rsplit("_", 1)[-1]
+    index = int(suffix) if suffix.isdigit() else 0
+    start = (index // size) * size
+    return [f"av_{j}" for j in range(start, min(start + size, num_controlled))]
 
 
 def empty_vector(policy: LoadedPolicy) -> np.ndarray:

@@ -34,6 +34,7 @@ from cf_common.qos import (CONTROL_QOS, DEPARTURE_QOS, command_topic, departure_
                            state_topic)
 from cf_msgs.msg import AccelCommand
 from cf_msgs.msg import VehicleState as VehicleStateMsg
+from policies.models.rl import group_members
 from policies.observation import Observation
 from policies.registry import MODELS, Controller, make_controller
 from policies.safety import ShieldParameters, shield
@@ -147,11 +148,8 @@ class ControllerNode(Node):
         """The vehicles whose joint observation a centralized policy needs (ours included)."""
         if not self.controller.joint:
             return [self.vehicle_id]
-        size = self.controller.policy.agents
-        index = int(self.vehicle_id.rsplit("_", 1)[-1]) if self.vehicle_id.rsplit(
-            "_", 1)[-1].isdigit() else 0
-        start = (index // size) * size
-        return [f"av_{j}" for j in range(start, min(start + size, self.num_controlled))]
+        return group_members(self.vehicle_id, self.controller.policy.agents,
+                             self.num_controlled)
 
     def _update_group(self) -> None:
         wanted = set(self.group()) - {self.vehicle_id}
