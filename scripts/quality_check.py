@@ -1,12 +1,14 @@
 #!/usr/bin/env python3
 """Measure the shipped learned policies against the classical models, in one run.
 
-  scripts/quality_check.py [--out docs/QUALITY.md] [--steps 3600]
+  scripts/quality_check.py [--out docs/QUALITY.md] [--steps 3600] [--checkpoint PATH ...]
 
 Runs (in-process, seed 0) ring_ramps at 1.26 s and the bang-bang platoon at 1.26 s and
 0.8 s with idm, gipps, bcm, cfm and every learned model that has a shipped checkpoint for
 the headway, then checks the quality bar of the learning issue and prints/writes a table
 with PASS/MISS per criterion. Nothing is tuned here: the figures are what the runs give.
+``--checkpoint PATH`` measures a trained ``bcm_dlrl`` (e.g. ``runs/X/best_policy.pt``) in
+place of the shipped one for its own target headway.
 """
 from __future__ import annotations
 
@@ -17,7 +19,9 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from policies.experiment import make_experiment, run_direct
+from policies.learning.policy import load_policy
 from policies.models.rl import shipped_models
+from sumo_bridge.parameters import ParameterError
 
 CLASSICAL = ("idm", "gipps", "bcm", "cfm")
 CASES = (("ring_ramps", 1.26, {}), ("platoon", 1.26, {"leader_profile": "bangbang"}),
@@ -41,15 +45,33 @@ def main() -> int:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--steps", type=int, default=3600)
     parser.add_argument("--out", default=None, help="also write the Markdown here")
+    parser.add_argument("--checkpoint", action="append", default=[], metavar="PATH",
+                        help="a bcm_dlrl checkpoint to measure instead of the shipped one "
+                        "for its target headway (repeatable)")
     args = parser.parse_args()
-    lines = [f"Produced by `scripts/quality_check.py --steps {args.steps}` (in-process, seed 0).",
-             ""]
+    try:
+        candidates = {}
+        for path in args.checkpoint:
+            metadata = load_policy(path).metadata
+            if metadata["agent"]["name"] != "bcm_dlrl":
+                raise ParameterError(f"checkpoint {path} is a {metadata['agent']['name']} "
+                                     "policy, not bcm_dlrl")
+            candidates[metadata["target_headway"]] = path
+    except ParameterError as error:
+        print(f"quality_check.py: error: {error}", file=sys.stderr)
+        return 2
+    command = " ".join(["scripts/quality_check.py", f"--steps {args.steps}",
+                        *(f"--checkpoint {path}" for path in args.checkpoint)])
+    lines = [f"Produced by `{command}` (in-process, seed 0).", ""]
     checks: list[tuple[str, bool]] = []
     for scenario, headway, extra in CASES:
         values = {"steps": args.steps, "target_headway": headway, **extra}
         results = {}
         for model in (*CLASSICAL, *shipped_models(headway)):
-            results[model] = figures(run_direct(make_experiment(scenario, model, values)))
+            own = {"bcm_dlrl.checkpoint": candidates[headway]} \
+                if model == "bcm_dlrl" and headway in candidates else {}
+            results[model] = figures(run_direct(make_experiment(scenario, model,
+                                                                {**values, **own})))
         lines += [f"### {scenario}, target headway {headway} s", "",
                   "| model | headway s | mean abs jerk | TTC<4 share | safety | collisions | "
                   "head-to-tail |", "|---|---|---|---|---|---|---|"]
