@@ -379,7 +379,8 @@ def test_centralized_policy_equals_direct_when_group_members_leave_the_network(t
     import numpy as np
     experiment = make_experiment("platoon", "cfm_clrl", {"steps": 1000, "target_headway": 0.8})
     bag = tmp_path / "bag"
-    run_graph(experiment, {}, GraphOptions(bag=str(bag)))
+    run_graph(experiment, {}, GraphOptions(  # a wall-clock wait would now outlast the bridge's
+        bag=str(bag), controller_parameters={"member_timeout_s": 60.0}))
     trace = new_trajectory(build_scenario("platoon", experiment.scenario))
     run_direct(experiment, trajectory=trace)
     recorded = trajectory_from_bag(bag)

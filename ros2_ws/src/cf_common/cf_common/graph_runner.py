@@ -47,6 +47,7 @@ class GraphOptions:
     log_dir: Path | None = None
     domain_id: int | None = None  # ROS_DOMAIN_ID for this graph (default: inherited)
     profile: bool = False         # add "graph_stats": step timing, start-up, peak memory
+    controller_parameters: dict[str, Any] = field(default_factory=dict)  # e.g. member_timeout_s
 
 
 def params_document(experiment: Experiment, model_values: dict[str, dict[str, Any]],
@@ -56,6 +57,7 @@ def params_document(experiment: Experiment, model_values: dict[str, dict[str, An
                               **as_dict(experiment.scenario)}
     for model, values in model_values.items():
         shared[model] = dict(values)
+    shared.update(options.controller_parameters)  # the other nodes do not declare them
     bridge = {"command_timeout_s": options.command_timeout_s}
     if options.swaps:
         bridge["swap_schedule"] = list(options.swaps)
