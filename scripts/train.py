@@ -72,6 +72,10 @@ def main() -> int:
                         "episodes, replay and checkpoint selection start afresh")
     parser.add_argument("--init-replay", action="store_true",
                         help="with --init-from: also start from that run's replay buffer")
+    parser.add_argument("--platoon-share", type=float, default=0.0, metavar="P",
+                        help="bcm_dlrl: drive this share of the episodes on a 10-vehicle "
+                        "platoon behind a leader with a random sinusoidal speed profile "
+                        "(never the bang-bang test profile); 0: the paper's ring_ramps only")
     parser.add_argument("-p", dest="params", action="append", default=[],
                         metavar="NAME:=VALUE", help="scenario parameter")
     parser.add_argument("--ship", action="store_true",
@@ -85,6 +89,10 @@ def main() -> int:
                                             "target_headway": args.target_headway})
         if not 0 < args.actor_lr < 1:
             raise ParameterError("--actor-lr must be in (0, 1)")
+        if not 0.0 <= args.platoon_share <= 1.0:
+            raise ParameterError("--platoon-share must be in [0, 1]")
+        if args.platoon_share and AGENTS[args.agent].centralized:
+            raise ParameterError("--platoon-share needs a decentralized agent (bcm_dlrl)")
         if args.init_replay and not args.init_from:
             raise ParameterError("--init-replay needs --init-from RUN")
         if args.episodes < 1:
@@ -110,7 +118,7 @@ def main() -> int:
                          train_every=args.train_every, eval_every=args.eval_every,
                          exploration=exploration, exploration_sigma=sigma,
                          scenario_values=values, init_from=args.init_from,
-                         init_replay=args.init_replay)
+                         init_replay=args.init_replay, platoon_share=args.platoon_share)
     command = "scripts/train.py " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     trainer = Trainer(config)
     trainer.command = command

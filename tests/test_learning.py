@@ -89,6 +89,43 @@ def test_seeded_training_is_reproducible(tmp_path, agent, algo):
     assert (tmp_path / "a" / "log.csv").read_text().count("\n") == 3
 
 
+def test_training_mixed_with_random_sine_platoons_is_reproducible(tmp_path):
+    def config(name):
+        return TrainConfig(agent="bcm_dlrl", algo="td3", scenario="ring", episodes=4, steps=60,
+                           seed=3, out=str(tmp_path / name), warmup_steps=40, train_every=2,
+                           batch_size=32, eval_every=0, save_every=0,
+                           learner=LearnerConfig(hidden=(16, 16)), platoon_share=0.5)
+    first = Trainer(config("a")).train()
+    second = Trainer(config("b")).train()
+    strip = lambda rows: [{k: v for k, v in r.items() if k != "wall_s"} for r in rows]  # noqa: E731
+    assert strip(first) == strip(second)
+    assert {row["scenario"] for row in first} == {"ring", "platoon"}
+    with pytest.raises(ValueError, match="decentralized"):
+        Trainer(TrainConfig(**{**config("c").__dict__, "agent": "bcm_clrl"}))
+
+
+def test_reset_option_replaces_the_leader_profile_for_one_episode():
+    import dataclasses
+    env = CarFollowingEnv("platoon", {"steps": 50, "num_controlled": 2})
+    sine = dataclasses.replace(env.built.leader_profile, kind="sine", period=8.0,
+                               amplitude=3.0, start_time=0.0)
+    env.reset(seed=0, options={"leader_profile": sine})
+    for _ in range(20):
+        env.step(np.zeros(2))
+    leader = env.world.states()["leader"]
+    assert leader.speed == pytest.approx(sine.speed(2.0), abs=1e-6)
+    assert abs(leader.speed - 20.0) > 1.0  # the default bang-bang starts only at 30 s
+    env.reset(seed=0)
+    for _ in range(20):
+        env.step(np.zeros(2))
+    assert env.world.states()["leader"].speed == pytest.approx(20.0, abs=1e-6)
+    env.close()
+    ring = CarFollowingEnv("ring", {"steps": 10})
+    with pytest.raises(ValueError, match="no scripted leader"):
+        ring.reset(options={"leader_profile": sine})
+    ring.close()
+
+
 def test_checkpoint_round_trip_and_registry(tmp_path):
     trainer = Trainer(small_config(tmp_path))
     trainer.train()

@@ -8,6 +8,7 @@ involved; the scenario's step budget truncates it.
 """
 from __future__ import annotations
 
+import dataclasses
 from typing import Any, Mapping
 
 import gymnasium
@@ -54,7 +55,14 @@ class CarFollowingEnv(gymnasium.Env):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None
               ) -> tuple[np.ndarray, dict]:
+        """Start an episode; ``options["leader_profile"]`` (a ``LeaderProfile``) replaces the
+        scripted leader's speed profile for this episode (scenarios with a leader only)."""
         super().reset(seed=seed)
+        profile = (options or {}).get("leader_profile")
+        if profile is not None and self.built.leader_id is None:
+            raise ValueError(f"scenario {self.built.name} has no scripted leader")
+        self.world.scenario = self.built if profile is None else dataclasses.replace(
+            self.built, leader_profile=profile)
         self._states = self.world.reset(seed if seed is not None else self.parameters.seed)
         return self._observe(), {"step": 0}
 

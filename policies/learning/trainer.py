@@ -14,6 +14,7 @@ import json
 import random
 import subprocess
 import time
+import dataclasses
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Callable
@@ -27,6 +28,7 @@ from policies.learning.env import CarFollowingEnv
 from policies.learning.noise import OrnsteinUhlenbeck
 from policies.learning.policy import CHECKPOINT_FORMAT, policy_from_state
 from policies.learning.replay import ReplayBuffer
+from sumo_bridge.leader_profiles import LeaderProfile
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -56,11 +58,20 @@ class TrainConfig:
     scenario_values: dict = field(default_factory=dict)
     init_from: str = ""             # start from another run's networks (its resume.pt)
     init_replay: bool = False       # ... and its replay buffer (the critics' data)
+    platoon_share: float = 0.0      # DL: share of episodes on a platoon, random sine leader
 
     def to_dict(self) -> dict:
         out = asdict(self)
         out["learner"] = self.learner.to_dict()
         return out
+
+
+def random_sine_leader(base: LeaderProfile, rng: np.random.Generator) -> LeaderProfile:
+    """A sinusoidal leader for one training episode: period 5–30 s, amplitude 1–5 m/s,
+    starting after 5–30 s. Training never sees the bang-bang test profile."""
+    return dataclasses.replace(base, kind="sine", period=float(rng.uniform(5.0, 30.0)),
+                               amplitude=float(rng.uniform(1.0, 5.0)),
+                               start_time=float(rng.uniform(5.0, 30.0)))
 
 
 def git_commit() -> str:
@@ -108,7 +119,18 @@ class Trainer:
                                              config.learner)
         self.buffer = ReplayBuffer(config.replay_capacity, self.observation_size,
                                    self.action_size)
-        self.noise = OrnsteinUhlenbeck(self.agents, config.exploration_sigma
+        self.platoon: CarFollowingEnv | None = None
+        if config.platoon_share > 0.0:
+            if self.kind.centralized:
+                raise ValueError("platoon_share needs a decentralized agent: a centralized "
+                                 "one is sized to its training scenario")
+            self.platoon = CarFollowingEnv(
+                "platoon", {"steps": config.steps, "target_headway": config.target_headway,
+                            "leader_profile": "sine"},
+                observation=self.kind.observation, bilateral_reward=self.kind.bilateral_reward,
+                collision_penalty=config.collision_penalty)
+        most = max(self.agents, len(self.platoon.ids) if self.platoon else 0)
+        self.noise = OrnsteinUhlenbeck(most, config.exploration_sigma
                                        * config.learner.max_action)
         self.episode = 0
         self.env_steps = 0
@@ -125,13 +147,14 @@ class Trainer:
         x = observation.reshape(1, -1) if self.kind.centralized else observation
         with torch.no_grad():
             action = self.learner.actor(torch.as_tensor(x, dtype=torch.float32)).numpy()
-        action = action.reshape(self.agents).astype(np.float64)
+        n = self.agents if self.kind.centralized else len(observation)
+        action = action.reshape(n).astype(np.float64)
         if explore:
             if self.config.exploration == "ou":
-                action = action + self.noise.sample(self.rng)
+                action = action + self.noise.sample(self.rng)[:n]
             else:
                 action = action + self.config.exploration_sigma * \
-                    self.config.learner.max_action * self.rng.standard_normal(self.agents)
+                    self.config.learner.max_action * self.rng.standard_normal(n)
         bound = self.config.learner.max_action
         return np.clip(action, -bound, bound)
 
@@ -141,19 +164,23 @@ class Trainer:
                                   np.array([[rewards.mean()]]), next_observation.reshape(1, -1),
                                   np.array([[float(done)]]))
         else:
-            n = self.agents
+            n = len(observation)
             self.buffer.add_batch(observation, action.reshape(n, 1), rewards.reshape(n, 1),
                                   next_observation, np.full((n, 1), float(done)))
 
     # ---------------------------------------------------------------- episodes
     def run_episode(self) -> dict[str, Any]:
         config = self.config
-        observation, _ = self.env.reset(seed=config.seed * 100_003 + self.episode)
+        env, options = self.env, None
+        if self.platoon is not None and self.rng.random() < config.platoon_share:
+            env, options = self.platoon, {"leader_profile": random_sine_leader(
+                self.platoon.built.leader_profile, self.rng)}
+        observation, _ = env.reset(seed=config.seed * 100_003 + self.episode, options=options)
         self.noise.reset()
         episode_return, losses, collisions, steps = 0.0, {}, 0, 0
         while True:
             action = self.act(observation, explore=True)
-            next_observation, _, terminated, truncated, info = self.env.step(action)
+            next_observation, _, terminated, truncated, info = env.step(action)
             rewards = info["agent_rewards"]
             self._store(observation, action, rewards, next_observation, terminated)
             episode_return += float(rewards.mean())
@@ -168,7 +195,7 @@ class Trainer:
         self.episode += 1
         return {"episode": self.episode, "steps": steps, "env_steps": self.env_steps,
                 "updates": self.learner.updates, "return": episode_return,
-                "collisions": collisions, **losses}
+                "collisions": collisions, "scenario": env.built.name, **losses}
 
     def evaluation_return(self) -> float:
         """Mean per-vehicle reward per step of one deterministic episode (collision ends it,
@@ -353,6 +380,8 @@ class Trainer:
             if on_episode is not None:
                 on_episode(row)
         self.env.close()
+        if self.platoon is not None:
+            self.platoon.close()
         if board is not None:
             board.close()
         return self.history
