@@ -9,8 +9,7 @@ from policies.models.gipps import GippsParameters, gipps_accel
 from policies.models.idm import IDMParameters, idm_accel
 from policies.models.linear import LinearParameters, bcm_accel, cfm_accel
 from policies.models.rl import (RLParameters, centralized_accels, decentralized_accel,
-                                group_members,
-                                resolve_policy)
+                                group_members, resolve_policy)
 from policies.observation import Observation
 from sumo_bridge.parameters import ParameterError, from_values, specs
 from sumo_bridge.vehicle_state import VehicleState

@@ -10,11 +10,11 @@ steps, batch ``batch_size``, networks ``hidden`` wide; see docs/LEARNING.md for 
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import random
 import subprocess
 import time
-import dataclasses
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Callable
@@ -286,8 +286,8 @@ class Trainer:
         ships) when it has one; critics and optimisers are its last state, with this run's
         learning rates. With ``init_replay`` its replay buffer comes too, so the critics
         keep the data they were fitted on. Episodes, budget and best-checkpoint selection
-        are this run's own: used to fine-tune a trained policy under a changed learner (e.g. the
-        smoothness terms).
+        are this run's own: used to fine-tune a trained policy under a changed learner (e.g.
+        the smoothness terms).
         """
         path = Path(path)
         if path.is_dir():
