@@ -19,8 +19,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from policies.experiment import make_experiment, run_direct
-from policies.learning.policy import load_policy
-from policies.models.rl import shipped_models
+from policies.models.rl import RLParameters, resolve_policy, shipped_models
 from sumo_bridge.parameters import ParameterError
 
 CLASSICAL = ("idm", "gipps", "bcm", "cfm")
@@ -49,14 +48,9 @@ def main() -> int:
                         help="a bcm_dlrl checkpoint to measure instead of the shipped one "
                         "for its target headway (repeatable)")
     args = parser.parse_args()
-    try:
-        candidates = {}
-        for path in args.checkpoint:
-            metadata = load_policy(path).metadata
-            if metadata["agent"]["name"] != "bcm_dlrl":
-                raise ParameterError(f"checkpoint {path} is a {metadata['agent']['name']} "
-                                     "policy, not bcm_dlrl")
-            candidates[metadata["target_headway"]] = path
+    try:  # resolve_policy refuses a file that is not a bcm_dlrl checkpoint
+        candidates = {resolve_policy("bcm_dlrl", RLParameters(checkpoint=path))
+                      .metadata["target_headway"]: path for path in args.checkpoint}
     except ParameterError as error:
         print(f"quality_check.py: error: {error}", file=sys.stderr)
         return 2

@@ -68,8 +68,9 @@ def main() -> int:
                         help="weight of the squared gradient of the action with respect to "
                         "the normalised state (the policy's feedback gains; 0: off)")
     parser.add_argument("--init-from", default="", metavar="RUN",
-                        help="start from another run's networks (its folder or resume.pt); "
-                        "episodes, replay and checkpoint selection start afresh")
+                        help="start from another run's networks (its folder or resume.pt; "
+                        "the actor is its evaluation-selected one); episodes and checkpoint "
+                        "selection start afresh")
     parser.add_argument("--init-replay", action="store_true",
                         help="with --init-from: also start from that run's replay buffer")
     parser.add_argument("--platoon-share", type=float, default=0.0, metavar="P",
