@@ -66,6 +66,8 @@ def test_reward_terms_by_hand():
         efficiency + comfort, abs=1e-12)
     assert reward(state, 1.1, 0.5, 0.1, 1.26, bilateral=True) == pytest.approx(
         efficiency + back_safety + back_efficiency + comfort, abs=1e-12)
+    assert reward(state, 1.1, 0.5, 0.1, 1.26, bilateral=False, comfort_weight=40.0) == \
+        pytest.approx(efficiency + 40.0 * comfort, abs=1e-12)  # weighs the comfort term only
     lonely = make_state(has_leader=False, has_follower=False)
     assert reward(lonely, 0.5, 0.5, 0.1, 1.26, bilateral=True) == 0.0
 
@@ -221,6 +223,38 @@ def test_a_run_initialised_from_another_starts_from_its_networks(tmp_path):
     assert second.metadata(None, "x")["initialised_from"]["env_steps"] == first.env_steps
     with pytest.raises(ValueError, match="cannot initialise from"):
         second.initialise_from(tmp_path / "missing")
+
+
+def test_a_replay_taken_over_is_reweighed_to_this_runs_comfort_weight(tmp_path):
+    first = Trainer(small_config(tmp_path, name="first"))
+    first.train()
+    config = TrainConfig(**{**small_config(tmp_path, name="second").__dict__,
+                            "init_from": str(tmp_path / "first"), "init_replay": True,
+                            "comfort_weight": 40.0})
+    second = Trainer(config)
+    second.initialise_from(tmp_path / "first")
+    assert second.initialised_from["replay_comfort_weight"] == 1.0
+    # Replay the first run's stored actions through an environment that rewards comfort 40x:
+    # its rewards are what the second run's buffer must now hold, row for row.
+    values = {"steps": config.steps, "target_headway": config.target_headway,
+              **config.scenario_values}
+    env = CarFollowingEnv("platoon", values, comfort_weight=40.0)
+    n, row, expected = len(env.ids), 0, []
+    for episode in range(first.episode):
+        env.reset(seed=config.seed * 100_003 + episode)
+        while row < first.buffer.size:
+            action = first.buffer.actions[row:row + n, 0].astype(np.float64)
+            _, _, terminated, truncated, info = env.step(action)
+            expected.extend(info["agent_rewards"])
+            row += n
+            if terminated or truncated:
+                break
+    env.close()
+    assert row == first.buffer.size
+    expected = np.asarray(expected)
+    stored = first.buffer.rewards[:row, 0].astype(np.float64)
+    assert np.max(np.abs(expected - stored)) > 1e-3  # the weight changes the rewards ...
+    np.testing.assert_allclose(second.buffer.rewards[:row, 0], expected, rtol=1e-5, atol=1e-5)
 
 
 class Malicious:

@@ -1,13 +1,19 @@
 """Rewards of the paper: eq. 16 (front view) and eq. 17 (front and back view), unit weights.
 
 Built from ``policies.metrics`` so training optimises exactly what the recorder measures.
+``comfort_weight`` (beyond the paper; 1 is the paper's unit weight) scales the comfort term
+only: the measured jerk is unchanged, the policy is just told to care more about it.
 """
 from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from policies import metrics
 from sumo_bridge.vehicle_state import VehicleState
+
+PAPER_COMFORT_WEIGHT = 1.0
 
 
 def front_terms(state: VehicleState, target_headway: float) -> tuple[float, float]:
@@ -29,7 +35,8 @@ def back_terms(state: VehicleState, target_headway: float) -> tuple[float, float
 
 
 def reward(state: VehicleState, applied_accel: float, previous_accel: float, dt: float,
-           target_headway: float, bilateral: bool) -> float:
+           target_headway: float, bilateral: bool,
+           comfort_weight: float = PAPER_COMFORT_WEIGHT) -> float:
     """Eq. 16 (``bilateral`` False) or eq. 17, on the state reached after the action."""
     safety, efficiency = front_terms(state, target_headway)
     if bilateral:
@@ -37,5 +44,14 @@ def reward(state: VehicleState, applied_accel: float, previous_accel: float, dt:
         safety += back_safety
         efficiency += back_efficiency
     comfort = metrics.comfort_term(metrics.jerk(applied_accel, previous_accel, dt))
-    total = safety + efficiency + comfort
+    total = safety + efficiency + comfort_weight * comfort
     return total if math.isfinite(total) else -1e3
+
+
+def transition_comfort(previous_accels: np.ndarray, applied_accels: np.ndarray,
+                       dt: float) -> np.ndarray:
+    """The comfort term of stored transitions (eq. 15 per row), from the accelerations before
+    and after each step; used to re-weigh a replay buffer filled under another weight."""
+    jerks = metrics.jerk(np.asarray(applied_accels, dtype=np.float64),
+                         np.asarray(previous_accels, dtype=np.float64), dt)
+    return metrics.comfort_term(jerks)
