@@ -23,7 +23,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from policies.learning.agents import AGENTS
 from policies.learning.algorithms import LEARNERS, LearnerConfig
-from policies.learning.reward import PAPER_COMFORT_WEIGHT
 from policies.learning.trainer import TrainConfig, Trainer
 from policies.models.rl import CHECKPOINT_DIR
 from policies.run_options import parse_assignments
@@ -78,10 +77,13 @@ def main() -> int:
                         help="bcm_dlrl: drive this share of the episodes on a 10-vehicle "
                         "platoon behind a leader with a random sinusoidal speed profile "
                         "(never the bang-bang test profile); 0: the paper's ring_ramps only")
-    parser.add_argument("--comfort-weight", type=float, default=PAPER_COMFORT_WEIGHT,
+    parser.add_argument("--comfort-weight", type=float, default=1.0,
                         help="weight of the reward's comfort term -jerk^2/3600 (eq. 15; 1: "
-                             "the paper's unit weights). With --init-replay the source's "
-                             "stored rewards are re-weighed to it")
+                             "the paper's unit weights)")
+    parser.add_argument("--jerk-penalty", type=float, default=0.0,
+                        help="beyond the paper: also subtract this times |jerk| (m/s^3) from "
+                             "each step's reward (0: off). With --init-replay the source's "
+                             "stored rewards are reshaped to this run's comfort terms")
     parser.add_argument("-p", dest="params", action="append", default=[],
                         metavar="NAME:=VALUE", help="scenario parameter")
     parser.add_argument("--ship", action="store_true",
@@ -103,6 +105,8 @@ def main() -> int:
             raise ParameterError("--init-replay needs --init-from RUN")
         if not 0.0 <= args.comfort_weight <= 1e5:
             raise ParameterError("--comfort-weight must be in [0, 100000]")
+        if not 0.0 <= args.jerk_penalty <= 10.0:
+            raise ParameterError("--jerk-penalty must be in [0, 10]")
         if args.episodes < 1:
             raise ParameterError("--episodes must be at least 1")
         if min(args.temporal_smoothness, args.spatial_smoothness,
@@ -127,7 +131,7 @@ def main() -> int:
                          exploration=exploration, exploration_sigma=sigma,
                          scenario_values=values, init_from=args.init_from,
                          init_replay=args.init_replay, platoon_share=args.platoon_share,
-                         comfort_weight=args.comfort_weight)
+                         comfort_weight=args.comfort_weight, jerk_penalty=args.jerk_penalty)
     command = "scripts/train.py " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     trainer = Trainer(config)
     trainer.command = command

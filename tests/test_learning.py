@@ -11,7 +11,7 @@ from policies.learning.algorithms import LearnerConfig, smoothness_penalty
 from policies.learning.networks import Actor
 from policies.learning.env import CarFollowingEnv
 from policies.learning.policy import load_policy
-from policies.learning.reward import back_terms, front_terms, reward
+from policies.learning.reward import ComfortShaping, back_terms, front_terms, reward
 from policies.learning.trainer import TrainConfig, Trainer
 from policies.observation import Observation
 from policies.registry import make_controller
@@ -66,8 +66,9 @@ def test_reward_terms_by_hand():
         efficiency + comfort, abs=1e-12)
     assert reward(state, 1.1, 0.5, 0.1, 1.26, bilateral=True) == pytest.approx(
         efficiency + back_safety + back_efficiency + comfort, abs=1e-12)
-    assert reward(state, 1.1, 0.5, 0.1, 1.26, bilateral=False, comfort_weight=40.0) == \
-        pytest.approx(efficiency + 40.0 * comfort, abs=1e-12)  # weighs the comfort term only
+    shaped = ComfortShaping(comfort_weight=40.0, jerk_penalty=0.02)
+    assert reward(state, 1.1, 0.5, 0.1, 1.26, bilateral=False, comfort=shaped) == \
+        pytest.approx(efficiency + 40.0 * comfort - 0.02 * 6.0, abs=1e-12)  # comfort only
     lonely = make_state(has_leader=False, has_follower=False)
     assert reward(lonely, 0.5, 0.5, 0.1, 1.26, bilateral=True) == 0.0
 
@@ -225,20 +226,21 @@ def test_a_run_initialised_from_another_starts_from_its_networks(tmp_path):
         second.initialise_from(tmp_path / "missing")
 
 
-def test_a_replay_taken_over_is_reweighed_to_this_runs_comfort_weight(tmp_path):
+def test_a_replay_taken_over_is_reshaped_to_this_runs_comfort_terms(tmp_path):
     first = Trainer(small_config(tmp_path, name="first"))
     first.train()
     config = TrainConfig(**{**small_config(tmp_path, name="second").__dict__,
                             "init_from": str(tmp_path / "first"), "init_replay": True,
-                            "comfort_weight": 40.0})
+                            "comfort_weight": 40.0, "jerk_penalty": 0.05})
     second = Trainer(config)
     second.initialise_from(tmp_path / "first")
-    assert second.initialised_from["replay_comfort_weight"] == 1.0
-    # Replay the first run's stored actions through an environment that rewards comfort 40x:
+    assert second.initialised_from["replay_comfort"] == {"comfort_weight": 1.0,
+                                                         "jerk_penalty": 0.0}
+    # Replay the first run's stored actions through an environment with the new comfort terms:
     # its rewards are what the second run's buffer must now hold, row for row.
     values = {"steps": config.steps, "target_headway": config.target_headway,
               **config.scenario_values}
-    env = CarFollowingEnv("platoon", values, comfort_weight=40.0)
+    env = CarFollowingEnv("platoon", values, comfort=ComfortShaping(40.0, 0.05))
     n, row, expected = len(env.ids), 0, []
     for episode in range(first.episode):
         env.reset(seed=config.seed * 100_003 + episode)

@@ -4,8 +4,8 @@ Every controllable vehicle is an agent: the observation is an (agents x state) a
 action an (agents,) array of accelerations in m/s^2. ``step`` returns the team reward
 (the sum) as the Gymnasium reward and each agent's own reward in ``info["agent_rewards"]``.
 A collision ends the episode (``terminated``) with ``collision_penalty`` for the vehicles
-involved; the scenario's step budget truncates it. ``comfort_weight`` scales the reward's
-comfort term (1: the paper's unit weights).
+involved; the scenario's step budget truncates it. ``comfort`` shapes the reward's comfort
+term (default: the paper's unit weight).
 """
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ import gymnasium
 import numpy as np
 
 from policies.learning.observation_vector import BILATERAL, ObservationSpec, vectorize
-from policies.learning.reward import PAPER_COMFORT_WEIGHT, reward
+from policies.learning.reward import PAPER_COMFORT, ComfortShaping, reward
 from policies.observation import Observation
 from sumo_bridge.scenarios import build_scenario, scenario_parameters
 
@@ -29,7 +29,7 @@ class CarFollowingEnv(gymnasium.Env):
     def __init__(self, scenario: str = "ring_ramps", scenario_values: Mapping[str, Any] | None = None,
                  observation: str = BILATERAL, bilateral_reward: bool = True,
                  collision_penalty: float = -100.0,
-                 comfort_weight: float = PAPER_COMFORT_WEIGHT) -> None:
+                 comfort: ComfortShaping = PAPER_COMFORT) -> None:
         from sumo_bridge.world import World
         self.parameters = scenario_parameters(scenario, scenario_values or {})
         self.built = build_scenario(scenario, self.parameters)
@@ -39,7 +39,7 @@ class CarFollowingEnv(gymnasium.Env):
                                      sensing_range=self.parameters.sensing_range)
         self.bilateral_reward = bilateral_reward
         self.collision_penalty = collision_penalty
-        self.comfort_weight = comfort_weight
+        self.comfort = comfort
         self.target_headway = self.parameters.target_headway
         self.dt = self.parameters.dt
         limit = max(-self.parameters.accel_min, self.parameters.accel_max)
@@ -77,7 +77,7 @@ class CarFollowingEnv(gymnasium.Env):
         self._states = self.world.states()
         rewards = np.array([
             reward(self._states[v], outcome.applied[v], previous[v], self.dt,
-                   self.target_headway, self.bilateral_reward, self.comfort_weight)
+                   self.target_headway, self.bilateral_reward, self.comfort)
             for v in self.ids])
         involved = {name for pair in outcome.collisions for name in pair}
         for index, vehicle_id in enumerate(self.ids):

@@ -1,19 +1,40 @@
 """Rewards of the paper: eq. 16 (front view) and eq. 17 (front and back view), unit weights.
 
 Built from ``policies.metrics`` so training optimises exactly what the recorder measures.
-``comfort_weight`` (beyond the paper; 1 is the paper's unit weight) scales the comfort term
-only: the measured jerk is unchanged, the policy is just told to care more about it.
+A ``ComfortShaping`` (beyond the paper; the default is the paper's unit weight) reweighs the
+comfort term and can add a penalty linear in |jerk|: the measured jerk is unchanged, the
+policy is only told to care more about it.
 """
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
 from policies import metrics
 from sumo_bridge.vehicle_state import VehicleState
 
-PAPER_COMFORT_WEIGHT = 1.0
+
+
+@dataclass(frozen=True)
+class ComfortShaping:
+    """The reward's comfort part: ``comfort_weight`` x eq. 15 - ``jerk_penalty`` x |jerk|.
+
+    Eq. 15 is quadratic: it barely notices the small, steady jerk of tracking a leader
+    (0.3 m/s^3 costs 2.5e-5 a step), and weighting it up until it does makes one hard
+    brake (30 m/s^3) cost as much as a collision. The linear term prices each m/s^3 alike.
+    """
+
+    comfort_weight: float = 1.0
+    jerk_penalty: float = 0.0   # reward per step per m/s^3 of |jerk|
+
+    def term(self, jerk):
+        """The comfort part of the reward of a jerk (a float or an array of them)."""
+        return self.comfort_weight * metrics.comfort_term(jerk) - self.jerk_penalty * abs(jerk)
+
+
+PAPER_COMFORT = ComfortShaping()
 
 
 def front_terms(state: VehicleState, target_headway: float) -> tuple[float, float]:
@@ -36,22 +57,21 @@ def back_terms(state: VehicleState, target_headway: float) -> tuple[float, float
 
 def reward(state: VehicleState, applied_accel: float, previous_accel: float, dt: float,
            target_headway: float, bilateral: bool,
-           comfort_weight: float = PAPER_COMFORT_WEIGHT) -> float:
+           comfort: ComfortShaping = PAPER_COMFORT) -> float:
     """Eq. 16 (``bilateral`` False) or eq. 17, on the state reached after the action."""
     safety, efficiency = front_terms(state, target_headway)
     if bilateral:
         back_safety, back_efficiency = back_terms(state, target_headway)
         safety += back_safety
         efficiency += back_efficiency
-    comfort = metrics.comfort_term(metrics.jerk(applied_accel, previous_accel, dt))
-    total = safety + efficiency + comfort_weight * comfort
+    total = safety + efficiency + comfort.term(metrics.jerk(applied_accel, previous_accel, dt))
     return total if math.isfinite(total) else -1e3
 
 
-def transition_comfort(previous_accels: np.ndarray, applied_accels: np.ndarray,
-                       dt: float) -> np.ndarray:
-    """The comfort term of stored transitions (eq. 15 per row), from the accelerations before
-    and after each step; used to re-weigh a replay buffer filled under another weight."""
+def comfort_change(previous_accels: np.ndarray, applied_accels: np.ndarray, dt: float,
+                   old: ComfortShaping, new: ComfortShaping) -> np.ndarray:
+    """How much each stored transition's reward changes from ``old`` to ``new`` comfort
+    shaping, from the accelerations before and after its step (to re-weigh a replay)."""
     jerks = metrics.jerk(np.asarray(applied_accels, dtype=np.float64),
                          np.asarray(previous_accels, dtype=np.float64), dt)
-    return metrics.comfort_term(jerks)
+    return new.term(jerks) - old.term(jerks)

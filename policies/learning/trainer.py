@@ -28,7 +28,7 @@ from policies.learning.env import CarFollowingEnv
 from policies.learning.noise import OrnsteinUhlenbeck
 from policies.learning.policy import CHECKPOINT_FORMAT, policy_from_state
 from policies.learning.replay import ReplayBuffer
-from policies.learning.reward import PAPER_COMFORT_WEIGHT, transition_comfort
+from policies.learning.reward import ComfortShaping, comfort_change
 from sumo_bridge.leader_profiles import LeaderProfile
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -60,7 +60,12 @@ class TrainConfig:
     init_from: str = ""             # start from another run's networks (its resume.pt)
     init_replay: bool = False       # ... and its replay buffer (the critics' data)
     platoon_share: float = 0.0      # DL: share of episodes on a platoon, random sine leader
-    comfort_weight: float = PAPER_COMFORT_WEIGHT  # weight of the reward's comfort term
+    comfort_weight: float = 1.0     # reward: weight of eq. 15's comfort term (1: paper's)
+    jerk_penalty: float = 0.0       # reward: minus this per m/s^3 of |jerk| (0: paper's)
+
+    @property
+    def comfort(self) -> ComfortShaping:
+        return ComfortShaping(self.comfort_weight, self.jerk_penalty)
 
     def to_dict(self) -> dict:
         out = asdict(self)
@@ -113,7 +118,7 @@ class Trainer:
         self.env = CarFollowingEnv(config.scenario, values, observation=self.kind.observation,
                                    bilateral_reward=self.kind.bilateral_reward,
                                    collision_penalty=config.collision_penalty,
-                                   comfort_weight=config.comfort_weight)
+                                   comfort=config.comfort)
         self.agents = len(self.env.ids)
         size = self.env.spec_.size
         self.observation_size = size * self.agents if self.kind.centralized else size
@@ -132,7 +137,7 @@ class Trainer:
                             "leader_profile": "sine"},
                 observation=self.kind.observation, bilateral_reward=self.kind.bilateral_reward,
                 collision_penalty=config.collision_penalty,
-                comfort_weight=config.comfort_weight)
+                comfort=config.comfort)
         most = max(self.agents, len(self.platoon.ids) if self.platoon else 0)
         self.noise = OrnsteinUhlenbeck(most, config.exploration_sigma
                                        * config.learner.max_action)
@@ -316,25 +321,26 @@ class Trainer:
                 raise ValueError(f"cannot take the replay of {path.parent}: {error}") from None
         earlier = path.parent / "policy.json"
         record = json.loads(earlier.read_text()) if earlier.exists() else {}
-        replay_weight = record.get("training", {}).get("comfort_weight", PAPER_COMFORT_WEIGHT)
+        training = record.get("training", {})
+        replay_comfort = ComfortShaping(training.get("comfort_weight", 1.0),
+                                        training.get("jerk_penalty", 0.0))
         if self.config.init_replay:
-            self.reweigh_replay_comfort(replay_weight)
+            self.reshape_replay_comfort(replay_comfort)
         self.initialised_from = {
             "run": str(path.parent), "env_steps": int(state.get("env_steps", 0)),
             "actor": best.name if best.exists() else "resume.pt",
             "replay_transitions": self.buffer.size if self.config.init_replay else 0,
-            "replay_comfort_weight": replay_weight,
+            "replay_comfort": dataclasses.asdict(replay_comfort),
             "command": record.get("command", ""),
             "initialised_from": record.get("initialised_from")}
 
-    def reweigh_replay_comfort(self, replay_weight: float) -> None:
-        """Make the buffer's rewards this run's: add (this weight - ``replay_weight``) times
-        each transition's comfort term, read from the previous_accel entries of its
-        observation (the acceleration before the step) and next observation (the one
-        applied). A CL row's reward is the vehicles' mean, so its comfort term is too."""
-        change = self.config.comfort_weight - replay_weight
+    def reshape_replay_comfort(self, replay_comfort: ComfortShaping) -> None:
+        """Make the buffer's rewards this run's when it was filled under ``replay_comfort``:
+        each transition's jerk is read from the previous_accel entries of its observation
+        (the acceleration before the step) and next observation (the one applied). A CL
+        row's reward is the vehicles' mean, so its change is too."""
         n = self.buffer.size
-        if change == 0.0 or n == 0:
+        if replay_comfort == self.config.comfort or n == 0:
             return
         spec = self.env.spec_
         column = spec.names.index("previous_accel")
@@ -343,10 +349,10 @@ class Trainer:
         def accels(rows: np.ndarray) -> np.ndarray:
             return rows[:n].reshape(n, blocks, spec.size)[:, :, column] * spec.accel_scale
 
-        comfort = transition_comfort(accels(self.buffer.observations),
-                                     accels(self.buffer.next_observations), self.env.dt)
-        self.buffer.rewards[:n] += (change * comfort.mean(axis=1, keepdims=True)).astype(
-            np.float32)
+        change = comfort_change(accels(self.buffer.observations),
+                                accels(self.buffer.next_observations), self.env.dt,
+                                replay_comfort, self.config.comfort)
+        self.buffer.rewards[:n] += change.mean(axis=1, keepdims=True).astype(np.float32)
 
     def _use_configured_learning_rates(self) -> None:
         """A loaded optimiser state carries the source run's rates; this run's config wins."""
