@@ -105,6 +105,16 @@ def test_training_mixed_with_random_sine_platoons_is_reproducible(tmp_path):
     assert {row["scenario"] for row in first} == {"ring", "platoon"}
     with pytest.raises(ValueError, match="decentralized"):
         Trainer(TrainConfig(**{**config("c").__dict__, "agent": "bcm_clrl"}))
+    # Checkpoint selection scores both kinds of driving: the road and a fixed sine platoon.
+    trainer = Trainer(config("d"))
+    row = trainer.evaluate()
+    assert row["eval_return"] == pytest.approx(
+        (row["eval_road_return"] + row["eval_platoon_return"]) / 2.0, abs=1e-12)
+    assert row["eval_road_return"] != row["eval_platoon_return"]
+    leader = trainer.platoon.world.scenario.leader_profile
+    assert (leader.kind, leader.period, leader.amplitude) == ("sine", 12.0, 3.0)
+    trainer.env.close()
+    trainer.platoon.close()
 
 
 def test_reset_option_replaces_the_leader_profile_for_one_episode():

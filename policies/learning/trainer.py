@@ -81,6 +81,12 @@ def random_sine_leader(base: LeaderProfile, rng: np.random.Generator) -> LeaderP
                                start_time=float(rng.uniform(5.0, 30.0)))
 
 
+def evaluation_sine_leader(base: LeaderProfile) -> LeaderProfile:
+    """The fixed sinusoidal leader of the platoon evaluation (period 12 s, amplitude 3 m/s,
+    from 10 s): one member of the training family, never the bang-bang test profile."""
+    return dataclasses.replace(base, kind="sine", period=12.0, amplitude=3.0, start_time=10.0)
+
+
 def git_commit() -> str:
     try:
         return subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True,
@@ -206,23 +212,36 @@ class Trainer:
                 "updates": self.learner.updates, "return": episode_return,
                 "collisions": collisions, "scenario": env.built.name, **losses}
 
-    def evaluation_return(self) -> float:
+    def evaluation_return(self, env: CarFollowingEnv | None = None,
+                          options: dict | None = None) -> float:
         """Mean per-vehicle reward per step of one deterministic episode (collision ends it,
-        penalty included), on the evaluation seed; the checkpoint-selection score."""
-        observation, _ = self.env.reset(seed=self.config.seed)
+        penalty included) on the evaluation seed, on the training scenario unless ``env``."""
+        env = env or self.env
+        observation, _ = env.reset(seed=self.config.seed, options=options)
         total = 0.0
         while True:
-            observation, _, terminated, truncated, info = self.env.step(
+            observation, _, terminated, truncated, info = env.step(
                 self.act(observation, explore=False))
             total += float(info["agent_rewards"].mean())
             if terminated or truncated:
                 return total / self.config.steps
 
     def evaluate(self) -> dict[str, Any]:
-        """Deterministic episodes with the current actor: the score and the recorder's figures."""
+        """Deterministic episodes with the current actor: the score and the recorder's figures.
+
+        The score (checkpoint selection) is the training scenario's evaluation return; a run
+        that also trains on platoons scores the mean of it and a platoon's behind the fixed
+        ``evaluation_sine_leader``, so selection sees both kinds of driving it trains for.
+        """
         from policies.experiment import make_experiment, run_direct
         from policies.registry import rl_controller
         score = self.evaluation_return()
+        parts = {}
+        if self.platoon is not None:
+            platoon = self.evaluation_return(self.platoon, {"leader_profile": evaluation_sine_leader(
+                self.platoon.built.leader_profile)})
+            parts = {"eval_road_return": score, "eval_platoon_return": platoon}
+            score = (score + platoon) / 2.0
         self.env.close()
         policy = self.current_policy()
         values = {"steps": self.config.steps, "target_headway": self.config.target_headway,
@@ -239,7 +258,7 @@ class Trainer:
                 "eval_jerk_abs_mean": figures["jerk_abs_mean"],
                 "eval_unsafe_ttc_share": figures["unsafe_ttc_share"],
                 "eval_safety_mean": figures["safety_mean"],
-                "eval_speed_mean": figures["speed_mean"]}
+                "eval_speed_mean": figures["speed_mean"], **parts}
 
     # ------------------------------------------------------------- checkpoints
     def metadata(self, evaluation: dict | None, command: str) -> dict:
