@@ -63,7 +63,7 @@ def interrupt_on_sigterm() -> None:
     signal.signal(signal.SIGTERM, interrupt)
 
 
-def spin_events(*nodes) -> None:
+def spin_events(*nodes, until: Callable[[], bool] | None = None) -> None:
     """Spin ``nodes`` with rclpy's EventsExecutor until SIGINT/SIGTERM or shutdown.
 
     The EventsExecutor dispatches callbacks from C++ at a fraction of the
@@ -72,15 +72,19 @@ def spin_events(*nodes) -> None:
     100 controllers spent ~4 ms per message there). Its ``spin()`` never returns to Python, so signals would not be
     handled; short ``spin_once`` calls do return. Use with ``run_node(own_signals=True)``:
     SIGINT raises KeyboardInterrupt between callbacks, SIGTERM is made to do the same.
+    With ``until``, spinning also ends when it returns True (asked between callbacks) and
+    the caller handles signals itself: the recorder turns them into a flag, so a snapshot is
+    never half-recorded.
     """
     from rclpy.experimental import EventsExecutor
-    interrupt_on_sigterm()
+    if until is None:
+        interrupt_on_sigterm()
     context = nodes[0].context
     executor = EventsExecutor(context=context)
     for node in nodes:
         executor.add_node(node)
     try:
-        while context.ok():
+        while context.ok() and not (until is not None and until()):
             executor.spin_once(timeout_sec=0.1)
     finally:
         executor.shutdown()

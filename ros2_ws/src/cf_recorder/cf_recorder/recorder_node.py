@@ -22,7 +22,7 @@ from std_msgs.msg import String
 
 from cf_common.cdr import decode_snapshot
 from cf_common.parameters import declare_from_specs, declare_plain
-from cf_common.process import run_node
+from cf_common.process import run_node, spin_events
 from cf_common.qos import (FIGURES_TOPIC, RECORD_QOS, SNAPSHOT_QOS, SNAPSHOT_TOPIC,
                            command_topic, state_topic)
 from cf_common.scenario_parameters import declare_scenario
@@ -200,16 +200,11 @@ def main() -> int:
     def spin() -> None:
         signal.signal(signal.SIGINT, request_stop)
         signal.signal(signal.SIGTERM, request_stop)
-        from rclpy.experimental import EventsExecutor
         node = RecorderNode()
-        executor = EventsExecutor(context=node.context)  # see cf_common.process.spin_events
-        executor.add_node(node)
         try:
-            while not stop and not node.finished:
-                executor.spin_once(timeout_sec=0.1)
+            spin_events(node, until=lambda: bool(stop) or node.finished)
         finally:
             node.finish()
-            executor.shutdown()
             node.destroy_node()
     return run_node(spin, "recorder_node", own_signals=True)
 
