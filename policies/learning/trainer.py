@@ -338,8 +338,10 @@ class Trainer:
                     self.buffer.load({k: replay[k] for k in replay.files})
             except (OSError, ValueError, KeyError) as error:
                 raise ValueError(f"cannot take the replay of {path.parent}: {error}") from None
-        earlier = path.parent / "policy.json"
-        record = json.loads(earlier.read_text()) if earlier.exists() else {}
+        # the source's record: its final one, else (a run still going) its selected one's
+        records = [path.parent / "policy.json", path.parent / "best_policy.json"]
+        earlier = next((p for p in records if p.exists()), None)
+        record = json.loads(earlier.read_text()) if earlier is not None else {}
         training = record.get("training", {})
         replay_comfort = ComfortShaping(training.get("comfort_weight", 1.0),
                                         training.get("jerk_penalty", 0.0))
