@@ -16,7 +16,6 @@ from policies import metrics
 from sumo_bridge.vehicle_state import VehicleState
 
 
-
 @dataclass(frozen=True)
 class ComfortShaping:
     """The reward's comfort part: ``comfort_weight`` x eq. 15 - ``jerk_penalty`` x |jerk|.
@@ -29,7 +28,7 @@ class ComfortShaping:
     comfort_weight: float = 1.0
     jerk_penalty: float = 0.0   # reward per step per m/s^3 of |jerk|
 
-    def term(self, jerk):
+    def term(self, jerk: float | np.ndarray) -> float | np.ndarray:
         """The comfort part of the reward of a jerk (a float or an array of them)."""
         return self.comfort_weight * metrics.comfort_term(jerk) - self.jerk_penalty * abs(jerk)
 
