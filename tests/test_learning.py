@@ -139,6 +139,31 @@ def test_reset_option_replaces_the_leader_profile_for_one_episode():
     ring.close()
 
 
+def test_the_selection_score_drives_the_deployed_policy(tmp_path):
+    trainer = Trainer(small_config(tmp_path))
+    trainer.train()
+    score = trainer.evaluate()["eval_return"]
+    # the same episode driven by hand with the deployed (float64) policy gives it exactly ...
+    policy = trainer.current_policy()
+    config = trainer.config
+    env = CarFollowingEnv("platoon", {"steps": config.steps, "target_headway": 1.26,
+                                      **config.scenario_values})
+
+    def drive(act) -> float:
+        observation, _ = env.reset(seed=config.seed)
+        total = 0.0
+        while True:
+            observation, _, terminated, truncated, info = env.step(act(observation))
+            total += float(info["agent_rewards"].mean())
+            if terminated or truncated:
+                return total / config.steps
+
+    assert drive(lambda o: policy.act(o)[:, 0]) == score
+    # ... which the float32 Torch actor does not: the two differ by ~1e-6 m/s^2
+    assert drive(lambda o: trainer.act(o, explore=False)) != score
+    env.close()
+
+
 def test_checkpoint_round_trip_and_registry(tmp_path):
     trainer = Trainer(small_config(tmp_path))
     trainer.train()

@@ -26,7 +26,7 @@ from policies.learning.agents import AGENTS
 from policies.learning.algorithms import LEARNERS, LearnerConfig
 from policies.learning.env import CarFollowingEnv
 from policies.learning.noise import OrnsteinUhlenbeck
-from policies.learning.policy import CHECKPOINT_FORMAT, policy_from_state
+from policies.learning.policy import CHECKPOINT_FORMAT, LoadedPolicy, policy_from_state
 from policies.learning.replay import ReplayBuffer
 from policies.learning.reward import ComfortShaping, comfort_change
 from sumo_bridge.leader_profiles import LeaderProfile
@@ -212,16 +212,24 @@ class Trainer:
                 "updates": self.learner.updates, "return": episode_return,
                 "collisions": collisions, "scenario": env.built.name, **losses}
 
-    def evaluation_return(self, env: CarFollowingEnv | None = None,
+    def evaluation_return(self, policy: LoadedPolicy, env: CarFollowingEnv | None = None,
                           options: dict | None = None) -> float:
         """Mean per-vehicle reward per step of one deterministic episode (collision ends it,
-        penalty included) on the evaluation seed, on the training scenario unless ``env``."""
+        penalty included) on the evaluation seed, on the training scenario unless ``env``.
+
+        ``policy`` is the deployed form of the actor (``current_policy``, float64 NumPy), as
+        the controllers and the recorded figures use it: the Torch actor (float32) differs by
+        ~1e-6 m/s^2, enough for the dense merge traffic to collide in one and not the other.
+        """
         env = env or self.env
         observation, _ = env.reset(seed=self.config.seed, options=options)
         total = 0.0
         while True:
-            observation, _, terminated, truncated, info = env.step(
-                self.act(observation, explore=False))
+            if self.kind.centralized:
+                action = policy.act(observation.reshape(1, -1))[0]
+            else:
+                action = policy.act(observation)[:, 0]
+            observation, _, terminated, truncated, info = env.step(action)
             total += float(info["agent_rewards"].mean())
             if terminated or truncated:
                 return total / self.config.steps
@@ -235,15 +243,15 @@ class Trainer:
         """
         from policies.experiment import make_experiment, run_direct
         from policies.registry import rl_controller
-        score = self.evaluation_return()
+        policy = self.current_policy()
+        score = self.evaluation_return(policy)
         parts = {}
         if self.platoon is not None:
-            platoon = self.evaluation_return(self.platoon, {"leader_profile": evaluation_sine_leader(
-                self.platoon.built.leader_profile)})
+            platoon = self.evaluation_return(policy, self.platoon, {
+                "leader_profile": evaluation_sine_leader(self.platoon.built.leader_profile)})
             parts = {"eval_road_return": score, "eval_platoon_return": platoon}
             score = (score + platoon) / 2.0
         self.env.close()
-        policy = self.current_policy()
         values = {"steps": self.config.steps, "target_headway": self.config.target_headway,
                   "seed": self.config.seed, **self.config.scenario_values}
         experiment = make_experiment(self.config.scenario, "idm", values)
