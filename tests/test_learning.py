@@ -164,6 +164,20 @@ def test_the_selection_score_drives_the_deployed_policy(tmp_path):
     env.close()
 
 
+def test_every_evaluated_actor_is_kept_and_the_best_is_one_of_them(tmp_path):
+    config = TrainConfig(**{**small_config(tmp_path).__dict__, "eval_every": 1})
+    trainer = Trainer(config)
+    rows = trainer.train()
+    folder = tmp_path / "run" / "evaluated"
+    assert sorted(p.name for p in folder.glob("*.pt")) == [
+        f"episode_{row['episode']}.pt" for row in rows]
+    best = torch.load(tmp_path / "run" / "best_policy.pt", weights_only=True)
+    kept = torch.load(folder / f"episode_{trainer.best_episode}.pt", weights_only=True)
+    assert all(torch.equal(best[k], kept[k]) for k in best)
+    assert load_policy(folder / "episode_1.pt").metadata["evaluation"]["eval_return"] == \
+        rows[0]["eval_return"]
+
+
 def test_checkpoint_round_trip_and_registry(tmp_path):
     trainer = Trainer(small_config(tmp_path))
     trainer.train()

@@ -427,6 +427,10 @@ class Trainer:
             last = self.env_steps >= budget
             if config.eval_every and (self.episode % config.eval_every == 0 or last):
                 row.update(self.evaluate())
+                # every evaluated actor is kept (small), to study a run after the fact
+                evaluated = {k: v for k, v in row.items() if k.startswith("eval_")}
+                self.save_policy(self.out / "evaluated" / f"episode_{self.episode}.pt",
+                                 evaluated, self.command)
                 if row["eval_return"] > self.best_return:
                     self.best_return = row["eval_return"]
                     self.best_episode = self.episode
