@@ -28,7 +28,7 @@ from policies.learning.env import CarFollowingEnv
 from policies.learning.noise import OrnsteinUhlenbeck
 from policies.learning.policy import CHECKPOINT_FORMAT, LoadedPolicy, policy_from_state
 from policies.learning.replay import ReplayBuffer
-from policies.learning.reward import ComfortShaping, comfort_change
+from policies.learning.reward import PAPER_COMFORT, ComfortShaping, comfort_change
 from sumo_bridge.leader_profiles import LeaderProfile
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -218,8 +218,8 @@ class Trainer:
         penalty included) on the evaluation seed, on the training scenario unless ``env``.
 
         ``policy`` is the deployed form of the actor (``current_policy``, float64 NumPy), as
-        the controllers and the recorded figures use it: the Torch actor (float32) differs by
-        ~1e-6 m/s^2, enough for the dense merge traffic to collide in one and not the other.
+        the controllers and the recorded figures use it; the Torch actor (float32) differs
+        from it by up to ~1e-6 m/s^2, so scoring that would score a different controller.
         """
         env = env or self.env
         observation, _ = env.reset(seed=self.config.seed, options=options)
@@ -351,8 +351,9 @@ class Trainer:
         earlier = next((p for p in records if p.exists()), None)
         record = json.loads(earlier.read_text()) if earlier is not None else {}
         training = record.get("training", {})
-        replay_comfort = ComfortShaping(training.get("comfort_weight", 1.0),
-                                        training.get("jerk_penalty", 0.0))
+        replay_comfort = ComfortShaping(
+            training.get("comfort_weight", PAPER_COMFORT.comfort_weight),
+            training.get("jerk_penalty", PAPER_COMFORT.jerk_penalty))
         if self.config.init_replay:
             self.reshape_replay_comfort(replay_comfort)
         self.initialised_from = {
@@ -427,14 +428,13 @@ class Trainer:
             last = self.env_steps >= budget
             if config.eval_every and (self.episode % config.eval_every == 0 or last):
                 row.update(self.evaluate())
+                evaluation = {k: v for k, v in row.items() if k.startswith("eval_")}
                 # every evaluated actor is kept (small), to study a run after the fact
-                evaluated = {k: v for k, v in row.items() if k.startswith("eval_")}
                 self.save_policy(self.out / "evaluated" / f"episode_{self.episode}.pt",
-                                 evaluated, self.command)
+                                 evaluation, self.command)
                 if row["eval_return"] > self.best_return:
                     self.best_return = row["eval_return"]
                     self.best_episode = self.episode
-                    evaluation = {k: v for k, v in row.items() if k.startswith("eval_")}
                     self.save_policy(self.out / "best_policy.pt", evaluation, self.command)
             row["wall_s"] = self.train_seconds
             self.history.append(row)
