@@ -84,6 +84,10 @@ def main() -> int:
                         help="beyond the paper: also subtract this times |jerk| (m/s^3) from "
                              "each step's reward (0: off). With --init-replay the source's "
                              "stored rewards are reshaped to this run's comfort terms")
+    parser.add_argument("--max-jerk", type=float, default=0.0, metavar="J",
+                        help="beyond the paper: the actor outputs a jerk bounded by J m/s^3, "
+                             "integrated from the previous acceleration in its observation "
+                             "(0: it outputs the acceleration, the paper's)")
     parser.add_argument("-p", dest="params", action="append", default=[],
                         metavar="NAME:=VALUE", help="scenario parameter")
     parser.add_argument("--ship", action="store_true",
@@ -107,6 +111,8 @@ def main() -> int:
             raise ParameterError("--comfort-weight must be in [0, 100000]")
         if not 0.0 <= args.jerk_penalty <= 10.0:
             raise ParameterError("--jerk-penalty must be in [0, 10]")
+        if not 0.0 <= args.max_jerk <= 100.0:
+            raise ParameterError("--max-jerk must be in [0, 100] m/s^3")
         if args.episodes < 1:
             raise ParameterError("--episodes must be at least 1")
         if min(args.temporal_smoothness, args.spatial_smoothness,
@@ -125,7 +131,8 @@ def main() -> int:
                          learner=LearnerConfig(hidden=hidden, actor_lr=args.actor_lr,
                                                temporal_smoothness=args.temporal_smoothness,
                                                spatial_smoothness=args.spatial_smoothness,
-                                               jacobian_smoothness=args.jacobian_smoothness),
+                                               jacobian_smoothness=args.jacobian_smoothness,
+                                               max_jerk=args.max_jerk),
                          batch_size=args.batch_size,
                          train_every=args.train_every, eval_every=args.eval_every,
                          exploration=exploration, exploration_sigma=sigma,

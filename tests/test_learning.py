@@ -326,3 +326,61 @@ def test_non_checkpoint_files_are_refused(tmp_path, content):
         make_controller("bcm_dlrl", {"checkpoint": str(path)})
     with pytest.raises(ParameterError, match="does not exist"):
         make_controller("bcm_dlrl", {"checkpoint": str(tmp_path / "missing.pt")})
+
+
+def jerk_config(tmp_path, name, max_jerk=5.0):
+    config = small_config(tmp_path, name=name)
+    return TrainConfig(**{**config.__dict__, "learner": LearnerConfig(
+        **{**config.learner.__dict__, "max_jerk": max_jerk})})
+
+
+def test_the_jerk_head_bounds_the_change_of_acceleration_in_training_and_deployment(tmp_path):
+    trainer = Trainer(jerk_config(tmp_path, "jerk"))
+    trainer.train()
+    with torch.no_grad():  # saturate the tanh so the bound, not the network, decides
+        trainer.learner.actor.body[-1].weight.mul_(1e3)
+    path = tmp_path / "jerk.pt"
+    trainer.save_policy(path, {}, "test")
+    policy = load_policy(path)
+    assert policy.metadata["action"]["kind"] == "jerk"
+    vectors = np.random.default_rng(1).normal(size=(64, 7))
+    vectors[:, 6] = np.random.default_rng(2).uniform(-0.8, 0.8, size=64)  # a_prev / 3
+    actions = policy.act(vectors)[:, 0]
+    previous = vectors[:, 6] * 3.0
+    change = np.abs(actions - previous)
+    assert change.max() <= 5.0 * 0.1 + 1e-12   # max_jerk x dt
+    assert change.min() > 0.49                 # saturated: the bound is reached
+    with torch.no_grad():
+        body = trainer.learner.actor.body(torch.as_tensor(vectors, dtype=torch.float32))
+        torch_actions = trainer.learner.actor(torch.as_tensor(vectors, dtype=torch.float32))
+    by_hand = np.clip(previous + 0.5 * np.tanh(body.numpy()[:, 0].astype(np.float64)), -3, 3)
+    assert np.allclose(actions, by_hand, atol=1e-5)
+    assert np.allclose(actions, torch_actions.numpy()[:, 0], atol=1e-5)
+    near_bound = vectors.copy()
+    near_bound[:, 6] = 0.95                    # a_prev 2.85: a step up is clipped to 3
+    assert np.all(np.abs(policy.act(near_bound)) <= 3.0)
+    # exploration stays inside the bound too
+    observation, _ = trainer.env.reset(seed=3)
+    explored = trainer.act(observation, explore=True)
+    assert np.all(np.abs(explored - observation[:, 6] * 3.0) <= 0.5 + 1e-12)
+
+
+def test_a_checkpoint_without_an_action_head_record_is_the_papers_acceleration_output():
+    policy = load_policy("policies/checkpoints/bcm_dlrl_h1.26.pt")
+    assert "kind" not in policy.metadata["action"] and policy.head.kind == "acceleration"
+    state = torch.load("policies/checkpoints/bcm_dlrl_h1.26.pt", weights_only=True)
+    actor = Actor(7, 1, [state["body.0.weight"].shape[0], state["body.3.weight"].shape[0]], 3.0)
+    actor.load_state_dict(state)
+    vectors = np.random.default_rng(4).normal(size=(8, 7))
+    with torch.no_grad():
+        scaled = 3.0 * torch.tanh(actor.body(torch.as_tensor(vectors, dtype=torch.float32)))
+    assert np.allclose(policy.act(vectors), scaled.numpy(), atol=1e-5)
+
+
+def test_a_run_is_not_initialised_from_an_actor_with_another_action_head(tmp_path):
+    source = Trainer(jerk_config(tmp_path, "source"))
+    source.train()
+    source.save_policy(tmp_path / "source" / "policy.pt", {}, "test")
+    target = Trainer(jerk_config(tmp_path, "target", max_jerk=0.0))
+    with pytest.raises(ValueError, match="max_jerk is 5.0, this run's 0.0"):
+        target.initialise_from(tmp_path / "source")

@@ -87,3 +87,18 @@ def test_bringup_params_files_drive_the_direct_run(scenario):
     result = run("--direct", "--params-file", str(params), "--steps", "60")
     assert result.returncode == 0, result.stderr
     assert result.stdout.startswith(f"{scenario} | controller idm")
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--max-jerk", "-1"], "--max-jerk must be in [0, 100] m/s^3"),
+    (["--jerk-penalty", "20"], "--jerk-penalty must be in [0, 10]"),
+    (["--init-replay"], "--init-replay needs --init-from RUN"),
+])
+def test_train_bad_input_one_line_exit_2(tmp_path, args, message):
+    result = subprocess.run([sys.executable, str(ROOT / "scripts" / "train.py"), "--agent",
+                             "bcm_dlrl", "--out", str(tmp_path / "run"), *args],
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], result.stderr
+    assert not (tmp_path / "run").exists()

@@ -14,6 +14,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from policies.learning.action_head import ActionHead
 from policies.learning.networks import Actor, Critic
 
 
@@ -35,6 +36,7 @@ class LearnerConfig:
     spatial_smoothness: float = 0.0   # CAPS λ_S: weight of |π(s) − π(s + ε)|, ε ~ N(0, σ)
     smoothness_sigma: float = 0.05    # CAPS σ, in normalised observation units
     jacobian_smoothness: float = 0.0  # λ_J: weight of the squared gradient ‖∂π/∂s‖²
+    max_jerk: float = 0.0          # > 0: the actor outputs a jerk bounded by this (m/s^3)
 
     def to_dict(self) -> dict:
         return {**asdict(self), "hidden": list(self.hidden)}
@@ -89,9 +91,11 @@ class DDPG:
 
     name = "ddpg"
 
-    def __init__(self, observation_size: int, action_size: int, config: LearnerConfig) -> None:
+    def __init__(self, observation_size: int, action_size: int, config: LearnerConfig,
+                 head: ActionHead | None = None) -> None:
         self.config = config
-        self.actor = Actor(observation_size, action_size, config.hidden, config.max_action)
+        self.actor = Actor(observation_size, action_size, config.hidden, config.max_action,
+                           head)
         self.critic = Critic(observation_size, action_size, config.hidden)
         self.actor_target = copy.deepcopy(self.actor)
         self.critic_target = copy.deepcopy(self.critic)
@@ -131,9 +135,11 @@ class TD3:
 
     name = "td3"
 
-    def __init__(self, observation_size: int, action_size: int, config: LearnerConfig) -> None:
+    def __init__(self, observation_size: int, action_size: int, config: LearnerConfig,
+                 head: ActionHead | None = None) -> None:
         self.config = config
-        self.actor = Actor(observation_size, action_size, config.hidden, config.max_action)
+        self.actor = Actor(observation_size, action_size, config.hidden, config.max_action,
+                           head)
         self.critic_1 = Critic(observation_size, action_size, config.hidden)
         self.critic_2 = Critic(observation_size, action_size, config.hidden)
         self.actor_target = copy.deepcopy(self.actor)

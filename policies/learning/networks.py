@@ -1,10 +1,16 @@
-"""Actor and critic networks (the authors' shape: MLP with LayerNorm; actor output scale*tanh)."""
+"""Actor and critic networks (the authors' shape: MLP with LayerNorm; actor output scale*tanh).
+
+The actor's tanh output becomes an acceleration through its ``ActionHead``: directly (the
+paper's) or as a bounded jerk from the previous acceleration in the observation.
+"""
 from __future__ import annotations
 
 from typing import Sequence
 
 import torch
 from torch import nn
+
+from policies.learning.action_head import ActionHead
 
 
 def mlp(inputs: int, outputs: int, hidden: Sequence[int]) -> nn.Sequential:
@@ -22,16 +28,18 @@ def mlp(inputs: int, outputs: int, hidden: Sequence[int]) -> nn.Sequential:
 
 
 class Actor(nn.Module):
-    """Deterministic policy: observation -> action in [-max_action, max_action]."""
+    """Deterministic policy: observation -> acceleration in [-max_action, max_action]."""
 
     def __init__(self, observation_size: int, action_size: int, hidden: Sequence[int],
-                 max_action: float) -> None:
+                 max_action: float, head: ActionHead | None = None) -> None:
         super().__init__()
         self.body = mlp(observation_size, action_size, hidden)
         self.register_buffer("action_scale", torch.tensor(float(max_action)))
+        self.head = head or ActionHead(max_action=float(max_action))
 
     def forward(self, observation: torch.Tensor) -> torch.Tensor:
-        return self.action_scale * torch.tanh(self.body(observation))
+        return self.head.accelerations(torch.tanh(self.body(observation)), observation,
+                                       torch.clamp)
 
 
 class Critic(nn.Module):

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from policies.learning.action_head import ActionHead
 from policies.learning.observation_vector import ObservationSpec
 from sumo_bridge.parameters import ParameterError
 
@@ -27,7 +28,7 @@ class Layer:
 
 
 class LoadedPolicy:
-    """Actor MLP (Linear -> LayerNorm -> ReLU ..., Linear, scale * tanh) in numpy."""
+    """Actor MLP (Linear -> LayerNorm -> ReLU ..., Linear, tanh, action head) in numpy."""
 
     def __init__(self, layers: list[Layer], action_scale: float, metadata: dict) -> None:
         self.layers = layers
@@ -39,10 +40,12 @@ class LoadedPolicy:
             "accel_scale")})
         self.agents = int(metadata["agents"])          # joint size (1 for DL)
         self.centralized = bool(metadata["agent"]["centralized"])
+        self.head = ActionHead.from_dict(metadata.get("action"), action_scale)
 
     def act(self, vectors: np.ndarray) -> np.ndarray:
         """Actions for a batch of observation vectors (rows)."""
-        x = np.asarray(vectors, dtype=np.float64)
+        inputs = np.asarray(vectors, dtype=np.float64)
+        x = inputs
         for layer in self.layers[:-1]:
             x = x @ layer.weight.T + layer.bias
             mean = x.mean(axis=-1, keepdims=True)
@@ -50,7 +53,8 @@ class LoadedPolicy:
             x = (x - mean) / np.sqrt(var + 1e-5) * layer.norm_weight + layer.norm_bias
             x = np.maximum(x, 0.0)
         last = self.layers[-1]
-        return self.action_scale * np.tanh(x @ last.weight.T + last.bias)
+        return self.head.accelerations(np.tanh(x @ last.weight.T + last.bias), inputs,
+                                       np.clip)
 
 
 def metadata_path(checkpoint: Path) -> Path:

@@ -22,6 +22,7 @@ from typing import Any, Callable
 import numpy as np
 import torch
 
+from policies.learning.action_head import ACCELERATION, JERK, ActionHead
 from policies.learning.agents import AGENTS
 from policies.learning.algorithms import LEARNERS, LearnerConfig
 from policies.learning.env import CarFollowingEnv
@@ -129,8 +130,9 @@ class Trainer:
         size = self.env.spec_.size
         self.observation_size = size * self.agents if self.kind.centralized else size
         self.action_size = self.agents if self.kind.centralized else 1
+        self.head = self.action_head()
         self.learner = LEARNERS[config.algo](self.observation_size, self.action_size,
-                                             config.learner)
+                                             config.learner, self.head)
         self.buffer = ReplayBuffer(config.replay_capacity, self.observation_size,
                                    self.action_size)
         self.platoon: CarFollowingEnv | None = None
@@ -158,6 +160,14 @@ class Trainer:
         self.initialised_from: dict | None = None  # the run this one started from
 
     # ------------------------------------------------------------------ acting
+    def action_head(self) -> ActionHead:
+        """The paper's acceleration output, or (``learner.max_jerk`` > 0) the jerk head."""
+        learner, spec = self.config.learner, self.env.spec_
+        if learner.max_jerk <= 0.0:
+            return ActionHead(ACCELERATION, learner.max_action)
+        return ActionHead(JERK, learner.max_action, learner.max_jerk, self.env.dt, spec.size,
+                          spec.names.index("previous_accel"), spec.accel_scale)
+
     def act(self, observation: np.ndarray, explore: bool) -> np.ndarray:
         x = observation.reshape(1, -1) if self.kind.centralized else observation
         with torch.no_grad():
@@ -171,6 +181,10 @@ class Trainer:
                 action = action + self.config.exploration_sigma * \
                     self.config.learner.max_action * self.rng.standard_normal(n)
         bound = self.config.learner.max_action
+        if explore and self.head.kind == JERK:  # exploration stays within the jerk bound
+            previous = self.head.previous_accels(x).reshape(n)
+            action = np.clip(action, previous - self.head.step_change,
+                             previous + self.head.step_change)
         return np.clip(action, -bound, bound)
 
     def _store(self, observation, action, rewards, next_observation, done) -> None:
@@ -278,7 +292,8 @@ class Trainer:
             "vehicle_ids": list(self.env.ids),
             "observation": self.env.spec_.to_dict(),
             "action": {"low": -self.config.learner.max_action,
-                       "high": self.config.learner.max_action, "unit": "m/s^2"},
+                       "high": self.config.learner.max_action, "unit": "m/s^2",
+                       **self.head.to_dict()},
             "target_headway": self.config.target_headway,
             "training": self.config.to_dict(),
             "seed": self.config.seed,
@@ -351,6 +366,10 @@ class Trainer:
         earlier = next((p for p in records if p.exists()), None)
         record = json.loads(earlier.read_text()) if earlier is not None else {}
         training = record.get("training", {})
+        source_jerk = float(training.get("learner", {}).get("max_jerk", 0.0))
+        if source_jerk != self.config.learner.max_jerk:
+            raise ValueError(f"cannot initialise from {path.parent}: its actor's max_jerk is "
+                             f"{source_jerk}, this run's {self.config.learner.max_jerk}")
         replay_comfort = ComfortShaping(
             training.get("comfort_weight", PAPER_COMFORT.comfort_weight),
             training.get("jerk_penalty", PAPER_COMFORT.jerk_penalty))
