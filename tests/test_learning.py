@@ -115,6 +115,14 @@ def test_training_mixed_with_random_sine_platoons_is_reproducible(tmp_path):
     assert (leader.kind, leader.period, leader.amplitude) == ("sine", 12.0, 3.0)
     trainer.env.close()
     trainer.platoon.close()
+    # The platoon takes the training scenario's step and vehicle physics, not its layout.
+    values = {"dt": 0.2, "accel_min": -2.5, "num_vehicles": 12}
+    shared = Trainer(TrainConfig(**{**config("e").__dict__, "scenario_values": values}))
+    assert (shared.env.dt, shared.platoon.dt) == (0.2, 0.2)
+    assert shared.platoon.parameters.accel_min == -2.5
+    assert shared.platoon.parameters.num_controlled == 10  # the platoon's own size
+    shared.env.close()
+    shared.platoon.close()
 
 
 def test_reset_option_replaces_the_leader_profile_for_one_episode():

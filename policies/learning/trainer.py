@@ -35,6 +35,12 @@ from sumo_bridge.leader_profiles import LeaderProfile
 ROOT = Path(__file__).resolve().parents[2]
 
 
+# scenario values a --platoon-share platoon takes over from the training scenario's: the
+# vehicles' and the step's physics, not the road's layout or traffic
+PLATOON_SHARES = ("dt", "accel_min", "accel_max", "sensing_range", "emergency_decel",
+                  "safety_shield", "backend")
+
+
 @dataclass(frozen=True)
 class TrainConfig:
     """One training run."""
@@ -140,9 +146,11 @@ class Trainer:
             if self.kind.centralized:
                 raise ValueError("platoon_share needs a decentralized agent: a centralized "
                                  "one is sized to its training scenario")
+            shared = {k: v for k, v in config.scenario_values.items()
+                      if k in PLATOON_SHARES}
             self.platoon = CarFollowingEnv(
-                "platoon", {"steps": config.steps, "target_headway": config.target_headway,
-                            "leader_profile": "sine"},
+                "platoon", {**shared, "steps": config.steps,
+                            "target_headway": config.target_headway, "leader_profile": "sine"},
                 observation=self.kind.observation, bilateral_reward=self.kind.bilateral_reward,
                 collision_penalty=config.collision_penalty,
                 comfort=config.comfort)
