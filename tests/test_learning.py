@@ -336,8 +336,8 @@ def test_non_checkpoint_files_are_refused(tmp_path, content):
         make_controller("bcm_dlrl", {"checkpoint": str(tmp_path / "missing.pt")})
 
 
-def jerk_config(tmp_path, name, max_jerk=5.0):
-    config = small_config(tmp_path, name=name)
+def jerk_config(tmp_path, name, max_jerk=5.0, agent="bcm_dlrl"):
+    config = small_config(tmp_path, agent=agent, name=name)
     return TrainConfig(**{**config.__dict__, "learner": LearnerConfig(
         **{**config.learner.__dict__, "max_jerk": max_jerk})})
 
@@ -371,6 +371,15 @@ def test_the_jerk_head_bounds_the_change_of_acceleration_in_training_and_deploym
     observation, _ = trainer.env.reset(seed=3)
     explored = trainer.act(observation, explore=True)
     assert np.all(np.abs(explored - observation[:, 6] * 3.0) <= 0.5 + 1e-12)
+    # a centralized agent: each vehicle's share of the joint action from its own a_prev
+    central = Trainer(jerk_config(tmp_path, "central", agent="bcm_clrl"))
+    observation, _ = central.env.reset(seed=3)
+    observation[:, 6] = [0.5, -0.5, 0.0]
+    for explore in (False, True):
+        joint = central.act(observation, explore=explore)
+        assert joint.shape == (3,)
+        assert np.all(np.abs(joint - observation[:, 6] * 3.0) <= 0.5 + 1e-12)
+    central.env.close()
 
 
 def test_a_checkpoint_without_an_action_head_record_is_the_papers_acceleration_output():
