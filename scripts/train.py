@@ -23,8 +23,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from policies.learning.agents import AGENTS
 from policies.learning.algorithms import LEARNERS, LearnerConfig
+from policies.learning.imitation import ImitationConfig
 from policies.learning.trainer import TrainConfig, Trainer
 from policies.models.rl import CHECKPOINT_DIR
+from policies.registry import make_controller
 from policies.run_options import parse_assignments
 from sumo_bridge.parameters import ParameterError
 from sumo_bridge.scenarios import SCENARIOS, scenario_parameters
@@ -88,6 +90,19 @@ def main() -> int:
                         help="beyond the paper: the actor outputs a jerk bounded by J m/s^3, "
                              "integrated from the previous acceleration in its observation "
                              "(0: it outputs the acceleration, the paper's)")
+    parser.add_argument("--imitate", default="", metavar="MODEL",
+                        help="beyond the paper: before RL, clone this classical model (e.g. "
+                             "cfm) into the actor from demonstration episodes, which also "
+                             "seed the replay buffer and fit the critics (off: from scratch)")
+    parser.add_argument("--imitate-param", dest="imitate_params", action="append", default=[],
+                        metavar="NAME:=VALUE", help="a parameter of the --imitate model "
+                        "(e.g. gap_gain:=0.05); its time_headway defaults to the target")
+    parser.add_argument("--imitate-episodes", type=int, default=ImitationConfig.episodes,
+                        help="demonstration episodes (each --steps long; they count toward "
+                             "the budget)")
+    parser.add_argument("--critic-warmup", type=int, default=ImitationConfig.critic_updates,
+                        metavar="N", help="critic-only updates on the demonstrations "
+                        "after cloning")
     parser.add_argument("-p", dest="params", action="append", default=[],
                         metavar="NAME:=VALUE", help="scenario parameter")
     parser.add_argument("--ship", action="store_true",
@@ -113,6 +128,24 @@ def main() -> int:
             raise ParameterError("--jerk-penalty must be in [0, 10]")
         if not 0.0 <= args.max_jerk <= 100.0:
             raise ParameterError("--max-jerk must be in [0, 100] m/s^3")
+        imitation = ImitationConfig()
+        if args.imitate:
+            if args.init_from:
+                raise ParameterError("--imitate starts a run afresh: it cannot be combined "
+                                     "with --init-from")
+            if args.imitate_episodes < 1 or args.critic_warmup < 0:
+                raise ParameterError("--imitate-episodes must be at least 1 and "
+                                     "--critic-warmup non-negative")
+            imitated = parse_assignments(args.imitate_params)
+            demonstrator = make_controller(args.imitate, imitated, args.target_headway)
+            if demonstrator.policy is not None or demonstrator.drives_itself:
+                raise ParameterError(f"--imitate needs a classical model that commands "
+                                     f"accelerations, not {args.imitate}")
+            imitation = ImitationConfig(model=args.imitate, parameters=imitated,
+                                        episodes=args.imitate_episodes,
+                                        critic_updates=args.critic_warmup)
+        elif args.imitate_params:
+            raise ParameterError("--imitate-param needs --imitate MODEL")
         if args.episodes < 1:
             raise ParameterError("--episodes must be at least 1")
         if min(args.temporal_smoothness, args.spatial_smoothness,
@@ -138,7 +171,8 @@ def main() -> int:
                          exploration=exploration, exploration_sigma=sigma,
                          scenario_values=values, init_from=args.init_from,
                          init_replay=args.init_replay, platoon_share=args.platoon_share,
-                         comfort_weight=args.comfort_weight, jerk_penalty=args.jerk_penalty)
+                         comfort_weight=args.comfort_weight, jerk_penalty=args.jerk_penalty,
+                         imitation=imitation)
     command = "scripts/train.py " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     trainer = Trainer(config)
     trainer.command = command

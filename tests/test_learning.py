@@ -401,3 +401,61 @@ def test_a_run_is_not_initialised_from_an_actor_with_another_action_head(tmp_pat
     target = Trainer(jerk_config(tmp_path, "target", max_jerk=0.0))
     with pytest.raises(ValueError, match="max_jerk is 5.0, this run's 0.0"):
         target.initialise_from(tmp_path / "source")
+
+
+def imitation_config(tmp_path, name, agent="bcm_dlrl"):
+    from policies.learning.imitation import ImitationConfig
+    config = small_config(tmp_path, agent=agent, name=name)
+    return TrainConfig(**{**config.__dict__, "episodes": 4, "imitation": ImitationConfig(
+        model="cfm", parameters={"gap_gain": "0.05", "speed_gain": "0.3"}, episodes=2,
+        epochs=60, critic_updates=20)})
+
+
+def test_imitation_clones_the_demonstrator_and_seeds_the_replay(tmp_path):
+    trainer = Trainer(imitation_config(tmp_path, "imitate"))
+    record = trainer.imitate()
+    vehicles = len(trainer.env.ids)
+    assert record["demonstration_steps"] == trainer.env_steps == 2 * 120
+    assert trainer.buffer.size == record["transitions"] == 2 * 120 * vehicles
+    assert record["demonstrator_parameters"]["time_headway"] == 1.26  # the target headway
+    assert "eval_return" in record["clone_evaluation"]
+    assert trainer.metadata(None, "x")["imitation"]["model"] == "cfm"
+    # on fresh states of another episode the clone commands what the demonstrator does
+    demonstrator = make_controller("cfm", {"gap_gain": "0.05", "speed_gain": "0.3"},
+                                   target_headway=1.26)
+    policy = trainer.current_policy()
+    observation, _ = trainer.env.reset(seed=11)
+    errors = []
+    for _ in range(60):
+        wanted = np.clip([demonstrator.command(o) for o in trainer.env.observations()], -3, 3)
+        action = policy.act(observation)[:, 0]
+        errors.append(np.abs(action - wanted))
+        observation, *_ = trainer.env.step(action)
+    assert float(np.mean(errors)) < 0.05
+    assert float(np.mean(errors)) > 0.0   # a fit, not a copy
+    trainer.env.close()
+
+
+def test_critic_only_updates_leave_the_actor_alone(tmp_path):
+    trainer = Trainer(small_config(tmp_path))
+    trainer.train()
+    actor = {k: v.clone() for k, v in trainer.learner.actor.state_dict().items()}
+    critic = {k: v.clone() for k, v in trainer.learner.critic_1.state_dict().items()}
+    for _ in range(4):
+        trainer.learner.update(trainer.buffer.sample(32, trainer.rng), train_actor=False)
+    assert all(torch.equal(v, trainer.learner.actor.state_dict()[k]) for k, v in actor.items())
+    assert not all(torch.equal(v, trainer.learner.critic_1.state_dict()[k])
+                   for k, v in critic.items())
+
+
+def test_a_seeded_imitation_run_is_reproducible(tmp_path):
+    first = Trainer(imitation_config(tmp_path, "a"))
+    rows_first = first.train()
+    second = Trainer(imitation_config(tmp_path, "b"))
+    rows_second = second.train()
+    strip = lambda rows: [{k: v for k, v in r.items() if k != "wall_s"} for r in rows]  # noqa: E731
+    assert len(rows_first) >= 2 and strip(rows_first) == strip(rows_second)
+    assert first.imitation_record["clone_mse"] == second.imitation_record["clone_mse"]
+    # imitation happens once: a resumed run does not imitate again
+    resumed = Trainer(imitation_config(tmp_path, "a"))
+    assert resumed.load_resume() and resumed.imitation_record == first.imitation_record

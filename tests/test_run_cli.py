@@ -93,6 +93,10 @@ def test_bringup_params_files_drive_the_direct_run(scenario):
     (["--max-jerk", "-1"], "--max-jerk must be in [0, 100] m/s^3"),
     (["--jerk-penalty", "20"], "--jerk-penalty must be in [0, 10]"),
     (["--init-replay"], "--init-replay needs --init-from RUN"),
+    (["--imitate", "nope"], "unknown model 'nope'"),
+    (["--imitate", "sumo"], "--imitate needs a classical model that commands accelerations"),
+    (["--imitate", "cfm", "--imitate-param", "gap_gain:=-1"], "below the minimum"),
+    (["--imitate-param", "gap_gain:=1"], "--imitate-param needs --imitate MODEL"),
 ])
 def test_train_bad_input_one_line_exit_2(tmp_path, args, message):
     result = subprocess.run([sys.executable, str(ROOT / "scripts" / "train.py"), "--agent",

@@ -104,7 +104,8 @@ class DDPG:
                                                  weight_decay=config.critic_weight_decay)
         self.updates = 0
 
-    def update(self, batch: Sequence[np.ndarray]) -> dict[str, float]:
+    def update(self, batch: Sequence[np.ndarray], train_actor: bool = True) -> dict[str, float]:
+        """One update; ``train_actor`` False fits the critic to the current actor only."""
         observation, action, reward, next_observation, done = _tensors(batch)
         with torch.no_grad():
             next_q = self.critic_target(next_observation, self.actor_target(next_observation))
@@ -113,6 +114,10 @@ class DDPG:
         self.critic_optimizer.zero_grad()
         critic_loss.backward()
         self.critic_optimizer.step()
+        if not train_actor:
+            soft_update(self.critic_target, self.critic, self.config.tau)
+            self.updates += 1
+            return {"critic_loss": critic_loss.item()}
         actor_loss = (-self.critic(observation, self.actor(observation)).mean()
                       + smoothness_penalty(self.actor, observation, next_observation,
                                            self.config))
@@ -151,7 +156,8 @@ class TD3:
         self.updates = 0
         self._last_actor_loss = 0.0
 
-    def update(self, batch: Sequence[np.ndarray]) -> dict[str, float]:
+    def update(self, batch: Sequence[np.ndarray], train_actor: bool = True) -> dict[str, float]:
+        """One update; ``train_actor`` False fits the critics to the current actor only."""
         observation, action, reward, next_observation, done = _tensors(batch)
         max_action = self.config.max_action
         with torch.no_grad():
@@ -168,6 +174,10 @@ class TD3:
         critic_loss.backward()
         self.critic_optimizer.step()
         self.updates += 1
+        if not train_actor:
+            soft_update(self.critic_1_target, self.critic_1, self.config.tau)
+            soft_update(self.critic_2_target, self.critic_2, self.config.tau)
+            return {"critic_loss": critic_loss.item()}
         if self.updates % self.config.policy_delay == 0:
             actor_loss = (-self.critic_1(observation, self.actor(observation)).mean()
                           + smoothness_penalty(self.actor, observation, next_observation,

@@ -49,12 +49,12 @@ class CarFollowingEnv(gymnasium.Env):
             -np.inf, np.inf, shape=(len(self.ids), self.spec_.size), dtype=np.float64)
         self._states: dict = {}
 
+    def observations(self) -> list[Observation]:
+        """Each controllable vehicle's observation now (what a classical controller reads)."""
+        return [Observation.from_state(self._states[v], self.dt) for v in self.ids]
+
     def _observe(self) -> np.ndarray:
-        rows = []
-        for vehicle_id in self.ids:
-            state = self._states[vehicle_id]
-            rows.append(vectorize(Observation.from_state(state, self.dt), self.spec_))
-        return np.stack(rows)
+        return np.stack([vectorize(obs, self.spec_) for obs in self.observations()])
 
     def reset(self, *, seed: int | None = None, options: dict | None = None
               ) -> tuple[np.ndarray, dict]:

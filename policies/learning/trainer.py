@@ -26,6 +26,8 @@ from policies.learning.action_head import ACCELERATION, JERK, ActionHead
 from policies.learning.agents import AGENTS
 from policies.learning.algorithms import LEARNERS, LearnerConfig
 from policies.learning.env import CarFollowingEnv
+from policies.learning.imitation import (Demonstrations, ImitationConfig, clone,
+                                         demonstrator_commands)
 from policies.learning.noise import OrnsteinUhlenbeck
 from policies.learning.policy import CHECKPOINT_FORMAT, LoadedPolicy, policy_from_state
 from policies.learning.replay import ReplayBuffer
@@ -69,6 +71,7 @@ class TrainConfig:
     platoon_share: float = 0.0      # DL: share of episodes on a platoon, random sine leader
     comfort_weight: float = 1.0     # reward: weight of eq. 15's comfort term (1: paper's)
     jerk_penalty: float = 0.0       # reward: minus this per m/s^3 of |jerk| (0: paper's)
+    imitation: ImitationConfig = field(default_factory=ImitationConfig)  # warm start (off)
 
     @property
     def comfort(self) -> ComfortShaping:
@@ -166,6 +169,7 @@ class Trainer:
         self.best_episode = 0
         self.command = ""
         self.initialised_from: dict | None = None  # the run this one started from
+        self.imitation_record: dict | None = None  # the warm start by imitation, if any
 
     # ------------------------------------------------------------------ acting
     def action_head(self) -> ActionHead:
@@ -204,6 +208,60 @@ class Trainer:
             n = len(observation)
             self.buffer.add_batch(observation, action.reshape(n, 1), rewards.reshape(n, 1),
                                   next_observation, np.full((n, 1), float(done)))
+
+    # --------------------------------------------------------------- imitation
+    def imitate(self) -> dict:
+        """Warm start (``config.imitation``): drive demonstration episodes with the classical
+        controller (plus exploration noise), store them in the replay buffer, clone the
+        controller's clean commands into the actor, then fit the critics to the clone on
+        those transitions. Every step counts toward the run's budget. The clone is
+        evaluated (recorded, never selected: the shipped policy is RL-trained)."""
+        from policies.registry import make_controller
+        imitation, bound = self.config.imitation, self.config.learner.max_action
+        demonstrator = make_controller(imitation.model, imitation.parameters,
+                                       self.config.target_headway)
+        if demonstrator.policy is not None or demonstrator.drives_itself:
+            raise ValueError(f"cannot imitate {imitation.model}: imitation needs a classical "
+                             "model that commands accelerations")
+        started, steps = time.perf_counter(), 0
+        demonstrations = Demonstrations()
+        for index in range(imitation.episodes):
+            env, options = self.env, None
+            if self.platoon is not None and index % 2 == 1:
+                env, options = self.platoon, {"leader_profile": random_sine_leader(
+                    self.platoon.built.leader_profile, self.rng)}
+            observation, _ = env.reset(seed=self.config.seed * 100_003 + 50_000 + index,
+                                       options=options)
+            while True:
+                command = demonstrator_commands(demonstrator, env.observations(), bound)
+                if self.kind.centralized:
+                    demonstrations.add(observation.reshape(1, -1), command.reshape(1, -1))
+                else:
+                    demonstrations.add(observation, command.reshape(-1, 1))
+                applied = np.clip(command + imitation.noise * bound
+                                  * self.rng.standard_normal(len(command)), -bound, bound)
+                next_observation, _, terminated, truncated, info = env.step(applied)
+                self._store(observation, applied, info["agent_rewards"], next_observation,
+                            terminated)
+                steps += 1
+                observation = next_observation
+                if terminated or truncated:
+                    break
+        self.env_steps += steps
+        observations, commands = demonstrations.arrays()
+        loss = clone(self.learner.actor, observations, commands, imitation.epochs, self.rng)
+        self.learner.actor_target.load_state_dict(self.learner.actor.state_dict())
+        for _ in range(imitation.critic_updates):
+            self.learner.update(self.buffer.sample(self.config.batch_size, self.rng),
+                                train_actor=False)
+        self.train_seconds += time.perf_counter() - started
+        self.imitation_record = {
+            **dataclasses.asdict(imitation),
+            "demonstrator_parameters": dataclasses.asdict(demonstrator.parameters),
+            "demonstration_steps": steps,
+            "transitions": int(len(observations)), "clone_mse": loss,
+            "clone_evaluation": self.evaluate()}
+        return self.imitation_record
 
     # ---------------------------------------------------------------- episodes
     def run_episode(self) -> dict[str, Any]:
@@ -313,6 +371,7 @@ class Trainer:
             "git_commit": git_commit(),
             "command": command,
             "initialised_from": self.initialised_from,
+            "imitation": self.imitation_record,
             "evaluation": evaluation or {},
         }
 
@@ -334,7 +393,8 @@ class Trainer:
                     "noise": torch.as_tensor(self.noise.state),
                     "best_return": self.best_return, "best_episode": self.best_episode,
                     "rng": json.dumps(self.rng.bit_generator.state),
-                    "torch_rng": torch.get_rng_state()}, self.out / "resume.pt")
+                    "torch_rng": torch.get_rng_state(),
+                    "imitation": json.dumps(self.imitation_record)}, self.out / "resume.pt")
         np.savez(self.out / "replay.npz", **self.buffer.state())
         (self.out / "history.json").write_text(json.dumps(self.history))
 
@@ -436,6 +496,7 @@ class Trainer:
         self.noise.state = state["noise"].numpy()
         self.rng.bit_generator.state = json.loads(state["rng"])
         torch.set_rng_state(state["torch_rng"])
+        self.imitation_record = json.loads(state.get("imitation", "null"))
         with np.load(self.out / "replay.npz") as replay:
             self.buffer.load({k: replay[k] for k in replay.files})
         self.history = json.loads((self.out / "history.json").read_text())
@@ -448,6 +509,8 @@ class Trainer:
         log_path = self.out / "log.csv"
         board = tensorboard_writer(self.out)
         budget = config.episodes * config.steps
+        if config.imitation.enabled and self.env_steps == 0 and self.initialised_from is None:
+            self.imitate()
         while self.env_steps < budget:
             started = time.perf_counter()
             row = self.run_episode()

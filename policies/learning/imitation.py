@@ -1,0 +1,83 @@
+"""Imitation warm start (beyond the paper): clone a classical controller into the actor.
+
+A deep-RL actor trained from scratch on the paper's reward ends up tracking its leader
+tightly: in the bang-bang platoon its first follower passes on most of the leader's jerk,
+although a low-gain linear CFM earns more of that same reward there (docs/LEARNING.md).
+Starting the actor from such a smooth demonstrator, and the critic from the
+demonstrator's own driving, lets reinforcement learning begin at a smooth policy and
+learn what the demonstrator lacks (braking for merges) instead of rediscovering
+smoothness. The demonstrations are driven with exploration noise so the clone also sees
+states off the demonstrator's path; the targets are the demonstrator's clean commands.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+import torch
+from torch import nn
+
+from policies.observation import Observation
+
+
+@dataclass(frozen=True)
+class ImitationConfig:
+    """Which controller to clone, and how much."""
+
+    model: str = ""                # a registry model name; "" = no imitation (the paper's)
+    parameters: dict = field(default_factory=dict)  # the model's parameters
+    episodes: int = 4              # demonstration episodes (scenario-length each)
+    noise: float = 0.1             # Gaussian noise on the applied command, x action bound
+    epochs: int = 30               # passes of the behaviour-cloning fit
+    critic_updates: int = 5000     # critic-only updates on the demonstrations afterwards
+
+    @property
+    def enabled(self) -> bool:
+        return bool(self.model)
+
+
+@dataclass
+class Demonstrations:
+    """States the demonstrator drove through and its clean commands there."""
+
+    observations: list[np.ndarray] = field(default_factory=list)
+    commands: list[np.ndarray] = field(default_factory=list)
+
+    def add(self, observation: np.ndarray, command: np.ndarray) -> None:
+        self.observations.append(np.asarray(observation, dtype=np.float32))
+        self.commands.append(np.asarray(command, dtype=np.float32))
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        return np.concatenate(self.observations), np.concatenate(self.commands)
+
+
+def demonstrator_commands(controller: Any, observations: list[Observation],
+                          bound: float) -> np.ndarray:
+    """The demonstrator's command for each vehicle, within the action bound."""
+    return np.clip([controller.command(obs) for obs in observations], -bound, bound)
+
+
+def clone(actor: nn.Module, observations: np.ndarray, commands: np.ndarray, epochs: int,
+          rng: np.random.Generator, batch_size: int = 256, learning_rate: float = 1e-3,
+          on_epoch: Callable[[int, float], None] | None = None) -> float:
+    """Fit ``actor`` to the commands by mean squared error; returns the last epoch's loss."""
+    optimizer = torch.optim.Adam(actor.parameters(), lr=learning_rate)
+    x = torch.from_numpy(np.ascontiguousarray(observations, dtype=np.float32))
+    y = torch.from_numpy(np.ascontiguousarray(commands, dtype=np.float32))
+    loss_value = float("nan")
+    for epoch in range(epochs):
+        order = torch.from_numpy(rng.permutation(len(x)))
+        total, count = 0.0, 0
+        for start in range(0, len(x), batch_size):
+            index = order[start:start + batch_size]
+            loss = nn.functional.mse_loss(actor(x[index]), y[index])
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+            total += loss.item() * len(index)
+            count += len(index)
+        loss_value = total / count
+        if on_epoch is not None:
+            on_epoch(epoch, loss_value)
+    return loss_value
