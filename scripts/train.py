@@ -103,6 +103,10 @@ def main() -> int:
     parser.add_argument("--critic-warmup", type=int, default=ImitationConfig.critic_updates,
                         metavar="N", help="critic-only updates on the demonstrations "
                         "after cloning")
+    parser.add_argument("--imitation-weight", type=float, default=0.0, metavar="W",
+                        help="with --imitate: keep the actor near the demonstrator during RL "
+                             "(TD3+BC's term, W = 1/alpha; 0.4 is its published alpha 2.5; 0: "
+                             "clone, then plain RL)")
     parser.add_argument("-p", dest="params", action="append", default=[],
                         metavar="NAME:=VALUE", help="scenario parameter")
     parser.add_argument("--ship", action="store_true",
@@ -144,8 +148,10 @@ def main() -> int:
             imitation = ImitationConfig(model=args.imitate, parameters=imitated,
                                         episodes=args.imitate_episodes,
                                         critic_updates=args.critic_warmup)
-        elif args.imitate_params:
-            raise ParameterError("--imitate-param needs --imitate MODEL")
+        elif args.imitate_params or args.imitation_weight:
+            raise ParameterError("--imitate-param and --imitation-weight need --imitate MODEL")
+        if not 0.0 <= args.imitation_weight <= 100.0:
+            raise ParameterError("--imitation-weight must be in [0, 100]")
         if args.episodes < 1:
             raise ParameterError("--episodes must be at least 1")
         if min(args.temporal_smoothness, args.spatial_smoothness,
@@ -165,7 +171,8 @@ def main() -> int:
                                                temporal_smoothness=args.temporal_smoothness,
                                                spatial_smoothness=args.spatial_smoothness,
                                                jacobian_smoothness=args.jacobian_smoothness,
-                                               max_jerk=args.max_jerk),
+                                               max_jerk=args.max_jerk,
+                                               imitation_weight=args.imitation_weight),
                          batch_size=args.batch_size,
                          train_every=args.train_every, eval_every=args.eval_every,
                          exploration=exploration, exploration_sigma=sigma,

@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from policies import metrics
-from policies.learning.algorithms import LearnerConfig, smoothness_penalty
+from policies.learning.algorithms import LearnerConfig, imitation_penalty, smoothness_penalty
 from policies.learning.networks import Actor
 from policies.learning.env import CarFollowingEnv
 from policies.learning.policy import load_policy
@@ -408,7 +408,8 @@ def imitation_config(tmp_path, name, agent="bcm_dlrl"):
     config = small_config(tmp_path, agent=agent, name=name)
     return TrainConfig(**{**config.__dict__, "episodes": 4, "imitation": ImitationConfig(
         model="cfm", parameters={"gap_gain": "0.05", "speed_gain": "0.3"}, episodes=2,
-        epochs=60, critic_updates=20)})
+        epochs=60, critic_updates=20), "learner": LearnerConfig(
+        **{**config.learner.__dict__, "imitation_weight": 0.4})})
 
 
 def test_imitation_clones_the_demonstrator_and_seeds_the_replay(tmp_path):
@@ -459,3 +460,24 @@ def test_a_seeded_imitation_run_is_reproducible(tmp_path):
     # imitation happens once: a resumed run does not imitate again
     resumed = Trainer(imitation_config(tmp_path, "a"))
     assert resumed.load_resume() and resumed.imitation_record == first.imitation_record
+    assert resumed.anchor_batch() is not None   # the imitation term keeps its demonstrations
+    assert np.array_equal(resumed.demonstrations[1], first.demonstrations[1])
+
+
+def test_imitation_penalty_by_hand():
+    actor = Actor(2, 1, (4,), 3.0)
+    with torch.no_grad():  # a constant actor: 3 tanh(0.5)
+        for parameter in actor.parameters():
+            parameter.zero_()
+        actor.body[-1].bias.fill_(0.5)
+    states = np.zeros((2, 2), dtype=np.float32)
+    commands = np.array([[0.0], [1.0]], dtype=np.float32)
+    q_values = torch.tensor([[-2.0], [4.0]])
+    config = LearnerConfig(max_action=3.0, imitation_weight=0.4)
+    output = 3.0 * math.tanh(0.5)
+    expected = 0.4 * 3.0 * (output ** 2 + (output - 1.0) ** 2) / 2 / 9.0  # mean |Q| = 3
+    assert imitation_penalty(actor, q_values, (states, commands), config).item() == \
+        pytest.approx(expected, rel=1e-6)
+    assert imitation_penalty(actor, q_values, None, config).item() == 0.0
+    off = LearnerConfig(max_action=3.0)
+    assert imitation_penalty(actor, q_values, (states, commands), off).item() == 0.0

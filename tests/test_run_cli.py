@@ -96,7 +96,7 @@ def test_bringup_params_files_drive_the_direct_run(scenario):
     (["--imitate", "nope"], "unknown model 'nope'"),
     (["--imitate", "sumo"], "--imitate needs a classical model that commands accelerations"),
     (["--imitate", "cfm", "--imitate-param", "gap_gain:=-1"], "below the minimum"),
-    (["--imitate-param", "gap_gain:=1"], "--imitate-param needs --imitate MODEL"),
+    (["--imitate-param", "gap_gain:=1"], "--imitate-param and --imitation-weight need --imitate MODEL"),
 ])
 def test_train_bad_input_one_line_exit_2(tmp_path, args, message):
     result = subprocess.run([sys.executable, str(ROOT / "scripts" / "train.py"), "--agent",

@@ -37,6 +37,7 @@ class LearnerConfig:
     smoothness_sigma: float = 0.05    # CAPS σ, in normalised observation units
     jacobian_smoothness: float = 0.0  # λ_J: weight of the squared gradient ‖∂π/∂s‖²
     max_jerk: float = 0.0          # > 0: the actor outputs a jerk bounded by this (m/s^3)
+    imitation_weight: float = 0.0  # TD3+BC's 1/alpha: pull toward demonstrations (0: off)
 
     def to_dict(self) -> dict:
         return {**asdict(self), "hidden": list(self.hidden)}
@@ -86,6 +87,20 @@ def smoothness_penalty(actor: nn.Module, observation: torch.Tensor,
     return penalty
 
 
+def imitation_penalty(actor: nn.Module, q_values: torch.Tensor,
+                      anchor: Sequence[np.ndarray] | None, config: LearnerConfig) -> torch.Tensor:
+    """Behaviour-cloning term of TD3+BC (Fujimoto and Gu 2021): the squared distance, in units
+    of the action bound, between the actor's and the demonstrator's commands on a batch of
+    demonstration states (``anchor``), times the batch's mean |Q| (not differentiated) so
+    ``imitation_weight`` is relative to the critic's scale. It keeps a cloned actor from
+    chasing the errors of a young critic while RL changes it where the value is clear."""
+    if anchor is None or config.imitation_weight == 0.0:
+        return torch.zeros(())
+    observation, command = _tensors(anchor)
+    distance = (actor(observation) - command).pow(2).mean() / config.max_action ** 2
+    return config.imitation_weight * q_values.abs().mean().detach() * distance
+
+
 class DDPG:
     """Deep deterministic policy gradient."""
 
@@ -104,8 +119,10 @@ class DDPG:
                                                  weight_decay=config.critic_weight_decay)
         self.updates = 0
 
-    def update(self, batch: Sequence[np.ndarray], train_actor: bool = True) -> dict[str, float]:
-        """One update; ``train_actor`` False fits the critic to the current actor only."""
+    def update(self, batch: Sequence[np.ndarray], train_actor: bool = True,
+               anchor: Sequence[np.ndarray] | None = None) -> dict[str, float]:
+        """One update; ``train_actor`` False fits the critic to the current actor only;
+        ``anchor`` (demonstration states, commands) feeds the imitation term."""
         observation, action, reward, next_observation, done = _tensors(batch)
         with torch.no_grad():
             next_q = self.critic_target(next_observation, self.actor_target(next_observation))
@@ -118,9 +135,11 @@ class DDPG:
             soft_update(self.critic_target, self.critic, self.config.tau)
             self.updates += 1
             return {"critic_loss": critic_loss.item()}
-        actor_loss = (-self.critic(observation, self.actor(observation)).mean()
+        q_values = self.critic(observation, self.actor(observation))
+        actor_loss = (-q_values.mean()
                       + smoothness_penalty(self.actor, observation, next_observation,
-                                           self.config))
+                                           self.config)
+                      + imitation_penalty(self.actor, q_values, anchor, self.config))
         self.actor_optimizer.zero_grad()
         actor_loss.backward()
         self.actor_optimizer.step()
@@ -156,8 +175,10 @@ class TD3:
         self.updates = 0
         self._last_actor_loss = 0.0
 
-    def update(self, batch: Sequence[np.ndarray], train_actor: bool = True) -> dict[str, float]:
-        """One update; ``train_actor`` False fits the critics to the current actor only."""
+    def update(self, batch: Sequence[np.ndarray], train_actor: bool = True,
+               anchor: Sequence[np.ndarray] | None = None) -> dict[str, float]:
+        """One update; ``train_actor`` False fits the critics to the current actor only;
+        ``anchor`` (demonstration states, commands) feeds the imitation term."""
         observation, action, reward, next_observation, done = _tensors(batch)
         max_action = self.config.max_action
         with torch.no_grad():
@@ -179,9 +200,11 @@ class TD3:
             soft_update(self.critic_2_target, self.critic_2, self.config.tau)
             return {"critic_loss": critic_loss.item()}
         if self.updates % self.config.policy_delay == 0:
-            actor_loss = (-self.critic_1(observation, self.actor(observation)).mean()
+            q_values = self.critic_1(observation, self.actor(observation))
+            actor_loss = (-q_values.mean()
                           + smoothness_penalty(self.actor, observation, next_observation,
-                                               self.config))
+                                               self.config)
+                          + imitation_penalty(self.actor, q_values, anchor, self.config))
             self.actor_optimizer.zero_grad()
             actor_loss.backward()
             self.actor_optimizer.step()

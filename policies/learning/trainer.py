@@ -170,6 +170,7 @@ class Trainer:
         self.command = ""
         self.initialised_from: dict | None = None  # the run this one started from
         self.imitation_record: dict | None = None  # the warm start by imitation, if any
+        self.demonstrations: tuple[np.ndarray, np.ndarray] | None = None  # states, commands
 
     # ------------------------------------------------------------------ acting
     def action_head(self) -> ActionHead:
@@ -249,6 +250,7 @@ class Trainer:
                     break
         self.env_steps += steps
         observations, commands = demonstrations.arrays()
+        self.demonstrations = (observations, commands)
         loss = clone(self.learner.actor, observations, commands, imitation.epochs, self.rng)
         self.learner.actor_target.load_state_dict(self.learner.actor.state_dict())
         for _ in range(imitation.critic_updates):
@@ -262,6 +264,14 @@ class Trainer:
             "transitions": int(len(observations)), "clone_mse": loss,
             "clone_evaluation": self.evaluate()}
         return self.imitation_record
+
+    def anchor_batch(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """A batch of demonstration states and commands for the imitation term, if any."""
+        if self.demonstrations is None or self.config.learner.imitation_weight == 0.0:
+            return None
+        observations, commands = self.demonstrations
+        index = self.rng.integers(0, len(observations), size=self.config.batch_size)
+        return observations[index], commands[index]
 
     # ---------------------------------------------------------------- episodes
     def run_episode(self) -> dict[str, Any]:
@@ -283,7 +293,8 @@ class Trainer:
             self.env_steps += 1
             steps += 1
             if self.env_steps > config.warmup_steps and self.env_steps % config.train_every == 0:
-                losses = self.learner.update(self.buffer.sample(config.batch_size, self.rng))
+                losses = self.learner.update(self.buffer.sample(config.batch_size, self.rng),
+                                             anchor=self.anchor_batch())
             observation = next_observation
             if terminated or truncated:
                 break
@@ -396,6 +407,9 @@ class Trainer:
                     "torch_rng": torch.get_rng_state(),
                     "imitation": json.dumps(self.imitation_record)}, self.out / "resume.pt")
         np.savez(self.out / "replay.npz", **self.buffer.state())
+        if self.demonstrations is not None:
+            np.savez(self.out / "demonstrations.npz", observations=self.demonstrations[0],
+                     commands=self.demonstrations[1])
         (self.out / "history.json").write_text(json.dumps(self.history))
 
     def initialise_from(self, path: str | Path) -> None:
@@ -500,6 +514,9 @@ class Trainer:
         with np.load(self.out / "replay.npz") as replay:
             self.buffer.load({k: replay[k] for k in replay.files})
         self.history = json.loads((self.out / "history.json").read_text())
+        if (self.out / "demonstrations.npz").exists():
+            with np.load(self.out / "demonstrations.npz") as kept:
+                self.demonstrations = (kept["observations"], kept["commands"])
         return True
 
     # -------------------------------------------------------------------- run
