@@ -481,3 +481,26 @@ def test_imitation_penalty_by_hand():
     assert imitation_penalty(actor, q_values, None, config).item() == 0.0
     off = LearnerConfig(max_action=3.0)
     assert imitation_penalty(actor, q_values, (states, commands), off).item() == 0.0
+
+
+def test_the_training_rewards_jerk_is_the_recorders_jerk():
+    """A controller's episode reward with and without a jerk penalty differs by exactly the
+    penalty times the |jerk| the recorder measures, plus the first step's (the recorder
+    has no earlier command; the reward sees the vehicle's initial acceleration)."""
+    from policies.experiment import make_experiment, run_direct
+    from policies.learning.rollout import episode_rewards
+    values = {"steps": 300, "num_controlled": 3, "leader_profile": "bangbang"}
+    ids, plain, steps, collisions = episode_rewards("platoon", "cfm", values, True,
+                                                    ComfortShaping(1.0, 0.0))
+    _, penalised, _, _ = episode_rewards("platoon", "cfm", values, True,
+                                         ComfortShaping(1.0, 0.05))
+    assert (steps, collisions, len(ids)) == (300, 0, 3)
+    experiment = make_experiment("platoon", "cfm", values)
+    env = CarFollowingEnv("platoon", values)
+    env.reset(seed=0)
+    first = sum(abs(np.clip(experiment.controllers[v].command(obs), -3, 3)
+                    - env.world.states()[v].accel) / env.dt
+                for v, obs in zip(env.ids, env.observations()))
+    env.close()
+    recorded = run_direct(experiment)["controlled"]["jerk_abs_mean"] * (steps - 1) * 3
+    assert (plain - penalised).sum() / 0.05 == pytest.approx(recorded + first, rel=1e-9)

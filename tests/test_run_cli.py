@@ -106,3 +106,12 @@ def test_train_bad_input_one_line_exit_2(tmp_path, args, message):
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0], result.stderr
     assert not (tmp_path / "run").exists()
+
+
+def test_episode_reward_refuses_a_model_without_commands():
+    result = subprocess.run([sys.executable, str(ROOT / "scripts" / "episode_reward.py"),
+                             "--scenario", "ring", "--controller", "sumo"],
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "needs a model that commands each vehicle" in lines[0]
