@@ -107,6 +107,10 @@ def main() -> int:
                         help="with --imitate: keep the actor near the demonstrator during RL "
                              "(TD3+BC's term, W = 1/alpha; 0.4 is its published alpha 2.5; 0: "
                              "clone, then plain RL)")
+    parser.add_argument("--select-safer-than", default="", metavar="MODEL",
+                        help="select (best_policy.pt) only evaluations with no collision and a "
+                             "TTC < 4 s share no worse than this classical model's on the same "
+                             "evaluation episode (default: the highest return, whatever)")
     parser.add_argument("-p", dest="params", action="append", default=[],
                         metavar="NAME:=VALUE", help="scenario parameter")
     parser.add_argument("--ship", action="store_true",
@@ -152,6 +156,11 @@ def main() -> int:
             raise ParameterError("--imitate-param and --imitation-weight need --imitate MODEL")
         if not 0.0 <= args.imitation_weight <= 100.0:
             raise ParameterError("--imitation-weight must be in [0, 100]")
+        if args.select_safer_than:
+            reference = make_controller(args.select_safer_than, None, args.target_headway)
+            if reference.policy is not None:
+                raise ParameterError("--select-safer-than needs a classical model, not "
+                                     f"{args.select_safer_than}")
         if args.episodes < 1:
             raise ParameterError("--episodes must be at least 1")
         if min(args.temporal_smoothness, args.spatial_smoothness,
@@ -179,7 +188,7 @@ def main() -> int:
                          scenario_values=values, init_from=args.init_from,
                          init_replay=args.init_replay, platoon_share=args.platoon_share,
                          comfort_weight=args.comfort_weight, jerk_penalty=args.jerk_penalty,
-                         imitation=imitation)
+                         imitation=imitation, selection_reference=args.select_safer_than)
     command = "scripts/train.py " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     trainer = Trainer(config)
     trainer.command = command
@@ -213,6 +222,10 @@ def main() -> int:
     # ship the evaluation-best actor (highest deterministic episode return), else the last
     best = Path(out) / "best_policy.pt"
     policy = best if best.exists() else Path(out) / "policy.pt"
+    if config.selection_reference and not best.exists():
+        print(f"train.py: no evaluation was collision-free and as safe as "
+              f"{config.selection_reference}: nothing selected, nothing shipped", file=sys.stderr)
+        return 1
     wall = time.perf_counter() - started
     rate = trainer.env_steps / trainer.train_seconds if trainer.train_seconds else 0.0
     updates = trainer.learner.updates / trainer.train_seconds if trainer.train_seconds else 0.0

@@ -504,3 +504,32 @@ def test_the_training_rewards_jerk_is_the_recorders_jerk():
     env.close()
     recorded = run_direct(experiment)["controlled"]["jerk_abs_mean"] * (steps - 1) * 3
     assert (plain - penalised).sum() / 0.05 == pytest.approx(recorded + first, rel=1e-9)
+
+
+def test_selection_safer_than_a_reference_only_picks_eligible_evaluations(tmp_path):
+    config = small_config(tmp_path, name="safer")
+    config = TrainConfig(**{**config.__dict__, "episodes": 4, "eval_every": 1,
+                            "selection_reference": "idm"})
+    trainer = Trainer(config)
+    rows = trainer.train()
+    reference = trainer.reference
+    assert reference["model"] == "idm" and 0.0 <= reference["unsafe_ttc_share"] <= 1.0
+    evaluated = [r for r in rows if "eval_return" in r]
+    assert evaluated
+    for row in evaluated:
+        assert row["eval_eligible"] == (row["eval_collisions"] == 0 and
+                                        row["eval_unsafe_ttc_share"] <= reference["unsafe_ttc_share"])
+    eligible = [r for r in evaluated if r["eval_eligible"]]
+    if eligible:
+        best = max(eligible, key=lambda r: r["eval_return"])
+        assert trainer.best_episode == best["episode"]
+        assert load_policy(tmp_path / "safer" / "best_policy.pt").metadata[
+            "selection_reference"] == reference
+    else:
+        assert trainer.best_episode == 0 and not (tmp_path / "safer" / "best_policy.pt").exists()
+    # a reference nothing can match: no evaluation is eligible, nothing is selected
+    strict = Trainer(TrainConfig(**{**config.__dict__, "out": str(tmp_path / "strict")}))
+    strict.reference = {"model": "idm", "collisions": 0, "unsafe_ttc_share": -1.0}
+    strict_rows = strict.train()
+    assert all(not r["eval_eligible"] for r in strict_rows if "eval_return" in r)
+    assert strict.best_episode == 0 and not (tmp_path / "strict" / "best_policy.pt").exists()

@@ -72,6 +72,7 @@ class TrainConfig:
     comfort_weight: float = 1.0     # reward: weight of eq. 15's comfort term (1: paper's)
     jerk_penalty: float = 0.0       # reward: minus this per m/s^3 of |jerk| (0: paper's)
     imitation: ImitationConfig = field(default_factory=ImitationConfig)  # warm start (off)
+    selection_reference: str = ""   # a classical model: select only evaluations as safe
 
     @property
     def comfort(self) -> ComfortShaping:
@@ -171,6 +172,7 @@ class Trainer:
         self.initialised_from: dict | None = None  # the run this one started from
         self.imitation_record: dict | None = None  # the warm start by imitation, if any
         self.demonstrations: tuple[np.ndarray, np.ndarray] | None = None  # states, commands
+        self.reference: dict | None = None  # the selection reference's evaluation figures
 
     # ------------------------------------------------------------------ acting
     def action_head(self) -> ActionHead:
@@ -352,12 +354,30 @@ class Trainer:
                                       self.config.agent)
         summary = run_direct(experiment)
         figures = summary["controlled"]
-        return {"eval_return": score, "eval_collisions": summary["collisions"],
-                "eval_headway_mean_s": figures["headway_mean_s"],
-                "eval_jerk_abs_mean": figures["jerk_abs_mean"],
-                "eval_unsafe_ttc_share": figures["unsafe_ttc_share"],
-                "eval_safety_mean": figures["safety_mean"],
-                "eval_speed_mean": figures["speed_mean"], **parts}
+        row = {"eval_return": score, "eval_collisions": summary["collisions"],
+               "eval_headway_mean_s": figures["headway_mean_s"],
+               "eval_jerk_abs_mean": figures["jerk_abs_mean"],
+               "eval_unsafe_ttc_share": figures["unsafe_ttc_share"],
+               "eval_safety_mean": figures["safety_mean"],
+               "eval_speed_mean": figures["speed_mean"], **parts}
+        if self.config.selection_reference:
+            reference = self.reference_figures(values)
+            row["eval_eligible"] = (row["eval_collisions"] == 0 and row["eval_unsafe_ttc_share"]
+                                    <= reference["unsafe_ttc_share"])
+        return row
+
+    def reference_figures(self, values: dict) -> dict:
+        """The selection reference model's figures on the evaluation episode (computed once):
+        with ``selection_reference``, only a collision-free evaluation whose TTC < 4 s share
+        is no worse than the reference's can become the selected checkpoint."""
+        if self.reference is None:
+            from policies.experiment import make_experiment, run_direct
+            summary = run_direct(make_experiment(self.config.scenario,
+                                                 self.config.selection_reference, values))
+            self.reference = {"model": self.config.selection_reference,
+                              "collisions": summary["collisions"],
+                              "unsafe_ttc_share": summary["controlled"]["unsafe_ttc_share"]}
+        return self.reference
 
     # ------------------------------------------------------------- checkpoints
     def metadata(self, evaluation: dict | None, command: str) -> dict:
@@ -383,6 +403,7 @@ class Trainer:
             "command": command,
             "initialised_from": self.initialised_from,
             "imitation": self.imitation_record,
+            "selection_reference": self.reference,
             "evaluation": evaluation or {},
         }
 
@@ -539,7 +560,7 @@ class Trainer:
                 # every evaluated actor is kept (small), to study a run after the fact
                 self.save_policy(self.out / "evaluated" / f"episode_{self.episode}.pt",
                                  evaluation, self.command)
-                if row["eval_return"] > self.best_return:
+                if row["eval_return"] > self.best_return and row.get("eval_eligible", True):
                     self.best_return = row["eval_return"]
                     self.best_episode = self.episode
                     self.save_policy(self.out / "best_policy.pt", evaluation, self.command)
