@@ -22,6 +22,31 @@ def commands(meta: dict) -> str:
     return "; ".join(parts)
 
 
+def warm_starts() -> list[str]:
+    """For checkpoints warm-started by imitation: the demonstrator, and the clone's evaluation
+    (before any RL update) next to the selected actor's, so what RL changed is visible."""
+    rows = []
+    for meta_path in sorted(FOLDER.glob("*.json")):
+        meta = json.loads(meta_path.read_text())
+        imitation = meta.get("imitation")
+        if not imitation:
+            continue
+        clone, selected = imitation["clone_evaluation"], meta.get("evaluation", {})
+        gains = ", ".join(f"{k} {v}" for k, v in imitation["demonstrator_parameters"].items())
+        for label, ev in (("clone, before RL", clone), ("selected", selected)):
+            rows.append(f"| {meta_path.with_suffix('.pt').name} | {imitation['model']} ({gains}) "
+                        f"| {label} | {ev['eval_return']:.3f} | {ev['eval_collisions']} | "
+                        f"{ev['eval_headway_mean_s']:.3f} | {ev['eval_jerk_abs_mean']:.3f} | "
+                        f"{ev['eval_unsafe_ttc_share']:.4f} | {ev['eval_speed_mean']:.2f} |")
+    if not rows:
+        return []
+    return ["", "Warm-started by imitation (`train.py --imitate`): the same evaluation of the "
+            "clone of the demonstrator, before any RL update, and of the selected actor.", "",
+            "| checkpoint | demonstrator | actor | eval return | eval collisions | "
+            "eval headway s | eval mean abs jerk | eval TTC<4 share | eval speed m/s |",
+            "|---" * 9 + "|", *rows]
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--out", default=None)
@@ -47,6 +72,7 @@ def main() -> int:
             f"{meta.get('selected_at_episode', '-')} | {fmt(ev.get('eval_return'))} | "
             f"{fmt(ev.get('eval_collisions'))} | {fmt(ev.get('eval_headway_mean_s'))} | "
             f"{fmt(ev.get('eval_jerk_abs_mean'))} | {commands(meta)} |")
+    lines += warm_starts()
     text = "\n".join(lines) + "\n"
     print(text)
     if args.out:

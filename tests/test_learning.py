@@ -1,5 +1,6 @@
 """Learning: environment contract, reward terms, reproducible training, checkpoints."""
 import math
+from pathlib import Path
 import pickle
 
 import numpy as np
@@ -382,10 +383,17 @@ def test_the_jerk_head_bounds_the_change_of_acceleration_in_training_and_deploym
     central.env.close()
 
 
-def test_a_checkpoint_without_an_action_head_record_is_the_papers_acceleration_output():
-    policy = load_policy("policies/checkpoints/bcm_dlrl_h1.26.pt")
-    assert "kind" not in policy.metadata["action"] and policy.head.kind == "acceleration"
-    state = torch.load("policies/checkpoints/bcm_dlrl_h1.26.pt", weights_only=True)
+def test_a_checkpoint_without_an_action_head_record_is_the_papers_acceleration_output(
+        tmp_path):
+    import json
+    import shutil
+    shutil.copy("policies/checkpoints/bcm_dlrl_h1.26.pt", tmp_path / "old.pt")
+    metadata = json.loads(Path("policies/checkpoints/bcm_dlrl_h1.26.json").read_text())
+    metadata["action"] = {"low": -3.0, "high": 3.0, "unit": "m/s^2"}  # as before the heads
+    (tmp_path / "old.json").write_text(json.dumps(metadata))
+    policy = load_policy(tmp_path / "old.pt")
+    assert policy.head.kind == "acceleration" and policy.head.max_action == 3.0
+    state = torch.load(tmp_path / "old.pt", weights_only=True)
     actor = Actor(7, 1, [state["body.0.weight"].shape[0], state["body.3.weight"].shape[0]], 3.0)
     actor.load_state_dict(state)
     vectors = np.random.default_rng(4).normal(size=(8, 7))
