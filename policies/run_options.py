@@ -1,6 +1,8 @@
 """Parsing of run options shared by the scripts: ``-p name:=value`` and params YAML files."""
 from __future__ import annotations
 
+import argparse
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -11,6 +13,14 @@ from sumo_bridge.parameters import ParameterError
 ROS_PARAMETERS_KEY = "ros__parameters"
 SHARED_SECTION = "/**"
 NODE_ONLY_KEYS = {"vehicle_id", "use_sim_time"}
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """argparse whose errors are one line and exit 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        print(f"{self.prog}: error: {message}", file=sys.stderr)
+        sys.exit(2)
 
 
 def parse_assignments(items: list[str]) -> dict[str, str]:

@@ -20,15 +20,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from policies.learning.reward import ComfortShaping
 from policies.learning.rollout import episode_rewards
-from policies.run_options import parse_assignments
+from policies.run_options import OneLineParser, parse_assignments
 from sumo_bridge.parameters import ParameterError
 from sumo_bridge.scenarios import SCENARIOS
 
-
-class OneLineParser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # type: ignore[override]
-        print(f"{self.prog}: error: {message}", file=sys.stderr)
-        sys.exit(2)
 
 
 def main() -> int:

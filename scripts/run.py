@@ -21,17 +21,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from policies.experiment import (format_table, make_experiment, parse_controller_assignment,
                                  run_direct, split_values)
-from policies.run_options import load_params_file, parse_assignments
+from policies.run_options import OneLineParser, load_params_file, parse_assignments
 from sumo_bridge.parameters import ParameterError
 from policies.swaps import parse_swap
 
-
-class OneLineParser(argparse.ArgumentParser):
-    """argparse whose errors are one line and exit 2."""
-
-    def error(self, message: str) -> None:  # type: ignore[override]
-        print(f"{self.prog}: error: {message}", file=sys.stderr)
-        sys.exit(2)
 
 
 def arguments(argv: list[str] | None = None) -> argparse.Namespace:

@@ -27,15 +27,10 @@ from policies.learning.imitation import ImitationConfig
 from policies.learning.trainer import TrainConfig, Trainer
 from policies.models.rl import CHECKPOINT_DIR
 from policies.registry import make_controller
-from policies.run_options import parse_assignments
+from policies.run_options import OneLineParser, parse_assignments
 from sumo_bridge.parameters import ParameterError
 from sumo_bridge.scenarios import SCENARIOS, scenario_parameters
 
-
-class OneLineParser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # type: ignore[override]
-        print(f"{self.prog}: error: {message}", file=sys.stderr)
-        sys.exit(2)
 
 
 def main() -> int:
