@@ -445,16 +445,19 @@ def test_imitation_clones_the_demonstrator_and_seeds_the_replay(tmp_path):
     trainer.env.close()
 
 
-def test_critic_only_updates_leave_the_actor_alone(tmp_path):
-    trainer = Trainer(small_config(tmp_path))
+@pytest.mark.parametrize("algo, critic_name", [("td3", "critic_1"), ("ddpg", "critic")])
+def test_critic_only_updates_leave_the_actor_alone(tmp_path, algo, critic_name):
+    trainer = Trainer(small_config(tmp_path, algo=algo))
     trainer.train()
+    critic_module = getattr(trainer.learner, critic_name)
     actor = {k: v.clone() for k, v in trainer.learner.actor.state_dict().items()}
-    critic = {k: v.clone() for k, v in trainer.learner.critic_1.state_dict().items()}
+    critic = {k: v.clone() for k, v in critic_module.state_dict().items()}
+    updates = trainer.learner.updates
     for _ in range(4):
         trainer.learner.update(trainer.buffer.sample(32, trainer.rng), train_actor=False)
+    assert trainer.learner.updates == updates + 4
     assert all(torch.equal(v, trainer.learner.actor.state_dict()[k]) for k, v in actor.items())
-    assert not all(torch.equal(v, trainer.learner.critic_1.state_dict()[k])
-                   for k, v in critic.items())
+    assert not all(torch.equal(v, critic_module.state_dict()[k]) for k, v in critic.items())
 
 
 def test_a_seeded_imitation_run_is_reproducible(tmp_path):
