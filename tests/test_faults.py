@@ -186,3 +186,49 @@ def test_two_graphs_on_different_domains_do_not_see_each_other():
         for key in FIGURE_KEYS:
             if key in direct:
                 assert ros[key] == direct[key], key
+
+
+def test_a_failed_publish_is_retried_then_dropped_with_a_warning_not_raised():
+    """Fast DDS can fail a publish while a reliable subscriber dies uncleanly (seen here when
+    the recorder is SIGKILLed: the bridge crashed with 'cannot publish data'). The graph's
+    nodes publish through cf_common.publishing, which retries and then drops."""
+    from rclpy._rclpy_pybind11 import RCLError
+    from std_msgs.msg import String
+
+    from cf_common.publishing import RETRIES, publish
+
+    class Warnings:
+        def __init__(self):
+            self.lines = []
+
+        def warning(self, text, **_):
+            self.lines.append(text)
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        node = rclpy.create_node("publish_probe", context=context)
+        real = node.create_publisher(String, "/publish_probe", 10)
+
+        class Failing:  # a real publisher whose first ``failures`` publishes fail in rcl
+            def __init__(self, failures):
+                self.failures, self.calls, self.topic_name = failures, 0, real.topic_name
+
+            def publish(self, message):
+                self.calls += 1
+                if self.calls <= self.failures:
+                    raise RCLError("Failed to publish: cannot publish data, at rmw_publish.cpp")
+                real.publish(message)
+
+        warnings = Warnings()
+        recovering = Failing(failures=2)
+        assert publish(recovering, String(data="a"), warnings) is True
+        assert recovering.calls == 3 and warnings.lines == []
+        failing = Failing(failures=100)
+        assert publish(failing, String(data="b"), warnings) is False
+        assert failing.calls == RETRIES + 1
+        assert len(warnings.lines) == 1 and "/publish_probe" in warnings.lines[0]
+        assert "cannot publish data" in warnings.lines[0]
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)

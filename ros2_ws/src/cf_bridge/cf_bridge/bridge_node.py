@@ -32,6 +32,7 @@ from std_msgs.msg import UInt64
 from cf_common.cdr import (Command, Snapshot, decode_command, encode_snapshot,
                            encode_vehicle_state, time_parts)
 from cf_common.conversions import sim_time
+from cf_common.publishing import publish
 from cf_common.parameters import declare_plain
 from cf_common.process import interrupt_on_sigterm, run_node
 from cf_common.qos import (CLOCK_QOS, CONTROL_QOS, DEPARTURE_QOS, SNAPSHOT_QOS, SNAPSHOT_TOPIC,
@@ -193,12 +194,15 @@ class BridgeNode(Node):
         """Departures, the step's states (each carries its own stamp), then /clock."""
         for vehicle_id in newly_departed(self.ids, states, self.departed):
             self.departed.add(vehicle_id)
-            self.departure_publishers[vehicle_id].publish(UInt64(data=self.world.step_index))
+            publish(self.departure_publishers[vehicle_id],
+                    UInt64(data=self.world.step_index), self.get_logger())
         for vehicle_id in self.ids:
             state = states.get(vehicle_id)
             if state is not None:
-                self.state_publishers[vehicle_id].publish(encode_vehicle_state(state))
-        self.clock_publisher.publish(Clock(clock=sim_time(self.world.time_s)))
+                publish(self.state_publishers[vehicle_id], encode_vehicle_state(state),
+                        self.get_logger())
+        publish(self.clock_publisher, Clock(clock=sim_time(self.world.time_s)),
+                self.get_logger())
 
     def _wait_lockstep(self, step: int, present: dict) -> None:
         """Wait for every attached controller whose vehicle is in the network this step."""
@@ -291,8 +295,8 @@ class BridgeNode(Node):
                 step_times.append(time.perf_counter() - started)
                 if not self.world.done:
                     started = self._start_step(states)
-                self.snapshot_publisher.publish(self._snapshot(snapshot_states, outcome, names,
-                                                               shielded, rejected, late))
+                publish(self.snapshot_publisher, self._snapshot(
+                    snapshot_states, outcome, names, shielded, rejected, late), self.get_logger())
             self.snapshot_publisher.wait_for_all_acked(rclpy.duration.Duration(seconds=10.0))
             counters = self.world.counters
             self.get_logger().info(

@@ -30,6 +30,7 @@ from std_msgs.msg import UInt64
 from cf_common.cdr import Command, decode_vehicle_state, encode_command, time_parts
 from cf_common.parameters import declare_from_specs, declare_plain
 from cf_common.process import run_node, spin_events
+from cf_common.publishing import publish
 from cf_common.qos import (CONTROL_QOS, DEPARTURE_QOS, command_topic, departure_topic,
                            state_topic)
 from cf_msgs.msg import AccelCommand
@@ -251,8 +252,9 @@ class ControllerNode(Node):
                 time.sleep(0.005)
             self._matched = True
         sec, nanosec = time_parts(state.time_s)  # the state's stamp and step, echoed
-        self.publisher.publish(encode_command(Command(sec, nanosec, state.step, self.vehicle_id,
-                                                      float(accel), name, active)))
+        publish(self.publisher, encode_command(Command(sec, nanosec, state.step, self.vehicle_id,
+                                                       float(accel), name, active)),
+                self.get_logger())
 
 
 def main() -> int:

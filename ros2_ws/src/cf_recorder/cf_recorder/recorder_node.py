@@ -23,6 +23,7 @@ from std_msgs.msg import String
 from cf_common.cdr import decode_snapshot
 from cf_common.parameters import declare_from_specs, declare_plain
 from cf_common.process import run_node, spin_events
+from cf_common.publishing import publish
 from cf_common.qos import (FIGURES_TOPIC, RECORD_QOS, SNAPSHOT_QOS, SNAPSHOT_TOPIC,
                            command_topic, state_topic)
 from cf_common.scenario_parameters import declare_scenario
@@ -163,7 +164,7 @@ class RecorderNode(Node):
         if message.step % max(1, round(1.0 / message.dt)) == 0:
             figures = self.metrics.summary()["controlled"]
             figures["step"] = message.step
-            self.figures_publisher.publish(String(data=json.dumps(figures)))
+            publish(self.figures_publisher, String(data=json.dumps(figures)), self.get_logger())
         if message.step + 1 >= self.scenario.steps:
             self.finish()
 
