@@ -8,7 +8,8 @@ Runs (in-process, seed 0) ring_ramps at 1.26 s and the bang-bang platoon at 1.26
 the headway, then checks the quality bar of the learning issue and prints/writes a table
 with PASS/MISS per criterion. Nothing is tuned here: the figures are what the runs give.
 ``--checkpoint PATH`` measures a trained ``bcm_dlrl`` (e.g. ``runs/X/best_policy.pt``) in
-place of the shipped one for its own target headway.
+place of the shipped one for its own target headway. The speed column is not part of the
+bar; it shows when good-looking figures come from a crawl (docs/LEARNING.md).
 """
 from __future__ import annotations
 
@@ -32,7 +33,8 @@ def figures(summary: dict) -> dict:
     stability = summary.get("string_stability") or {}
     return {"headway": c["headway_mean_s"], "jerk": c["jerk_abs_mean"],
             "unsafe": c["unsafe_ttc_share"], "safety": c["safety_mean"],
-            "collisions": summary["collisions"], "head_to_tail": stability.get("head_to_tail")}
+            "collisions": summary["collisions"], "head_to_tail": stability.get("head_to_tail"),
+            "speed": c["speed_mean"]}
 
 
 def fmt(value) -> str:
@@ -68,11 +70,11 @@ def main() -> int:
                                                                 {**values, **own})))
         lines += [f"### {scenario}, target headway {headway} s", "",
                   "| model | headway s | mean abs jerk | TTC<4 share | safety | collisions | "
-                  "head-to-tail |", "|---|---|---|---|---|---|---|"]
+                  "head-to-tail | speed m/s |", "|---|---|---|---|---|---|---|---|"]
         for model, f in results.items():
             lines.append(f"| {model} | {fmt(f['headway'])} | {fmt(f['jerk'])} | "
-                         f"{fmt(f['unsafe'])} | {fmt(f['safety'])} | {f['collisions']} | "
-                         f"{fmt(f['head_to_tail'])} |")
+                         f"{f['unsafe']:.4f} | {fmt(f['safety'])} | {f['collisions']} | "
+                         f"{fmt(f['head_to_tail'])} | {fmt(f['speed'])} |")
         lines.append("")
         dl = results.get("bcm_dlrl")
         if dl is None:
@@ -88,8 +90,8 @@ def main() -> int:
                 checks.append((f"{tag}: bcm_dlrl headway {fmt(dl['headway'])} closer to "
                                f"{headway} than {model} ({fmt(other)})",
                                abs(dl["headway"] - headway) < abs(other - headway)))
-            checks.append((f"{tag}: bcm_dlrl TTC<4 share {fmt(dl['unsafe'])} no worse than "
-                           f"idm ({fmt(results['idm']['unsafe'])})",
+            checks.append((f"{tag}: bcm_dlrl TTC<4 share {dl['unsafe']:.4f} no worse than "
+                           f"idm ({results['idm']['unsafe']:.4f})",
                            dl["unsafe"] <= results["idm"]["unsafe"]))
         else:
             checks.append((f"{tag}: bcm_dlrl string stable (head-to-tail "
