@@ -23,7 +23,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from policies.learning.agents import AGENTS
 from policies.learning.algorithms import LEARNERS, LearnerConfig
-from policies.learning.imitation import ImitationConfig
+from policies.learning.imitation import ImitationConfig, make_demonstrator
 from policies.learning.trainer import TrainConfig, Trainer
 from policies.models.rl import CHECKPOINT_DIR
 from policies.registry import make_controller
@@ -140,10 +140,7 @@ def main() -> int:
                 raise ParameterError("--imitate-episodes must be at least 1 and "
                                      "--critic-warmup non-negative")
             imitated = parse_assignments(args.imitate_params)
-            demonstrator = make_controller(args.imitate, imitated, args.target_headway)
-            if demonstrator.policy is not None or demonstrator.drives_itself:
-                raise ParameterError(f"--imitate needs a classical model that commands "
-                                     f"accelerations, not {args.imitate}")
+            make_demonstrator(args.imitate, imitated, args.target_headway)  # refuses others
             imitation = ImitationConfig(model=args.imitate, parameters=imitated,
                                         episodes=args.imitate_episodes,
                                         critic_updates=args.critic_warmup)

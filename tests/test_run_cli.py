@@ -94,7 +94,7 @@ def test_bringup_params_files_drive_the_direct_run(scenario):
     (["--jerk-penalty", "20"], "--jerk-penalty must be in [0, 10]"),
     (["--init-replay"], "--init-replay needs --init-from RUN"),
     (["--imitate", "nope"], "unknown model 'nope'"),
-    (["--imitate", "sumo"], "--imitate needs a classical model that commands accelerations"),
+    (["--imitate", "sumo"], "cannot imitate sumo: imitation needs a classical model"),
     (["--imitate", "cfm", "--imitate-param", "gap_gain:=-1"], "below the minimum"),
     (["--imitate-param", "gap_gain:=1"], "--imitate-param and --imitation-weight need --imitate MODEL"),
 ])

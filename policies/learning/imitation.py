@@ -19,6 +19,7 @@ import torch
 from torch import nn
 
 from policies.observation import Observation
+from sumo_bridge.parameters import ParameterError
 
 
 @dataclass(frozen=True)
@@ -50,6 +51,17 @@ class Demonstrations:
 
     def arrays(self) -> tuple[np.ndarray, np.ndarray]:
         return np.concatenate(self.observations), np.concatenate(self.commands)
+
+
+def make_demonstrator(model: str, parameters: dict, target_headway: float) -> Any:
+    """The registry controller to imitate; ParameterError (one line) unless it is a classical
+    model that commands accelerations (not ``sumo``, not a learned policy)."""
+    from policies.registry import make_controller
+    controller = make_controller(model, parameters, target_headway)
+    if controller.policy is not None or controller.drives_itself:
+        raise ParameterError(f"cannot imitate {model}: imitation needs a classical model that "
+                             "commands accelerations")
+    return controller
 
 
 def demonstrator_commands(controller: Any, observations: list[Observation],

@@ -27,7 +27,7 @@ from policies.learning.agents import AGENTS
 from policies.learning.algorithms import LEARNERS, LearnerConfig
 from policies.learning.env import CarFollowingEnv
 from policies.learning.imitation import (Demonstrations, ImitationConfig, clone,
-                                         demonstrator_commands)
+                                         demonstrator_commands, make_demonstrator)
 from policies.learning.noise import OrnsteinUhlenbeck
 from policies.learning.policy import CHECKPOINT_FORMAT, LoadedPolicy, policy_from_state
 from policies.learning.replay import ReplayBuffer
@@ -219,13 +219,9 @@ class Trainer:
         controller's clean commands into the actor, then fit the critics to the clone on
         those transitions. Every step counts toward the run's budget. The clone is
         evaluated (recorded, never selected: the shipped policy is RL-trained)."""
-        from policies.registry import make_controller
         imitation, bound = self.config.imitation, self.config.learner.max_action
-        demonstrator = make_controller(imitation.model, imitation.parameters,
-                                       self.config.target_headway)
-        if demonstrator.policy is not None or demonstrator.drives_itself:
-            raise ValueError(f"cannot imitate {imitation.model}: imitation needs a classical "
-                             "model that commands accelerations")
+        demonstrator = make_demonstrator(imitation.model, imitation.parameters,
+                                         self.config.target_headway)
         started, steps = time.perf_counter(), 0
         demonstrations = Demonstrations()
         for index in range(imitation.episodes):
