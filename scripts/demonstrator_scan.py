@@ -20,6 +20,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from policies.experiment import make_experiment, run_direct
+from policies.run_options import OneLineParser
+from sumo_bridge.parameters import ParameterError
 
 GAP_GAINS = (0.05, 0.08, 0.1, 0.15, 0.2)
 SPEED_GAINS = (0.3, 0.4, 0.5, 0.6, 0.8)
@@ -35,14 +37,18 @@ def figures(scenario: str, model: str, values: dict) -> dict:
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = OneLineParser(prog="demonstrator_scan.py", description=__doc__,
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--target-headway", type=float, default=1.26)
     parser.add_argument("--steps", type=int, default=3600)
     parser.add_argument("--out", default=None, help="also write the Markdown here")
     args = parser.parse_args()
     base = {"steps": args.steps, "target_headway": args.target_headway}
-    idm = figures("ring_ramps", "idm", base)
+    try:
+        idm = figures("ring_ramps", "idm", base)
+    except ParameterError as error:
+        print(f"demonstrator_scan.py: error: {error}", file=sys.stderr)
+        return 2
     rows, eligible = [], []
     for gap_gain, speed_gain in itertools.product(GAP_GAINS, SPEED_GAINS):
         gains = {"cfm.gap_gain": gap_gain, "cfm.speed_gain": speed_gain}

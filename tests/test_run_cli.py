@@ -115,3 +115,12 @@ def test_episode_reward_refuses_a_model_without_commands():
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and "needs a model that commands each vehicle" in lines[0]
+
+
+def test_demonstrator_scan_bad_headway_one_line_exit_2():
+    result = subprocess.run([sys.executable, str(ROOT / "scripts" / "demonstrator_scan.py"),
+                             "--target-headway", "9"], capture_output=True, text=True,
+                            timeout=120)
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "target_headway" in lines[0]

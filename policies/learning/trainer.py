@@ -424,8 +424,9 @@ class Trainer:
                     "torch_rng": torch.get_rng_state(),
                     "imitation": json.dumps(self.imitation_record)}, self.out / "resume.pt")
         np.savez(self.out / "replay.npz", **self.buffer.state())
-        if self.demonstrations is not None:
-            np.savez(self.out / "demonstrations.npz", observations=self.demonstrations[0],
+        kept = self.out / "demonstrations.npz"
+        if self.demonstrations is not None and not kept.exists():  # they never change
+            np.savez(kept, observations=self.demonstrations[0],
                      commands=self.demonstrations[1])
         (self.out / "history.json").write_text(json.dumps(self.history))
 
