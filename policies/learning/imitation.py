@@ -12,7 +12,7 @@ states off the demonstrator's path; the targets are the demonstrator's clean com
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 import torch
@@ -71,14 +71,14 @@ def demonstrator_commands(controller: Any, observations: list[Observation],
 
 
 def clone(actor: nn.Module, observations: np.ndarray, commands: np.ndarray, epochs: int,
-          rng: np.random.Generator, batch_size: int = 256, learning_rate: float = 1e-3,
-          on_epoch: Callable[[int, float], None] | None = None) -> float:
+          rng: np.random.Generator, batch_size: int = 256,
+          learning_rate: float = 1e-3) -> float:
     """Fit ``actor`` to the commands by mean squared error; returns the last epoch's loss."""
     optimizer = torch.optim.Adam(actor.parameters(), lr=learning_rate)
     x = torch.from_numpy(np.ascontiguousarray(observations, dtype=np.float32))
     y = torch.from_numpy(np.ascontiguousarray(commands, dtype=np.float32))
     loss_value = float("nan")
-    for epoch in range(epochs):
+    for _ in range(epochs):
         order = torch.from_numpy(rng.permutation(len(x)))
         total, count = 0.0, 0
         for start in range(0, len(x), batch_size):
@@ -90,6 +90,4 @@ def clone(actor: nn.Module, observations: np.ndarray, commands: np.ndarray, epoc
             total += loss.item() * len(index)
             count += len(index)
         loss_value = total / count
-        if on_epoch is not None:
-            on_epoch(epoch, loss_value)
     return loss_value
