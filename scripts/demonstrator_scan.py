@@ -1,10 +1,12 @@
 #!/usr/bin/env python3
 """Choose the demonstrator of ``train.py --imitate cfm``: scan the linear CFM's gains.
 
-  scripts/demonstrator_scan.py --target-headway 1.26 [--out docs/DEMONSTRATOR_h1.26.md]
+  scripts/demonstrator_scan.py --target-headway 1.26 [--out docs/demonstrator_h1.26.md]
+      [--gap-gains 0.05,0.1 --speed-gains 0.2,0.4 --guard 10:6 --guard 0:0]
 
-For each (gap gain k_d, speed gain k_v) of a grid, the CFM (eq. 11, desired gap v T with T
-the target headway) drives the training scenario ``ring_ramps`` and the platoon behind the
+For each (gap gain k_d, speed gain k_v, TTC guard tau:k_g) of a grid, the CFM (eq. 11,
+desired gap v T with T the target headway; the guard of policies/models/linear.py, 0:0 is
+off) drives the training scenario ``ring_ramps`` and the platoon behind the
 fixed sine leader of checkpoint selection (period 12 s, amplitude 3 m/s, from 10 s), seed 0.
 The rule, fixed before any test figure is looked at: among the gains with no collision and
 a TTC < 4 s share no worse than idm's on ring_ramps, the smoothest (mean of the two
@@ -23,8 +25,8 @@ from policies.experiment import make_experiment, run_direct
 from policies.run_options import OneLineParser
 from sumo_bridge.parameters import ParameterError
 
-GAP_GAINS = (0.05, 0.08, 0.1, 0.15, 0.2)
-SPEED_GAINS = (0.3, 0.4, 0.5, 0.6, 0.8)
+GAP_GAINS = "0.05,0.08,0.1,0.15,0.2"
+SPEED_GAINS = "0.3,0.4,0.5,0.6,0.8"
 SINE = {"leader_profile": "sine", "leader_period": 12.0, "leader_amplitude": 3.0,
         "leader_start_time": 10.0}
 
@@ -36,13 +38,43 @@ def figures(scenario: str, model: str, values: dict) -> dict:
             "unsafe": controlled["unsafe_ttc_share"], "headway": controlled["headway_mean_s"]}
 
 
+def number_list(text: str) -> list[float]:
+    """'0.05,0.1' -> [0.05, 0.1], for argparse."""
+    try:
+        values = [float(item) for item in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got '{text}'")
+    if any(value < 0.0 for value in values):
+        raise argparse.ArgumentTypeError(f"gains must be >= 0, got '{text}'")
+    return values
+
+
+def guard_setting(text: str) -> tuple[float, float]:
+    """'10:6' -> (tau 10 s, k_g 6 1/s), for argparse."""
+    try:
+        tau, gain = (float(item) for item in text.split(":"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected TAU:GAIN such as 10:6, got '{text}'")
+    if tau < 0.0 or gain < 0.0:
+        raise argparse.ArgumentTypeError(f"TAU and GAIN must be >= 0, got '{text}'")
+    return tau, gain
+
+
 def main() -> int:
     parser = OneLineParser(prog="demonstrator_scan.py", description=__doc__,
                            formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--target-headway", type=float, default=1.26)
     parser.add_argument("--steps", type=int, default=3600)
+    parser.add_argument("--gap-gains", type=number_list, default=GAP_GAINS,
+                        help=f"k_d values (default {GAP_GAINS})")
+    parser.add_argument("--speed-gains", type=number_list, default=SPEED_GAINS,
+                        help=f"k_v values (default {SPEED_GAINS})")
+    parser.add_argument("--guard", type=guard_setting, action="append", default=None,
+                        metavar="TAU:GAIN", help="a TTC guard setting; repeat for several "
+                        "(default 0:0, off)")
     parser.add_argument("--out", default=None, help="also write the Markdown here")
     args = parser.parse_args()
+    guards = args.guard or [(0.0, 0.0)]
     base = {"steps": args.steps, "target_headway": args.target_headway}
     try:
         idm = figures("ring_ramps", "idm", base)
@@ -50,31 +82,44 @@ def main() -> int:
         print(f"demonstrator_scan.py: error: {error}", file=sys.stderr)
         return 2
     rows, eligible = [], []
-    for gap_gain, speed_gain in itertools.product(GAP_GAINS, SPEED_GAINS):
-        gains = {"cfm.gap_gain": gap_gain, "cfm.speed_gain": speed_gain}
+    for gap_gain, speed_gain, (tau, guard_gain) in itertools.product(
+            args.gap_gains, args.speed_gains, guards):
+        gains = {"cfm.gap_gain": gap_gain, "cfm.speed_gain": speed_gain,
+                 "cfm.ttc_guard": tau, "cfm.guard_gain": guard_gain}
         road = figures("ring_ramps", "cfm", {**base, **gains})
         sine = figures("platoon", "cfm", {**base, **SINE, **gains})
         smoothness = (road["jerk"] + sine["jerk"]) / 2.0
         ok = road["collisions"] == 0 and road["unsafe"] <= idm["unsafe"]
-        rows.append((gap_gain, speed_gain, road, sine, smoothness, ok))
+        rows.append((gains, road, sine, smoothness, ok))
         if ok:
-            eligible.append((smoothness, gap_gain, speed_gain))
+            eligible.append((smoothness, len(eligible), gains))
     command = (f"scripts/demonstrator_scan.py --target-headway {args.target_headway} "
                f"--steps {args.steps}")
+    if args.gap_gains != number_list(GAP_GAINS):
+        command += " --gap-gains " + ",".join(str(value) for value in args.gap_gains)
+    if args.speed_gains != number_list(SPEED_GAINS):
+        command += " --speed-gains " + ",".join(str(value) for value in args.speed_gains)
+    command += "".join(f" --guard {tau:g}:{gain:g}" for tau, gain in args.guard or [])
     lines = [f"Produced by `{command}` (in-process, seed 0). idm on ring_ramps: TTC<4 share "
              f"{idm['unsafe']:.4f}.", "",
-             "| k_d | k_v | ring_ramps collisions | ring_ramps TTC<4 share | ring_ramps jerk | "
-             "ring_ramps headway s | sine platoon jerk | mean jerk | eligible |",
-             "|---|---|---|---|---|---|---|---|---|"]
-    for gap_gain, speed_gain, road, sine, smoothness, ok in rows:
-        lines.append(f"| {gap_gain} | {speed_gain} | {road['collisions']} | "
+             "| k_d | k_v | guard tau s | guard k_g | ring_ramps collisions | "
+             "ring_ramps TTC<4 share | ring_ramps jerk | ring_ramps headway s | "
+             "sine platoon jerk | mean jerk | eligible |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for gains, road, sine, smoothness, ok in rows:
+        lines.append(f"| {gains['cfm.gap_gain']} | {gains['cfm.speed_gain']} | "
+                     f"{gains['cfm.ttc_guard']} | {gains['cfm.guard_gain']} | "
+                     f"{road['collisions']} | "
                      f"{road['unsafe']:.4f} | {road['jerk']:.3f} | {road['headway']:.3f} | "
                      f"{sine['jerk']:.3f} | {smoothness:.3f} | {'yes' if ok else 'no'} |")
     if eligible:
-        _, gap_gain, speed_gain = min(eligible)
-        lines += ["", f"Chosen: k_d = {gap_gain}, k_v = {speed_gain} (`--imitate cfm "
-                  f"--imitate-param gap_gain:={gap_gain} --imitate-param "
-                  f"speed_gain:={speed_gain}`)."]
+        _, _, gains = min(eligible)
+        chosen = {name.split(".", 1)[1]: value for name, value in gains.items()}
+        if not (chosen["ttc_guard"] and chosen["guard_gain"]):  # the guard is off
+            del chosen["ttc_guard"], chosen["guard_gain"]
+        described = ", ".join(f"{name} = {value}" for name, value in chosen.items())
+        flags = " ".join(f"--imitate-param {name}:={value}" for name, value in chosen.items())
+        lines += ["", f"Chosen: {described} (`--imitate cfm {flags}`)."]
     else:
         lines += ["", "No gains are eligible."]
     text = "\n".join(lines) + "\n"

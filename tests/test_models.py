@@ -84,6 +84,23 @@ def test_linear_models_capped_by_speed_limit():
     assert bcm_accel(no_leader, p) == pytest.approx(0.8 * 8.0, abs=1e-12)
 
 
+def test_cfm_ttc_guard_brakes_only_below_its_tau():
+    plain = LinearParameters(gap_gain=0.05, speed_gain=0.2, time_headway=0.8,
+                             respect_speed_limit=False)
+    guarded = LinearParameters(gap_gain=0.05, speed_gain=0.2, time_headway=0.8,
+                               respect_speed_limit=False, ttc_guard=10.0, guard_gain=4.0)
+    # closing at 2 m/s on a 30 m gap: TTC 15 s > tau, the guard is silent
+    assert cfm_accel(obs(), guarded) == cfm_accel(obs(), plain)
+    # closing at 5 m/s on a 30 m gap: TTC 6 s, extra -4 * 5 * (1 - 6/10)^2 = -3.2
+    fast = obs(leader_relative_speed=-5.0)
+    assert cfm_accel(fast, guarded) == pytest.approx(cfm_accel(fast, plain) - 3.2, abs=1e-12)
+    # leader pulling away: no TTC, no guard
+    away = obs(leader_relative_speed=1.0, leader_gap=5.0)
+    assert cfm_accel(away, guarded) == cfm_accel(away, plain)
+    # off by default: the paper's models are unchanged
+    assert LinearParameters().ttc_guard == 0.0 and LinearParameters().guard_gain == 0.0
+
+
 def test_registry_binds_target_headway_and_rejects_bad_values():
     controller = make_controller("idm", target_headway=0.8)
     assert controller.parameters.time_headway == 0.8

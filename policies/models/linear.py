@@ -5,11 +5,18 @@ v T). BCM uses it when there is no follower; with a follower it balances front a
 a = k_d (s_lead - s_follow) + k_v (r_lead - r_follow) (eq. 10). Without a leader both drive
 to the target speed, a = k_v (v_t - v); with ``respect_speed_limit`` the car-following law is
 also capped by that speed term, so no vehicle is pushed above the limit.
+
+Optional TTC guard (beyond the paper, off by default): with ``ttc_guard`` tau > 0 and
+``guard_gain`` k_g > 0, a vehicle whose TTC to its leader is below tau gets an extra
+-k_g closing (1 - TTC / tau)^2 (closing = v - v_lead). It starts at zero with zero slope at
+TTC = tau, so the command stays smooth; low gains then give gentle following while a
+cut-in or a fast approach still brakes firmly.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+from policies.metrics import time_to_collision
 from policies.observation import Observation
 from sumo_bridge.parameters import parameter
 from sumo_bridge.vehicle_types import HUMAN_TIME_HEADWAY_S
@@ -27,6 +34,10 @@ class LinearParameters:
                                     "T of the unilateral desired gap s0 = v T (s)",
                                     minimum=0.0, maximum=10.0)
     respect_speed_limit: bool = parameter(True, "cap the command by k_v (v_t - v)")
+    ttc_guard: float = parameter(0.0, "tau of the TTC guard: brake harder while TTC < tau "
+                                 "(s; 0 = off)", minimum=0.0, maximum=20.0)
+    guard_gain: float = parameter(0.0, "k_g of the TTC guard, on the closing speed above "
+                                  "gap / tau (1/s)", minimum=0.0, maximum=10.0)
 
 
 def free_road_accel(obs: Observation, p: LinearParameters) -> float:
@@ -46,7 +57,19 @@ def bilateral_accel(obs: Observation, p: LinearParameters) -> float:
             + p.speed_gain * (obs.leader_relative_speed - obs.follower_relative_speed))
 
 
-def _capped(value: float, obs: Observation, p: LinearParameters) -> float:
+def ttc_guard_accel(obs: Observation, p: LinearParameters) -> float:
+    """-k_g closing (1 - TTC / tau)^2 while TTC < tau, else 0 (closing = v - v_lead)."""
+    if p.ttc_guard <= 0.0 or p.guard_gain <= 0.0:
+        return 0.0
+    closing = -obs.leader_relative_speed
+    ttc = time_to_collision(obs.leader_gap, obs.speed, obs.speed - closing)
+    if ttc >= p.ttc_guard:
+        return 0.0
+    return -p.guard_gain * closing * (1.0 - ttc / p.ttc_guard) ** 2
+
+
+def _guarded_and_capped(value: float, obs: Observation, p: LinearParameters) -> float:
+    value += ttc_guard_accel(obs, p)
     return min(value, free_road_accel(obs, p)) if p.respect_speed_limit else value
 
 
@@ -54,7 +77,7 @@ def cfm_accel(obs: Observation, p: LinearParameters) -> float:
     """Linear unilateral CFM (eq. 11)."""
     if not obs.has_leader:
         return free_road_accel(obs, p)
-    return _capped(unilateral_accel(obs, p), obs, p)
+    return _guarded_and_capped(unilateral_accel(obs, p), obs, p)
 
 
 def bcm_accel(obs: Observation, p: LinearParameters) -> float:
@@ -62,5 +85,5 @@ def bcm_accel(obs: Observation, p: LinearParameters) -> float:
     if not obs.has_leader:
         return free_road_accel(obs, p)
     if not obs.has_follower:
-        return _capped(unilateral_accel(obs, p), obs, p)
-    return _capped(bilateral_accel(obs, p), obs, p)
+        return _guarded_and_capped(unilateral_accel(obs, p), obs, p)
+    return _guarded_and_capped(bilateral_accel(obs, p), obs, p)
