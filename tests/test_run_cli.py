@@ -124,3 +124,18 @@ def test_demonstrator_scan_bad_headway_one_line_exit_2():
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and "target_headway" in lines[0]
+
+
+@pytest.mark.parametrize("option, value, message", [
+    ("--guard", "10:x", "expected TAU:GAIN"),
+    ("--guard", "-1:6", "must be >= 0"),
+    ("--gap-gains", "0.1,a", "comma-separated numbers"),
+    ("--speed-gains", "-0.2", "gains must be >= 0"),
+])
+def test_demonstrator_scan_bad_grid_one_line_exit_2(option, value, message):
+    result = subprocess.run([sys.executable, str(ROOT / "scripts" / "demonstrator_scan.py"),
+                             f"{option}={value}"], capture_output=True, text=True,
+                            timeout=120)
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], lines
