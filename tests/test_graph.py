@@ -185,12 +185,13 @@ def test_killed_controller_falls_back_and_a_restarted_one_reattaches(tmp_path):
     ("cf_recorder", "recorder_node", ["-p", "scenario:=platoon"]),
     ("cf_bridge", "bridge_node", ["-p", "scenario:=platoon", "-p", "attach_timeout_s:=30.0"]),
 ])
-def test_each_executable_starts_and_answers(package, name, extra):
+def test_each_executable_starts_and_answers(package, name, extra, tmp_path):
     import rclpy
     path = executable(package, name)
     assert Path(path).parent.name == package
-    process = subprocess.Popen([path, "--ros-args", *extra], stdout=subprocess.PIPE,
-                               stderr=subprocess.STDOUT)
+    log_path = tmp_path / f"{name}.log"
+    # a file, not a pipe nobody reads: a full pipe would block the node's logging
+    process = start([path, "--ros-args", *extra], log_path.open("w"))
     context = rclpy.Context()
     rclpy.init(context=context)
     try:
@@ -209,7 +210,12 @@ def test_each_executable_starts_and_answers(package, name, extra):
     finally:
         rclpy.shutdown(context=context)
         process.send_signal(signal.SIGINT)
-        assert process.wait(timeout=10) == 0
+        try:
+            code = process.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            stop_process(process, 0.0)   # never leave it running into the next test
+            code = "no exit within 10 s of SIGINT"
+    assert code == 0, f"{name}: {code}; log: {log_path.read_text()[-2000:]}"
 
 
 def test_node_configuration_error_is_one_line_exit_2():
