@@ -158,7 +158,16 @@ def test_controllers_and_recorder_idle_and_exit_cleanly_when_the_bridge_dies(tmp
         assert all(p.poll() is None for p in others)
         for process in others:
             process.send_signal(signal.SIGINT)
-        assert [p.wait(timeout=10) for p in others] == [0, 0, 0]
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline and any(p.poll() is None for p in others):
+            time.sleep(0.1)
+        hung = [p for p in others if p.poll() is None]
+        for process in hung:   # their Python stacks go to the log (cf_common.process)
+            process.send_signal(signal.SIGUSR1)
+        time.sleep(1.0 if hung else 0.0)
+        assert not hung, (f"no exit within 10 s of SIGINT: {[p.args[0] for p in hung]}; log: "
+                          + (tmp_path / "graph.log").read_text()[-6000:])
+        assert [p.returncode for p in others] == [0, 0, 0]
     finally:
         stop_all([bridge, *others])
     summary = json.loads((tmp_path / "summary.json").read_text())

@@ -213,6 +213,8 @@ def test_each_executable_starts_and_answers(package, name, extra, tmp_path):
         try:
             code = process.wait(timeout=10)
         except subprocess.TimeoutExpired:
+            process.send_signal(signal.SIGUSR1)   # its Python stacks go to the log
+            time.sleep(1.0)
             stop_process(process, 0.0)   # never leave it running into the next test
             code = "no exit within 10 s of SIGINT"
     assert code == 0, f"{name}: {code}; log: {log_path.read_text()[-2000:]}"

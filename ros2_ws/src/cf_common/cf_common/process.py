@@ -1,7 +1,9 @@
 """The Jazzy ``main()`` shape shared by every node executable."""
 from __future__ import annotations
 
+import faulthandler
 import os
+import signal
 import sys
 from typing import Callable
 
@@ -23,7 +25,10 @@ def run_node(make_and_spin: Callable[[], None], name: str, own_signals: bool = F
     itself (to stop between callbacks rather than inside one).
     ``CF_PROFILE_DIR`` in the environment: the node runs under cProfile and writes
     ``NAME-PID.prof`` there when it ends (``scripts/bench.py --profile`` reads them).
+    SIGUSR1 prints every thread's Python stack to stderr, so a node that hangs can be
+    inspected (``kill -USR1 PID``) before it is killed.
     """
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
     default_discovery()
     if own_signals:
         from rclpy.signals import SignalHandlerOptions
