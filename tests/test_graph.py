@@ -190,8 +190,12 @@ def test_each_executable_starts_and_answers(package, name, extra, tmp_path):
     path = executable(package, name)
     assert Path(path).parent.name == package
     log_path = tmp_path / f"{name}.log"
-    # a file, not a pipe nobody reads: a full pipe would block the node's logging
-    process = start([path, "--ros-args", *extra], log_path.open("w"))
+    # a file, not a pipe nobody reads: a full pipe would block the node's logging. SIGINT is
+    # inherited as ignored, as by a background job of a non-interactive shell (nohup ... &):
+    # the node must still stop on SIGINT.
+    process = subprocess.Popen([path, "--ros-args", *extra], stdout=log_path.open("w"),
+                               stderr=subprocess.STDOUT,
+                               preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
     context = rclpy.Context()
     rclpy.init(context=context)
     try:

@@ -34,7 +34,7 @@ from cf_common.cdr import (Command, Snapshot, decode_command, encode_snapshot,
 from cf_common.conversions import sim_time
 from cf_common.publishing import publish
 from cf_common.parameters import declare_plain
-from cf_common.process import interrupt_on_sigterm, run_node
+from cf_common.process import interrupt_on_signals, run_node
 from cf_common.qos import (CLOCK_QOS, CONTROL_QOS, DEPARTURE_QOS, SNAPSHOT_QOS, SNAPSHOT_TOPIC,
                            command_topic, departure_topic, state_topic)
 from cf_common.scenario_parameters import declare_scenario
@@ -310,7 +310,7 @@ class BridgeNode(Node):
 
 def main() -> int:
     def spin() -> None:
-        interrupt_on_sigterm()
+        interrupt_on_signals()
         node = BridgeNode()
         try:
             node.run()

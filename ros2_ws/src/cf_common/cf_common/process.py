@@ -58,13 +58,19 @@ def run_node(make_and_spin: Callable[[], None], name: str, own_signals: bool = F
 
 
 
-def interrupt_on_sigterm() -> None:
-    """Make SIGTERM raise KeyboardInterrupt, as SIGINT does, for ``own_signals`` nodes."""
-    import signal
+def interrupt_on_signals() -> None:
+    """Make SIGINT and SIGTERM raise KeyboardInterrupt, for ``own_signals`` nodes.
+
+    Installed explicitly, not left to Python's default: a process started in the background
+    of a non-interactive shell (``nohup ... &``, some CI runners) inherits SIGINT as
+    *ignored*, and Python then installs no KeyboardInterrupt handler, so the node would
+    never stop on SIGINT.
+    """
 
     def interrupt(signum: int, frame: object) -> None:
         raise KeyboardInterrupt
 
+    signal.signal(signal.SIGINT, interrupt)
     signal.signal(signal.SIGTERM, interrupt)
 
 
@@ -76,14 +82,14 @@ def spin_events(*nodes, until: Callable[[], bool] | None = None) -> None:
     every wake-up, so its cost grows with the number of nodes and entities: a container of
     100 controllers spent ~4 ms per message there). Its ``spin()`` never returns to Python, so signals would not be
     handled; short ``spin_once`` calls do return. Use with ``run_node(own_signals=True)``:
-    SIGINT raises KeyboardInterrupt between callbacks, SIGTERM is made to do the same.
+    SIGINT and SIGTERM raise KeyboardInterrupt between callbacks.
     With ``until``, spinning also ends when it returns True (asked between callbacks) and
     the caller handles signals itself: the recorder turns them into a flag, so a snapshot is
     never half-recorded.
     """
     from rclpy.experimental import EventsExecutor
     if until is None:
-        interrupt_on_sigterm()
+        interrupt_on_signals()
     context = nodes[0].context
     executor = EventsExecutor(context=context)
     for node in nodes:
