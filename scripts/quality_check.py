@@ -9,7 +9,9 @@ the headway, then checks the quality bar of the learning issue and prints/writes
 with PASS/MISS per criterion. Nothing is tuned here: the figures are what the runs give.
 ``--checkpoint PATH`` measures a trained ``bcm_dlrl`` (e.g. ``runs/X/best_policy.pt``) in
 place of the shipped one for its own target headway. The speed column is not part of the
-bar; it shows when good-looking figures come from a crawl (docs/LEARNING.md).
+bar; it shows when good-looking figures come from a crawl (docs/LEARNING.md). Nor is the
+worst pairwise amplification (the bar's string stability is head-to-tail): it shows how
+much a perturbation grows between neighbours before it dies out down the platoon.
 """
 from __future__ import annotations
 
@@ -34,7 +36,7 @@ def figures(summary: dict) -> dict:
     return {"headway": c["headway_mean_s"], "jerk": c["jerk_abs_mean"],
             "unsafe": c["unsafe_ttc_share"], "safety": c["safety_mean"],
             "collisions": summary["collisions"], "head_to_tail": stability.get("head_to_tail"),
-            "speed": c["speed_mean"]}
+            "worst_pairwise": stability.get("worst_pairwise"), "speed": c["speed_mean"]}
 
 
 def fmt(value) -> str:
@@ -70,11 +72,13 @@ def main() -> int:
                                                                 {**values, **own})))
         lines += [f"### {scenario}, target headway {headway} s", "",
                   "| model | headway s | mean abs jerk | TTC<4 share | safety | collisions | "
-                  "head-to-tail | speed m/s |", "|---|---|---|---|---|---|---|---|"]
+                  "head-to-tail | worst pairwise | speed m/s |",
+                  "|---|---|---|---|---|---|---|---|---|"]
         for model, f in results.items():
             lines.append(f"| {model} | {fmt(f['headway'])} | {fmt(f['jerk'])} | "
                          f"{f['unsafe']:.4f} | {fmt(f['safety'])} | {f['collisions']} | "
-                         f"{fmt(f['head_to_tail'])} | {fmt(f['speed'])} |")
+                         f"{fmt(f['head_to_tail'])} | {fmt(f['worst_pairwise'])} | "
+                         f"{fmt(f['speed'])} |")
         lines.append("")
         dl = results.get("bcm_dlrl")
         if dl is None:
