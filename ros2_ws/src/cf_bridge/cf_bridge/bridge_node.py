@@ -156,17 +156,23 @@ class BridgeNode(Node):
         return self._attached
 
     def wait_for_graph(self) -> None:
-        """Wait until every controller and the recorder are matched, or the attach timeout."""
+        """Wait until every controller and the recorder are matched, or the attach timeout.
+
+        Matched to this node's own endpoints (state publisher, command subscription), not
+        merely discovered in the graph: a state published to a subscriber that is known but
+        not yet matched can miss it, and step 0 would then fall back to SUMO's model.
+        """
         deadline = time.monotonic() + self.attach_timeout_s
         while time.monotonic() < deadline:
-            ready = all(self.count_subscribers(state_topic(v)) > 0
-                        and self.count_publishers(command_topic(v)) > 0 for v in self.ids)
+            ready = all(self.state_publishers[v].get_subscription_count() > 0
+                        and self.command_subscriptions[v].get_publisher_count() > 0
+                        for v in self.ids)
             recorder = (not self.wait_for_recorder
                         or self.snapshot_publisher.get_subscription_count() > 0)
             if ready and recorder:
                 return
             self.executor_.spin_once(timeout_sec=0.02)
-        missing = [v for v in self.ids if self.count_publishers(command_topic(v)) == 0]
+        missing = [v for v in self.ids if self.command_subscriptions[v].get_publisher_count() == 0]
         self.get_logger().warning(f"starting without controllers for: {', '.join(missing)}"
                                   if missing else "starting without a recorder")
 
