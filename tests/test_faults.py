@@ -17,8 +17,8 @@ from cf_common.graph_runner import (GraphOptions, cpu_seconds, executable,  # no
 from cf_common.qos import CONTROL_QOS, FIGURES_TOPIC  # noqa: E402
 from cf_msgs.msg import AccelCommand, VehicleState  # noqa: E402
 from policies.experiment import make_experiment, run_direct  # noqa: E402
-from test_graph import (FIGURE_KEYS, read_bag, start, start_long_platoon,  # noqa: E402
-                        stop_all, wait_for_message, wait_for_sim_time)
+from test_graph import (FIGURE_KEYS, exit_codes_after_sigint, read_bag, start,  # noqa: E402
+                        start_long_platoon, stop_all, wait_for_message, wait_for_sim_time)
 
 
 class FakeController:
@@ -156,18 +156,8 @@ def test_controllers_and_recorder_idle_and_exit_cleanly_when_the_bridge_dies(tmp
         used = [cpu_seconds(p.pid) - b for p, b in zip(others, before)]
         assert all(u < 0.2 for u in used), used   # waiting, not spinning
         assert all(p.poll() is None for p in others)
-        for process in others:
-            process.send_signal(signal.SIGINT)
-        deadline = time.monotonic() + 10
-        while time.monotonic() < deadline and any(p.poll() is None for p in others):
-            time.sleep(0.1)
-        hung = [p for p in others if p.poll() is None]
-        for process in hung:   # their Python stacks go to the log (cf_common.process)
-            process.send_signal(signal.SIGUSR1)
-        time.sleep(1.0 if hung else 0.0)
-        assert not hung, (f"no exit within 10 s of SIGINT: {[p.args[0] for p in hung]}; log: "
-                          + (tmp_path / "graph.log").read_text()[-6000:])
-        assert [p.returncode for p in others] == [0, 0, 0]
+        codes = exit_codes_after_sigint(others)
+        assert codes == [0, 0, 0], f"{codes}; log: {(tmp_path / 'graph.log').read_text()[-6000:]}"
     finally:
         stop_all([bridge, *others])
     summary = json.loads((tmp_path / "summary.json").read_text())

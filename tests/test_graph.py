@@ -87,6 +87,24 @@ def start(command, log):
     return subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT)
 
 
+def exit_codes_after_sigint(processes, grace_s=10.0):
+    """SIGINT each process and wait up to ``grace_s`` for all; a process still running then
+    gets SIGUSR1 (its Python stacks go to its log, cf_common.process) and SIGKILL, and its
+    code is reported as "hung". Nothing is left running into the next test."""
+    for process in processes:
+        process.send_signal(signal.SIGINT)
+    deadline = time.monotonic() + grace_s
+    while time.monotonic() < deadline and any(p.poll() is None for p in processes):
+        time.sleep(0.1)
+    hung = [p for p in processes if p.poll() is None]
+    for process in hung:
+        process.send_signal(signal.SIGUSR1)
+    time.sleep(1.0 if hung else 0.0)
+    for process in hung:
+        stop_process(process, 0.0)
+    return ["hung" if p in hung else p.returncode for p in processes]
+
+
 def stop_all(processes, grace_s=10.0):
     """SIGINT every process still running; SIGKILL what does not exit in time."""
     for process in processes:
@@ -213,15 +231,8 @@ def test_each_executable_starts_and_answers(package, name, extra, tmp_path):
         probe.destroy_node()
     finally:
         rclpy.shutdown(context=context)
-        process.send_signal(signal.SIGINT)
-        try:
-            code = process.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            process.send_signal(signal.SIGUSR1)   # its Python stacks go to the log
-            time.sleep(1.0)
-            stop_process(process, 0.0)   # never leave it running into the next test
-            code = "no exit within 10 s of SIGINT"
-    assert code == 0, f"{name}: {code}; log: {log_path.read_text()[-2000:]}"
+        codes = exit_codes_after_sigint([process])
+    assert codes == [0], f"{name}: {codes}; log: {log_path.read_text()[-2000:]}"
 
 
 def test_node_configuration_error_is_one_line_exit_2():

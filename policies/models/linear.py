@@ -36,8 +36,8 @@ class LinearParameters:
     respect_speed_limit: bool = parameter(True, "cap the command by k_v (v_t - v)")
     ttc_guard: float = parameter(0.0, "tau of the TTC guard: brake harder while TTC < tau "
                                  "(s; 0 = off)", minimum=0.0, maximum=20.0)
-    guard_gain: float = parameter(0.0, "k_g of the TTC guard, on the closing speed above "
-                                  "gap / tau (1/s)", minimum=0.0, maximum=10.0)
+    guard_gain: float = parameter(0.0, "k_g of the TTC guard: extra -k_g closing "
+                                  "(1 - TTC/tau)^2 (1/s)", minimum=0.0, maximum=10.0)
 
 
 def free_road_accel(obs: Observation, p: LinearParameters) -> float:
@@ -61,11 +61,10 @@ def ttc_guard_accel(obs: Observation, p: LinearParameters) -> float:
     """-k_g closing (1 - TTC / tau)^2 while TTC < tau, else 0 (closing = v - v_lead)."""
     if p.ttc_guard <= 0.0 or p.guard_gain <= 0.0:
         return 0.0
-    closing = -obs.leader_relative_speed
-    ttc = time_to_collision(obs.leader_gap, obs.speed, obs.speed - closing)
+    ttc = time_to_collision(obs.leader_gap, obs.speed, obs.leader_speed)
     if ttc >= p.ttc_guard:
         return 0.0
-    return -p.guard_gain * closing * (1.0 - ttc / p.ttc_guard) ** 2
+    return p.guard_gain * obs.leader_relative_speed * (1.0 - ttc / p.ttc_guard) ** 2
 
 
 def _guarded_and_capped(value: float, obs: Observation, p: LinearParameters) -> float:
