@@ -269,8 +269,12 @@ def test_swap_script_changes_a_running_graph(tmp_path):
             run.wait()
     assert run.returncode == 0, output
     timeline = json.loads(summary_path.read_text())["controller_timeline"]
-    changes = [(e["vehicle"], e["controller"]) for e in timeline if e["step"] > 0]
-    assert sorted(changes) == [("av_0", "bcm"), ("av_1", "bcm")]
+    # Realtime mode does not wait for commands, so the first step(s) may be SUMO-driven
+    # (fallback steps are not in the timeline): compare each vehicle's sequence of models.
+    sequences = {v: [e["controller"] for e in timeline if e["vehicle"] == v]
+                 for v in ("av_0", "av_1")}
+    assert sequences == {"av_0": ["idm", "bcm"], "av_1": ["idm", "bcm"]}, timeline
+    assert all(e["step"] > 100 for e in timeline if e["controller"] == "bcm")
 
 
 @pytest.fixture(scope="module")
