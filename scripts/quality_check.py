@@ -7,8 +7,9 @@ Runs (in-process, seed 0) ring_ramps at 1.26 s and the bang-bang platoon at 1.26
 0.8 s with idm, gipps, bcm, cfm and every learned model that has a shipped checkpoint for
 the headway, then checks the quality bar of the learning issue and prints/writes a table
 with PASS/MISS per criterion. Nothing is tuned here: the figures are what the runs give.
-``--checkpoint PATH`` measures a trained ``bcm_dlrl`` (e.g. ``runs/X/best_policy.pt``) in
-place of the shipped one for its own target headway. The speed column is not part of the
+``--checkpoint PATH`` measures a trained policy (e.g. ``runs/X/best_policy.pt``; any of
+cfm_clrl, bcm_clrl, bcm_dlrl, as its metadata says) in place of the shipped one of its agent
+for its own target headway. The speed column is not part of the
 bar; it shows when good-looking figures come from a crawl (docs/LEARNING.md). Nor is the
 worst pairwise amplification (the bar's string stability is head-to-tail): it shows how
 much a perturbation grows between neighbours before it dies out down the platoon.
@@ -22,7 +23,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from policies.experiment import make_experiment, run_direct
-from policies.models.rl import RLParameters, resolve_policy, shipped_models
+from policies.learning.policy import load_policy
+from policies.models.rl import LEARNED_MODELS, shipped_models
 from sumo_bridge.parameters import ParameterError
 
 CLASSICAL = ("idm", "gipps", "bcm", "cfm")
@@ -49,12 +51,17 @@ def main() -> int:
     parser.add_argument("--steps", type=int, default=3600)
     parser.add_argument("--out", default=None, help="also write the Markdown here")
     parser.add_argument("--checkpoint", action="append", default=[], metavar="PATH",
-                        help="a bcm_dlrl checkpoint to measure instead of the shipped one "
-                        "for its target headway (repeatable)")
+                        help="a trained policy to measure instead of the shipped one of its "
+                        "agent for its target headway (repeatable)")
     args = parser.parse_args()
-    try:  # resolve_policy refuses a file that is not a bcm_dlrl checkpoint
-        candidates = {resolve_policy("bcm_dlrl", RLParameters(checkpoint=path))
-                      .metadata["target_headway"]: path for path in args.checkpoint}
+    try:
+        candidates = {}  # (agent, target headway) -> checkpoint path
+        for path in args.checkpoint:
+            metadata = load_policy(path).metadata
+            agent = metadata["agent"]["name"]
+            if agent not in LEARNED_MODELS:
+                raise ParameterError(f"checkpoint {path}: unknown agent '{agent}'")
+            candidates[(agent, metadata["target_headway"])] = path
     except ParameterError as error:
         print(f"quality_check.py: error: {error}", file=sys.stderr)
         return 2
@@ -65,9 +72,11 @@ def main() -> int:
     for scenario, headway, extra in CASES:
         values = {"steps": args.steps, "target_headway": headway, **extra}
         results = {}
-        for model in (*CLASSICAL, *shipped_models(headway)):
-            own = {"bcm_dlrl.checkpoint": candidates[headway]} \
-                if model == "bcm_dlrl" and headway in candidates else {}
+        learned = sorted({*shipped_models(headway), *(a for a, h in candidates if h == headway)},
+                         key=LEARNED_MODELS.index)
+        for model in (*CLASSICAL, *learned):
+            own = ({f"{model}.checkpoint": candidates[(model, headway)]}
+                   if (model, headway) in candidates else {})
             results[model] = figures(run_direct(make_experiment(scenario, model,
                                                                 {**values, **own})))
         lines += [f"### {scenario}, target headway {headway} s", "",
