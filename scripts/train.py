@@ -71,9 +71,10 @@ def main() -> int:
     parser.add_argument("--init-replay", action="store_true",
                         help="with --init-from: also start from that run's replay buffer")
     parser.add_argument("--platoon-share", type=float, default=0.0, metavar="P",
-                        help="bcm_dlrl: drive this share of the episodes on a 10-vehicle "
-                        "platoon behind a leader with a random sinusoidal speed profile "
-                        "(never the bang-bang test profile); 0: the paper's ring_ramps only")
+                        help="drive this share of the episodes on a platoon (10 followers; "
+                        "a centralized agent: as many as it controls in --scenario) behind a "
+                        "leader with a random sinusoidal speed profile (never the bang-bang "
+                        "test profile); 0: the paper's ring_ramps only")
     parser.add_argument("--comfort-weight", type=float, default=1.0,
                         help="weight of the reward's comfort term -jerk^2/3600 (eq. 15; 1: "
                              "the paper's unit weights)")
@@ -98,6 +99,10 @@ def main() -> int:
     parser.add_argument("--critic-warmup", type=int, default=ImitationConfig.critic_updates,
                         metavar="N", help="critic-only updates on the demonstrations "
                         "after cloning")
+    parser.add_argument("--clone-epochs", type=int, default=ImitationConfig.epochs,
+                        metavar="N", help="passes of the behaviour-cloning fit over the "
+                        "demonstrations (a centralized agent has one joint sample per step, "
+                        "so it gets fewer gradient steps per pass)")
     parser.add_argument("--imitation-weight", type=float, default=0.0, metavar="W",
                         help="with --imitate: keep the actor near the demonstrator during RL "
                              "(TD3+BC's term, W = 1/alpha; 0.4 is its published alpha 2.5; 0: "
@@ -121,8 +126,6 @@ def main() -> int:
             raise ParameterError("--actor-lr must be in (0, 1)")
         if not 0.0 <= args.platoon_share <= 1.0:
             raise ParameterError("--platoon-share must be in [0, 1]")
-        if args.platoon_share and AGENTS[args.agent].centralized:
-            raise ParameterError("--platoon-share needs a decentralized agent (bcm_dlrl)")
         if args.init_replay and not args.init_from:
             raise ParameterError("--init-replay needs --init-from RUN")
         if not 0.0 <= args.comfort_weight <= 1e5:
@@ -136,13 +139,14 @@ def main() -> int:
             if args.init_from:
                 raise ParameterError("--imitate starts a run afresh: it cannot be combined "
                                      "with --init-from")
-            if args.imitate_episodes < 1 or args.critic_warmup < 0:
-                raise ParameterError("--imitate-episodes must be at least 1 and "
-                                     "--critic-warmup non-negative")
+            if args.imitate_episodes < 1 or args.clone_epochs < 1 or args.critic_warmup < 0:
+                raise ParameterError("--imitate-episodes and --clone-epochs must be at least 1 "
+                                     "and --critic-warmup non-negative")
             imitated = parse_assignments(args.imitate_params)
             make_demonstrator(args.imitate, imitated, args.target_headway)  # refuses others
             imitation = ImitationConfig(model=args.imitate, parameters=imitated,
                                         episodes=args.imitate_episodes,
+                                        epochs=args.clone_epochs,
                                         critic_updates=args.critic_warmup)
         elif args.imitate_params or args.imitation_weight:
             raise ParameterError("--imitate-param and --imitation-weight need --imitate MODEL")

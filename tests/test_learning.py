@@ -104,8 +104,11 @@ def test_training_mixed_with_random_sine_platoons_is_reproducible(tmp_path):
     strip = lambda rows: [{k: v for k, v in r.items() if k != "wall_s"} for r in rows]  # noqa: E731
     assert strip(first) == strip(second)
     assert {row["scenario"] for row in first} == {"ring", "platoon"}
-    with pytest.raises(ValueError, match="decentralized"):
-        Trainer(TrainConfig(**{**config("c").__dict__, "agent": "bcm_clrl"}))
+    # A centralized agent trains on a platoon of as many followers as its joint observation.
+    central = Trainer(TrainConfig(**{**config("c").__dict__, "agent": "bcm_clrl",
+                                     "scenario_values": {"num_controlled": 3}}))
+    assert central.agents == 3 and central.platoon.parameters.num_controlled == 3
+    assert {row["scenario"] for row in central.train()} == {"ring", "platoon"}
     # Checkpoint selection scores both kinds of driving: the road and a fixed sine platoon.
     trainer = Trainer(config("d"))
     row = trainer.evaluate()

@@ -68,7 +68,8 @@ class TrainConfig:
     scenario_values: dict = field(default_factory=dict)
     init_from: str = ""             # start from another run's networks (its resume.pt)
     init_replay: bool = False       # ... and its replay buffer (the critics' data)
-    platoon_share: float = 0.0      # DL: share of episodes on a platoon, random sine leader
+    platoon_share: float = 0.0      # share of episodes on a platoon, random sine leader (CL:
+                                    # with as many followers as the training scenario controls)
     comfort_weight: float = 1.0     # reward: weight of eq. 15's comfort term (1: paper's)
     jerk_penalty: float = 0.0       # reward: minus this per m/s^3 of |jerk| (0: paper's)
     imitation: ImitationConfig = field(default_factory=ImitationConfig)  # warm start (off)
@@ -147,11 +148,10 @@ class Trainer:
                                    self.action_size)
         self.platoon: CarFollowingEnv | None = None
         if config.platoon_share > 0.0:
-            if self.kind.centralized:
-                raise ValueError("platoon_share needs a decentralized agent: a centralized "
-                                 "one is sized to its training scenario")
             shared = {k: v for k, v in config.scenario_values.items()
                       if k in PLATOON_SHARES}
+            if self.kind.centralized:  # its joint observation is sized to the training scenario
+                shared["num_controlled"] = self.agents
             self.platoon = CarFollowingEnv(
                 "platoon", {**shared, "steps": config.steps,
                             "target_headway": config.target_headway, "leader_profile": "sine"},
