@@ -211,6 +211,27 @@ def test_checkpoint_round_trip_and_registry(tmp_path):
         make_controller("bcm_clrl", {"checkpoint": str(path)})
 
 
+def test_every_committed_checkpoint_loads_and_says_how_it_was_made():
+    """Each file in policies/checkpoints loads safely and records its command and commit;
+    the registry's default for (agent, T) is <agent>_h<T>.pt, never another file."""
+    from policies.models.rl import CHECKPOINT_DIR, LEARNED_MODELS, resolve_policy, RLParameters
+    files = sorted(CHECKPOINT_DIR.glob("*.pt"))
+    assert len(files) >= 6
+    for path in files:
+        metadata = load_policy(path).metadata
+        assert metadata["agent"]["name"] in LEARNED_MODELS, path.name
+        assert metadata["command"].startswith("scripts/train.py "), path.name
+        assert len(metadata["git_commit"]) == 40, path.name
+        assert f"--target-headway {metadata['target_headway']}" in metadata["command"], path.name
+    for agent in LEARNED_MODELS:
+        for headway in (0.8, 1.26):
+            chosen = resolve_policy(agent, RLParameters(time_headway=headway))
+            assert chosen.metadata["target_headway"] == headway
+            # the default centralized agents are the paper's recipe, trained without a warm
+            # start; the warm-started ones are opt-in (docs/LEARNING.md says why)
+            assert "--imitate" not in chosen.metadata["command"] or agent == "bcm_dlrl"
+
+
 def test_resume_continues_the_same_run(tmp_path):
     config = small_config(tmp_path, name="straight")
     straight = Trainer(TrainConfig(**{**config.__dict__, "episodes": 3})).train()
