@@ -4,7 +4,9 @@ Computes the same figures as the direct path (``policies.episode_metrics``) from
 snapshots, publishes running figures on ``/recorder/figures`` (JSON in std_msgs/String,
 once per simulated second), records ``/clock``, the snapshot and every vehicle's state and
 command topics into a rosbag2 MCAP bag (``bag_path``), and writes the summary JSON
-(``summary_path``, ``mode: ros``) when the last step arrives or on SIGINT/SIGTERM.
+(``summary_path``, ``mode: ros``) when the last step is in or on SIGINT/SIGTERM. After the
+last snapshot it keeps recording until the recorded topics are quiet (``FINAL_QUIET_S``):
+the last step's command, from another writer, can arrive after it.
 """
 from __future__ import annotations
 
@@ -28,6 +30,12 @@ from cf_common.qos import (FIGURES_TOPIC, RECORD_QOS, SNAPSHOT_QOS, SNAPSHOT_TOP
                            command_topic, state_topic)
 from cf_common.scenario_parameters import declare_scenario
 from cf_msgs.msg import AccelCommand, TrafficSnapshot, VehicleState
+
+# After the last snapshot, the last step's states and commands may still be on their way:
+# they come from other writers than the snapshot, and DDS orders samples only per writer.
+# The bag is closed once the recorded topics have been quiet this long (or at the latest).
+FINAL_QUIET_S = 0.25
+FINAL_MAX_WAIT_S = 3.0
 from policies.experiment import (build_summary, make_experiment, new_metrics,
                                  parse_controller_assignment)
 from policies.registry import MODELS
@@ -77,6 +85,9 @@ class RecorderNode(Node):
         self.first_unix: float | None = None
         self.last_wall = 0.0
         self.finished = False
+        self.last_recorded_at = time.monotonic()  # wall time of the last message recorded
+        self.final_started_at = 0.0                # ... and of the last snapshot's arrival
+        self.final_timer = None
         self.bag = None
         self.recorded_subscriptions = []
         if self.bag_path:
@@ -126,9 +137,18 @@ class RecorderNode(Node):
 
     def _recorder(self, topic: str):
         def write(data: bytes) -> None:
-            if self.bag is not None:
+            if self.bag is not None and not self.finished:
                 self.bag.write(topic, time.time_ns(), data)
+                self.last_recorded_at = time.monotonic()
         return write
+
+    def _finish_when_quiet(self) -> None:
+        """After the last snapshot: close once the recorded topics are quiet (FINAL_QUIET_S)."""
+        now = time.monotonic()
+        if (now - self.last_recorded_at >= FINAL_QUIET_S
+                or now - self.final_started_at >= FINAL_MAX_WAIT_S):
+            self.final_timer.cancel()
+            self.finish()
 
     def _on_snapshot(self, data: bytes) -> None:
         if self.finished:
@@ -165,8 +185,14 @@ class RecorderNode(Node):
             figures = self.metrics.summary()["controlled"]
             figures["step"] = message.step
             publish(self.figures_publisher, String(data=json.dumps(figures)), self.get_logger())
-        if message.step + 1 >= self.scenario.steps:
-            self.finish()
+        if message.step + 1 >= self.scenario.steps and self.final_timer is None:
+            if self.bag is None:
+                self.finish()
+                return
+            self.final_started_at = self.last_recorded_at = time.monotonic()
+            self.final_timer = self.create_timer(
+                0.05, self._finish_when_quiet,
+                clock=rclpy.clock.Clock(clock_type=rclpy.clock.ClockType.STEADY_TIME))
 
     def finish(self) -> None:
         """Close the bag and write the summary (once)."""
