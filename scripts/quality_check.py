@@ -12,7 +12,10 @@ cfm_clrl, bcm_clrl, bcm_dlrl, as its metadata says) in place of the shipped one 
 for its own target headway. The speed column is not part of the
 bar; it shows when good-looking figures come from a crawl (docs/LEARNING.md). Nor is the
 worst pairwise amplification (the bar's string stability is head-to-tail): it shows how
-much a perturbation grows between neighbours before it dies out down the platoon.
+much a perturbation grows between neighbours before it dies out down the platoon. In the
+platoon the mean |jerk| is split into the first follower's (av_0, behind the bang-bang
+leader) and the other followers' (pooled): most of it is the first follower's, so the bar's
+jerk comparisons mostly measure how fast the rest of the platoon damps the leader's steps.
 """
 from __future__ import annotations
 
@@ -35,7 +38,14 @@ CASES = (("ring_ramps", 1.26, {}), ("platoon", 1.26, {"leader_profile": "bangban
 def figures(summary: dict) -> dict:
     c = summary["controlled"]
     stability = summary.get("string_stability") or {}
-    return {"headway": c["headway_mean_s"], "jerk": c["jerk_abs_mean"],
+    followers = [summary["vehicles"][v] for v in sorted(summary["vehicles"])
+                 if v.startswith("av_")] if stability else []
+    first, rest = (followers[0], followers[1:]) if followers else (None, [])
+    rest_samples = sum(f["samples"] for f in rest)
+    return {"first_jerk": first["jerk_abs_mean"] if first else None,
+            "rest_jerk": (sum(f["jerk_abs_mean"] * f["samples"] for f in rest) / rest_samples
+                          if rest_samples else None),
+            "headway": c["headway_mean_s"], "jerk": c["jerk_abs_mean"],
             "unsafe": c["unsafe_ttc_share"], "safety": c["safety_mean"],
             "collisions": summary["collisions"], "head_to_tail": stability.get("head_to_tail"),
             "worst_pairwise": stability.get("worst_pairwise"), "speed": c["speed_mean"]}
@@ -80,11 +90,13 @@ def main() -> int:
             results[model] = figures(run_direct(make_experiment(scenario, model,
                                                                 {**values, **own})))
         lines += [f"### {scenario}, target headway {headway} s", "",
-                  "| model | headway s | mean abs jerk | TTC<4 share | safety | collisions | "
-                  "head-to-tail | worst pairwise | speed m/s |",
-                  "|---|---|---|---|---|---|---|---|---|"]
+                  "| model | headway s | mean abs jerk | first follower's jerk | the others' "
+                  "jerk | TTC<4 share | safety | collisions | head-to-tail | worst pairwise | "
+                  "speed m/s |",
+                  "|---" * 11 + "|"]
         for model, f in results.items():
             lines.append(f"| {model} | {fmt(f['headway'])} | {fmt(f['jerk'])} | "
+                         f"{fmt(f['first_jerk'])} | {fmt(f['rest_jerk'])} | "
                          f"{f['unsafe']:.4f} | {fmt(f['safety'])} | {f['collisions']} | "
                          f"{fmt(f['head_to_tail'])} | {fmt(f['worst_pairwise'])} | "
                          f"{fmt(f['speed'])} |")
