@@ -139,6 +139,22 @@ def test_slow_controller_answers_are_never_applied_to_a_later_step(tmp_path):
             assert commanded == pytest.approx(0.01 * snapshot.step)
 
 
+def test_a_command_arriving_after_the_last_snapshot_is_still_in_the_bag(tmp_path):
+    """The last step's messages come from other writers than the snapshot and may arrive
+    after it; the recorder keeps the bag open until its topics are quiet."""
+    steps = 40
+
+    def answer(fake, step):
+        fake.send(step, 0.1)
+        if step == steps - 1:  # a second answer, 0.1 s after the bridge's last snapshot
+            fake.delayed.append((time.monotonic() + 0.1, step, 0.2))
+    summary, bag = run_with_fake_controller(tmp_path, steps, 1.0, answer)
+    assert summary["steps_recorded"] == steps
+    commands = [(c.step, c.accel) for c in read_bag(bag)["/vehicles/av_0/cmd_accel"]]
+    assert [step for step, _ in commands] == [*range(steps), steps - 1]
+    assert commands[-1][1] == pytest.approx(0.2)
+
+
 def test_controllers_and_recorder_idle_and_exit_cleanly_when_the_bridge_dies(tmp_path):
     recorder, controllers, bridge_command, log = start_long_platoon(
         tmp_path, f"summary_path:={tmp_path / 'summary.json'}")
