@@ -76,6 +76,18 @@ def test_bcm_switches_to_equation_11_without_follower():
     assert cfm_accel(obs(), p) == pytest.approx(expected, abs=1e-12)  # CFM ignores follower
 
 
+def test_bcm_bilateral_weight_mixes_equations_10_and_11():
+    base = dict(gap_gain=0.2, speed_gain=0.8, time_headway=1.26, respect_speed_limit=False)
+    bilateral = 0.2 * 5.0 + 0.8 * (-3.0)                  # eq. 10, as above
+    unilateral = 0.2 * (30.0 - 20.0 * 1.26) + 0.8 * (-2.0)  # eq. 11
+    mixed = LinearParameters(**base, bilateral_weight=0.25)
+    assert bcm_accel(obs(), mixed) == pytest.approx(0.25 * bilateral + 0.75 * unilateral,
+                                                    abs=1e-12)
+    assert bcm_accel(obs(), LinearParameters(**base, bilateral_weight=0.0)) == pytest.approx(
+        cfm_accel(obs(), LinearParameters(**base)), abs=1e-12)
+    assert cfm_accel(obs(), mixed) == cfm_accel(obs(), LinearParameters(**base))
+
+
 def test_linear_models_capped_by_speed_limit():
     p = LinearParameters(gap_gain=0.2, speed_gain=0.8, time_headway=1.26)
     far = obs(leader_gap=200.0, leader_relative_speed=0.0, speed=27.0)

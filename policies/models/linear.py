@@ -6,6 +6,9 @@ a = k_d (s_lead - s_follow) + k_v (r_lead - r_follow) (eq. 10). Without a leader
 to the target speed, a = k_v (v_t - v); with ``respect_speed_limit`` the car-following law is
 also capped by that speed term, so no vehicle is pushed above the limit.
 
+Optional mix (beyond the paper): ``bilateral_weight`` w < 1 makes BCM with a follower
+w * eq. 10 + (1 - w) * eq. 11, so it also holds the desired gap v T (w = 1: the paper's BCM).
+
 Optional TTC guard (beyond the paper, off by default): with ``ttc_guard`` tau > 0 and
 ``guard_gain`` k_g > 0, a vehicle whose TTC to its leader is below tau gets an extra
 -k_g closing (1 - TTC / tau)^2 (closing = v - v_lead). It starts at zero with zero slope at
@@ -38,6 +41,9 @@ class LinearParameters:
                                  "(s; 0 = off)", minimum=0.0, maximum=20.0)
     guard_gain: float = parameter(0.0, "k_g of the TTC guard: extra -k_g closing "
                                   "(1 - TTC/tau)^2 (1/s)", minimum=0.0, maximum=10.0)
+    bilateral_weight: float = parameter(1.0, "BCM with a follower: weight of eq. 10 against "
+                                        "eq. 11 (1 = the paper's BCM; CFM ignores it)",
+                                        minimum=0.0, maximum=1.0)
 
 
 def free_road_accel(obs: Observation, p: LinearParameters) -> float:
@@ -85,4 +91,8 @@ def bcm_accel(obs: Observation, p: LinearParameters) -> float:
         return free_road_accel(obs, p)
     if not obs.has_follower:
         return _guarded_and_capped(unilateral_accel(obs, p), obs, p)
-    return _guarded_and_capped(bilateral_accel(obs, p), obs, p)
+    weight = p.bilateral_weight
+    value = weight * bilateral_accel(obs, p)
+    if weight < 1.0:
+        value += (1.0 - weight) * unilateral_accel(obs, p)
+    return _guarded_and_capped(value, obs, p)
