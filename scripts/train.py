@@ -148,8 +148,10 @@ def main() -> int:
                                         episodes=args.imitate_episodes,
                                         epochs=args.clone_epochs,
                                         critic_updates=args.critic_warmup)
-        elif args.imitate_params or args.imitation_weight:
-            raise ParameterError("--imitate-param and --imitation-weight need --imitate MODEL")
+        elif args.imitate_params or args.imitation_weight or (
+                args.clone_epochs != ImitationConfig.epochs):
+            raise ParameterError("--imitate-param, --imitation-weight and --clone-epochs need "
+                                 "--imitate MODEL")
         if not 0.0 <= args.imitation_weight <= 100.0:
             raise ParameterError("--imitation-weight must be in [0, 100]")
         if args.select_safer_than:

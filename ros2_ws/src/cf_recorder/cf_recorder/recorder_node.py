@@ -30,16 +30,16 @@ from cf_common.qos import (FIGURES_TOPIC, RECORD_QOS, SNAPSHOT_QOS, SNAPSHOT_TOP
                            command_topic, state_topic)
 from cf_common.scenario_parameters import declare_scenario
 from cf_msgs.msg import AccelCommand, TrafficSnapshot, VehicleState
+from policies.experiment import (build_summary, make_experiment, new_metrics,
+                                 parse_controller_assignment)
+from policies.registry import MODELS
+from sumo_bridge.scenarios import build_scenario
 
 # After the last snapshot, the last step's states and commands may still be on their way:
 # they come from other writers than the snapshot, and DDS orders samples only per writer.
 # The bag is closed once the recorded topics have been quiet this long (or at the latest).
 FINAL_QUIET_S = 0.25
 FINAL_MAX_WAIT_S = 3.0
-from policies.experiment import (build_summary, make_experiment, new_metrics,
-                                 parse_controller_assignment)
-from policies.registry import MODELS
-from sumo_bridge.scenarios import build_scenario
 
 
 class RecorderNode(Node):
