@@ -209,6 +209,9 @@ def test_checkpoint_round_trip_and_registry(tmp_path):
     assert math.isfinite(value) and abs(value) <= 3.0
     with pytest.raises(ParameterError, match="is a bcm_dlrl policy, not bcm_clrl"):
         make_controller("bcm_clrl", {"checkpoint": str(path)})
+    with pytest.warns(UserWarning, match="trained for target headway 1.26 s; this scenario's "
+                      "is 0.80 s"):
+        make_controller("bcm_dlrl", {"checkpoint": str(path)}, target_headway=0.8)
 
 
 def test_every_committed_checkpoint_loads_and_says_how_it_was_made():

@@ -13,6 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Mapping, Sequence
+import warnings
 
 import numpy as np
 
@@ -53,13 +54,20 @@ def shipped_models(time_headway: float) -> list[str]:
 
 
 def resolve_policy(agent: str, parameters: RLParameters) -> LoadedPolicy:
-    """Load the policy the parameters name, checking it is of the right agent."""
+    """Load the policy the parameters name, checking it is of the right agent; warn when a
+    named checkpoint was trained for another target headway than ``time_headway`` (allowed:
+    the physics are the same, only the target differs, but it is easy to do by mistake)."""
     path = Path(parameters.checkpoint) if parameters.checkpoint else shipped_checkpoint(
         agent, parameters.time_headway)
     policy = load_policy(path)
     trained_as = policy.metadata["agent"]["name"]
     if trained_as != agent:
         raise ParameterError(f"checkpoint {path.name} is a {trained_as} policy, not {agent}")
+    trained_for = policy.metadata.get("target_headway")
+    if trained_for is not None and abs(trained_for - parameters.time_headway) > 1e-6:
+        warnings.warn(f"checkpoint {path.name} was trained for target headway "
+                      f"{trained_for:.2f} s; this scenario's is {parameters.time_headway:.2f} s",
+                      stacklevel=2)
     return policy
 
 
