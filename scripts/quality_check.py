@@ -38,9 +38,9 @@ CASES = (("ring_ramps", 1.26, {}), ("platoon", 1.26, {"leader_profile": "bangban
 def figures(summary: dict) -> dict:
     c = summary["controlled"]
     stability = summary.get("string_stability") or {}
-    followers = [summary["vehicles"][v] for v in sorted(summary["vehicles"])
-                 if v.startswith("av_")] if stability else []
-    first, rest = (followers[0], followers[1:]) if followers else (None, [])
+    vehicles = summary["vehicles"]
+    first = vehicles["av_0"] if stability else None  # a platoon: av_0 follows the leader
+    rest = [f for v, f in vehicles.items() if v.startswith("av_") and v != "av_0"] if first else []
     rest_samples = sum(f["samples"] for f in rest)
     return {"first_jerk": first["jerk_abs_mean"] if first else None,
             "rest_jerk": (sum(f["jerk_abs_mean"] * f["samples"] for f in rest) / rest_samples

@@ -96,8 +96,9 @@ def test_bringup_params_files_drive_the_direct_run(scenario):
     (["--imitate", "nope"], "unknown model 'nope'"),
     (["--imitate", "sumo"], "cannot imitate sumo: imitation needs a classical model"),
     (["--imitate", "cfm", "--imitate-param", "gap_gain:=-1"], "below the minimum"),
-    (["--imitate-param", "gap_gain:=1"], "--clone-epochs need --imitate MODEL"),
-    (["--clone-epochs", "100"], "--clone-epochs need --imitate MODEL"),
+    (["--imitate-param", "gap_gain:=1"],
+     "--imitate-param, --imitation-weight and --clone-epochs need --imitate MODEL"),
+    (["--clone-epochs", "100"], "--imitate-param, --imitation-weight and --clone-epochs need --imitate MODEL"),
     (["--imitate", "cfm", "--clone-epochs", "0"], "--clone-epochs must be at least 1"),
 ])
 def test_train_bad_input_one_line_exit_2(tmp_path, args, message):
