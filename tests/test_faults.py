@@ -36,12 +36,15 @@ class FakeController:
         self.executor.add_node(self.node)
         self.answer = answer
         self.delayed = []
+        self.episode_id = 0  # the bridge's, from its states
 
-    def send(self, step, accel, vehicle="av_0"):
-        self.publisher.publish(AccelCommand(step=step, vehicle_id=vehicle, accel=accel,
-                                            controller="fake"))
+    def send(self, step, accel, vehicle="av_0", episode_id=None):
+        self.publisher.publish(AccelCommand(
+            step=step, episode_id=self.episode_id if episode_id is None else episode_id,
+            vehicle_id=vehicle, accel=accel, controller="fake"))
 
     def on_state(self, message):
+        self.episode_id = message.episode_id
         self.answer(self, message.step)
 
     def spin_until(self, process, timeout=120.0):
@@ -66,9 +69,8 @@ def graph_without_controllers(tmp_path, steps, timeout):
     common = ["--ros-args", "--params-file", str(params)]
     log = open(tmp_path / "graph.log", "w")
     summary, bag = tmp_path / "summary.json", tmp_path / "bag"
-    recorder = start([executable("cf_recorder", "recorder_node"), *common, "-p",
-                      "controller:=idm", "-p", f"summary_path:={summary}", "-p",
-                      f"bag_path:={bag}"], log)
+    recorder = start([executable("cf_recorder", "recorder_node"), *common,
+                      "-p", f"summary_path:={summary}", "-p", f"bag_path:={bag}"], log)
     return common, log, recorder, summary, bag
 
 

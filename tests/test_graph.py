@@ -152,7 +152,7 @@ def test_killed_controller_falls_back_and_a_restarted_one_reattaches(tmp_path):
     bag = tmp_path / "bag"
     log = open(tmp_path / "graph.log", "w")
     processes = [start([executable("cf_recorder", "recorder_node"), *common,
-                        "-p", "controller:=idm", "-p", f"summary_path:={summary_path}",
+                        "-p", f"summary_path:={summary_path}",
                         "-p", f"bag_path:={bag}"], log)]
 
     def controller(vehicle_id):

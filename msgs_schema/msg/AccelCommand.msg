@@ -3,6 +3,9 @@
 
 builtin_interfaces/Time stamp   # sim time of the state this command answers
 uint64 step                     # step number of the VehicleState this answers (echoed)
+uint64 episode_id               # episode_id of the VehicleState this answers (echoed): the
+                                # bridge rejects a command of another episode (another graph,
+                                # a replayed bag, a hand-published message)
 string vehicle_id               # vehicle this command is for; must match the topic
 float64 accel                   # requested acceleration (m/s^2); the bridge clips it to the
                                 # vehicle's actuator limits and rejects non-finite values

@@ -5,6 +5,7 @@
 
 builtin_interfaces/Time stamp          # sim time of step `step`
 uint64 step                            # step number k
+uint64 episode_id                      # the bridge's episode (one graph run)
 float64 dt                             # step length (s)
 
 VehicleState[] vehicles                # all vehicles, humans included, at step k
@@ -21,6 +22,8 @@ uint32 rejected_commands              # commands rejected this step (non-finite,
                                        # future step)
 uint32 late_commands                   # commands for an earlier step that arrived too late and
                                        # were discarded this step
+uint32 foreign_commands                # commands of another episode (another graph, a replayed
+                                       # bag, a hand-published message) rejected this step
 
 string[] collision_colliders           # vehicles that started a collision during this step
 string[] collision_victims             # the vehicle each collider ran into (parallel array)

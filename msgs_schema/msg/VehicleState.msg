@@ -4,6 +4,7 @@
 
 builtin_interfaces/Time stamp   # simulation time of this step (sim time, /clock)
 uint64 step                     # simulation step number k (0 at reset); commands echo it
+uint64 episode_id               # the bridge's episode (one graph run); commands echo it
 string vehicle_id               # SUMO vehicle id, e.g. "av_0"
 
 float64 position                # odometer: distance driven since insertion (m)

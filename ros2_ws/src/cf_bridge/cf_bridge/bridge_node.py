@@ -12,11 +12,17 @@ passed, apply, advance. A vehicle without an answer is driven by SUMO's own mode
 step on a wall-clock period (``real_time_factor``) with the freshest command.
 Scheduled swaps (``swap_schedule``: ``"T:VEHICLE=MODEL"``) are made through the controller
 nodes' parameter services just before step round(T/dt) is published, so they land exactly.
+
+Every state and snapshot carries the run's ``episode_id`` (a parameter; 0: drawn at random at
+start) and a command is applied only if it echoes it: commands of another graph on the same
+domain, a replayed bag or a hand-published message are rejected and counted as foreign.
+Each step's ``/clock`` goes out before that step's states.
 """
 from __future__ import annotations
 
 import json
 import math
+import secrets
 import sys
 import time
 from typing import Container, Sequence
@@ -85,7 +91,12 @@ class BridgeNode(Node):
             raise ParameterError(f"parameter 'mode': '{self.mode}' is not one of lockstep, realtime")
         self.command_timeout_s = declare_plain(
             self, "command_timeout_s", 1.0, "wall-clock wait for a command before the fallback "
-            "drives (s)", minimum=0.001, maximum=60.0)
+            "drives (s); may be changed while running", minimum=0.001, maximum=60.0)
+        self.episode_id = declare_plain(
+            self, "episode_id", 0, "id every state carries and every applied command must "
+            "echo (0: drawn at random at start)", read_only=True, minimum=0,
+            maximum=2 ** 63 - 1) or secrets.randbits(63) or 1
+        self.add_post_set_parameters_callback(self._on_parameters_set)
         self.attach_timeout_s = declare_plain(
             self, "attach_timeout_s", 20.0, "wait at start for every controller and the recorder "
             "to appear (s)", read_only=True, minimum=0.0, maximum=600.0)
@@ -117,9 +128,10 @@ class BridgeNode(Node):
         self.received: dict[str, AccelCommand] = {}
         self.latest: dict[str, AccelCommand] = {}
         self.late_commands = 0
-        self.future_commands = 0
+        self.foreign_commands = 0
         self.step_late = 0
         self.step_future = 0
+        self.step_foreign = 0
         self.command_subscriptions = {v: self.create_subscription(  # raw: cf_common.cdr
             AccelCommand, command_topic(v), lambda data, v=v: self._on_command(
                 v, decode_command(data)), CONTROL_QOS, raw=True)
@@ -130,8 +142,18 @@ class BridgeNode(Node):
         self.executor_.add_node(self)
         self.clients_ = {}
 
+    def _on_parameters_set(self, parameters: list[Parameter]) -> None:
+        """The one writable parameter takes effect from the next step's wait."""
+        for parameter in parameters:
+            if parameter.name == "command_timeout_s":
+                self.command_timeout_s = parameter.value
+                self.get_logger().info(f"command_timeout_s is now {parameter.value} s")
+
     # ---------------------------------------------------------------- commands
     def _on_command(self, vehicle_id: str, message: Command) -> None:
+        if message.episode_id != self.episode_id:
+            self.step_foreign += 1
+            return
         step = self.world.step_index
         if message.vehicle_id != vehicle_id or message.step > step:
             self.step_future += 1
@@ -150,8 +172,15 @@ class BridgeNode(Node):
         """
         now = time.monotonic()
         if now >= self._attached_at + ATTACHED_REFRESH_S:
-            self._attached = {v for v, subscription in self.command_subscriptions.items()
-                              if subscription.get_publisher_count() > 0}
+            attached = {v for v, subscription in self.command_subscriptions.items()
+                        if subscription.get_publisher_count() > 0}
+            for vehicle_id in sorted(self._attached - attached - self.departed):
+                self.get_logger().warning(f"step {self.world.step_index}: the controller of "
+                                          f"{vehicle_id} is gone; SUMO drives it")
+            for vehicle_id in sorted(attached - self._attached) if self._attached_at > 0 else ():
+                self.get_logger().info(f"step {self.world.step_index}: a controller for "
+                                       f"{vehicle_id} attached")
+            self._attached = attached
             self._attached_at = now
         return self._attached
 
@@ -197,7 +226,9 @@ class BridgeNode(Node):
 
     # -------------------------------------------------------------------- loop
     def _publish_step(self, states: dict) -> None:
-        """Departures, the step's states (each carries its own stamp), then /clock."""
+        """/clock, departures, then the step's states (each carries its own stamp)."""
+        publish(self.clock_publisher, Clock(clock=sim_time(self.world.time_s)),
+                self.get_logger())
         for vehicle_id in newly_departed(self.ids, states, self.departed):
             self.departed.add(vehicle_id)
             publish(self.departure_publishers[vehicle_id],
@@ -205,10 +236,8 @@ class BridgeNode(Node):
         for vehicle_id in self.ids:
             state = states.get(vehicle_id)
             if state is not None:
-                publish(self.state_publishers[vehicle_id], encode_vehicle_state(state),
-                        self.get_logger())
-        publish(self.clock_publisher, Clock(clock=sim_time(self.world.time_s)),
-                self.get_logger())
+                publish(self.state_publishers[vehicle_id],
+                        encode_vehicle_state(state, self.episode_id), self.get_logger())
 
     def _wait_lockstep(self, step: int, present: dict) -> None:
         """Wait for every attached controller whose vehicle is in the network this step."""
@@ -248,11 +277,12 @@ class BridgeNode(Node):
         return started
 
     def _snapshot(self, states: dict, outcome: StepOutcome, names: dict[str, str],
-                  shielded: list[str], rejected: int, late: int) -> bytes:
+                  shielded: list[str], rejected: int, late: int, foreign: int) -> bytes:
         """The serialized /traffic/snapshot of a step (cf_common.cdr: no message objects)."""
         sec, nanosec = time_parts(outcome.step * self.built.dt)
-        snapshot = Snapshot(sec, nanosec, outcome.step, self.built.dt,
-                            rejected_commands=rejected, late_commands=late)
+        snapshot = Snapshot(sec, nanosec, outcome.step, self.episode_id, self.built.dt,
+                            rejected_commands=rejected, late_commands=late,
+                            foreign_commands=foreign)
         controllable = set(self.ids)
         for vehicle_id, state in states.items():
             is_controlled = vehicle_id in controllable
@@ -276,6 +306,8 @@ class BridgeNode(Node):
         Step k's snapshot is built and published after step k+1's states have gone out, so
         its cost overlaps the controllers' work instead of adding to the step's round trip.
         """
+        self.get_logger().info(f"episode {self.episode_id}: {self.scenario_name}, "
+                               f"{len(self.ids)} controllable vehicles, {self.mode}")
         self.wait_for_graph()
         states = self.world.reset()
         period = self.built.dt / self.real_time_factor
@@ -296,18 +328,27 @@ class BridgeNode(Node):
                 outcome = self.world.step(commands, sumo_driven, shielded)
                 snapshot_states, states = states, self.world.states()
                 rejected, late = len(outcome.rejected) + self.step_future, self.step_late
+                foreign = self.step_foreign
+                if foreign and not self.foreign_commands:
+                    self.get_logger().warning(
+                        f"step {step}: rejected a command of another episode (not "
+                        f"{self.episode_id}): another graph on this domain, a replayed bag or "
+                        "a hand-published message")
                 self.late_commands += self.step_late
-                self.step_late = self.step_future = 0
+                self.foreign_commands += foreign
+                self.step_late = self.step_future = self.step_foreign = 0
                 step_times.append(time.perf_counter() - started)
                 if not self.world.done:
                     started = self._start_step(states)
                 publish(self.snapshot_publisher, self._snapshot(
-                    snapshot_states, outcome, names, shielded, rejected, late), self.get_logger())
+                    snapshot_states, outcome, names, shielded, rejected, late, foreign),
+                    self.get_logger())
             self.snapshot_publisher.wait_for_all_acked(rclpy.duration.Duration(seconds=10.0))
             counters = self.world.counters
             self.get_logger().info(
                 f"done: {self.world.step_index} steps, {counters.collisions} collisions, "
-                f"{counters.fallback_steps} fallback steps, {self.late_commands} late commands")
+                f"{counters.fallback_steps} fallback steps, {self.late_commands} late commands, "
+                f"{self.foreign_commands} foreign commands")
             if self.stats_path:
                 write_step_stats(self.stats_path, step_times, wait_times)
         finally:

@@ -1,9 +1,11 @@
 # Bring-up parameters for the 'platoon' scenario (ROS 2 params file).
 # '/**' is shared by every node: the bridge reads the scenario, controllers read dt,
 # target_headway, model and the model parameters, the recorder reads all of it.
+# No node reads sim time (every message carries its step's sim-time stamp), so none takes
+# /clock: use_sim_time stays false. Parameters given on the launch command line (or with
+# -p) win over these defaults.
 /**:
   ros__parameters:
-    use_sim_time: true
     scenario: platoon
     seed: 0
     steps: 3600
@@ -21,10 +23,6 @@
       min_gap: 2.0
 sumo_bridge:
   ros__parameters:
-    use_sim_time: false   # the bridge is the clock
     mode: lockstep
     command_timeout_s: 1.0
     attach_timeout_s: 20.0
-recorder:
-  ros__parameters:
-    controller: idm

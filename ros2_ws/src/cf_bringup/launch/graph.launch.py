@@ -1,49 +1,103 @@
-"""The graph of one experiment, as scripts/run.py starts it (needs a real ROS 2 install).
+"""The graph of one experiment, the node plan scripts/run.py starts (cf_common.node_plan).
 
-  ros2 launch cf_bringup graph.launch.py scenario:=platoon num_controlled:=10 model:=bcm \
+  ros2 launch cf_bringup graph.launch.py scenario:=platoon model:=bcm steps:=600 \
       bag_path:=/data/bags/platoon summary_path:=/data/platoon.json
 
-Starts the bridge, one controller node per vehicle (av_0 ... av_{n-1}) and the recorder,
-all with the scenario's params file from cf_bringup/config.
+Starts the recorder, one controller node per vehicle (av_0 ... av_{n-1}; with
+``container:=true`` all in one process) and the bridge, with the scenario's params file
+from cf_bringup/config (or ``params_file:=``). Every other ``NAME:=VALUE`` on the command
+line (``num_controlled``, ``seed``, ``target_headway``, ``idm.max_accel``, ``mode``,
+``command_timeout_s``, ...) is given to every node as ``-p NAME:=VALUE`` and so wins over
+the params file. The launch ends by itself once the recorder has written the episode
+(status 0), or with status 1 as soon as the bridge fails.
 """
 import os
 
+import yaml
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, OpaqueFunction
-from launch.substitutions import LaunchConfiguration
+from launch.actions import DeclareLaunchArgument, EmitEvent, OpaqueFunction, RegisterEventHandler
+from launch.event_handlers import OnProcessExit
+from launch.events import Shutdown
 from launch_ros.actions import Node
+
+from cf_common.node_plan import graph_plan, new_episode_id
+
+# Arguments of the launch itself; every other one is a node parameter.
+LAUNCH_ONLY = ("params_file", "container", "bag_path", "summary_path")
+
+
+def shared_section(params_file):
+    """The '/**' parameters of a ROS 2 params file."""
+    with open(params_file) as handle:
+        document = yaml.safe_load(handle) or {}
+    return (document.get("/**") or {}).get("ros__parameters") or {}
+
+
+class EpisodeEnd:
+    """Ends the launch once the bridge has exited 0 and the recorder has written the episode.
+
+    A bridge that exits non-zero ends it at once with status 1 (launch turns an exception
+    in an event handler into that).
+    """
+
+    def __init__(self):
+        self.exited = set()
+
+    def __call__(self, role, event, context):
+        self.exited.add(role)
+        if role == "bridge" and event.returncode != 0:
+            raise RuntimeError(f"the bridge failed (exit status {event.returncode})")
+        if {"bridge", "recorder"} <= self.exited:
+            return [EmitEvent(event=Shutdown(reason="the episode is recorded"))]
+        return None
 
 
 def nodes(context):
-    scenario = LaunchConfiguration("scenario").perform(context)
-    count = int(LaunchConfiguration("num_controlled").perform(context))
-    model = LaunchConfiguration("model").perform(context)
-    params = LaunchConfiguration("params_file").perform(context) or os.path.join(
+    given = {name: value for name, value in context.launch_configurations.items()
+             if value != ""}
+    scenario = given.get("scenario", "ring_ramps")
+    params = given.get("params_file") or os.path.join(
         get_package_share_directory("cf_bringup"), "config", f"{scenario}.yaml")
-    shared = {"num_controlled": count}
-    actions = [Node(package="cf_bridge", executable="bridge_node", name="sumo_bridge",
-                    parameters=[params, shared], output="screen")]
-    for index in range(count):
-        vehicle = f"av_{index}"
-        actions.append(Node(package="cf_controller", executable="controller_node",
-                            name=f"controller_{vehicle}", output="screen",
-                            parameters=[params, {"vehicle_id": vehicle, "model": model}]))
-    recorder = {"controller": model,
-                "bag_path": LaunchConfiguration("bag_path").perform(context),
-                "summary_path": LaunchConfiguration("summary_path").perform(context)}
-    actions.append(Node(package="cf_recorder", executable="recorder_node", name="recorder",
-                        parameters=[params, shared, recorder], output="screen"))
-    return actions
+    defaults = shared_section(params)
+    if "num_controlled" in given:
+        count = int(given["num_controlled"])
+    elif "num_controlled" in defaults:
+        count = int(defaults["num_controlled"])
+    else:
+        from sumo_bridge.scenarios import scenario_parameters
+        count = scenario_parameters(scenario).num_controlled
+    shared = {name: value for name, value in given.items() if name not in LAUNCH_ONLY}
+    model = shared.pop("model", None)
+    episode = int(shared.pop("episode_id", 0)) or new_episode_id()
+    recorder = {name: given[name] for name in ("bag_path", "summary_path") if name in given}
+    plan = graph_plan({f"av_{i}": model for i in range(count)}, episode,
+                      container=given.get("container", "false").lower() == "true",
+                      shared=shared, recorder=recorder)
+    actions = {}
+    for planned in plan:
+        actions[planned.role] = Node(package=planned.package, executable=planned.executable,
+                                     ros_arguments=planned.ros_arguments(params),
+                                     output="screen")
+        yield actions[planned.role]
+    end = EpisodeEnd()
+    for role in ("bridge", "recorder"):
+        yield RegisterEventHandler(OnProcessExit(
+            target_action=actions[role],
+            on_exit=lambda event, context, role=role: end(role, event, context)))
 
 
 def generate_launch_description():
     return LaunchDescription([
-        DeclareLaunchArgument("scenario", default_value="ring_ramps"),
-        DeclareLaunchArgument("num_controlled", default_value="5"),
-        DeclareLaunchArgument("model", default_value="idm"),
-        DeclareLaunchArgument("params_file", default_value=""),
-        DeclareLaunchArgument("bag_path", default_value=""),
-        DeclareLaunchArgument("summary_path", default_value=""),
-        OpaqueFunction(function=nodes),
+        DeclareLaunchArgument("scenario", default_value="ring_ramps",
+                              description="ring_ramps, ring or platoon"),
+        DeclareLaunchArgument("params_file", default_value="",
+                              description="params file (default: the scenario's in config/)"),
+        DeclareLaunchArgument("container", default_value="false",
+                              description="true: every controller node in one process"),
+        DeclareLaunchArgument("bag_path", default_value="",
+                              description="record a rosbag2 (MCAP) bag into this folder"),
+        DeclareLaunchArgument("summary_path", default_value="",
+                              description="write the episode summary JSON here"),
+        OpaqueFunction(function=lambda context: list(nodes(context))),
     ])

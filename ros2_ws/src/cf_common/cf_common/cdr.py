@@ -8,6 +8,10 @@ and use the functions here, which read and write the same bytes rclpy would (XCD
 little endian, as rmw_fastrtps writes them): ``tests/test_cdr.py`` checks them byte for
 byte against ``rclpy.serialization`` on random messages. The field order follows
 ``msgs_schema/msg/*.msg``; a change there must be made here too (the test fails if not).
+
+Every cf_msgs type starts with ``stamp``, ``step`` and ``episode_id``, so the sim time and
+the episode of any serialized message can be read at fixed offsets without decoding it
+(``stamp_ns_of``, ``episode_of``): the recorder stamps and filters what it bags that way.
 """
 from __future__ import annotations
 
@@ -19,6 +23,20 @@ from sumo_bridge.vehicle_state import VehicleState
 HEADER = b"\x00\x01\x00\x00"  # CDR, little endian
 _U32, _I32, _U64, _F64 = struct.Struct("<I"), struct.Struct("<i"), struct.Struct("<Q"), \
     struct.Struct("<d")
+_STAMP = struct.Struct("<iI")
+STAMP_OFFSET = 4     # builtin_interfaces/Time right after the header (also rosgraph_msgs/Clock)
+EPISODE_OFFSET = 20  # stamp (8 bytes), step (uint64 at 12), then episode_id (uint64 at 20)
+
+
+def stamp_ns_of(data: bytes) -> int:
+    """The leading builtin_interfaces/Time of a serialized cf_msgs message or Clock, in ns."""
+    sec, nanosec = _STAMP.unpack_from(data, STAMP_OFFSET)
+    return sec * 1_000_000_000 + nanosec
+
+
+def episode_of(data: bytes) -> int:
+    """The episode_id of a serialized VehicleState, AccelCommand or TrafficSnapshot."""
+    return _U64.unpack_from(data, EPISODE_OFFSET)[0]
 
 
 def time_parts(time_s: float) -> tuple[int, int]:
@@ -83,9 +101,10 @@ class Encoder:
         if values:
             self.float64s(*values)
 
-    def vehicle_state(self, state: VehicleState) -> None:
+    def vehicle_state(self, state: VehicleState, episode_id: int) -> None:
         self.time(state.time_s)
         self.uint64(state.step)
+        self.uint64(episode_id)
         self.string(state.vehicle_id)
         self.float64s(state.position, state.speed, state.accel, state.length,
                       state.speed_limit)
@@ -163,6 +182,7 @@ class Decoder:
     def vehicle_state(self) -> VehicleState:
         sec, nanosec = self.stamp()
         step = self.uint64()
+        self.uint64()  # episode_id: read with episode_of() where it matters
         vehicle_id = self.string()
         position, speed, accel, length, speed_limit = self.float64s(5)
         has_leader = self.boolean()
@@ -178,14 +198,15 @@ class Decoder:
 
 
 # ------------------------------------------------------------------ VehicleState
-def encode_vehicle_state(state: VehicleState) -> bytes:
-    """cf_msgs/VehicleState of ``state`` (stamp = its simulation time)."""
+def encode_vehicle_state(state: VehicleState, episode_id: int) -> bytes:
+    """cf_msgs/VehicleState of ``state`` (stamp = its simulation time) in ``episode_id``."""
     encoder = Encoder()
-    encoder.vehicle_state(state)
+    encoder.vehicle_state(state, episode_id)
     return encoder.bytes()
 
 
 def decode_vehicle_state(data: bytes) -> VehicleState:
+    """The state of a serialized VehicleState (its episode: ``episode_of(data)``)."""
     return Decoder(data).vehicle_state()
 
 
@@ -197,6 +218,7 @@ class Command:
     sec: int
     nanosec: int
     step: int
+    episode_id: int
     vehicle_id: str
     accel: float
     controller: str
@@ -207,6 +229,7 @@ def encode_command(command: Command) -> bytes:
     encoder = Encoder()
     encoder.stamp(command.sec, command.nanosec)
     encoder.uint64(command.step)
+    encoder.uint64(command.episode_id)
     encoder.string(command.vehicle_id)
     encoder.float64(command.accel)
     encoder.string(command.controller)
@@ -218,9 +241,11 @@ def decode_command(data: bytes) -> Command:
     decoder = Decoder(data)
     sec, nanosec = decoder.stamp()
     step = decoder.uint64()
+    episode_id = decoder.uint64()
     vehicle_id = decoder.string()
     (accel,) = decoder.float64s(1)
-    return Command(sec, nanosec, step, vehicle_id, accel, decoder.string(), decoder.boolean())
+    return Command(sec, nanosec, step, episode_id, vehicle_id, accel, decoder.string(),
+                   decoder.boolean())
 
 
 # ---------------------------------------------------------------- TrafficSnapshot
@@ -231,6 +256,7 @@ class Snapshot:
     sec: int
     nanosec: int
     step: int
+    episode_id: int
     dt: float
     vehicles: list[VehicleState] = field(default_factory=list)
     controllable: list[bool] = field(default_factory=list)
@@ -242,6 +268,7 @@ class Snapshot:
     shield_active: list[bool] = field(default_factory=list)
     rejected_commands: int = 0
     late_commands: int = 0
+    foreign_commands: int = 0
     collision_colliders: list[str] = field(default_factory=list)
     collision_victims: list[str] = field(default_factory=list)
 
@@ -250,8 +277,10 @@ def encode_snapshot(snapshot: Snapshot) -> bytes:
     encoder = Encoder()
     encoder.stamp(snapshot.sec, snapshot.nanosec)
     encoder.uint64(snapshot.step)
+    encoder.uint64(snapshot.episode_id)
     encoder.float64(snapshot.dt)
-    encoder.sequence(snapshot.vehicles, encoder.vehicle_state)
+    encoder.sequence(snapshot.vehicles,
+                     lambda state: encoder.vehicle_state(state, snapshot.episode_id))
     encoder.booleans(snapshot.controllable)
     encoder.float64_sequence(snapshot.commanded_accel)
     encoder.float64_sequence(snapshot.applied_accel)
@@ -261,6 +290,7 @@ def encode_snapshot(snapshot: Snapshot) -> bytes:
     encoder.booleans(snapshot.shield_active)
     encoder.uint32(snapshot.rejected_commands)
     encoder.uint32(snapshot.late_commands)
+    encoder.uint32(snapshot.foreign_commands)
     encoder.sequence(snapshot.collision_colliders, encoder.string)
     encoder.sequence(snapshot.collision_victims, encoder.string)
     return encoder.bytes()
@@ -270,9 +300,11 @@ def decode_snapshot(data: bytes) -> Snapshot:
     decoder = Decoder(data)
     sec, nanosec = decoder.stamp()
     step = decoder.uint64()
+    episode_id = decoder.uint64()
     (dt,) = decoder.float64s(1)
     vehicles = [decoder.vehicle_state() for _ in range(decoder.uint32())]
-    return Snapshot(sec, nanosec, step, dt, vehicles, decoder.booleans(),
+    return Snapshot(sec, nanosec, step, episode_id, dt, vehicles, decoder.booleans(),
                     decoder.float64_sequence(), decoder.float64_sequence(), decoder.strings(),
                     decoder.booleans(), decoder.booleans(), decoder.booleans(),
-                    decoder.uint32(), decoder.uint32(), decoder.strings(), decoder.strings())
+                    decoder.uint32(), decoder.uint32(), decoder.uint32(), decoder.strings(),
+                    decoder.strings())

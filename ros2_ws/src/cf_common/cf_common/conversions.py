@@ -14,8 +14,9 @@ def sim_time(time_s: float) -> Time:
     return Time(sec=sec, nanosec=nanosec)
 
 
-def state_to_msg(state: VehicleState) -> VehicleStateMsg:
-    message = VehicleStateMsg(stamp=sim_time(state.time_s), step=state.step)
+def state_to_msg(state: VehicleState, episode_id: int = 0) -> VehicleStateMsg:
+    message = VehicleStateMsg(stamp=sim_time(state.time_s), step=state.step,
+                              episode_id=episode_id)
     for name in MESSAGE_FIELDS:
         setattr(message, name, getattr(state, name))
     return message

@@ -2,11 +2,21 @@
 
 The bridge, one controller process per controllable vehicle (or one container process),
 and the recorder, all from their ``<prefix>/lib/<package>/<executable>`` launchers with a
-generated params file, exactly what ``ros2 launch cf_bringup graph.launch.py`` starts on a
-real ROS 2 install. No rclpy import here: this is process management only.
+generated params file: the node plan of ``cf_common.node_plan``, the same one
+``ros2 launch cf_bringup graph.launch.py`` starts. No rclpy import here: this is process
+management only.
+
+Isolation: every run gets a ROS domain of its own, allocated with ``domain_coordinator``
+(a domain id no other run on this host holds; whatever ``ROS_DOMAIN_ID`` says), unless
+``GraphOptions.domain_id`` names one, and a random episode id that every state carries and
+every applied command must echo, so even runs sharing a domain cannot drive each other's
+vehicles. The nodes die with the runner (``PR_SET_PDEATHSIG``), and a node that exits while
+the episode runs is reported on the console and in the summary (``node_failures``).
 """
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import json
 import os
 import signal
@@ -16,12 +26,16 @@ import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterator
 
 import yaml
 
+from cf_common.node_plan import PlannedNode, graph_plan, new_episode_id
 from policies.experiment import Experiment
 from sumo_bridge.parameters import as_dict
+
+PR_SET_PDEATHSIG = 1  # linux/prctl.h
+_LIBC = ctypes.CDLL(None, use_errno=True)
 
 
 def executable(package: str, name: str) -> str:
@@ -45,9 +59,13 @@ class GraphOptions:
     real_time_factor: float | None = None  # None: lockstep; else the bridge's realtime mode
     timeout_s: float = 3600.0
     log_dir: Path | None = None
-    domain_id: int | None = None  # ROS_DOMAIN_ID for this graph (default: inherited)
+    domain_id: int | None = None  # ROS_DOMAIN_ID for this graph (None: one allocated for it)
     profile: bool = False         # add "graph_stats": step timing, start-up, peak memory
     controller_parameters: dict[str, Any] = field(default_factory=dict)  # e.g. member_timeout_s
+    episode_id: int | None = None  # None: a random one
+    # command prefix per role ("bridge", "controller", "recorder"), e.g. ip netns exec NS
+    wrap: dict[str, list[str]] = field(default_factory=dict)
+    environment: dict[str, str] = field(default_factory=dict)  # extra variables for the nodes
 
 
 def params_document(experiment: Experiment, model_values: dict[str, dict[str, Any]],
@@ -97,14 +115,39 @@ def stop_process(process: subprocess.Popen, grace_s: float = 5.0) -> None:
             process.wait()
 
 
+def _die_with_parent() -> None:
+    """In the child before exec: SIGTERM when the runner dies, even by SIGKILL."""
+    _LIBC.prctl(PR_SET_PDEATHSIG, signal.SIGTERM)  # nothing that could take a lock
+    if os.getppid() == 1:  # the runner died before prctl took effect
+        os._exit(1)
+
+
+@contextlib.contextmanager
+def graph_domain(requested: int | None) -> Iterator[int]:
+    """The ROS domain of one run: ``requested``, else one held for this run alone."""
+    if requested is not None:
+        yield requested
+        return
+    from domain_coordinator import domain_id
+    with domain_id() as allocated:
+        yield allocated
+
+
 def run_graph(experiment: Experiment, model_values: dict[str, dict[str, Any]],
               options: GraphOptions) -> dict[str, Any]:
     """Run the experiment through the ROS graph; return the recorder's summary."""
+    with graph_domain(options.domain_id) as domain:
+        return _run_graph(experiment, model_values, options, domain)
+
+
+def _run_graph(experiment: Experiment, model_values: dict[str, dict[str, Any]],
+               options: GraphOptions, domain: int) -> dict[str, Any]:
     env = dict(os.environ)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     env.setdefault("AMENT_PREFIX_PATH", sys.prefix)
-    if options.domain_id is not None:
-        env["ROS_DOMAIN_ID"] = str(options.domain_id)
+    env.update(options.environment)
+    env["ROS_DOMAIN_ID"] = str(domain)
+    episode_id = options.episode_id or new_episode_id()
     with tempfile.TemporaryDirectory(prefix="cf-graph-") as temporary:
         folder = Path(temporary)
         logs = options.log_dir or folder
@@ -112,39 +155,46 @@ def run_graph(experiment: Experiment, model_values: dict[str, dict[str, Any]],
         params = folder / "params.yaml"
         params.write_text(yaml.safe_dump(params_document(experiment, model_values, options)))
         summary_path = folder / "summary.json"
+        stats_path = folder / "bridge_stats.json"
         started_unix = time.time()
-        common = ["--ros-args", "--params-file", str(params)]
         processes: list[tuple[str, subprocess.Popen]] = []
+        failures: list[dict[str, Any]] = []
 
-        def start(label: str, command: list[str]) -> subprocess.Popen:
-            log = open(logs / f"{label}.log", "w")
-            process = subprocess.Popen(command, env=env, stdout=log, stderr=subprocess.STDOUT)
-            processes.append((label, process))
+        def start(node: PlannedNode) -> subprocess.Popen:
+            log = open(logs / f"{node.label}.log", "w")
+            command = [*options.wrap.get(node.role, []),
+                       executable(node.package, node.executable),
+                       "--ros-args", *node.ros_arguments(str(params))]
+            process = subprocess.Popen(command, env=env, stdout=log, stderr=subprocess.STDOUT,
+                                       preexec_fn=_die_with_parent)
+            processes.append((node.label, process))
             return process
 
+        def note_failures() -> None:
+            """Report a node that exited while the episode runs (once each).
+
+            The bridge ends the episode and the recorder exits 0 once it has recorded it.
+            """
+            for label, process in processes:
+                code = process.poll()
+                if (code is None or label == "bridge" or any(f["node"] == label for f in failures)
+                        or (label == "recorder" and code == 0)):
+                    continue
+                failures.append({"node": label, "exit_code": code,
+                                 "after_s": round(time.time() - started_unix, 3)})
+                print(f"graph: {label} exited with status {code} while the episode ran",
+                      file=sys.stderr, flush=True)
+
+        plan = graph_plan(
+            {v: c.name for v, c in experiment.controllers.items()}, episode_id,
+            container=options.container,
+            bridge={"stats_path": str(stats_path)} if options.profile else {},
+            recorder={"summary_path": str(summary_path),
+                      **({"bag_path": options.bag} if options.bag else {})})
         try:
-            recorder = start("recorder", [
-                executable("cf_recorder", "recorder_node"), *common,
-                "-p", f"controller:={experiment.controller_label}",
-                "-p", f"summary_path:={summary_path}",
-                *(["-p", f"bag_path:={options.bag}"] if options.bag else [])])
-            assignment = {v: c.name for v, c in experiment.controllers.items()}
-            if options.container:
-                ids = list(assignment)
-                start("controllers", [
-                    executable("cf_controller", "controller_container"), *common,
-                    "-p", f"vehicle_ids:={json.dumps(ids)}",
-                    "-p", f"models:={json.dumps([assignment[v] for v in ids])}"])
-            else:
-                for vehicle_id, model in assignment.items():
-                    start(f"controller_{vehicle_id}", [
-                        executable("cf_controller", "controller_node"), *common,
-                        "-r", f"__node:=controller_{vehicle_id}",
-                        "-p", f"vehicle_id:={vehicle_id}", "-p", f"model:={model}"])
-            stats_path = folder / "bridge_stats.json"
-            bridge = start("bridge", [executable("cf_bridge", "bridge_node"), *common,
-                                      *(["-p", f"stats_path:={stats_path}"]
-                                        if options.profile else [])])
+            for node in plan:
+                started = start(node)
+            recorder, bridge = processes[0][1], started
             deadline = time.monotonic() + options.timeout_s
             peak_kb: dict[str, int] = {}
             cpu_s: dict[str, float] = {}
@@ -153,6 +203,7 @@ def run_graph(experiment: Experiment, model_values: dict[str, dict[str, Any]],
                     for label, process in processes:
                         peak_kb[label] = max(peak_kb.get(label, 0), _peak_kb(process.pid))
                         cpu_s[label] = max(cpu_s.get(label, 0.0), cpu_seconds(process.pid))
+                note_failures()
                 time.sleep(0.02)
             if bridge.poll() is None:
                 stop_process(bridge)
@@ -173,6 +224,8 @@ def run_graph(experiment: Experiment, model_values: dict[str, dict[str, Any]],
             codes = ", ".join(f"{label} exited {p.returncode}" for label, p in processes)
             raise RuntimeError("the ROS graph failed: " + "; ".join(tails) + f" ({codes})")
         summary = json.loads(summary_path.read_text())
+        summary["ros_domain_id"] = domain
+        summary["node_failures"] = failures
         if options.profile:
             first = summary.get("first_snapshot_unix")
             summary["graph_stats"] = {

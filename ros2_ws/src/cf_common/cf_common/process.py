@@ -8,6 +8,7 @@ import sys
 from typing import Callable
 
 import rclpy
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 
 from sumo_bridge.parameters import ParameterError
@@ -45,6 +46,9 @@ def run_node(make_and_spin: Callable[[], None], name: str, own_signals: bool = F
         make_and_spin()
         return 0
     except ParameterError as error:
+        print(f"{name}: error: {error}", file=sys.stderr)
+        return 2
+    except ParameterException as error:  # rclpy's own checks: type, range (descriptor)
         print(f"{name}: error: {error}", file=sys.stderr)
         return 2
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -12,7 +12,9 @@ Parameters: ``vehicle_id`` (read-only), ``model`` (any registry name), ``dt`` an
 ``target_headway`` (read-only, from the scenario), and every model's own parameters as
 ``MODEL.NAME``. Changing ``model`` or a model parameter while running takes effect from
 the next state; an invalid value is rejected with its reason and the old model keeps
-driving. Each command echoes the state's step and names the model that produced it.
+driving. Each command echoes the state's step and episode_id and names the model that
+produced it. With ``episode_id`` set (the graph runner and the launch files set it), states
+of any other episode (another graph on the domain, a replayed bag) are counted and ignored.
 """
 from __future__ import annotations
 
@@ -27,7 +29,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import UInt64
 
-from cf_common.cdr import Command, decode_vehicle_state, encode_command, time_parts
+from cf_common.cdr import (Command, decode_vehicle_state, encode_command, episode_of,
+                           time_parts)
 from cf_common.parameters import declare_from_specs, declare_plain
 from cf_common.process import run_node, spin_events
 from cf_common.publishing import publish
@@ -79,6 +82,11 @@ class ControllerNode(Node):
         self.accel_min = declare_plain(self, "accel_min", -3.0, "actuator braking limit the "
                                        "bridge clips to (m/s^2)", read_only=True,
                                        minimum=-20.0, maximum=0.0)
+        self.episode_id = declare_plain(
+            self, "episode_id", 0, "answer only states of this episode (0: of any episode, "
+            "echoing theirs)", read_only=True, minimum=0, maximum=2 ** 63 - 1)
+        self.foreign_states = 0
+        self._episode = self.episode_id  # the episode of the states being answered
         model = declare_plain(self, "model", "idm", "car-following model: "
                               + ", ".join(MODELS))
         for name, spec in MODELS.items():
@@ -92,7 +100,7 @@ class ControllerNode(Node):
                                                CONTROL_QOS)
         self.subscription = self.create_subscription(  # raw: decoded by cf_common.cdr
             VehicleStateMsg, state_topic(self.vehicle_id),
-            lambda data: self._on_state(decode_vehicle_state(data)), CONTROL_QOS, raw=True)
+            lambda data: self._on_state_data(data, self._on_state), CONTROL_QOS, raw=True)
         self._matched = False
         self._group_subscriptions: dict[str, Any] = {}
         self._group_states: dict[int, dict[str, VehicleState]] = {}
@@ -161,13 +169,25 @@ class ControllerNode(Node):
         for vehicle_id in wanted - set(self._group_subscriptions):
             self._group_subscriptions[vehicle_id] = self.create_subscription(
                 VehicleStateMsg, state_topic(vehicle_id),
-                lambda data: self._collect(decode_vehicle_state(data)), CONTROL_QOS, raw=True)
+                lambda data: self._on_state_data(data, self._collect), CONTROL_QOS, raw=True)
             self._departure_subscriptions[vehicle_id] = self.create_subscription(
                 UInt64, departure_topic(vehicle_id),
                 lambda message, v=vehicle_id: self._on_departed(v, message.data), DEPARTURE_QOS)
         self._group_states.clear()
 
     # ----------------------------------------------------------------- control
+    def _on_state_data(self, data: bytes, handle) -> None:
+        """Decode a state of our episode and hand it on; count and drop any other."""
+        episode = episode_of(data)
+        if self.episode_id and episode != self.episode_id:
+            self.foreign_states += 1
+            self.get_logger().warning(
+                f"ignored {self.foreign_states} state(s) of another episode ({episode}, not "
+                f"{self.episode_id})", throttle_duration_sec=5.0)
+            return
+        self._episode = episode
+        handle(decode_vehicle_state(data))
+
     def _on_state(self, state: VehicleState) -> None:
         if self.controller.joint:
             self._collect(state)
@@ -252,8 +272,9 @@ class ControllerNode(Node):
                 time.sleep(0.005)
             self._matched = True
         sec, nanosec = time_parts(state.time_s)  # the state's stamp and step, echoed
-        publish(self.publisher, encode_command(Command(sec, nanosec, state.step, self.vehicle_id,
-                                                       float(accel), name, active)),
+        publish(self.publisher, encode_command(Command(sec, nanosec, state.step, self._episode,
+                                                       self.vehicle_id, float(accel), name,
+                                                       active)),
                 self.get_logger())
 
 

@@ -2,11 +2,19 @@
 
 Computes the same figures as the direct path (``policies.episode_metrics``) from the
 snapshots, publishes running figures on ``/recorder/figures`` (JSON in std_msgs/String,
-once per simulated second), records ``/clock``, the snapshot and every vehicle's state and
-command topics into a rosbag2 MCAP bag (``bag_path``), and writes the summary JSON
+once per simulated second), records the snapshot and every vehicle's state and command
+topics into a rosbag2 MCAP bag (``bag_path``), and writes the summary JSON
 (``summary_path``, ``mode: ros``) when the last step is in or on SIGINT/SIGTERM. After the
 last snapshot it keeps recording until the recorded topics are quiet (``FINAL_QUIET_S``):
 the last step's command, from another writer, can arrive after it.
+
+One clock: every message is bagged at the simulation time it carries (its stamp), and the
+bag's ``/clock`` is the bridge's clock of each step, written from the step's snapshot (so a
+bag replays with ``ros2 bag play --clock`` semantics, and no other graph's /clock can enter
+it). One episode: with ``episode_id`` 0 the recorder follows the first snapshot's episode;
+snapshots, states and commands of any other episode are neither bagged nor counted.
+The summary names the models that actually drove (from the snapshots' ``controller``
+fields) with the model parameters this node was given, as the controllers were.
 """
 from __future__ import annotations
 
@@ -15,23 +23,25 @@ import math
 import signal
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import rclpy
 from rclpy.node import Node
+from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 
-from cf_common.cdr import decode_snapshot
+from cf_common.cdr import decode_snapshot, episode_of, stamp_ns_of
 from cf_common.parameters import declare_from_specs, declare_plain
+from cf_common.conversions import sim_time
 from cf_common.process import run_node, spin_events
 from cf_common.publishing import publish
 from cf_common.qos import (FIGURES_TOPIC, RECORD_QOS, SNAPSHOT_QOS, SNAPSHOT_TOPIC,
                            command_topic, state_topic)
 from cf_common.scenario_parameters import declare_scenario
 from cf_msgs.msg import AccelCommand, TrafficSnapshot, VehicleState
-from policies.experiment import (build_summary, make_experiment, new_metrics,
-                                 parse_controller_assignment)
+from policies.experiment import build_summary, make_experiment, new_metrics
 from policies.registry import MODELS
 from sumo_bridge.scenarios import build_scenario
 
@@ -48,18 +58,16 @@ class RecorderNode(Node):
     def __init__(self) -> None:
         super().__init__("recorder")
         self.scenario_name, self.scenario = declare_scenario(self)
-        controller = declare_plain(self, "controller", "idm", "controller label of the run: "
-                                   "a model or VEHICLE=MODEL,...", read_only=True)
-        assignment = parse_controller_assignment(controller)
-        in_use = set(assignment.values()) if isinstance(assignment, dict) else {assignment}
-        model_values = {}
-        for name in sorted(in_use & set(MODELS)):
-            if MODELS[name].parameters is None:
-                continue
-            changed = declare_from_specs(self, MODELS[name].parameters, prefix=f"{name}.",
-                                         read_only=True,
-                                         defaults={"time_headway": self.scenario.target_headway})
-            model_values.update({f"{name}.{k}": v for k, v in changed.items()})
+        self.episode_id = declare_plain(
+            self, "episode_id", 0, "record only this episode (0: the first snapshot's)",
+            read_only=True, minimum=0, maximum=2 ** 63 - 1)
+        self.foreign_messages = 0
+        self.model_values: dict[str, dict] = {}  # the model parameters the controllers got
+        for name, spec in MODELS.items():
+            if spec.parameters is not None:
+                self.model_values[name] = declare_from_specs(
+                    self, spec.parameters, prefix=f"{name}.", read_only=True,
+                    defaults={"time_headway": self.scenario.target_headway})
         self.summary_path = declare_plain(self, "summary_path", "", "summary JSON to write "
                                           "('' for none)", read_only=True)
         self.bag_path = declare_plain(self, "bag_path", "", "bag folder to record into "
@@ -68,16 +76,11 @@ class RecorderNode(Node):
             self, "attach_timeout_s", 10.0, "once the bridge appears, wait this long for every "
             "recorded topic's publisher before taking snapshots (s); keep it below the "
             "bridge's own attach_timeout_s", read_only=True, minimum=0.0, maximum=600.0)
-        scenario_values = {k: getattr(self.scenario, k)
-                           for k in self.scenario.__dataclass_fields__}
-        self.experiment = make_experiment(self.scenario_name,
-                                          assignment,
-                                          {**scenario_values, **model_values})
         built = build_scenario(self.scenario_name, self.scenario)
         self.metrics = new_metrics(built)
         self.ids = built.controllable_ids
         self.counts = {"collisions": 0, "fallback_steps": 0, "clipped": 0, "rejected": 0,
-                       "late": 0, "shield": 0}
+                       "late": 0, "foreign": 0, "shield": 0}
         self.timeline: list[dict] = []
         self.current: dict[str, str] = {}
         self.last_step = -1
@@ -98,8 +101,6 @@ class RecorderNode(Node):
             for vehicle_id in self.ids:
                 self.bag.add_topic(state_topic(vehicle_id), "cf_msgs/msg/VehicleState")
                 self.bag.add_topic(command_topic(vehicle_id), "cf_msgs/msg/AccelCommand")
-            self.recorded_subscriptions.append(self.create_subscription(
-                Clock, "/clock", self._recorder("/clock"), RECORD_QOS, raw=True))
             for vehicle_id in self.ids:
                 for topic, kind in ((state_topic(vehicle_id), VehicleState),
                                     (command_topic(vehicle_id), AccelCommand)):
@@ -135,10 +136,21 @@ class RecorderNode(Node):
         self.snapshot_subscription = self.create_subscription(
             TrafficSnapshot, SNAPSHOT_TOPIC, self._on_snapshot, SNAPSHOT_QOS, raw=True)
 
+    def _ours(self, data: bytes) -> bool:
+        """Whether a serialized state, command or snapshot belongs to the recorded episode."""
+        episode = episode_of(data)
+        if episode == self.episode_id or self.episode_id == 0:
+            return True
+        self.foreign_messages += 1
+        self.get_logger().warning(f"not recording {self.foreign_messages} message(s) of another"
+                                  f" episode ({episode}, not {self.episode_id})",
+                                  throttle_duration_sec=5.0)
+        return False
+
     def _recorder(self, topic: str):
         def write(data: bytes) -> None:
-            if self.bag is not None and not self.finished:
-                self.bag.write(topic, time.time_ns(), data)
+            if self.bag is not None and not self.finished and self._ours(data):
+                self.bag.write(topic, stamp_ns_of(data), data)  # sim time, as the snapshot
                 self.last_recorded_at = time.monotonic()
         return write
 
@@ -153,9 +165,16 @@ class RecorderNode(Node):
     def _on_snapshot(self, data: bytes) -> None:
         if self.finished:
             return
+        if self.episode_id == 0:
+            self.episode_id = episode_of(data)  # the first snapshot fixes the episode
+        if not self._ours(data):
+            return
         message = decode_snapshot(data)
         if self.bag is not None:
-            self.bag.write(SNAPSHOT_TOPIC, message.sec * 1_000_000_000 + message.nanosec, data)
+            stamp_ns = stamp_ns_of(data)
+            self.bag.write("/clock", stamp_ns, serialize_message(Clock(clock=sim_time(
+                stamp_ns * 1e-9))))
+            self.bag.write(SNAPSHOT_TOPIC, stamp_ns, data)
         now = time.perf_counter()
         if self.first_wall is None:
             self.first_wall = now
@@ -179,6 +198,7 @@ class RecorderNode(Node):
         self.counts["collisions"] += len(message.collision_colliders)
         self.counts["rejected"] += message.rejected_commands
         self.counts["late"] += message.late_commands
+        self.counts["foreign"] += message.foreign_commands
         self.metrics.add_step(message.step, states, applied)
         self.last_step = message.step
         if message.step % max(1, round(1.0 / message.dt)) == 0:
@@ -194,6 +214,27 @@ class RecorderNode(Node):
                 0.05, self._finish_when_quiet,
                 clock=rclpy.clock.Clock(clock_type=rclpy.clock.ClockType.STEADY_TIME))
 
+    def experiment_that_drove(self):
+        """The experiment as it ran: each vehicle's first model that drove, its parameters.
+
+        A vehicle that no controller ever drove is labelled ``sumo`` (SUMO's model drove it).
+        """
+        first: dict[str, str] = {}
+        for entry in self.timeline:
+            first.setdefault(entry["vehicle"], entry["controller"])
+        assignment = {v: first.get(v, "sumo") for v in self.ids}
+        names = set(assignment.values())
+        label = next(iter(names)) if len(names) == 1 else ",".join(
+            f"{v}={m}" for v, m in assignment.items())
+        known = {v: m if m in MODELS else "sumo" for v, m in assignment.items()}  # a peer's own
+        in_use = set(known.values())
+        values = {f"{model}.{name}": value for model in sorted(in_use & set(self.model_values))
+                  for name, value in self.model_values[model].items()}
+        scenario_values = {k: getattr(self.scenario, k)
+                           for k in self.scenario.__dataclass_fields__}
+        experiment = make_experiment(self.scenario_name, known, {**scenario_values, **values})
+        return replace(experiment, controller_label=label)
+
     def finish(self) -> None:
         """Close the bag and write the summary (once)."""
         if self.finished:
@@ -205,11 +246,15 @@ class RecorderNode(Node):
             self.get_logger().info(f"recorded {self.last_step + 1} steps")
             return
         wall = (self.last_wall - self.first_wall) if self.first_wall is not None else 0.0
-        summary = build_summary(self.experiment, "ros", wall, self.counts["fallback_steps"],
+        summary = build_summary(self.experiment_that_drove(), "ros", wall,
+                                self.counts["fallback_steps"],
                                 self.counts["clipped"], self.counts["rejected"],
                                 self.counts["collisions"], self.metrics, self.counts["shield"])
         summary["steps_recorded"] = self.last_step + 1
         summary["late_commands"] = self.counts["late"]
+        summary["foreign_commands"] = self.counts["foreign"]
+        summary["foreign_messages_not_recorded"] = self.foreign_messages
+        summary["episode_id"] = self.episode_id
         summary["controller_timeline"] = self.timeline
         summary["first_snapshot_unix"] = self.first_unix
         path = Path(self.summary_path)

@@ -1,0 +1,80 @@
+"""The nodes of one experiment's graph, defined once for the launch files and the graph runner.
+
+``graph_plan`` says which executables run, under which node names and with which
+parameters given on their command line (``-p NAME:=VALUE``, which win over any params
+file). ``cf_bringup``'s launch files turn the plan into ``launch_ros`` Node actions and
+``cf_common.graph_runner`` into processes, so what ``ros2 launch`` starts and what
+``scripts/run.py`` starts cannot drift apart. No rclpy or launch import here.
+"""
+from __future__ import annotations
+
+import json
+import secrets
+from dataclasses import dataclass, field
+from typing import Mapping
+
+BRIDGE_NODE = "sumo_bridge"
+RECORDER_NODE = "recorder"
+
+
+@dataclass(frozen=True)
+class PlannedNode:
+    """One process of the graph."""
+
+    label: str                 # process label: log file name, console prefix
+    role: str                  # "bridge", "controller" or "recorder"
+    package: str
+    executable: str
+    node_name: str | None      # remapped with __node (None: a process of several nodes)
+    parameters: dict[str, str] = field(default_factory=dict)  # -p NAME:=VALUE (YAML text)
+
+    def ros_arguments(self, params_file: str | None = None) -> list[str]:
+        """What follows ``--ros-args``: the params file, the node name, the parameters."""
+        arguments = ["--params-file", params_file] if params_file else []
+        if self.node_name:
+            arguments += ["-r", f"__node:={self.node_name}"]
+        for name, value in self.parameters.items():
+            arguments += ["-p", f"{name}:={value}"]
+        return arguments
+
+
+def controller_node_name(vehicle_id: str) -> str:
+    """The controller node of a vehicle (``ros2 param set /controller_av_1 model bcm``)."""
+    return f"controller_{vehicle_id}"
+
+
+def new_episode_id() -> int:
+    """A random episode id (1 … 2^63 - 1): states carry it, valid commands echo it."""
+    return secrets.randbits(63) or 1
+
+
+def graph_plan(models: Mapping[str, str | None], episode_id: int, container: bool = False,
+               shared: Mapping[str, str] | None = None,
+               bridge: Mapping[str, str] | None = None,
+               recorder: Mapping[str, str] | None = None) -> list[PlannedNode]:
+    """Recorder, controllers (one per vehicle, or one container), bridge: in start order.
+
+    ``models``: vehicle id -> model (None: the params file's ``model``). ``shared``: given
+    to every node (launch-file overrides of the scenario or model parameters). The bridge
+    starts last: it waits for the others to match before its first step.
+    """
+    common = {**(shared or {}), "episode_id": str(episode_id)}
+    nodes = [PlannedNode("recorder", "recorder", "cf_recorder", "recorder_node", RECORDER_NODE,
+                         {**common, **(recorder or {})})]
+    ids = list(models)
+    if container:
+        given = [models[v] for v in ids]
+        per_vehicle = {"models": json.dumps(given)} if all(given) else {}
+        nodes.append(PlannedNode("controllers", "controller", "cf_controller",
+                                 "controller_container", None,
+                                 {**common, "vehicle_ids": json.dumps(ids), **per_vehicle}))
+    else:
+        for vehicle_id in ids:
+            model = models[vehicle_id]
+            nodes.append(PlannedNode(
+                controller_node_name(vehicle_id), "controller", "cf_controller",
+                "controller_node", controller_node_name(vehicle_id),
+                {**common, "vehicle_id": vehicle_id, **({"model": model} if model else {})}))
+    nodes.append(PlannedNode("bridge", "bridge", "cf_bridge", "bridge_node", BRIDGE_NODE,
+                             {**common, **(bridge or {})}))
+    return nodes
