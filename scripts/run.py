@@ -50,6 +50,9 @@ def arguments(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--bag", default=None, help="ROS graph: record a rosbag2 (MCAP) here")
     parser.add_argument("--command-timeout", type=float, default=1.0,
                         help="ROS graph: wall-clock wait for each command (s)")
+    parser.add_argument("--domain-id", type=int, default=None, metavar="N",
+                        help="ROS graph: run on ROS_DOMAIN_ID N (to watch it with ros2 "
+                        "topic/param); default: a domain allocated for this run alone")
     parser.add_argument("--real-time-factor", type=float, default=None, metavar="X",
                         help="ROS graph: step at X simulated seconds per wall second "
                         "(the bridge's realtime mode) instead of lockstep")
@@ -85,6 +88,8 @@ def main(argv: list[str] | None = None) -> int:
                             or args.real_time_factor is not None):
             raise ParameterError("--swap-at, --container, --bag and --real-time-factor need "
                                  "the ROS graph (drop --direct)")
+        if args.domain_id is not None and not 0 <= args.domain_id <= 232:
+            raise ParameterError(f"--domain-id {args.domain_id} is outside 0…232")
         if args.real_time_factor is not None and not 0.01 <= args.real_time_factor <= 1000.0:
             raise ParameterError(f"--real-time-factor {args.real_time_factor} is outside "
                                  "0.01…1000")
@@ -99,7 +104,8 @@ def main(argv: list[str] | None = None) -> int:
         from cf_common.graph_runner import GraphOptions, run_graph
         options = GraphOptions(container=args.container, swaps=args.swaps, bag=args.bag,
                                command_timeout_s=args.command_timeout,
-                               real_time_factor=args.real_time_factor)
+                               real_time_factor=args.real_time_factor,
+                               domain_id=args.domain_id, announce=True)
         try:
             summary = run_graph(experiment, split_values(values)[1], options)
         except (RuntimeError, FileNotFoundError) as error:

@@ -87,7 +87,7 @@ def test_a_command_for_every_state_echoing_the_step(graph):
     probe.create_subscription(AccelCommand, "/vehicles/av_0/cmd_accel", commands.append, 10)
     publisher = probe.create_publisher(VehicleState, "/vehicles/av_0/state", 10)
     deadline = time.monotonic() + 10.0
-    while (publisher.get_subscription_count() == 0 or node.publisher.get_subscription_count() == 0) \
+    while (publisher.get_subscription_count() == 0 or node.publisher is None or node.publisher.get_subscription_count() == 0) \
             and time.monotonic() < deadline:
         executor.spin_once(timeout_sec=0.05)
     for step in range(5):
@@ -135,7 +135,7 @@ def test_centralized_node_leaves_out_a_member_the_bridge_announced_departed(grap
     everyone = [*publishers.values(), departure]
     deadline = time.monotonic() + 10.0
     while (any(p.get_subscription_count() == 0 for p in everyone)
-           or node.publisher.get_subscription_count() == 0) and time.monotonic() < deadline:
+           or node.publisher is None or node.publisher.get_subscription_count() == 0) and time.monotonic() < deadline:
         executor.spin_once(timeout_sec=0.05)
     for vehicle_id, publisher in publishers.items():
         publisher.publish(state_to_msg(present[vehicle_id]))

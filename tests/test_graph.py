@@ -71,6 +71,23 @@ def test_swap_at_changes_model_at_the_right_step_and_bag_holds_every_step(tmp_pa
     snapshots = topics["/traffic/snapshot"]
     assert [s.step for s in snapshots] == list(range(300))
     assert {v.vehicle_id for v in snapshots[10].vehicles} == {"leader", "av_0", "av_1", "tail"}
+    # one clock, the simulation's: every message is logged at the sim time it carries, the
+    # bag's /clock holds each step's time, and metadata.yaml spans the episode
+    metadata = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert metadata["starting_time"]["nanoseconds_since_epoch"] == 0
+    assert metadata["duration"]["nanoseconds"] == 299 * 100_000_000
+    from rosbags.rosbag2 import Reader
+    from policies.reporting.bags import typestore_with_cf_msgs
+    store = typestore_with_cf_msgs()
+    with Reader(bag) as reader:
+        for connection, logged_ns, raw in reader.messages():
+            message = store.deserialize_cdr(raw, connection.msgtype)
+            stamp = message.clock if connection.topic == "/clock" else message.stamp
+            assert logged_ns == stamp.sec * 1_000_000_000 + stamp.nanosec, connection.topic
+    clocks = [c.clock.sec * 10 + c.clock.nanosec // 100_000_000 for c in topics["/clock"]]
+    assert clocks == list(range(300))
+    episodes = {m.episode_id for name in topics if name != "/clock" for m in topics[name]}
+    assert episodes == {summary["episode_id"]}
     states = {m.step: m for m in topics["/vehicles/av_1/state"]}
     commands = topics["/vehicles/av_1/cmd_accel"]
     assert [c.controller for c in commands if c.step < 150] == ["idm"] * 150
@@ -247,7 +264,8 @@ def test_swap_script_changes_a_running_graph(tmp_path):
     run = subprocess.Popen([sys.executable, "scripts/run.py", "--scenario", "platoon",
                             "--controller", "idm", "-p", "num_controlled:=2", "--steps", "4000",
                             "-p", "road_length:=20000.0", "--real-time-factor", "10",
-                            "--summary", str(summary_path), "--container"],
+                            "--summary", str(summary_path), "--container",
+                            "--domain-id", os.environ["ROS_DOMAIN_ID"]],
                            cwd=Path(__file__).resolve().parent.parent,
                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                            start_new_session=True)

@@ -66,6 +66,7 @@ class GraphOptions:
     # command prefix per role ("bridge", "controller", "recorder"), e.g. ip netns exec NS
     wrap: dict[str, list[str]] = field(default_factory=dict)
     environment: dict[str, str] = field(default_factory=dict)  # extra variables for the nodes
+    announce: bool = False  # print the domain and episode id at start (stderr)
 
 
 def params_document(experiment: Experiment, model_values: dict[str, dict[str, Any]],
@@ -148,6 +149,9 @@ def _run_graph(experiment: Experiment, model_values: dict[str, dict[str, Any]],
     env.update(options.environment)
     env["ROS_DOMAIN_ID"] = str(domain)
     episode_id = options.episode_id or new_episode_id()
+    if options.announce:
+        print(f"graph: ROS_DOMAIN_ID={domain}, episode {episode_id}", file=sys.stderr,
+              flush=True)
     with tempfile.TemporaryDirectory(prefix="cf-graph-") as temporary:
         folder = Path(temporary)
         logs = options.log_dir or folder

@@ -96,8 +96,7 @@ class ControllerNode(Node):
         self.controller: Controller = self._build(model, {})
         self.add_on_set_parameters_callback(self._validate)
         self.add_post_set_parameters_callback(self._apply)
-        self.publisher = self.create_publisher(AccelCommand, command_topic(self.vehicle_id),
-                                               CONTROL_QOS)
+        self.publisher = None  # created once every state we need is matched: _attach
         self.subscription = self.create_subscription(  # raw: decoded by cf_common.cdr
             VehicleStateMsg, state_topic(self.vehicle_id),
             lambda data: self._on_state_data(data, self._on_state), CONTROL_QOS, raw=True)
@@ -110,7 +109,24 @@ class ControllerNode(Node):
         self._departure_subscriptions: dict[str, Any] = {}
         self._member_timer = None
         self._update_group()
+        self._attach_timer = self.create_timer(0.02, self._attach, clock=STEADY_CLOCK)
         self.get_logger().info(f"driving {self.vehicle_id} with {self.controller.name}")
+
+    def _attach(self) -> None:
+        """Offer commands (create the command publisher) once every state topic this
+        controller needs has a matched publisher.
+
+        The bridge counts a vehicle's controller as attached once it sees its command
+        publisher, and then starts stepping: a centralized controller that announced itself
+        before its group members' states reached it would miss their first step.
+        """
+        subscriptions = [self.subscription, *(s for v, s in self._group_subscriptions.items()
+                                              if v not in self._departed)]
+        if self.publisher is None and all(s.get_publisher_count() > 0 for s in subscriptions):
+            self.publisher = self.create_publisher(AccelCommand, command_topic(self.vehicle_id),
+                                                   CONTROL_QOS)
+        if self.publisher is not None:
+            self._attach_timer.cancel()
 
     # ------------------------------------------------------------- parameters
     def _model_values(self, model: str, changes: dict[str, Any]) -> dict[str, Any]:
@@ -266,6 +282,10 @@ class ControllerNode(Node):
             accel, active = shield(obs, accel, ShieldParameters(
                 emergency_decel=self.emergency_decel, leader_decel=self.emergency_decel,
                 accel_min=self.accel_min))
+        if self.publisher is None:  # a state came before the timer saw it matched
+            self._attach_timer.cancel()
+            self.publisher = self.create_publisher(AccelCommand, command_topic(self.vehicle_id),
+                                                   CONTROL_QOS)
         if not self._matched:
             deadline = time.monotonic() + MATCH_WAIT_S
             while self.publisher.get_subscription_count() == 0 and time.monotonic() < deadline:

@@ -1,0 +1,176 @@
+"""Acceptance tests with the real ROS 2 command line: ros2 launch / run / node / topic / param.
+
+They use the ``ros2`` command on PATH (a ROS 2 install) or the one in this virtualenv (from
+``../shared/ros2-tools``, which ``.ci/run`` installs). Without one they skip, saying why;
+with ``CF_REQUIRE_ROS2_CLI=1`` (set by ``.ci/run`` when it installed the tools) a missing
+command is a failure, so CI can never skip them silently.
+"""
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from test_graph import FIGURE_KEYS, exit_codes_after_sigint
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def ros2_command() -> str | None:
+    local = Path(sys.prefix) / "bin" / "ros2"
+    return shutil.which("ros2") or (str(local) if local.exists() else None)
+
+
+ROS2 = ros2_command()
+
+
+@pytest.fixture(autouse=True)
+def needs_ros2_cli():
+    if ROS2 is None:
+        if os.environ.get("CF_REQUIRE_ROS2_CLI") == "1":
+            pytest.fail("CF_REQUIRE_ROS2_CLI=1 but there is no ros2 command")
+        pytest.skip("no ros2 command line here: source a ROS 2 install or run "
+                    "../shared/ros2-tools/install .venv")
+
+
+def ros2(*arguments: str, timeout: float = 60.0) -> subprocess.CompletedProcess:
+    return subprocess.run([ROS2, *arguments], capture_output=True, text=True, timeout=timeout)
+
+
+def launch(launch_file: str, *arguments: str, log: Path, **popen) -> subprocess.Popen:
+    return subprocess.Popen([ROS2, "launch", "cf_bringup", launch_file, *arguments],
+                            stdout=log.open("w"), stderr=subprocess.STDOUT, **popen)
+
+
+def run_py_direct(scenario: str, model: str, values: dict, path: Path) -> dict:
+    """scripts/run.py --direct for the same scenario, model and parameters."""
+    command = [sys.executable, str(ROOT / "scripts" / "run.py"), "--direct", "--quiet",
+               "--scenario", scenario, "--controller", model, "--summary", str(path)]
+    for name, value in values.items():
+        command += ["-p", f"{name}:={value}"]
+    subprocess.run(command, check=True, capture_output=True, timeout=120)
+    return json.loads(path.read_text())
+
+
+CASES = [
+    ("platoon", "gipps", {"num_controlled": 3, "steps": 200, "seed": 4,
+                          "target_headway": 0.8, "gipps.reaction_time": 0.8}),
+    ("ring_ramps", "bcm", {"steps": 200, "seed": 2, "bcm.gap_gain": 0.3}),
+    ("ring", "idm", {"steps": 200, "num_controlled": 2, "idm.max_accel": 2.0}),
+]
+
+
+@pytest.mark.parametrize("launch_file", ["graph.launch.py", "container.launch.py"])
+@pytest.mark.parametrize("scenario, model, values", CASES)
+def test_launch_ends_by_itself_with_the_summary_of_run_py(launch_file, scenario, model,
+                                                           values, tmp_path):
+    summary_path = tmp_path / "summary.json"
+    arguments = [f"scenario:={scenario}", f"model:={model}", f"summary_path:={summary_path}",
+                 *(f"{name}:={value}" for name, value in values.items())]
+    process = launch(launch_file, *arguments, log=tmp_path / "launch.log")
+    try:
+        code = process.wait(timeout=180)
+    finally:
+        if process.poll() is None:
+            exit_codes_after_sigint([process])
+    log = (tmp_path / "launch.log").read_text()
+    assert code == 0, log[-3000:]
+    ros = json.loads(summary_path.read_text())
+    direct = run_py_direct(scenario, model, values, tmp_path / "direct.json")
+    assert ros["controller"] == model            # what drove, not a YAML default
+    for key in FIGURE_KEYS:                      # params: every value that drove
+        assert ros[key] == direct[key], key
+    assert ros["fallback_steps"] == 0 and ros["foreign_commands"] == 0
+
+
+def test_launch_fails_with_status_1_when_the_bridge_fails(tmp_path):
+    process = launch("graph.launch.py", "scenario:=platoon", "num_controlled:=1",
+                     "leader_profile:=zigzag", log=tmp_path / "launch.log")
+    try:
+        code = process.wait(timeout=120)
+    finally:
+        if process.poll() is None:
+            exit_codes_after_sigint([process])
+    log = (tmp_path / "launch.log").read_text()
+    assert code == 1, log[-3000:]
+    assert "the bridge failed (exit status 2)" in log
+
+
+@pytest.mark.parametrize("package, executable, arguments, node", [
+    ("cf_controller", "controller_node", ["-p", "vehicle_id:=av_0", "-r",
+                                          "__node:=controller_av_0"], "/controller_av_0"),
+    ("cf_controller", "controller_container", ["-p", "vehicle_ids:=['av_0','av_1']"],
+     "/controller_av_1"),
+    ("cf_recorder", "recorder_node", ["-p", "scenario:=platoon"], "/recorder"),
+    ("cf_bridge", "bridge_node", ["-p", "scenario:=platoon", "-p", "attach_timeout_s:=60.0"],
+     "/sumo_bridge"),
+])
+def test_ros2_run_starts_each_executable(package, executable, arguments, node, tmp_path):
+    log = tmp_path / "node.log"
+    process = subprocess.Popen([ROS2, "run", package, executable, "--ros-args", *arguments],
+                               stdout=log.open("w"), stderr=subprocess.STDOUT)
+    try:
+        deadline = time.monotonic() + 60
+        names = ""
+        while node not in names.split() and time.monotonic() < deadline:
+            names = ros2("node", "list").stdout
+        assert node in names.split(), log.read_text()[-2000:]
+    finally:
+        codes = exit_codes_after_sigint([process])
+    assert codes == [0], log.read_text()[-2000:]
+
+
+def wait_for_nodes(expected: set[str], timeout: float = 90.0) -> set[str]:
+    deadline = time.monotonic() + timeout
+    names: set[str] = set()
+    while not expected <= names and time.monotonic() < deadline:
+        names = set(ros2("node", "list").stdout.split())
+    return names
+
+
+def test_a_running_graph_through_the_cli(tmp_path):
+    """node list, topic info/echo of every message type, param get/set, on one launch."""
+    summary_path = tmp_path / "summary.json"
+    process = launch("graph.launch.py", "scenario:=platoon", "num_controlled:=2",
+                     "steps:=30000", "road_length:=60000.0", "mode:=realtime",
+                     "real_time_factor:=10.0", f"summary_path:={summary_path}",
+                     log=tmp_path / "launch.log")
+    try:
+        graph = {"/sumo_bridge", "/recorder", "/controller_av_0", "/controller_av_1"}
+        assert graph <= wait_for_nodes(graph), (tmp_path / "launch.log").read_text()[-3000:]
+        # no node takes /clock: none reads sim time
+        info = ros2("topic", "info", "/clock").stdout
+        assert "Publisher count: 1" in info and "Subscription count: 0" in info, info
+        for topic, field in (("/vehicles/av_0/state", "episode_id:"),
+                             ("/vehicles/av_0/cmd_accel", "controller: idm"),
+                             ("/traffic/snapshot", "foreign_commands:"),
+                             ("/clock", "nanosec:"), ("/recorder/figures", "data:")):
+            echoed = ros2("topic", "echo", "--once", topic, timeout=60)
+            assert echoed.returncode == 0 and field in echoed.stdout, (topic, echoed.stderr)
+        refused = ros2("param", "set", "/controller_av_1", "model", "nosuch")
+        assert "unknown model 'nosuch'" in refused.stdout + refused.stderr
+        swapped = ros2("param", "set", "/controller_av_1", "model", "bcm")
+        assert "Set parameter successful" in swapped.stdout, swapped.stdout + swapped.stderr
+        timeout = ros2("param", "set", "/sumo_bridge", "command_timeout_s", "2.5")
+        assert "Set parameter successful" in timeout.stdout
+        assert ros2("param", "get", "/sumo_bridge", "command_timeout_s").stdout.split()[-1] \
+            == "2.5"
+        read_only = ros2("param", "set", "/sumo_bridge", "mode", "lockstep")
+        assert "Set parameter successful" not in read_only.stdout
+        time.sleep(1.0)  # a few more simulated seconds with bcm
+    finally:
+        process.send_signal(signal.SIGINT)
+        try:
+            process.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            exit_codes_after_sigint([process])
+    log = (tmp_path / "launch.log").read_text()
+    assert "command_timeout_s is now 2.5 s" in log
+    timeline = json.loads(summary_path.read_text())["controller_timeline"]
+    assert [e["controller"] for e in timeline if e["vehicle"] == "av_1"] == ["idm", "bcm"]
+    assert [e["controller"] for e in timeline if e["vehicle"] == "av_0"] == ["idm"]
