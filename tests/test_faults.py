@@ -61,12 +61,16 @@ class FakeController:
         rclpy.shutdown(context=self.context)
 
 
+EPISODE = 4242
+
+
 def graph_without_controllers(tmp_path, steps, timeout):
     experiment = make_experiment("platoon", "idm", {"steps": steps, "num_controlled": 1})
     params = tmp_path / "params.yaml"
     params.write_text(yaml.safe_dump(params_document(
         experiment, {}, GraphOptions(command_timeout_s=timeout))))
-    common = ["--ros-args", "--params-file", str(params)]
+    # the bridge and the recorder share an episode id, as the graph runner gives them
+    common = ["--ros-args", "--params-file", str(params), "-p", f"episode_id:={EPISODE}"]
     log = open(tmp_path / "graph.log", "w")
     summary, bag = tmp_path / "summary.json", tmp_path / "bag"
     recorder = start([executable("cf_recorder", "recorder_node"), *common,

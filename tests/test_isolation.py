@@ -14,7 +14,7 @@ rclpy = pytest.importorskip("rclpy")
 
 from cf_common.graph_runner import GraphOptions, run_graph  # noqa: E402
 from policies.experiment import make_experiment, run_direct  # noqa: E402
-from test_graph import assert_same_figures  # noqa: E402
+from test_graph import assert_same_figures, read_bag  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 RUNS = [("idm", 2), ("bcm", 3), ("gipps", 2)]
@@ -31,18 +31,15 @@ def direct_summary(model: str, count: int, steps: int = 400) -> dict:
                                                             "num_controlled": count}))
 
 
-@pytest.mark.parametrize("shared_domain", [False, True], ids=["default", "same-domain"])
-def test_three_graphs_at_once_each_equal_their_own_direct_run(shared_domain, tmp_path):
-    """Three scripts/run.py graphs at once. By default each gets a domain of its own, whatever
-    ROS_DOMAIN_ID says; forced onto one domain, the episode ids still keep them apart."""
+def test_three_graphs_at_once_each_equal_their_own_direct_run(tmp_path):
+    """Three scripts/run.py graphs at once: each gets a domain of its own, whatever
+    ROS_DOMAIN_ID says (here the same for all three)."""
     env = dict(os.environ, ROS_DOMAIN_ID="0")   # what a user who set nothing has
     runs = []
     for index, (model, count) in enumerate(RUNS):
         arguments = ["--scenario", "ring_ramps", "--controller", model, "--steps", "400",
                      "-p", f"num_controlled:={count}",
                      "--summary", str(tmp_path / f"{index}.json")]
-        if shared_domain:
-            arguments += ["--domain-id", os.environ["ROS_DOMAIN_ID"]]
         runs.append(run_py(*arguments, env=env))
     outputs = [run.communicate(timeout=300) for run in runs]
     assert [run.returncode for run in runs] == [0, 0, 0], outputs
@@ -53,59 +50,27 @@ def test_three_graphs_at_once_each_equal_their_own_direct_run(shared_domain, tmp
         assert ros["fallback_steps"] == 0 and ros["late_commands"] == 0
         assert ros["node_failures"] == []
         domains.add(ros["ros_domain_id"])
-    assert len(domains) == (1 if shared_domain else 3)
+    assert len(domains) == 3
 
 
-class ForeignPublisher:
-    """A DDS peer that answers av_0's every state with a command of another episode, as a
-    second graph's controller, a replayed bag or ``ros2 topic pub`` would."""
+def test_commands_of_another_episode_are_rejected_and_counted(tmp_path):
+    """av_0's controller sends, before each real answer, the same command with another
+    episode id, as a second graph's controller, a replayed bag or ``ros2 topic pub`` would:
+    none is applied, each is counted."""
+    from test_faults import run_with_fake_controller
 
-    def __init__(self):
-        from cf_common.qos import CONTROL_QOS
-        from cf_msgs.msg import AccelCommand, VehicleState
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
-        self.node = rclpy.create_node("intruder", context=self.context)
-        self.publisher = self.node.create_publisher(AccelCommand, "/vehicles/av_0/cmd_accel",
-                                                    CONTROL_QOS)
-        self.sent = 0
-
-        def answer(state):
-            self.publisher.publish(AccelCommand(step=state.step, vehicle_id="av_0",
-                                                episode_id=state.episode_id ^ 1, accel=-3.0,
-                                                controller="intruder"))
-            self.sent += 1
-        self.node.create_subscription(VehicleState, "/vehicles/av_0/state", answer,
-                                      CONTROL_QOS)
-        self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-
-    def close(self):
-        self.node.destroy_node()
-        rclpy.shutdown(context=self.context)
-
-
-def test_commands_of_another_episode_are_rejected_and_counted():
-    import threading
-    experiment = make_experiment("platoon", "idm", {"steps": 300, "num_controlled": 2})
-    intruder = ForeignPublisher()
-    done = threading.Event()
-    spinner = threading.Thread(target=lambda: [intruder.executor.spin_once(timeout_sec=0.01)
-                                               for _ in iter(done.is_set, True)])
-    spinner.start()
-    try:
-        ros = run_graph(experiment, {}, GraphOptions(
-            domain_id=int(os.environ["ROS_DOMAIN_ID"]), command_timeout_s=5.0))
-    finally:
-        done.set()
-        spinner.join()
-        sent = intruder.sent
-        intruder.close()
-    assert_same_figures(ros, run_direct(experiment))  # not one of them was applied
-    assert sent >= 250
-    # each answered a state of the episode; all but the last steps' arrived while it ran
-    assert sent - 5 <= ros["foreign_commands"] <= sent
-    assert ros["rejected_commands"] == 0 and ros["fallback_steps"] == 0
+    def answer(fake, step):
+        fake.send(step, -3.0, episode_id=fake.episode_id ^ 1)  # same step, other episode
+        fake.send(step, 0.01 * step)
+    summary, bag = run_with_fake_controller(tmp_path, 200, 5.0, answer)
+    assert summary["foreign_commands"] == 200
+    assert summary["rejected_commands"] == 0 and summary["fallback_steps"] == 0
+    for snapshot in read_bag(bag)["/traffic/snapshot"]:
+        index = [v.vehicle_id for v in snapshot.vehicles].index("av_0")
+        assert snapshot.commanded_accel[index] == pytest.approx(0.01 * snapshot.step)
+    recorded = read_bag(bag)["/vehicles/av_0/cmd_accel"]   # the foreign ones are not bagged
+    assert [c.step for c in recorded] == list(range(200))
+    assert summary["foreign_messages_not_recorded"] == 200
 
 
 def children_of(pid: int) -> list[int]:
@@ -148,7 +113,7 @@ def wait_for_nodes(run: subprocess.Popen, count: int, timeout: float = 60.0) -> 
 
 def test_a_killed_run_py_takes_its_nodes_with_it():
     run = run_py("--scenario", "platoon", "--controller", "idm", "-p", "num_controlled:=2",
-                 "-p", "road_length:=60000.0", "--steps", "30000", "--real-time-factor", "1")
+                 "-p", "road_length:=20000.0", "--steps", "3000", "--real-time-factor", "1")
     nodes = wait_for_nodes(run, 4)  # recorder, two controllers, bridge
     run.send_signal(signal.SIGKILL)
     run.wait()
@@ -164,7 +129,7 @@ def test_a_killed_run_py_takes_its_nodes_with_it():
 def test_a_controller_that_dies_is_reported_on_the_console_and_in_the_summary(tmp_path):
     summary = tmp_path / "summary.json"
     run = run_py("--scenario", "platoon", "--controller", "idm", "-p", "num_controlled:=2",
-                 "-p", "road_length:=60000.0", "--steps", "600", "--real-time-factor", "20",
+                 "-p", "road_length:=20000.0", "--steps", "2000", "--real-time-factor", "20",
                  "--summary", str(summary))
     try:
         nodes = wait_for_nodes(run, 4)

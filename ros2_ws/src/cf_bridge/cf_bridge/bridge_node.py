@@ -242,14 +242,19 @@ class BridgeNode(Node):
     def _wait_lockstep(self, step: int, present: dict) -> None:
         """Wait for every attached controller whose vehicle is in the network this step."""
         attached = [v for v in self.attached() if v in present]
-        deadline = time.monotonic() + self.command_timeout_s
+        # The first answer may take longer (a controller still warming up, or on a shared
+        # domain another graph's controller counted as attached before ours): step 0 waits
+        # up to attach_timeout_s; every later step command_timeout_s.
+        timeout = max(self.command_timeout_s, self.attach_timeout_s) if step == 0 \
+            else self.command_timeout_s
+        deadline = time.monotonic() + timeout
         while any(v not in self.received for v in attached):
             remaining = deadline - time.monotonic()
             if remaining <= 0.0:
                 missing = [v for v in attached if v not in self.received]
                 self.get_logger().warning(
                     f"step {step}: no command from {', '.join(missing)} within "
-                    f"{self.command_timeout_s} s; SUMO drives them", throttle_duration_sec=5.0)
+                    f"{timeout} s; SUMO drives them", throttle_duration_sec=5.0)
                 return
             self.executor_.spin_once(timeout_sec=remaining)
 
