@@ -1,37 +1,68 @@
-# One-command setup, test and run. Everything lives in .venv (also the ament prefix).
-PYTHON ?= python3
-VENV   := .venv
-PY     := $(VENV)/bin/python
-STAMP  := $(VENV)/.setup-complete
+# One-command setup, test and run.
+# .venv holds the pinned dependencies of requirements.txt; the ros-jazzy-* wheels make it an
+# ament prefix, the underlay. colcon builds ros2_ws (cf_msgs and the node packages) into the
+# overlay ros2_ws/install (flags in ros2_ws/colcon_defaults.yaml); every recipe that runs the
+# stack sources the overlay's setup.sh, which also sources the underlay's .venv/local_setup.sh.
+PYTHON       ?= python3
+VENV         := .venv
+PY           := $(VENV)/bin/python
+STAMP        := $(VENV)/.setup-complete
+# the Docker image reuses these recipes on a system ROS 2 (see the Dockerfile)
+VENV_ARGS    ?=
+REQUIREMENTS ?= requirements.txt
+UNDERLAY     ?=
+WS           := ros2_ws
+OVERLAY      := $(WS)/install/.build-complete
+# every file and folder under ros2_ws/src, msgs_schema/ (behind the cf_msgs link) included:
+# a changed, added or removed file rebuilds the overlay
+WS_SOURCES   := $(shell find -L $(WS)/src -name __pycache__ -prune -o -print)
+SOURCE       := . $(WS)/install/setup.sh &&
+ROS2_TOOLS   ?= ../shared/ros2-tools
 
-.PHONY: setup test run reproduce bench clean
+.PHONY: setup ros2-tools test run reproduce bench clean
 
-setup: $(STAMP)
+setup: $(OVERLAY)
 
-$(STAMP): requirements.txt pyproject.toml scripts/build_msgs.py scripts/build_ros_packages.py \
-          $(wildcard msgs_schema/* msgs_schema/msg/* ros2_ws/src/*/setup.py ros2_ws/src/*/package.xml ros2_ws/src/cf_bringup/config/* ros2_ws/src/cf_bringup/launch/*)
-	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+$(STAMP): $(REQUIREMENTS) pyproject.toml scripts/repair_wheel_cmake.py scripts/venv_local_setup.py
+	test -x $(PY) || $(PYTHON) -m venv $(VENV_ARGS) $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -r requirements.txt
+	$(PY) -m pip install --quiet -r $(REQUIREMENTS)
 	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
-	$(PY) scripts/build_msgs.py
-	$(PY) scripts/build_ros_packages.py
+	# leftovers of the layout before the colcon overlay (cf_msgs and the node launchers were
+	# installed into .venv itself): they would shadow the overlay's
+	rm -rf $(VENV)/lib/cf_* $(VENV)/lib/libcf_msgs__* $(VENV)/include/cf_msgs $(VENV)/share/cf_* \
+	    $(VENV)/share/ament_index/resource_index/*/cf_* $(VENV)/lib/python3*/site-packages/cf_msgs \
+	    $(VENV)/lib/python3*/site-packages/cf_ros_packages.pth build/cf_msgs
+	$(PY) scripts/repair_wheel_cmake.py
+	$(PY) scripts/venv_local_setup.py
 	touch $(STAMP)
 
+# configured against .venv (and UNDERLAY, if any) only, whatever the calling shell has sourced
+$(OVERLAY): $(STAMP) $(WS_SOURCES)
+	cd $(WS) && env AMENT_PREFIX_PATH="$(CURDIR)/$(VENV)$(if $(UNDERLAY),:$(UNDERLAY))" \
+	    CMAKE_PREFIX_PATH="$(CURDIR)/$(VENV)$(if $(UNDERLAY),:$(UNDERLAY))" COLCON_PREFIX_PATH= \
+	    PATH="$(CURDIR)/$(VENV)/bin:$$PATH" $(CURDIR)/$(VENV)/bin/colcon build
+	touch $(OVERLAY)
+
+# the ros2 command line and launch system for acceptance tests, when ../shared has them
+ros2-tools: setup
+	if [ -x $(ROS2_TOOLS)/install ]; then $(ROS2_TOOLS)/install $(VENV); \
+	else echo "no $(ROS2_TOOLS)/install: the ros2 command line is not installed"; fi
+
 test: setup
-	$(PY) -m pytest -q
+	$(SOURCE) $(PY) -m pytest -q
 
 bench: setup
-	$(PY) scripts/bench.py
+	$(SOURCE) $(PY) scripts/bench.py
 
 run: setup
 	rm -rf results/make-run
-	$(PY) scripts/compare.py --scenario ring_ramps --out results/make-run
+	$(SOURCE) $(PY) scripts/compare.py --scenario ring_ramps --out results/make-run
 
 reproduce: setup
 	rm -rf results/evaluation
-	$(PY) scripts/evaluate.py --suite all --out results/evaluation
-	$(PY) scripts/results_report.py --results results/evaluation --doc docs/RESULTS.md
+	$(SOURCE) $(PY) scripts/evaluate.py --suite all --out results/evaluation
+	$(SOURCE) $(PY) scripts/results_report.py --results results/evaluation --doc docs/RESULTS.md
 
 clean:
-	rm -rf build $(VENV)
+	rm -rf build $(VENV) $(WS)/build $(WS)/install $(WS)/log

@@ -8,10 +8,15 @@
   <license>Apache-2.0</license>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>cf_msgs</exec_depend>
+  <exec_depend>cf_common</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
-  <exec_depend>rcl_interfaces</exec_depend>
-  <exec_depend>cf_common</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>  <!-- policies' models and metrics -->
+  <!-- Also imported, but no rosdep key can name them: this repository's own Python packages
+       sumo_bridge and policies (`pip install -e .` at the repository root; `make setup` does
+       it) and, through sumo_bridge, libsumo (PyPI libsumo and eclipse-sumo 1.28.0,
+       pinned in requirements.txt). -->
   <export>
     <build_type>ament_python</build_type>
   </export>

@@ -9,6 +9,7 @@
   <exec_depend>cf_bridge</exec_depend>
   <exec_depend>cf_controller</exec_depend>
   <exec_depend>cf_recorder</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
   <export>

@@ -8,10 +8,14 @@
   <license>Apache-2.0</license>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>cf_msgs</exec_depend>
-  <exec_depend>rosgraph_msgs</exec_depend>
-  <exec_depend>std_msgs</exec_depend>
-  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>cf_common</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>  <!-- policies' models and metrics -->
+  <exec_depend>python3-torch</exec_depend>  <!-- the learned models (torch 2.13.0 CPU from PyPI in .venv) -->
+  <!-- Also imported, but no rosdep key can name them: this repository's own Python packages
+       sumo_bridge and policies (`pip install -e .` at the repository root; `make setup` does
+       it). -->
   <export>
     <build_type>ament_python</build_type>
   </export>
