@@ -46,7 +46,7 @@ $(OVERLAY): $(STAMP) $(WS_SOURCES)
 
 # the ros2 command line and launch system for acceptance tests, when ../shared has them
 ros2-tools: setup
-	if [ -x $(ROS2_TOOLS)/install ]; then $(ROS2_TOOLS)/install $(VENV); \
+	if [ -f $(ROS2_TOOLS)/install ]; then bash $(ROS2_TOOLS)/install $(VENV); \
 	else echo "no $(ROS2_TOOLS)/install: the ros2 command line is not installed"; fi
 
 test: setup
