@@ -31,7 +31,7 @@ $(STAMP): $(REQUIREMENTS) pyproject.toml scripts/repair_wheel_cmake.py scripts/v
 	# leftovers of the layout before the colcon overlay (cf_msgs and the node launchers were
 	# installed into .venv itself): they would shadow the overlay's
 	rm -rf $(VENV)/lib/cf_* $(VENV)/lib/libcf_msgs__* $(VENV)/include/cf_msgs $(VENV)/share/cf_* \
-	    $(VENV)/share/ament_index/resource_index/*/cf_* $(VENV)/lib/python3*/site-packages/cf_msgs \
+	    $(VENV)/share/ament_index/resource_index/*/cf_* $(VENV)/lib/python3*/site-packages/cf_msgs* \
 	    $(VENV)/lib/python3*/site-packages/cf_ros_packages.pth build/cf_msgs
 	$(PY) scripts/repair_wheel_cmake.py
 	$(PY) scripts/venv_local_setup.py
