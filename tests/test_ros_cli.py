@@ -84,7 +84,8 @@ def test_launch_ends_by_itself_with_the_summary_of_run_py(launch_file, scenario,
     direct = run_py_direct(scenario, model, values, tmp_path / "direct.json")
     assert ros["controller"] == model            # what drove, not a YAML default
     for key in FIGURE_KEYS:                      # params: every value that drove
-        assert ros[key] == direct[key], key
+        if key in direct:                        # string_stability: platoons only
+            assert ros[key] == direct[key], key
     assert ros["fallback_steps"] == 0 and ros["foreign_commands"] == 0
 
 
@@ -113,7 +114,8 @@ def test_launch_fails_with_status_1_when_the_bridge_fails(tmp_path):
 def test_ros2_run_starts_each_executable(package, executable, arguments, node, tmp_path):
     log = tmp_path / "node.log"
     process = subprocess.Popen([ROS2, "run", package, executable, "--ros-args", *arguments],
-                               stdout=log.open("w"), stderr=subprocess.STDOUT)
+                               stdout=log.open("w"), stderr=subprocess.STDOUT,
+                               start_new_session=True)
     try:
         deadline = time.monotonic() + 60
         names = ""
@@ -121,8 +123,15 @@ def test_ros2_run_starts_each_executable(package, executable, arguments, node, t
             names = ros2("node", "list").stdout
         assert node in names.split(), log.read_text()[-2000:]
     finally:
-        codes = exit_codes_after_sigint([process])
-    assert codes == [0], log.read_text()[-2000:]
+        # Ctrl-C in a terminal: SIGINT to the whole foreground group, ros2 run and its node
+        # (ros2 run relies on the node getting it too)
+        os.killpg(process.pid, signal.SIGINT)
+        try:
+            code = process.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            os.killpg(process.pid, signal.SIGKILL)
+            code = "hung"
+    assert code == 0, log.read_text()[-2000:]
 
 
 def wait_for_nodes(expected: set[str], timeout: float = 90.0) -> set[str]:
@@ -137,7 +146,7 @@ def test_a_running_graph_through_the_cli(tmp_path):
     """node list, topic info/echo of every message type, param get/set, on one launch."""
     summary_path = tmp_path / "summary.json"
     process = launch("graph.launch.py", "scenario:=platoon", "num_controlled:=2",
-                     "steps:=30000", "road_length:=60000.0", "mode:=realtime",
+                     "steps:=20000", "road_length:=60000.0", "mode:=realtime",
                      "real_time_factor:=10.0", f"summary_path:={summary_path}",
                      log=tmp_path / "launch.log")
     try:

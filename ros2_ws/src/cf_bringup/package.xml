@@ -12,6 +12,9 @@
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
+  <!-- graph.launch.py: the node plan (cf_common.node_plan), the params file's defaults -->
+  <exec_depend>cf_common</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
   <export>
     <build_type>ament_python</build_type>
   </export>
