@@ -59,6 +59,11 @@ def parse_controller_assignment(text: str) -> str | dict[str, str]:
     return mapping
 
 
+def mapping_label(assignment: Mapping[str, str]) -> str:
+    """The label of a per-vehicle assignment: ``av_0=bcm,av_1=idm``."""
+    return ",".join(f"{v}={m}" for v, m in assignment.items())
+
+
 def make_experiment(scenario_name: str, controller: str | Mapping[str, str],
                     values: Mapping[str, Any]) -> Experiment:
     """Validate everything up front; ParameterError (one line) on any problem."""
@@ -75,7 +80,7 @@ def make_experiment(scenario_name: str, controller: str | Mapping[str, str],
                                  f"{scenario_name} (have {', '.join(ids)})")
         default = controller.get("*", "sumo")
         assignment = {v: controller.get(v, default) for v in ids}
-        label = ",".join(f"{v}={m}" for v, m in assignment.items())
+        label = mapping_label(assignment)
     for model in model_values:
         if model not in assignment.values():
             raise ParameterError(f"parameters given for model '{model}' which drives no vehicle")

@@ -47,6 +47,17 @@ def launch(launch_file: str, *arguments: str, log: Path, **popen) -> subprocess.
                             stdout=log.open("w"), stderr=subprocess.STDOUT, **popen)
 
 
+def launch_to_the_end(launch_file: str, *arguments: str, log: Path,
+                      timeout: float = 180.0) -> tuple[int | str, str]:
+    """Run a launch until it ends by itself: (exit status, its log); interrupted if not."""
+    process = launch(launch_file, *arguments, log=log)
+    try:
+        code = process.wait(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        code = exit_codes_after_sigint([process])[0]
+    return code, log.read_text()
+
+
 def run_py_direct(scenario: str, model: str, values: dict, path: Path) -> dict:
     """scripts/run.py --direct for the same scenario, model and parameters."""
     command = [sys.executable, str(ROOT / "scripts" / "run.py"), "--direct", "--quiet",
@@ -72,13 +83,7 @@ def test_launch_ends_by_itself_with_the_summary_of_run_py(launch_file, scenario,
     summary_path = tmp_path / "summary.json"
     arguments = [f"scenario:={scenario}", f"model:={model}", f"summary_path:={summary_path}",
                  *(f"{name}:={value}" for name, value in values.items())]
-    process = launch(launch_file, *arguments, log=tmp_path / "launch.log")
-    try:
-        code = process.wait(timeout=180)
-    finally:
-        if process.poll() is None:
-            exit_codes_after_sigint([process])
-    log = (tmp_path / "launch.log").read_text()
+    code, log = launch_to_the_end(launch_file, *arguments, log=tmp_path / "launch.log")
     assert code == 0, log[-3000:]
     ros = json.loads(summary_path.read_text())
     direct = run_py_direct(scenario, model, values, tmp_path / "direct.json")
@@ -90,14 +95,9 @@ def test_launch_ends_by_itself_with_the_summary_of_run_py(launch_file, scenario,
 
 
 def test_launch_fails_with_status_1_when_the_bridge_fails(tmp_path):
-    process = launch("graph.launch.py", "scenario:=platoon", "num_controlled:=1",
-                     "leader_profile:=zigzag", log=tmp_path / "launch.log")
-    try:
-        code = process.wait(timeout=120)
-    finally:
-        if process.poll() is None:
-            exit_codes_after_sigint([process])
-    log = (tmp_path / "launch.log").read_text()
+    code, log = launch_to_the_end("graph.launch.py", "scenario:=platoon", "num_controlled:=1",
+                                  "leader_profile:=zigzag", log=tmp_path / "launch.log",
+                                  timeout=120.0)
     assert code == 1, log[-3000:]
     assert "the bridge failed (exit status 2)" in log
 

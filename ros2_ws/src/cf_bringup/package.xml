@@ -12,7 +12,8 @@
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
-  <!-- graph.launch.py: the node plan (cf_common.node_plan), the params file's defaults -->
+  <!-- graph.launch.py: the node plan (cf_common.node_plan); the params file's defaults are
+       read with policies.run_options (this repository's own package, pip-installed) -->
   <exec_depend>cf_common</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <export>

@@ -13,7 +13,6 @@ the params file. The launch ends by itself once the recorder has written the epi
 """
 import os
 
-import yaml
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, EmitEvent, OpaqueFunction, RegisterEventHandler
@@ -22,16 +21,10 @@ from launch.events import Shutdown
 from launch_ros.actions import Node
 
 from cf_common.node_plan import graph_plan, new_episode_id
+from policies.run_options import load_params_file
 
 # Arguments of the launch itself; every other one is a node parameter.
 LAUNCH_ONLY = ("params_file", "container", "bag_path", "summary_path")
-
-
-def shared_section(params_file):
-    """The '/**' parameters of a ROS 2 params file."""
-    with open(params_file) as handle:
-        document = yaml.safe_load(handle) or {}
-    return (document.get("/**") or {}).get("ros__parameters") or {}
 
 
 class EpisodeEnd:
@@ -59,7 +52,7 @@ def nodes(context):
     scenario = given.get("scenario", "ring_ramps")
     params = given.get("params_file") or os.path.join(
         get_package_share_directory("cf_bringup"), "config", f"{scenario}.yaml")
-    defaults = shared_section(params)
+    defaults = load_params_file(params)  # the '/**' section every node shares
     if "num_controlled" in given:
         count = int(given["num_controlled"])
     elif "num_controlled" in defaults:

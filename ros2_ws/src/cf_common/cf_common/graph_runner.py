@@ -196,9 +196,8 @@ def _run_graph(experiment: Experiment, model_values: dict[str, dict[str, Any]],
             recorder={"summary_path": str(summary_path),
                       **({"bag_path": options.bag} if options.bag else {})})
         try:
-            for node in plan:
-                started = start(node)
-            recorder, bridge = processes[0][1], started
+            started = {node.role: start(node) for node in plan}  # one bridge, one recorder
+            recorder, bridge = started["recorder"], started["bridge"]
             deadline = time.monotonic() + options.timeout_s
             peak_kb: dict[str, int] = {}
             cpu_s: dict[str, float] = {}

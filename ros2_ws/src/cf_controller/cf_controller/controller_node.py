@@ -122,11 +122,15 @@ class ControllerNode(Node):
         """
         subscriptions = [self.subscription, *(s for v, s in self._group_subscriptions.items()
                                               if v not in self._departed)]
-        if self.publisher is None and all(s.get_publisher_count() > 0 for s in subscriptions):
+        if all(s.get_publisher_count() > 0 for s in subscriptions):
+            self._offer_commands()
+
+    def _offer_commands(self) -> None:
+        """Create the command publisher (once); the attach timer has done its job."""
+        self._attach_timer.cancel()
+        if self.publisher is None:
             self.publisher = self.create_publisher(AccelCommand, command_topic(self.vehicle_id),
                                                    CONTROL_QOS)
-        if self.publisher is not None:
-            self._attach_timer.cancel()
 
     # ------------------------------------------------------------- parameters
     def _model_values(self, model: str, changes: dict[str, Any]) -> dict[str, Any]:
@@ -282,10 +286,7 @@ class ControllerNode(Node):
             accel, active = shield(obs, accel, ShieldParameters(
                 emergency_decel=self.emergency_decel, leader_decel=self.emergency_decel,
                 accel_min=self.accel_min))
-        if self.publisher is None:  # a state came before the timer saw it matched
-            self._attach_timer.cancel()
-            self.publisher = self.create_publisher(AccelCommand, command_topic(self.vehicle_id),
-                                                   CONTROL_QOS)
+        self._offer_commands()  # a no-op unless a state came before the timer saw it matched
         if not self._matched:
             deadline = time.monotonic() + MATCH_WAIT_S
             while self.publisher.get_subscription_count() == 0 and time.monotonic() < deadline:

@@ -27,6 +27,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import rclpy
+from builtin_interfaces.msg import Time
 from rclpy.node import Node
 from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
@@ -34,15 +35,14 @@ from std_msgs.msg import String
 
 from cf_common.cdr import decode_snapshot, episode_of, stamp_ns_of
 from cf_common.parameters import declare_from_specs, declare_plain
-from cf_common.conversions import sim_time
 from cf_common.process import run_node, spin_events
 from cf_common.publishing import publish
 from cf_common.qos import (FIGURES_TOPIC, RECORD_QOS, SNAPSHOT_QOS, SNAPSHOT_TOPIC,
                            command_topic, state_topic)
 from cf_common.scenario_parameters import declare_scenario
 from cf_msgs.msg import AccelCommand, TrafficSnapshot, VehicleState
-from policies.experiment import build_summary, make_experiment, new_metrics
-from policies.registry import MODELS
+from policies.experiment import build_summary, make_experiment, mapping_label, new_metrics
+from policies.registry import MODELS, SUMO_MODEL
 from sumo_bridge.scenarios import build_scenario
 
 # After the last snapshot, the last step's states and commands may still be on their way:
@@ -171,9 +171,9 @@ class RecorderNode(Node):
             return
         message = decode_snapshot(data)
         if self.bag is not None:
-            stamp_ns = stamp_ns_of(data)
-            self.bag.write("/clock", stamp_ns, serialize_message(Clock(clock=sim_time(
-                stamp_ns * 1e-9))))
+            stamp_ns = message.sec * 1_000_000_000 + message.nanosec
+            self.bag.write("/clock", stamp_ns, serialize_message(
+                Clock(clock=Time(sec=message.sec, nanosec=message.nanosec))))
             self.bag.write(SNAPSHOT_TOPIC, stamp_ns, data)
         now = time.perf_counter()
         if self.first_wall is None:
@@ -222,11 +222,11 @@ class RecorderNode(Node):
         first: dict[str, str] = {}
         for entry in self.timeline:
             first.setdefault(entry["vehicle"], entry["controller"])
-        assignment = {v: first.get(v, "sumo") for v in self.ids}
+        assignment = {v: first.get(v, SUMO_MODEL) for v in self.ids}
         names = set(assignment.values())
-        label = next(iter(names)) if len(names) == 1 else ",".join(
-            f"{v}={m}" for v, m in assignment.items())
-        known = {v: m if m in MODELS else "sumo" for v, m in assignment.items()}  # a peer's own
+        label = next(iter(names)) if len(names) == 1 else mapping_label(assignment)
+        known = {v: m if m in MODELS else SUMO_MODEL  # a model only a foreign peer knows
+                 for v, m in assignment.items()}
         in_use = set(known.values())
         values = {f"{model}.{name}": value for model in sorted(in_use & set(self.model_values))
                   for name, value in self.model_values[model].items()}
