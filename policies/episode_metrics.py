@@ -12,7 +12,7 @@ from typing import Iterable, Mapping
 import numpy as np
 
 from policies import metrics
-from sumo_bridge.vehicle_state import VehicleState
+from cf_core.vehicle_state import VehicleState
 
 
 @dataclass

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from sumo_bridge.vehicle_state import VehicleState
+from cf_core.vehicle_state import VehicleState
 
 
 @dataclass(frozen=True)

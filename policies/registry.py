@@ -11,8 +11,8 @@ from policies.models.linear import LinearParameters, bcm_accel, cfm_accel
 from policies.models.rl import (RLParameters, centralized_accels, decentralized_accel,
                                 group_members, resolve_policy)
 from policies.observation import Observation
-from sumo_bridge.parameters import ParameterError, from_values, specs
-from sumo_bridge.vehicle_state import VehicleState
+from cf_core.parameters import ParameterError, from_values, specs
+from cf_core.vehicle_state import VehicleState
 
 SUMO_MODEL = "sumo"
 

@@ -5,7 +5,7 @@ import math
 from dataclasses import dataclass
 
 from policies.registry import get_model
-from sumo_bridge.parameters import ParameterError
+from cf_core.parameters import ParameterError
 
 
 @dataclass(frozen=True)

@@ -24,12 +24,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import numpy as np
 
-from policies.experiment import make_experiment, run_direct
-from policies.reporting.documents import replace_generated
+from cf_harness.experiment import make_experiment, run_direct
+from cf_harness.reporting.documents import replace_generated
 from policies.observation import Observation
 from policies.registry import MODELS, make_controller
 from policies.models.rl import shipped_checkpoint
-from sumo_bridge.parameters import ParameterError
+from cf_core.parameters import ParameterError
 
 
 def inference_us(name: str, repeats: int = 3000) -> float | None:
@@ -45,7 +45,7 @@ def inference_us(name: str, repeats: int = 3000) -> float | None:
                     for v, g, d in zip(rng.uniform(0, 30, repeats), rng.uniform(5, 100, repeats),
                                        rng.uniform(-5, 5, repeats))]
     if controller.joint:
-        from sumo_bridge.vehicle_state import VehicleState
+        from cf_core.vehicle_state import VehicleState
         states = {f"av_{i}": VehicleState(f"av_{i}", 0, 0.0, 0.0, 20.0, 0.0, 5.0, 28.0,
                                           True, "x", 30.0, 19.0, 5.0, True, "y", 30.0, 20.0)
                   for i in range(5)}
@@ -61,7 +61,7 @@ def inference_us(name: str, repeats: int = 3000) -> float | None:
 
 
 def training_rate(steps: int = 3000) -> dict:
-    from policies.learning.trainer import TrainConfig, Trainer
+    from cf_harness.training.trainer import TrainConfig, Trainer
     import tempfile
     with tempfile.TemporaryDirectory() as folder:
         config = TrainConfig(agent="bcm_dlrl", algo="td3", episodes=1, steps=steps, out=folder,

@@ -15,10 +15,10 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from policies.experiment import make_experiment, run_direct, split_values
+from cf_harness.experiment import make_experiment, run_direct, split_values
 from policies.models.rl import shipped_models
-from policies.run_options import parse_assignments
-from sumo_bridge.parameters import ParameterError
+from cf_harness.run_options import parse_assignments
+from cf_core.parameters import ParameterError
 
 CLASSICAL = ("idm", "gipps", "bcm", "cfm", "sumo")
 

@@ -21,9 +21,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from policies.experiment import make_experiment, run_direct
-from policies.run_options import OneLineParser
-from sumo_bridge.parameters import ParameterError
+from cf_harness.experiment import make_experiment, run_direct
+from cf_harness.run_options import OneLineParser
+from cf_core.parameters import ParameterError
 
 GAP_GAINS = "0.05,0.08,0.1,0.15,0.2"
 SPEED_GAINS = "0.3,0.4,0.5,0.6,0.8"

@@ -4,7 +4,7 @@
   scripts/episode_reward.py --scenario platoon --controller cfm -p leader_profile:=bangbang \\
       [-p cfm.gap_gain:=0.1] [--jerk-penalty 0.05] [--unilateral]
 
-Drives the learning environment (policies/learning/env.py) with any classical model or
+Drives the learning environment (cf_harness/env.py) with any classical model or
 decentralized learned policy and sums the reward it trains on: eq. 17 with unit weights
 (``--unilateral``: eq. 16), optionally with a ``--jerk-penalty``. It answers whether the
 reward itself prefers one way of driving over another, e.g. whether a learned policy or a
@@ -19,9 +19,9 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from policies.learning.reward import ComfortShaping
-from policies.learning.rollout import episode_rewards
-from policies.run_options import OneLineParser, parse_assignments
-from sumo_bridge.parameters import ParameterError
+from cf_harness.rollout import episode_rewards
+from cf_harness.run_options import OneLineParser, parse_assignments
+from cf_core.parameters import ParameterError
 from sumo_bridge.scenarios import SCENARIOS
 
 

@@ -22,13 +22,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import numpy as np
 
-from policies.experiment import make_experiment, new_trajectory, run_direct, split_values
+from cf_harness.experiment import make_experiment, new_trajectory, run_direct, split_values
 from policies.models.rl import LEARNED_MODELS, shipped_models
-from policies.reporting import figures
-from policies.reporting.tables import aggregate, markdown
-from policies.run_options import parse_assignments
+from cf_harness.reporting import figures
+from cf_harness.reporting.tables import aggregate, markdown
+from cf_harness.run_options import parse_assignments
 from policies.trajectory import Trajectory
-from sumo_bridge.parameters import ParameterError
+from cf_core.parameters import ParameterError
 from sumo_bridge.scenarios import build_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -104,7 +104,7 @@ def run_one(suite: Suite, case: Case, model: str, seed: int, args, folder: Path)
         summary["trace"] = str(trace.save(folder / "traces" / f"{stem}.npz"))
     else:
         from cf_common.graph_runner import GraphOptions, run_graph
-        from policies.reporting.bags import trajectory_from_bag
+        from cf_harness.reporting.bags import trajectory_from_bag
         bag = folder / "bags" / stem
         if bag.exists():
             raise ParameterError(f"{bag} exists: use a fresh --out folder")

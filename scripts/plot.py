@@ -16,8 +16,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from policies.reporting import figures
-from policies.reporting.bags import trajectory_from_bag
+from cf_harness.reporting import figures
+from cf_harness.reporting.bags import trajectory_from_bag
 from policies.trajectory import Trajectory
 
 

@@ -25,10 +25,10 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from policies.experiment import make_experiment, run_direct
-from policies.learning.policy import load_policy
+from cf_harness.experiment import make_experiment, run_direct
+from policies.inference.policy import load_policy
 from policies.models.rl import LEARNED_MODELS, shipped_models
-from sumo_bridge.parameters import ParameterError
+from cf_core.parameters import ParameterError
 
 CLASSICAL = ("idm", "gipps", "bcm", "cfm")
 CASES = (("ring_ramps", 1.26, {}), ("platoon", 1.26, {"leader_profile": "bangbang"}),

@@ -16,7 +16,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from policies.reporting.bag_recovery import BagRecoveryError, recover_bag
+from cf_harness.reporting.bag_recovery import BagRecoveryError, recover_bag
 
 
 def main() -> int:

@@ -16,7 +16,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from policies.reporting.documents import replace_generated
+from cf_harness.reporting.documents import replace_generated
 
 SUITES = ("closed_loop", "perturbation", "perturbation_080", "ring_waves")
 FIGURES = {"ttc_distribution": "TTC distribution (paper Fig. 3)",

@@ -19,10 +19,10 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from policies.experiment import (format_table, make_experiment, parse_controller_assignment,
+from cf_harness.experiment import (format_table, make_experiment, parse_controller_assignment,
                                  run_direct, split_values)
-from policies.run_options import OneLineParser, load_params_file, parse_assignments
-from sumo_bridge.parameters import ParameterError
+from cf_harness.run_options import OneLineParser, load_params_file, parse_assignments
+from cf_core.parameters import ParameterError
 from policies.swaps import parse_swap
 
 

@@ -17,8 +17,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from policies.run_options import parse_assignments
-from sumo_bridge.parameters import ParameterError, parse_text
+from cf_harness.run_options import parse_assignments
+from cf_core.parameters import ParameterError, parse_text
 
 PREFIX = "controller_"
 HOST_NODE = "controller_container_host"  # the container process itself, not a controller

@@ -24,11 +24,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from policies.learning.agents import AGENTS
 from policies.learning.algorithms import LEARNERS, LearnerConfig
 from policies.learning.imitation import ImitationConfig, make_demonstrator
-from policies.learning.trainer import TrainConfig, Trainer
+from cf_harness.training.trainer import TrainConfig, Trainer
 from policies.models.rl import CHECKPOINT_DIR
 from policies.registry import make_controller
-from policies.run_options import OneLineParser, parse_assignments
-from sumo_bridge.parameters import ParameterError
+from cf_harness.run_options import OneLineParser, parse_assignments
+from cf_core.parameters import ParameterError
 from sumo_bridge.scenarios import SCENARIOS, scenario_parameters
 
 

@@ -18,7 +18,7 @@ from typing import Iterable, Mapping
 import numpy as np
 
 from sumo_bridge.scenarios.common import BuiltScenario
-from sumo_bridge.vehicle_state import VehicleState
+from cf_core.vehicle_state import VehicleState
 
 SPEED_MODE_EXTERNAL = 0   # no SUMO checks: the command is applied exactly
 SPEED_MODE_SUMO = 31      # SUMO's default: its own model with all safety checks

@@ -16,7 +16,7 @@ from cf_common.cdr import (Command, Snapshot, decode_command, decode_snapshot,  
 from cf_common.conversions import sim_time, state_to_msg  # noqa: E402
 from cf_msgs.msg import AccelCommand, TrafficSnapshot  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
-from sumo_bridge.vehicle_state import VehicleState, state_from_message  # noqa: E402
+from cf_core.vehicle_state import VehicleState, state_from_message  # noqa: E402
 
 names = st.text(st.characters(min_codepoint=32, max_codepoint=0x2fff), max_size=12)
 reals = st.floats(allow_nan=True, allow_infinity=True, width=64)

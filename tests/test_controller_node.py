@@ -115,7 +115,7 @@ def test_centralized_node_leaves_out_a_member_the_bridge_announced_departed(grap
     from cf_common.conversions import state_to_msg
     from cf_common.qos import DEPARTURE_QOS
     from policies.models.rl import centralized_accels
-    from sumo_bridge.vehicle_state import VehicleState as State
+    from cf_core.vehicle_state import VehicleState as State
 
     node, probe, executor = graph
     results = node.set_parameters([Parameter("model", value="bcm_clrl"),

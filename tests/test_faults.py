@@ -16,7 +16,7 @@ from cf_common.graph_runner import (GraphOptions, cpu_seconds, executable,  # no
                                     params_document, run_graph)
 from cf_common.qos import CONTROL_QOS, FIGURES_TOPIC  # noqa: E402
 from cf_msgs.msg import AccelCommand, VehicleState  # noqa: E402
-from policies.experiment import make_experiment, run_direct  # noqa: E402
+from cf_harness.experiment import make_experiment, run_direct  # noqa: E402
 from test_graph import (FIGURE_KEYS, exit_codes_after_sigint, read_bag, start,  # noqa: E402
                         start_long_platoon, stop_all, wait_for_message, wait_for_sim_time)
 

@@ -13,10 +13,10 @@ import yaml
 
 from cf_common.graph_runner import (GraphOptions, executable, params_document, run_graph,
                                     stop_process)
-from policies.experiment import make_experiment, run_direct
+from cf_harness.experiment import make_experiment, run_direct
 from policies.models.linear import LinearParameters, bcm_accel
 from policies.observation import Observation
-from sumo_bridge.vehicle_state import state_from_message
+from cf_core.vehicle_state import state_from_message
 
 FIGURE_KEYS = ("controlled", "vehicles", "string_stability", "collisions", "fallback_steps",
                "clipped_commands", "rejected_commands", "params", "steps", "seed", "dt",
@@ -38,7 +38,7 @@ def assert_same_figures(ros, direct):
                           "leader_brake_decel": 6.0}, False),
 ])
 def test_ros_summary_equals_direct_summary(scenario, controller, values, container):
-    from policies.experiment import parse_controller_assignment
+    from cf_harness.experiment import parse_controller_assignment
     experiment = make_experiment(scenario, parse_controller_assignment(controller), values)
     ros = run_graph(experiment, {}, GraphOptions(container=container))
     direct = run_direct(experiment)
@@ -51,7 +51,7 @@ def test_ros_summary_equals_direct_summary(scenario, controller, values, contain
 
 def read_bag(path):
     from rosbags.rosbag2 import Reader
-    from policies.reporting.bags import typestore_with_cf_msgs
+    from cf_harness.reporting.bags import typestore_with_cf_msgs
     store = typestore_with_cf_msgs()
     out = {}
     with Reader(path) as reader:
@@ -77,7 +77,7 @@ def test_swap_at_changes_model_at_the_right_step_and_bag_holds_every_step(tmp_pa
     assert metadata["starting_time"]["nanoseconds_since_epoch"] == 0
     assert metadata["duration"]["nanoseconds"] == 299 * 100_000_000
     from rosbags.rosbag2 import Reader
-    from policies.reporting.bags import typestore_with_cf_msgs
+    from cf_harness.reporting.bags import typestore_with_cf_msgs
     store = typestore_with_cf_msgs()
     with Reader(bag) as reader:
         for connection, logged_ns, raw in reader.messages():
@@ -299,7 +299,7 @@ def test_swap_script_changes_a_running_graph(tmp_path):
 def tiny_policies(tmp_path_factory):
     """A DL and a CL policy trained for a few steps on a 3-vehicle platoon."""
     from policies.learning.algorithms import LearnerConfig
-    from policies.learning.trainer import TrainConfig, Trainer
+    from cf_harness.training.trainer import TrainConfig, Trainer
     folder = tmp_path_factory.mktemp("policies")
     paths = {}
     for agent in ("bcm_dlrl", "bcm_clrl"):
@@ -368,7 +368,7 @@ def test_killed_recorder_leaves_a_bag_recoverable_up_to_its_last_chunk(tmp_path)
     from std_msgs.msg import String
 
     from cf_common.qos import FIGURES_TOPIC
-    from policies.reporting.bag_recovery import recover_bag
+    from cf_harness.reporting.bag_recovery import recover_bag
     bag = tmp_path / "bag"
     recorder, controllers, bridge, log = start_long_platoon(tmp_path, f"bag_path:={bag}")
     processes = [recorder, *controllers]
@@ -399,8 +399,8 @@ def test_killed_recorder_leaves_a_bag_recoverable_up_to_its_last_chunk(tmp_path)
 
 
 def test_lockstep_trajectories_equal_direct_to_1e9(tmp_path):
-    from policies.experiment import new_trajectory
-    from policies.reporting.bags import trajectory_from_bag
+    from cf_harness.experiment import new_trajectory
+    from cf_harness.reporting.bags import trajectory_from_bag
     from sumo_bridge.scenarios import build_scenario
     experiment = make_experiment("ring_ramps", "bcm", {"steps": 300})
     bag = tmp_path / "bag"
@@ -418,8 +418,8 @@ def test_centralized_policy_equals_direct_when_group_members_leave_the_network(t
     """The shipped cfm_clrl (0.8 s) drives av_4 off the end of the platoon road at step 963:
     its group's node learns it from the bridge's departure notice, not from a wall-clock
     wait, so the graph still equals the in-process run."""
-    from policies.experiment import new_trajectory
-    from policies.reporting.bags import trajectory_from_bag
+    from cf_harness.experiment import new_trajectory
+    from cf_harness.reporting.bags import trajectory_from_bag
     from sumo_bridge.scenarios import build_scenario
     import numpy as np
     experiment = make_experiment("platoon", "cfm_clrl", {"steps": 1000, "target_headway": 0.8})

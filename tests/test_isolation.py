@@ -13,7 +13,7 @@ import pytest
 rclpy = pytest.importorskip("rclpy")
 
 from cf_common.graph_runner import GraphOptions, run_graph  # noqa: E402
-from policies.experiment import make_experiment, run_direct  # noqa: E402
+from cf_harness.experiment import make_experiment, run_direct  # noqa: E402
 from test_graph import assert_same_figures, read_bag  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -10,14 +10,14 @@ import torch
 from policies import metrics
 from policies.learning.algorithms import LearnerConfig, imitation_penalty, smoothness_penalty
 from policies.learning.networks import Actor
-from policies.learning.env import CarFollowingEnv
-from policies.learning.policy import load_policy
+from cf_harness.env import CarFollowingEnv
+from policies.inference.policy import load_policy
 from policies.learning.reward import ComfortShaping, back_terms, front_terms, reward
-from policies.learning.trainer import TrainConfig, Trainer
+from cf_harness.training.trainer import TrainConfig, Trainer
 from policies.observation import Observation
 from policies.registry import make_controller
-from sumo_bridge.parameters import ParameterError
-from sumo_bridge.vehicle_state import VehicleState
+from cf_core.parameters import ParameterError
+from cf_core.vehicle_state import VehicleState
 
 
 def test_environment_passes_the_gymnasium_checker():
@@ -525,8 +525,8 @@ def test_the_training_rewards_jerk_is_the_recorders_jerk():
     """A controller's episode reward with and without a jerk penalty differs by exactly the
     penalty times the |jerk| the recorder measures, plus the first step's (the recorder
     has no earlier command; the reward sees the vehicle's initial acceleration)."""
-    from policies.experiment import make_experiment, run_direct
-    from policies.learning.rollout import episode_rewards
+    from cf_harness.experiment import make_experiment, run_direct
+    from cf_harness.rollout import episode_rewards
     values = {"steps": 300, "num_controlled": 3, "leader_profile": "bangbang"}
     ids, plain, steps, collisions = episode_rewards("platoon", "cfm", values, True,
                                                     ComfortShaping(1.0, 0.0))

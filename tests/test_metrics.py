@@ -5,7 +5,7 @@ import pytest
 
 from policies import metrics
 from policies.episode_metrics import EpisodeMetrics
-from sumo_bridge.vehicle_state import VehicleState
+from cf_core.vehicle_state import VehicleState
 
 
 def test_time_to_collision_closing_and_not_closing():

@@ -8,7 +8,7 @@ from policies.models.idm import IDMParameters, desired_gap, idm_accel
 from policies.models.linear import LinearParameters, bcm_accel, cfm_accel
 from policies.observation import Observation
 from policies.registry import MODELS, make_controller
-from sumo_bridge.parameters import ParameterError
+from cf_core.parameters import ParameterError
 
 
 def obs(**kw):

@@ -9,7 +9,7 @@ import uuid
 import pytest
 
 from cf_common.graph_runner import GraphOptions, run_graph
-from policies.experiment import make_experiment, run_direct
+from cf_harness.experiment import make_experiment, run_direct
 from test_graph import assert_same_figures, read_bag
 
 

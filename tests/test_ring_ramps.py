@@ -1,5 +1,5 @@
 """The paper's closed loop over a simulated hour: inflow enters, humans leave, AVs stay."""
-from policies.experiment import make_experiment
+from cf_harness.experiment import make_experiment
 from policies.observation import Observation
 from sumo_bridge.scenarios import build_scenario
 from sumo_bridge.world import World

@@ -6,7 +6,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from policies import metrics
-from policies.experiment import make_experiment, run_direct
+from cf_harness.experiment import make_experiment, run_direct
 from policies.models.rl import shipped_models
 from policies.observation import Observation
 from policies.registry import make_controller

@@ -3,7 +3,7 @@ import math
 
 import pytest
 
-from policies.experiment import make_experiment, run_direct
+from cf_harness.experiment import make_experiment, run_direct
 from policies.observation import Observation
 from sumo_bridge.scenarios import build_scenario, scenario_parameters
 from sumo_bridge.world import World

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
-from policies.learning.observation_vector import BILATERAL, UNILATERAL
+from policies.inference.observation_vector import BILATERAL, UNILATERAL
 
 
 @dataclass(frozen=True)

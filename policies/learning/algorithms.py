@@ -14,7 +14,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from policies.learning.action_head import ActionHead
+from policies.inference.action_head import ActionHead
 from policies.learning.networks import Actor, Critic
 
 

@@ -19,7 +19,7 @@ import torch
 from torch import nn
 
 from policies.observation import Observation
-from sumo_bridge.parameters import ParameterError
+from cf_core.parameters import ParameterError
 
 
 @dataclass(frozen=True)

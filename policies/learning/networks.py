@@ -10,7 +10,7 @@ from typing import Sequence
 import torch
 from torch import nn
 
-from policies.learning.action_head import ActionHead
+from policies.inference.action_head import ActionHead
 
 
 def mlp(inputs: int, outputs: int, hidden: Sequence[int]) -> nn.Sequential:

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from policies import metrics
-from sumo_bridge.vehicle_state import VehicleState
+from cf_core.vehicle_state import VehicleState
 
 
 @dataclass(frozen=True)

@@ -5,7 +5,7 @@ import math
 from dataclasses import dataclass
 
 from policies.observation import Observation
-from sumo_bridge.parameters import parameter
+from cf_core.parameters import parameter
 
 
 @dataclass(frozen=True)

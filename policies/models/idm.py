@@ -5,8 +5,8 @@ import math
 from dataclasses import dataclass
 
 from policies.observation import Observation
-from sumo_bridge.parameters import parameter
-from sumo_bridge.vehicle_types import HUMAN_TIME_HEADWAY_S, IDM_DEFAULTS
+from cf_core.parameters import parameter
+from cf_core.vehicle_types import HUMAN_TIME_HEADWAY_S, IDM_DEFAULTS
 
 GAP_FLOOR_M = 0.001  # keeps s*/s finite at contact (SUMO uses the same floor)
 

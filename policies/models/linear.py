@@ -21,8 +21,8 @@ from dataclasses import dataclass
 
 from policies.metrics import time_to_collision
 from policies.observation import Observation
-from sumo_bridge.parameters import parameter
-from sumo_bridge.vehicle_types import HUMAN_TIME_HEADWAY_S
+from cf_core.parameters import parameter
+from cf_core.vehicle_types import HUMAN_TIME_HEADWAY_S
 
 
 @dataclass(frozen=True)

@@ -17,11 +17,11 @@ import warnings
 
 import numpy as np
 
-from policies.learning.observation_vector import vectorize
-from policies.learning.policy import LoadedPolicy, load_policy
+from policies.inference.observation_vector import vectorize
+from policies.inference.policy import LoadedPolicy, load_policy
 from policies.observation import Observation
-from sumo_bridge.parameters import ParameterError, parameter
-from sumo_bridge.vehicle_state import VehicleState
+from cf_core.parameters import ParameterError, parameter
+from cf_core.vehicle_state import VehicleState
 
 CHECKPOINT_DIR = Path(__file__).resolve().parent.parent / "checkpoints"
 LEARNED_MODELS = ("cfm_clrl", "bcm_clrl", "bcm_dlrl")

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from typing import Any, Callable, Mapping
 
-from sumo_bridge.parameters import ParameterError, from_values
+from cf_core.parameters import ParameterError, from_values
 from sumo_bridge.scenarios import platoon, ring, ring_ramps
 from sumo_bridge.scenarios.common import BuiltScenario, ScenarioParameters
 

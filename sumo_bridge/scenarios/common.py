@@ -13,9 +13,9 @@ from pathlib import Path
 from typing import Callable
 from xml.sax.saxutils import quoteattr
 
-from sumo_bridge.leader_profiles import LeaderProfile
-from sumo_bridge.parameters import ParameterError, as_dict, parameter
-from sumo_bridge.vehicle_types import HUMAN_TIME_HEADWAY_S, IDM_DEFAULTS
+from cf_core.leader_profiles import LeaderProfile
+from cf_core.parameters import ParameterError, as_dict, parameter
+from cf_core.vehicle_types import HUMAN_TIME_HEADWAY_S, IDM_DEFAULTS
 
 CONTROLLED_TYPE = "controlled"
 HUMAN_TYPE = "human"
@@ -204,7 +204,8 @@ def generator_digest() -> str:
     """Digest of the code that writes scenario files, so a code change regenerates them."""
     digest = hashlib.sha256()
     folder = Path(__file__).resolve().parent
-    for path in sorted([*folder.glob("*.py"), folder.parent / "vehicle_types.py"]):
+    core = folder.parent.parent / "cf_core"
+    for path in [*sorted(folder.glob("*.py")), core / "vehicle_types.py"]:
         digest.update(path.read_bytes())
     return digest.hexdigest()[:16]
 

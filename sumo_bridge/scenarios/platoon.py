@@ -8,13 +8,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from sumo_bridge.leader_profiles import PROFILES, LeaderProfile
-from sumo_bridge.parameters import ParameterError, parameter
+from cf_core.leader_profiles import PROFILES, LeaderProfile
+from cf_core.parameters import ParameterError, parameter
 from sumo_bridge.scenarios.common import (CONTROLLED_TYPE, HUMAN_TYPE, LEADER_TYPE,
                                           BuiltScenario, ScenarioParameters, cached_directory,
                                           parameters_key, routes_document, run_netconvert,
                                           vehicle_xml)
-from sumo_bridge.vehicle_types import IDM_DEFAULTS
+from cf_core.vehicle_types import IDM_DEFAULTS
 
 LEADER_ID = "leader"
 TAIL_ID = "tail"

@@ -10,12 +10,12 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from sumo_bridge.parameters import ParameterError, parameter
+from cf_core.parameters import ParameterError, parameter
 from sumo_bridge.scenarios.common import (CONTROLLED_TYPE, HUMAN_TYPE, BuiltScenario,
                                           ScenarioParameters, cached_directory, parameters_key,
                                           routes_document, run_netconvert, vehicle_xml)
 from sumo_bridge.scenarios.geometry import arc, shape_attribute
-from sumo_bridge.vehicle_types import IDM_DEFAULTS
+from cf_core.vehicle_types import IDM_DEFAULTS
 
 QUARTERS = ("ring_south", "ring_east", "ring_north", "ring_west")
 

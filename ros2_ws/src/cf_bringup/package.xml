@@ -13,7 +13,7 @@
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
   <!-- graph.launch.py: the node plan (cf_common.node_plan); the params file's defaults are
-       read with policies.run_options (this repository's own package, pip-installed) -->
+       read with cf_harness.run_options (this repository's own package, pip-installed) -->
   <exec_depend>cf_common</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <export>

@@ -46,7 +46,7 @@ from cf_common.qos import (CLOCK_QOS, CONTROL_QOS, DEPARTURE_QOS, SNAPSHOT_QOS, 
 from cf_common.scenario_parameters import declare_scenario
 from cf_msgs.msg import AccelCommand, TrafficSnapshot, VehicleState
 from policies.registry import SUMO_MODEL
-from sumo_bridge.parameters import ParameterError
+from cf_core.parameters import ParameterError
 from sumo_bridge.scenarios import build_scenario
 from policies.swaps import parse_swap
 from sumo_bridge.world import StepOutcome, World

@@ -21,7 +21,7 @@ from launch.events import Shutdown
 from launch_ros.actions import Node
 
 from cf_common.node_plan import graph_plan, new_episode_id
-from policies.run_options import load_params_file
+from cf_harness.run_options import load_params_file
 
 # Arguments of the launch itself; every other one is a node parameter.
 LAUNCH_ONLY = ("params_file", "container", "bag_path", "summary_path")

@@ -18,7 +18,7 @@ from __future__ import annotations
 import struct
 from dataclasses import dataclass, field
 
-from sumo_bridge.vehicle_state import VehicleState
+from cf_core.vehicle_state import VehicleState
 
 HEADER = b"\x00\x01\x00\x00"  # CDR, little endian
 _U32, _I32, _U64, _F64 = struct.Struct("<I"), struct.Struct("<i"), struct.Struct("<Q"), \

@@ -1,11 +1,11 @@
-"""cf_msgs <-> the pure packages' dataclasses (one field list, in sumo_bridge.vehicle_state)."""
+"""cf_msgs <-> the pure packages' dataclasses (one field list, in cf_core.vehicle_state)."""
 from __future__ import annotations
 
 from builtin_interfaces.msg import Time
 
 from cf_common.cdr import time_parts
 from cf_msgs.msg import VehicleState as VehicleStateMsg
-from sumo_bridge.vehicle_state import MESSAGE_FIELDS, VehicleState
+from cf_core.vehicle_state import MESSAGE_FIELDS, VehicleState
 
 
 def sim_time(time_s: float) -> Time:

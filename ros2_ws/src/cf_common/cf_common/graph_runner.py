@@ -31,8 +31,8 @@ from typing import Any, Iterator
 import yaml
 
 from cf_common.node_plan import PlannedNode, graph_plan, new_episode_id
-from policies.experiment import Experiment
-from sumo_bridge.parameters import as_dict
+from cf_harness.experiment import Experiment
+from cf_core.parameters import as_dict
 
 PR_SET_PDEATHSIG = 1  # linux/prctl.h
 _LIBC = ctypes.CDLL(None, use_errno=True)

@@ -11,7 +11,7 @@ import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 
-from sumo_bridge.parameters import ParameterError
+from cf_core.parameters import ParameterError
 
 
 def default_discovery() -> None:

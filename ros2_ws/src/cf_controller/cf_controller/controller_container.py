@@ -13,7 +13,7 @@ from rclpy.parameter import Parameter
 from cf_common.parameters import declare_plain
 from cf_common.process import run_node, spin_events
 from cf_controller.controller_node import ControllerNode
-from sumo_bridge.parameters import ParameterError
+from cf_core.parameters import ParameterError
 
 
 def main() -> int:

@@ -42,8 +42,8 @@ from policies.models.rl import group_members
 from policies.observation import Observation
 from policies.registry import MODELS, Controller, make_controller
 from policies.safety import ShieldParameters, shield
-from sumo_bridge.parameters import ParameterError
-from sumo_bridge.vehicle_state import VehicleState
+from cf_core.parameters import ParameterError
+from cf_core.vehicle_state import VehicleState
 
 MATCH_WAIT_S = 2.0  # first command: wait this long for the bridge to match our publisher
 STEADY_CLOCK = Clock(clock_type=ClockType.STEADY_TIME)

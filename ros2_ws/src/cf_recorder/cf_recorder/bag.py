@@ -5,7 +5,7 @@ from pathlib import Path
 
 from rosbags.rosbag2 import StoragePlugin, Writer
 
-from policies.reporting.bags import typestore_with_cf_msgs
+from cf_harness.reporting.bags import typestore_with_cf_msgs
 
 
 class BagWriter:

@@ -41,7 +41,7 @@ from cf_common.qos import (FIGURES_TOPIC, RECORD_QOS, SNAPSHOT_QOS, SNAPSHOT_TOP
                            command_topic, state_topic)
 from cf_common.scenario_parameters import declare_scenario
 from cf_msgs.msg import AccelCommand, TrafficSnapshot, VehicleState
-from policies.experiment import build_summary, make_experiment, mapping_label, new_metrics
+from cf_harness.experiment import build_summary, make_experiment, mapping_label, new_metrics
 from policies.registry import MODELS, SUMO_MODEL
 from sumo_bridge.scenarios import build_scenario
 

@@ -12,9 +12,9 @@ from pathlib import Path
 
 import numpy as np
 
-from policies.learning.action_head import ActionHead
-from policies.learning.observation_vector import ObservationSpec
-from sumo_bridge.parameters import ParameterError
+from policies.inference.action_head import ActionHead
+from policies.inference.observation_vector import ObservationSpec
+from cf_core.parameters import ParameterError
 
 CHECKPOINT_FORMAT = "cf-stack-policy/1"
 

@@ -22,17 +22,17 @@ from typing import Any, Callable
 import numpy as np
 import torch
 
-from policies.learning.action_head import ACCELERATION, JERK, ActionHead
+from policies.inference.action_head import ACCELERATION, JERK, ActionHead
 from policies.learning.agents import AGENTS
 from policies.learning.algorithms import LEARNERS, LearnerConfig
-from policies.learning.env import CarFollowingEnv
+from cf_harness.env import CarFollowingEnv
 from policies.learning.imitation import (Demonstrations, ImitationConfig, clone,
                                          demonstrator_commands, make_demonstrator)
 from policies.learning.noise import OrnsteinUhlenbeck
-from policies.learning.policy import CHECKPOINT_FORMAT, LoadedPolicy, policy_from_state
+from policies.inference.policy import CHECKPOINT_FORMAT, LoadedPolicy, policy_from_state
 from policies.learning.replay import ReplayBuffer
 from policies.learning.reward import PAPER_COMFORT, ComfortShaping, comfort_change
-from sumo_bridge.leader_profiles import LeaderProfile
+from cf_core.leader_profiles import LeaderProfile
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -330,7 +330,7 @@ class Trainer:
         that also trains on platoons scores the mean of it and a platoon's behind the fixed
         ``evaluation_sine_leader``, so selection sees both kinds of driving it trains for.
         """
-        from policies.experiment import make_experiment, run_direct
+        from cf_harness.experiment import make_experiment, run_direct
         from policies.registry import rl_controller
         policy = self.current_policy()
         score = self.evaluation_return(policy)
@@ -367,7 +367,7 @@ class Trainer:
         with ``selection_reference``, only a collision-free evaluation whose TTC < 4 s share
         is no worse than the reference's can become the selected checkpoint."""
         if self.reference is None:
-            from policies.experiment import make_experiment, run_direct
+            from cf_harness.experiment import make_experiment, run_direct
             summary = run_direct(make_experiment(self.config.scenario,
                                                  self.config.selection_reference, values))
             self.reference = {"model": self.config.selection_reference,

@@ -8,7 +8,7 @@ from typing import Any
 
 import yaml
 
-from sumo_bridge.parameters import ParameterError
+from cf_core.parameters import ParameterError
 
 ROS_PARAMETERS_KEY = "ros__parameters"
 SHARED_SECTION = "/**"

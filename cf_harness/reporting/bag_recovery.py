@@ -95,7 +95,7 @@ def recover_bag(bag: str | Path, out: str | Path) -> RecoveredContent:
     """Write the recoverable part of the bag folder ``bag`` as a complete bag at ``out``."""
     from rosbags.rosbag2 import StoragePlugin, Writer
 
-    from policies.reporting.bags import typestore_with_cf_msgs
+    from cf_harness.reporting.bags import typestore_with_cf_msgs
     bag, out = Path(bag), Path(out)
     files = sorted(bag.glob("*.mcap")) if bag.is_dir() else [bag]
     if not files or not files[0].is_file():

@@ -15,7 +15,7 @@ from typing import Any, Mapping
 import gymnasium
 import numpy as np
 
-from policies.learning.observation_vector import BILATERAL, ObservationSpec, vectorize
+from policies.inference.observation_vector import BILATERAL, ObservationSpec, vectorize
 from policies.learning.reward import PAPER_COMFORT, ComfortShaping, reward
 from policies.observation import Observation
 from sumo_bridge.scenarios import build_scenario, scenario_parameters

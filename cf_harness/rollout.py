@@ -7,10 +7,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from policies.experiment import make_experiment, split_values
-from policies.learning.env import CarFollowingEnv
+from cf_harness.experiment import make_experiment, split_values
+from cf_harness.env import CarFollowingEnv
 from policies.learning.reward import ComfortShaping
-from sumo_bridge.parameters import ParameterError
+from cf_core.parameters import ParameterError
 
 
 def episode_rewards(scenario: str, controller: str, values: dict, bilateral: bool,

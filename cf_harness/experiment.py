@@ -14,7 +14,7 @@ from policies.observation import Observation
 from policies.registry import Controller, compute_commands, get_model, make_controller
 from policies.safety import ShieldParameters, shield
 from policies.trajectory import Trajectory, vehicles_of_interest
-from sumo_bridge.parameters import ParameterError, as_dict
+from cf_core.parameters import ParameterError, as_dict
 from sumo_bridge.scenarios import build_scenario, scenario_parameters
 from sumo_bridge.scenarios.common import BuiltScenario, ScenarioParameters
 

@@ -6,7 +6,7 @@ import os
 from pathlib import Path
 
 from policies.trajectory import Trajectory
-from sumo_bridge.vehicle_state import state_from_message
+from cf_core.vehicle_state import state_from_message
 
 SCHEMA = Path(__file__).resolve().parents[2] / "msgs_schema" / "msg"
 
