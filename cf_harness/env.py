@@ -18,7 +18,8 @@ import numpy as np
 from policies.inference.observation_vector import BILATERAL, ObservationSpec, vectorize
 from policies.learning.reward import PAPER_COMFORT, ComfortShaping, reward
 from policies.observation import Observation
-from sumo_bridge.scenarios import build_scenario, scenario_parameters
+from cf_harness.settings import run_settings
+from sumo_bridge.scenarios import build_scenario
 
 
 class CarFollowingEnv(gymnasium.Env):
@@ -31,16 +32,17 @@ class CarFollowingEnv(gymnasium.Env):
                  collision_penalty: float = -100.0,
                  comfort: ComfortShaping = PAPER_COMFORT) -> None:
         from sumo_bridge.world import World
-        self.parameters = scenario_parameters(scenario, scenario_values or {})
-        self.built = build_scenario(scenario, self.parameters)
-        self.world = World(self.built)
+        self.settings = run_settings(scenario, scenario_values or {})
+        self.parameters = self.settings.scenario
+        self.built = build_scenario(scenario, self.parameters, self.settings.control)
+        self.world = World(self.built, self.settings.runtime)
         self.ids = self.built.controllable_ids
         self.spec_ = ObservationSpec(kind=observation,
                                      sensing_range=self.parameters.sensing_range)
         self.bilateral_reward = bilateral_reward
         self.collision_penalty = collision_penalty
         self.comfort = comfort
-        self.target_headway = self.parameters.target_headway
+        self.target_headway = self.settings.control.target_headway
         self.dt = self.parameters.dt
         limit = max(-self.parameters.accel_min, self.parameters.accel_max)
         self.action_space = gymnasium.spaces.Box(-limit, limit, shape=(len(self.ids),),

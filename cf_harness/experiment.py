@@ -12,27 +12,42 @@ from typing import Any, Callable, Mapping
 from policies.episode_metrics import EpisodeMetrics
 from policies.observation import Observation
 from policies.registry import Controller, compute_commands, get_model, make_controller
-from policies.safety import ShieldParameters, shield
+from policies.safety import shield, shield_parameters
 from policies.trajectory import Trajectory, vehicles_of_interest
 from cf_core.parameters import ParameterError, as_dict
-from sumo_bridge.scenarios import build_scenario, scenario_parameters
+from cf_core.control_settings import ControlSettings
+from cf_harness.settings import RunSettings, run_settings
+from sumo_bridge.runtime import RuntimeSettings
+from sumo_bridge.scenarios import build_scenario
 from sumo_bridge.scenarios.common import BuiltScenario, ScenarioParameters
 
-SUMMARY_SCHEMA_VERSION = 1
+# 2: the effective parameters are grouped scenario / control / runtime / controllers
+SUMMARY_SCHEMA_VERSION = 2
 
 
 @dataclass(frozen=True)
 class Experiment:
-    """A fully validated experiment: scenario parameters and one controller per vehicle."""
+    """A fully validated experiment: the run's settings and one controller per vehicle."""
 
     scenario_name: str
     scenario: ScenarioParameters
+    control: ControlSettings
+    runtime: RuntimeSettings
     controllers: dict[str, Controller]
     controller_label: str
 
+    @property
+    def settings(self) -> RunSettings:
+        """The run's settings without the controllers."""
+        return RunSettings(self.scenario_name, self.scenario, self.control, self.runtime)
+
+    def build(self) -> BuiltScenario:
+        """The scenario's SUMO files (generated once, then from the cache)."""
+        return build_scenario(self.scenario_name, self.scenario, self.control)
+
 
 def split_values(values: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, dict[str, Any]]]:
-    """Separate scenario parameters (``name``) from model parameters (``model.name``)."""
+    """Separate the run's settings (``name``) from model parameters (``model.name``)."""
     scenario_values: dict[str, Any] = {}
     model_values: dict[str, dict[str, Any]] = {}
     for key, value in values.items():
@@ -68,7 +83,8 @@ def make_experiment(scenario_name: str, controller: str | Mapping[str, str],
                     values: Mapping[str, Any]) -> Experiment:
     """Validate everything up front; ParameterError (one line) on any problem."""
     scenario_values, model_values = split_values(values)
-    scenario = scenario_parameters(scenario_name, scenario_values)
+    settings = run_settings(scenario_name, scenario_values)
+    scenario, control = settings.scenario, settings.control
     ids = [f"av_{i}" for i in range(scenario.num_controlled)]
     if isinstance(controller, str):
         assignment = {v: controller for v in ids}
@@ -87,18 +103,19 @@ def make_experiment(scenario_name: str, controller: str | Mapping[str, str],
     built = {}
     for model in sorted(set(assignment.values())):
         built[model] = make_controller(model, model_values.get(model),
-                                       target_headway=scenario.target_headway)
-    return Experiment(scenario_name, scenario,
+                                       target_headway=control.target_headway)
+    return Experiment(scenario_name, scenario, control, settings.runtime,
                       {v: built[m] for v, m in assignment.items()}, label)
 
 
 def effective_parameters(experiment: Experiment) -> dict[str, Any]:
-    """Every effective scenario and controller parameter, for the summary."""
+    """Every effective setting and controller parameter, for the summary."""
     controllers = {}
     for controller in experiment.controllers.values():
         if controller.parameters is not None:
             controllers[controller.name] = as_dict(controller.parameters)
-    return {"scenario": as_dict(experiment.scenario), "controllers": controllers}
+    return {"scenario": as_dict(experiment.scenario), "control": as_dict(experiment.control),
+            "runtime": as_dict(experiment.runtime), "controllers": controllers}
 
 
 def new_trajectory(built: BuiltScenario) -> Trajectory:
@@ -120,8 +137,8 @@ def run_direct(experiment: Experiment, on_step: Callable[[int], None] | None = N
     """
     from sumo_bridge.world import World
 
-    built = build_scenario(experiment.scenario_name, experiment.scenario)
-    world = World(built)
+    built = experiment.build()
+    world = World(built, experiment.runtime)
     metrics = new_metrics(built)
     names = {v: c.name for v, c in experiment.controllers.items()}
     sumo_driven = [v for v, c in experiment.controllers.items() if c.drives_itself]
@@ -132,8 +149,9 @@ def run_direct(experiment: Experiment, on_step: Callable[[int], None] | None = N
         states = world.reset()
         while not world.done:
             commands = compute_commands(experiment.controllers, states, dt)
-            shielded = shield_commands(commands, states, experiment.scenario) \
-                if experiment.scenario.safety_shield else set()
+            shielded = shield_commands(commands, states, experiment.scenario,
+                                       experiment.control) \
+                if experiment.control.safety_shield else set()
             interventions += len(shielded)
             step = world.step_index
             outcome = world.step(commands, sumo_driven, shielded)
@@ -154,17 +172,10 @@ def run_direct(experiment: Experiment, on_step: Callable[[int], None] | None = N
                          counters.collisions, metrics, interventions)
 
 
-def shield_parameters(scenario: ScenarioParameters) -> ShieldParameters:
-    """The shield's assumptions for a scenario's vehicles."""
-    return ShieldParameters(emergency_decel=scenario.emergency_decel,
-                            leader_decel=scenario.emergency_decel,
-                            accel_min=scenario.accel_min)
-
-
 def shield_commands(commands: dict[str, float], states: Mapping[str, Any],
-                    scenario: ScenarioParameters) -> set[str]:
+                    scenario: ScenarioParameters, control: ControlSettings) -> set[str]:
     """Filter ``commands`` in place through the shield; return the vehicles it overrode."""
-    p = shield_parameters(scenario)
+    p = shield_parameters(control, scenario.accel_min)
     overridden = set()
     for vehicle_id, accel in commands.items():
         obs = Observation.from_state(states[vehicle_id], scenario.dt)

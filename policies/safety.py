@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from cf_core.control_settings import ControlSettings
 from policies.observation import Observation
 
 BISECTION_STEPS = 40
@@ -30,6 +31,13 @@ class ShieldParameters:
     margin: float = 2.0           # standstill gap kept (m)
     accel_min: float = -3.0       # the actuator's normal braking limit: what an unshielded
                                   # command is clipped to
+
+
+def shield_parameters(control: ControlSettings, accel_min: float) -> ShieldParameters:
+    """The shield's assumptions for the controlled vehicles of a run (``accel_min``: the
+    scenario's actuator limit); the leader is assumed to brake as hard as they can."""
+    return ShieldParameters(emergency_decel=control.emergency_decel,
+                            leader_decel=control.emergency_decel, accel_min=accel_min)
 
 
 def stopping_slack(obs: Observation, accel: float, p: ShieldParameters) -> float:

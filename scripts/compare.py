@@ -46,7 +46,7 @@ def main() -> int:
         values = parse_assignments(args.params)
         base = make_experiment(args.scenario, "idm", values)
         models = args.models.split(",") if args.models else available_models(
-            base.scenario.target_headway)
+            base.control.target_headway)
         experiments = [make_experiment(args.scenario, m, values) for m in models]
     except ParameterError as error:
         print(f"compare.py: error: {error}", file=sys.stderr)

@@ -29,7 +29,6 @@ from cf_harness.reporting.tables import aggregate, markdown
 from cf_harness.run_options import parse_assignments
 from policies.trajectory import Trajectory
 from cf_core.parameters import ParameterError
-from sumo_bridge.scenarios import build_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 CLASSICAL = ("idm", "gipps", "bcm", "cfm")
@@ -96,7 +95,7 @@ def run_one(suite: Suite, case: Case, model: str, seed: int, args, folder: Path)
     label = f"{model}" + (f" ({case.label})" if case.label else "")
     stem = f"{model}{('-' + case.label.replace(' ', '')) if case.label else ''}-seed{seed}"
     if args.direct:
-        built = build_scenario(case.scenario, experiment.scenario)
+        built = experiment.build()
         trace = new_trajectory(built)
         if suite.waves:
             trace = Trajectory((), built.dt)

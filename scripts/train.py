@@ -29,7 +29,8 @@ from policies.models.rl import CHECKPOINT_DIR
 from policies.registry import make_controller
 from cf_harness.run_options import OneLineParser, parse_assignments
 from cf_core.parameters import ParameterError
-from sumo_bridge.scenarios import SCENARIOS, scenario_parameters
+from cf_harness.settings import run_settings
+from sumo_bridge.scenarios import SCENARIOS
 
 
 
@@ -120,8 +121,8 @@ def main() -> int:
     try:
         hidden = tuple(int(x) for x in args.hidden.split(","))
         values = parse_assignments(args.params)
-        scenario_parameters(args.scenario, {**values, "steps": args.steps,
-                                            "target_headway": args.target_headway})
+        run_settings(args.scenario, {**values, "steps": args.steps,
+                                     "target_headway": args.target_headway})
         if not 0 < args.actor_lr < 1:
             raise ParameterError("--actor-lr must be in (0, 1)")
         if not 0.0 <= args.platoon_share <= 1.0:

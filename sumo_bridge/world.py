@@ -17,6 +17,7 @@ from typing import Iterable, Mapping
 
 import numpy as np
 
+from sumo_bridge.runtime import RuntimeSettings
 from sumo_bridge.scenarios.common import BuiltScenario
 from cf_core.vehicle_state import VehicleState
 
@@ -76,13 +77,15 @@ def sumo_binary(gui: bool) -> str:
 class World:
     """One SUMO simulation of a built scenario.
 
-    ``backend`` ``libsumo`` (default) runs SUMO in this process (one per process);
+    ``runtime.backend`` ``libsumo`` (default) runs SUMO in this process (one per process);
     ``traci`` drives a separate SUMO process over a socket (what FLOW and the paper's code
     do), and with ``gui`` that process is sumo-gui, to watch a run where a display exists.
     """
 
-    def __init__(self, scenario: BuiltScenario) -> None:
-        self.backend = scenario.parameters.backend
+    def __init__(self, scenario: BuiltScenario,
+                 runtime: RuntimeSettings = RuntimeSettings()) -> None:
+        self.runtime = runtime
+        self.backend = runtime.backend
         if self.backend == "traci":
             import traci
             self._sumo = traci
@@ -106,7 +109,7 @@ class World:
         """Start the scenario afresh; return the states at step 0."""
         seed = self.scenario.parameters.seed if seed is None else seed
         self.close()
-        gui = self.scenario.parameters.gui and self.backend == "traci"
+        gui = self.runtime.gui and self.backend == "traci"
         self._sumo.start(sumo_command_line(self.scenario, seed, sumo_binary(gui)))
         self._running = True
         self._rng = np.random.default_rng(seed)
@@ -156,6 +159,7 @@ class World:
         from the safety shield and may brake down to ``emergency_decel``.
         """
         params = self.scenario.parameters
+        emergency_decel = self.scenario.control.emergency_decel
         dt = self.scenario.dt
         outcome = StepOutcome(step=self.step_index)
         on_purpose = set(sumo_driven)
@@ -179,7 +183,7 @@ class World:
                     outcome.fallback.add(vehicle_id)
                 self._hand_to_sumo(vehicle_id)
                 continue
-            floor = -params.emergency_decel if vehicle_id in emergency else params.accel_min
+            floor = -emergency_decel if vehicle_id in emergency else params.accel_min
             limited = min(max(accel, floor), params.accel_max)
             if limited != accel:
                 outcome.clipped.add(vehicle_id)

@@ -401,11 +401,10 @@ def test_killed_recorder_leaves_a_bag_recoverable_up_to_its_last_chunk(tmp_path)
 def test_lockstep_trajectories_equal_direct_to_1e9(tmp_path):
     from cf_harness.experiment import new_trajectory
     from cf_harness.reporting.bags import trajectory_from_bag
-    from sumo_bridge.scenarios import build_scenario
     experiment = make_experiment("ring_ramps", "bcm", {"steps": 300})
     bag = tmp_path / "bag"
     run_graph(experiment, {}, GraphOptions(bag=str(bag)))
-    trace = new_trajectory(build_scenario("ring_ramps", experiment.scenario))
+    trace = new_trajectory(experiment.build())
     run_direct(experiment, trajectory=trace)
     recorded = trajectory_from_bag(bag)
     assert recorded.vehicles == trace.vehicles and recorded.steps == trace.steps
@@ -420,13 +419,12 @@ def test_centralized_policy_equals_direct_when_group_members_leave_the_network(t
     wait, so the graph still equals the in-process run."""
     from cf_harness.experiment import new_trajectory
     from cf_harness.reporting.bags import trajectory_from_bag
-    from sumo_bridge.scenarios import build_scenario
     import numpy as np
     experiment = make_experiment("platoon", "cfm_clrl", {"steps": 1000, "target_headway": 0.8})
     bag = tmp_path / "bag"
     run_graph(experiment, {}, GraphOptions(  # a wall-clock wait would now outlast the bridge's
         bag=str(bag), controller_parameters={"member_timeout_s": 60.0}))
-    trace = new_trajectory(build_scenario("platoon", experiment.scenario))
+    trace = new_trajectory(experiment.build())
     run_direct(experiment, trajectory=trace)
     recorded = trajectory_from_bag(bag)
     positions = trace.array("position")

@@ -1,13 +1,12 @@
 """The paper's closed loop over a simulated hour: inflow enters, humans leave, AVs stay."""
 from cf_harness.experiment import make_experiment
 from policies.observation import Observation
-from sumo_bridge.scenarios import build_scenario
 from sumo_bridge.world import World
 
 
 def test_ring_ramps_hour_under_idm():
     experiment = make_experiment("ring_ramps", "idm", {"steps": 36000})
-    built = build_scenario("ring_ramps", experiment.scenario)
+    built = experiment.build()
     world = World(built)
     entered_loop: set[str] = set()
     merged_leader_seen = False

@@ -94,8 +94,8 @@ def test_ring_neighbours_are_consistent():
 
 
 def trajectories(experiment):
-    built = build_scenario(experiment.scenario_name, experiment.scenario)
-    world = World(built)
+    built = experiment.build()
+    world = World(built, experiment.runtime)
     out = []
     try:
         states = world.reset()
@@ -141,4 +141,4 @@ def test_traci_backend_gives_the_same_summary_as_libsumo():
     over_socket = run_direct(make_experiment("ring_ramps", "idm", {**values, "backend": "traci"}))
     for key in ("controlled", "vehicles", "collisions", "clipped_commands"):
         assert over_socket[key] == in_process[key]
-    assert over_socket["params"]["scenario"]["backend"] == "traci"
+    assert over_socket["params"]["runtime"]["backend"] == "traci"

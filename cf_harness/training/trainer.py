@@ -345,9 +345,9 @@ class Trainer:
                   "seed": self.config.seed, **self.config.scenario_values}
         experiment = make_experiment(self.config.scenario, "idm", values)
         controller = rl_controller(self.config.agent, policy)
-        experiment = type(experiment)(experiment.scenario_name, experiment.scenario,
-                                      {v: controller for v in experiment.controllers},
-                                      self.config.agent)
+        experiment = dataclasses.replace(
+            experiment, controllers={v: controller for v in experiment.controllers},
+            controller_label=self.config.agent)
         summary = run_direct(experiment)
         figures = summary["controlled"]
         row = {"eval_return": score, "eval_collisions": summary["collisions"],

@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Callable
 from xml.sax.saxutils import quoteattr
 
+from cf_core.control_settings import ControlSettings
 from cf_core.leader_profiles import LeaderProfile
 from cf_core.parameters import ParameterError, as_dict, parameter
 from cf_core.vehicle_types import HUMAN_TIME_HEADWAY_S, IDM_DEFAULTS
@@ -24,14 +25,15 @@ LEADER_TYPE = "leader"
 
 @dataclass(frozen=True)
 class ScenarioParameters:
-    """Parameters every scenario has."""
+    """Parameters every scenario has: the road's traffic and the vehicles' physics.
+
+    The controllers' settings (``target_headway``, the shield) are ``ControlSettings``; how
+    SUMO runs (``backend``, ``gui``) is ``sumo_bridge.runtime.RuntimeSettings``.
+    """
 
     seed: int = parameter(0, "random seed of SUMO and of any noise", minimum=0)
     steps: int = parameter(3600, "episode length in steps", minimum=1)
     dt: float = parameter(0.1, "step length (s)", minimum=0.01, maximum=1.0)
-    target_headway: float = parameter(
-        1.26, "desired time headway T of the controllers and of the controlled vehicles' "
-        "SUMO IDM (s)", minimum=0.1, maximum=5.0)
     num_controlled: int = parameter(5, "number of controllable vehicles", minimum=0)
     accel_min: float = parameter(-3.0, "actuator limit: strongest braking (m/s^2)",
                                  minimum=-20.0, maximum=0.0)
@@ -47,21 +49,18 @@ class ScenarioParameters:
     human_comfortable_decel: float = parameter(IDM_DEFAULTS.comfortable_decel, "IDM b of the "
                                                "human drivers (m/s^2)", minimum=0.1,
                                                maximum=10.0)
-    emergency_decel: float = parameter(6.0, "strongest braking the vehicles can do, used only "
-                                       "by the safety shield (m/s^2)", minimum=0.5, maximum=15.0)
-    backend: str = parameter("libsumo", "how the World drives SUMO: in-process libsumo or "
-                             "TraCI over a socket", choices=("libsumo", "traci"))
-    gui: bool = parameter(False, "with backend traci: run sumo-gui to watch (needs a display)")
-    safety_shield: bool = parameter(False, "filter every command through the safe-distance "
-                                    "shield (off: the models are measured raw, as in the paper)")
 
     def validate(self) -> None:
         """Cross-field checks; raise ParameterError with a one-line reason."""
         if self.accel_min >= self.accel_max:
             raise ParameterError("accel_min must be below accel_max")
-        if self.emergency_decel < -self.accel_min:
-            raise ParameterError("emergency_decel cannot be weaker than the actuator limit "
-                                 "-accel_min")
+
+
+def check_settings(params: ScenarioParameters, control: ControlSettings) -> None:
+    """Checks across the scenario and the control settings; ParameterError (one line)."""
+    if control.emergency_decel < -params.accel_min:
+        raise ParameterError("emergency_decel cannot be weaker than the actuator limit "
+                             "-accel_min")
 
 
 @dataclass(frozen=True)
@@ -84,6 +83,7 @@ class BuiltScenario:
 
     name: str
     parameters: ScenarioParameters
+    control: ControlSettings
     directory: Path
     net_file: Path
     route_file: Path
@@ -106,7 +106,7 @@ class BuiltScenario:
         return self.parameters.dt
 
 
-def vehicle_types_xml(params: ScenarioParameters) -> str:
+def vehicle_types_xml(params: ScenarioParameters, control: ControlSettings) -> str:
     """SUMO vTypes: controlled and human IDM drivers, and a scripted leader.
 
     Controlled vehicles use the ``idm`` controller's defaults; their SUMO accel/decel bounds
@@ -122,7 +122,7 @@ def vehicle_types_xml(params: ScenarioParameters) -> str:
     human = idm_type(params.human_max_accel, params.human_comfortable_decel)
     brake = -params.accel_min
     return "\n".join([
-        f'  <vType id="{CONTROLLED_TYPE}" {controlled}tau="{params.target_headway}" '
+        f'  <vType id="{CONTROLLED_TYPE}" {controlled}tau="{control.target_headway}" '
         f'emergencyDecel="{max(brake, idm.comfortable_decel)}" color="1,0,0"/>',
         f'  <vType id="{HUMAN_TYPE}" {human}tau="{params.human_headway}" '
         f'emergencyDecel="9" color="0.6,0.6,0.6"/>',
@@ -185,9 +185,9 @@ def run_netconvert(directory: Path, nodes_xml: str, edges_xml: str, extra: list[
         raise RuntimeError(f"netconvert failed: {result.stderr.strip().splitlines()[-1:]}")
 
 
-def routes_document(params: ScenarioParameters, body: str) -> str:
+def routes_document(params: ScenarioParameters, control: ControlSettings, body: str) -> str:
     """A complete routes file with the vehicle types and ``body``."""
-    return f"<routes>\n{vehicle_types_xml(params)}\n{body}\n</routes>\n"
+    return f"<routes>\n{vehicle_types_xml(params, control)}\n{body}\n</routes>\n"
 
 
 def vehicle_xml(vehicle_id: str, vtype: str, route_edges: list[str], depart_pos: float,
@@ -210,11 +210,12 @@ def generator_digest() -> str:
     return digest.hexdigest()[:16]
 
 
-def parameters_key(params: ScenarioParameters) -> dict:
-    """What the generated files depend on: every parameter but the seed, and the code."""
+def parameters_key(params: ScenarioParameters, control: ControlSettings) -> dict:
+    """What the generated files depend on: every parameter but the seed, the controlled
+    vehicles' headway (their SUMO type's tau) and the code."""
     key = as_dict(params)
-    for runtime_only in ("seed", "backend", "gui", "safety_shield"):
-        key.pop(runtime_only, None)
+    key.pop("seed", None)
+    key["target_headway"] = control.target_headway
     key["type"] = type(params).__name__
     key["generator"] = generator_digest()
     return key

@@ -10,6 +10,7 @@ from pathlib import Path
 
 from cf_core.leader_profiles import PROFILES, LeaderProfile
 from cf_core.parameters import ParameterError, parameter
+from cf_core.control_settings import ControlSettings
 from sumo_bridge.scenarios.common import (CONTROLLED_TYPE, HUMAN_TYPE, LEADER_TYPE,
                                           BuiltScenario, ScenarioParameters, cached_directory,
                                           parameters_key, routes_document, run_netconvert,
@@ -70,11 +71,13 @@ class PlatoonParameters(ScenarioParameters):
                              start_time=self.leader_start_time)
 
 
-def build(params: PlatoonParameters) -> BuiltScenario:
+def build(params: PlatoonParameters, control: ControlSettings) -> BuiltScenario:
     """Write (or reuse) the road and the platoon."""
-    directory = cached_directory("platoon", parameters_key(params), lambda d: _write(d, params))
+    directory = cached_directory("platoon", parameters_key(params, control),
+                                 lambda d: _write(d, params, control))
     ids = tuple(f"av_{i}" for i in range(params.num_controlled))
-    return BuiltScenario(name="platoon", parameters=params, directory=directory,
+    return BuiltScenario(name="platoon", parameters=params, control=control,
+                         directory=directory,
                          net_file=directory / "net.net.xml",
                          route_file=directory / "routes.rou.xml", controllable_ids=ids,
                          leader_id=LEADER_ID, leader_profile=params.profile(),
@@ -83,7 +86,7 @@ def build(params: PlatoonParameters) -> BuiltScenario:
                          warmup_steps=round(params.perturbation_start() / params.dt))
 
 
-def _write(directory: Path, p: PlatoonParameters) -> None:
+def _write(directory: Path, p: PlatoonParameters, control: ControlSettings) -> None:
     nodes_xml = (f'  <node id="start" x="0" y="0" type="priority"/>\n'
                  f'  <node id="end" x="{p.road_length:.3f}" y="0" type="priority"/>')
     edges_xml = f'  <edge id="road" from="start" to="end" numLanes="1" speed="{p.speed_limit}"/>'
@@ -96,4 +99,4 @@ def _write(directory: Path, p: PlatoonParameters) -> None:
                                  p.initial_speed))
     lines.append(vehicle_xml(TAIL_ID, HUMAN_TYPE, ["road"],
                              front - spacing * (p.num_controlled + 1), p.initial_speed))
-    (directory / "routes.rou.xml").write_text(routes_document(p, "\n".join(lines)))
+    (directory / "routes.rou.xml").write_text(routes_document(p, control, "\n".join(lines)))

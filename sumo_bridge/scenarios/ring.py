@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from cf_core.parameters import ParameterError, parameter
+from cf_core.control_settings import ControlSettings
 from sumo_bridge.scenarios.common import (CONTROLLED_TYPE, HUMAN_TYPE, BuiltScenario,
                                           ScenarioParameters, cached_directory, parameters_key,
                                           routes_document, run_netconvert, vehicle_xml)
@@ -60,17 +61,19 @@ def controlled_indices(num_vehicles: int, num_controlled: int) -> set[int]:
         if num_controlled else set()
 
 
-def build(params: RingParameters) -> BuiltScenario:
+def build(params: RingParameters, control: ControlSettings) -> BuiltScenario:
     """Write (or reuse) the ring network and its vehicles."""
-    directory = cached_directory("ring", parameters_key(params), lambda d: _write(d, params))
+    directory = cached_directory("ring", parameters_key(params, control),
+                                 lambda d: _write(d, params, control))
     ids = tuple(f"av_{i}" for i in range(params.num_controlled))
-    return BuiltScenario(name="ring", parameters=params, directory=directory,
+    return BuiltScenario(name="ring", parameters=params, control=control,
+                         directory=directory,
                          net_file=directory / "net.net.xml",
                          route_file=directory / "routes.rou.xml", controllable_ids=ids,
                          human_noise=params.human_noise, network_length=params.ring_length)
 
 
-def _write(directory: Path, p: RingParameters) -> None:
+def _write(directory: Path, p: RingParameters, control: ControlSettings) -> None:
     radius = p.ring_length / (2 * math.pi)
     corners = {"south": -90.0, "east": 0.0, "north": 90.0, "west": 180.0}
     nodes_xml = "\n".join(
@@ -84,7 +87,7 @@ def _write(directory: Path, p: RingParameters) -> None:
         + shape_attribute(arc((0.0, 0.0), radius, -90.0 + 90 * i, 90 * i)) + '"/>'
         for i in range(4))
     run_netconvert(directory, nodes_xml, edges_xml, ["--no-internal-links", "true"])
-    (directory / "routes.rou.xml").write_text(routes_document(p, _routes_body(directory, p)))
+    (directory / "routes.rou.xml").write_text(routes_document(p, control, _routes_body(directory, p)))
 
 
 def _quarter_lengths(directory: Path) -> list[float]:

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from cf_core.parameters import ParameterError, parameter
+from cf_core.control_settings import ControlSettings
 from sumo_bridge.scenarios.common import (CONTROLLED_TYPE, HUMAN_TYPE, BuiltScenario, Merge,
                                           ScenarioParameters, cached_directory, parameters_key,
                                           routes_document, run_netconvert, vehicle_xml)
@@ -71,19 +72,21 @@ class RingRampsParameters(ScenarioParameters):
         return (self.num_controlled + 2) * (IDM_DEFAULTS.vehicle_length + self.initial_gap)
 
 
-def build(params: RingRampsParameters) -> BuiltScenario:
+def build(params: RingRampsParameters, control: ControlSettings) -> BuiltScenario:
     """Write (or reuse) the network and routes of ``params``."""
-    directory = cached_directory("ring_ramps", parameters_key(params), lambda d: _write(d, params))
+    directory = cached_directory("ring_ramps", parameters_key(params, control),
+                                 lambda d: _write(d, params, control))
     ids = tuple(f"av_{i}" for i in range(params.num_controlled))
     length = 2 * params.straight_length + 2 * math.pi * params.bend_radius
-    return BuiltScenario(name="ring_ramps", parameters=params, directory=directory,
+    return BuiltScenario(name="ring_ramps", parameters=params, control=control,
+                         directory=directory,
                          net_file=directory / "net.net.xml",
                          route_file=directory / "routes.rou.xml", controllable_ids=ids,
                          network_length=length,
                          merges=(Merge("bottom_east", "bottom_middle", "ramp_in"),))
 
 
-def _write(directory: Path, p: RingRampsParameters) -> None:
+def _write(directory: Path, p: RingRampsParameters, control: ControlSettings) -> None:
     length, radius = p.straight_length, p.bend_radius
     x_exit, x_merge = p.ramp_offset, length - p.ramp_offset
     drop = p.ramp_length * 0.6
@@ -115,7 +118,7 @@ def _write(directory: Path, p: RingRampsParameters) -> None:
         f'priority="{prio}"' + (f' shape="{shape}"' if shape else "") + "/>"
         for eid, a, b, speed, prio, shape in edges)
     run_netconvert(directory, nodes_xml, edges_xml, [])
-    (directory / "routes.rou.xml").write_text(routes_document(p, _routes_body(p)))
+    (directory / "routes.rou.xml").write_text(routes_document(p, control, _routes_body(p)))
 
 
 def _routes_body(p: RingRampsParameters) -> str:

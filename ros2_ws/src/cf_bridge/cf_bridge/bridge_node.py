@@ -43,7 +43,7 @@ from cf_common.parameters import declare_plain
 from cf_common.process import interrupt_on_signals, run_node
 from cf_common.qos import (CLOCK_QOS, CONTROL_QOS, DEPARTURE_QOS, SNAPSHOT_QOS, SNAPSHOT_TOPIC,
                            command_topic, departure_topic, state_topic)
-from cf_common.scenario_parameters import declare_scenario
+from cf_common.run_settings import declare_run_settings
 from cf_msgs.msg import AccelCommand, TrafficSnapshot, VehicleState
 from policies.registry import SUMO_MODEL
 from cf_core.parameters import ParameterError
@@ -84,7 +84,8 @@ class BridgeNode(Node):
 
     def __init__(self) -> None:
         super().__init__("sumo_bridge")
-        self.scenario_name, self.scenario = declare_scenario(self)
+        self.settings = declare_run_settings(self)
+        self.scenario_name, self.scenario = self.settings.scenario_name, self.settings.scenario
         self.mode = declare_plain(self, "mode", "lockstep", "lockstep or realtime",
                                   read_only=True)
         if self.mode not in MODES:
@@ -113,8 +114,8 @@ class BridgeNode(Node):
                               "or 'T:MODEL' (all vehicles)", read_only=True)
         self.swaps = sorted((parse_swap(s, self.scenario.dt) for s in swaps if s),
                             key=lambda s: s.step)
-        self.built = build_scenario(self.scenario_name, self.scenario)
-        self.world = World(self.built)
+        self.built = build_scenario(self.scenario_name, self.scenario, self.settings.control)
+        self.world = World(self.built, self.settings.runtime)
         self.ids = self.built.controllable_ids
         self.clock_publisher = self.create_publisher(Clock, "/clock", CLOCK_QOS)
         self.snapshot_publisher = self.create_publisher(TrafficSnapshot, SNAPSHOT_TOPIC,

@@ -32,7 +32,6 @@ import yaml
 
 from cf_common.node_plan import PlannedNode, graph_plan, new_episode_id
 from cf_harness.experiment import Experiment
-from cf_core.parameters import as_dict
 
 PR_SET_PDEATHSIG = 1  # linux/prctl.h
 _LIBC = ctypes.CDLL(None, use_errno=True)
@@ -73,7 +72,7 @@ def params_document(experiment: Experiment, model_values: dict[str, dict[str, An
                     options: GraphOptions) -> dict:
     """The ROS params file of the run: shared ``/**`` part and the bridge's own."""
     shared: dict[str, Any] = {"scenario": experiment.scenario_name,
-                              **as_dict(experiment.scenario)}
+                              **experiment.settings.values()}
     for model, values in model_values.items():
         shared[model] = dict(values)
     shared.update(options.controller_parameters)  # the other nodes do not declare them

@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 import sys
 import time
+from dataclasses import replace
 from typing import Any
 
 from rcl_interfaces.msg import SetParametersResult
@@ -41,8 +42,9 @@ from cf_msgs.msg import VehicleState as VehicleStateMsg
 from policies.models.rl import group_members
 from policies.observation import Observation
 from policies.registry import MODELS, Controller, make_controller
-from policies.safety import ShieldParameters, shield
-from cf_core.parameters import ParameterError
+from policies.safety import shield, shield_parameters
+from cf_core.control_settings import ControlSettings
+from cf_core.parameters import ParameterError, from_values
 from cf_core.vehicle_state import VehicleState
 
 MATCH_WAIT_S = 2.0  # first command: wait this long for the bridge to match our publisher
@@ -64,17 +66,12 @@ class ControllerNode(Node):
             raise ParameterError("parameter 'vehicle_id' must be set (e.g. -p vehicle_id:=av_0)")
         self.dt = declare_plain(self, "dt", 0.1, "simulation step length (s)", read_only=True,
                                 minimum=0.01, maximum=1.0)
-        self.target_headway = declare_plain(self, "target_headway", 1.26, "the scenario's "
-                                            "target time headway (s)", read_only=True,
-                                            minimum=0.1, maximum=5.0)
+        # the run's control settings: target headway and shield (safety_shield writable)
+        self.control = from_values(ControlSettings, declare_from_specs(self, ControlSettings))
+        self.target_headway = self.control.target_headway
         self.num_controlled = declare_plain(self, "num_controlled", 5, "controllable vehicles "
                                             "of the scenario (groups of centralized policies)",
                                             read_only=True, minimum=1, maximum=100000)
-        self.safety_shield = declare_plain(self, "safety_shield", False, "filter commands "
-                                           "through the safe-distance shield")
-        self.emergency_decel = declare_plain(self, "emergency_decel", 6.0, "strongest braking "
-                                             "the shield may command (m/s^2)", read_only=True,
-                                             minimum=0.5, maximum=15.0)
         self.member_timeout_s = declare_plain(
             self, "member_timeout_s", 1.0, "centralized models: wall-clock wait for a group "
             "member that neither sent its state nor was announced departed (s)",
@@ -82,6 +79,7 @@ class ControllerNode(Node):
         self.accel_min = declare_plain(self, "accel_min", -3.0, "actuator braking limit the "
                                        "bridge clips to (m/s^2)", read_only=True,
                                        minimum=-20.0, maximum=0.0)
+        self.shield = shield_parameters(self.control, self.accel_min)
         self.episode_id = declare_plain(
             self, "episode_id", 0, "answer only states of this episode (0: of any episode, "
             "echoing theirs)", read_only=True, minimum=0, maximum=2 ** 63 - 1)
@@ -167,7 +165,8 @@ class ControllerNode(Node):
         return SetParametersResult(successful=True)
 
     def _apply(self, parameters: list[Parameter]) -> None:
-        self.safety_shield = self.get_parameter("safety_shield").value
+        self.control = replace(self.control,
+                               safety_shield=self.get_parameter("safety_shield").value)
         self.member_timeout_s = self.get_parameter("member_timeout_s").value
         self.controller = self._build(self.get_parameter("model").value, {})
         self._update_group()
@@ -282,10 +281,8 @@ class ControllerNode(Node):
     def _publish(self, state: VehicleState, accel: float, name: str,
                  obs: Observation | None = None) -> None:
         active = False
-        if self.safety_shield and obs is not None and math.isfinite(accel):
-            accel, active = shield(obs, accel, ShieldParameters(
-                emergency_decel=self.emergency_decel, leader_decel=self.emergency_decel,
-                accel_min=self.accel_min))
+        if self.control.safety_shield and obs is not None and math.isfinite(accel):
+            accel, active = shield(obs, accel, self.shield)
         self._offer_commands()  # a no-op unless a state came before the timer saw it matched
         if not self._matched:
             deadline = time.monotonic() + MATCH_WAIT_S

@@ -39,7 +39,7 @@ from cf_common.process import run_node, spin_events
 from cf_common.publishing import publish
 from cf_common.qos import (FIGURES_TOPIC, RECORD_QOS, SNAPSHOT_QOS, SNAPSHOT_TOPIC,
                            command_topic, state_topic)
-from cf_common.scenario_parameters import declare_scenario
+from cf_common.run_settings import declare_run_settings
 from cf_msgs.msg import AccelCommand, TrafficSnapshot, VehicleState
 from cf_harness.experiment import build_summary, make_experiment, mapping_label, new_metrics
 from policies.registry import MODELS, SUMO_MODEL
@@ -57,7 +57,8 @@ class RecorderNode(Node):
 
     def __init__(self) -> None:
         super().__init__("recorder")
-        self.scenario_name, self.scenario = declare_scenario(self)
+        self.settings = declare_run_settings(self)
+        self.scenario_name, self.scenario = self.settings.scenario_name, self.settings.scenario
         self.episode_id = declare_plain(
             self, "episode_id", 0, "record only this episode (0: the first snapshot's)",
             read_only=True, minimum=0, maximum=2 ** 63 - 1)
@@ -67,7 +68,7 @@ class RecorderNode(Node):
             if spec.parameters is not None:
                 self.model_values[name] = declare_from_specs(
                     self, spec.parameters, prefix=f"{name}.", read_only=True,
-                    defaults={"time_headway": self.scenario.target_headway})
+                    defaults={"time_headway": self.settings.control.target_headway})
         self.summary_path = declare_plain(self, "summary_path", "", "summary JSON to write "
                                           "('' for none)", read_only=True)
         self.bag_path = declare_plain(self, "bag_path", "", "bag folder to record into "
@@ -76,7 +77,7 @@ class RecorderNode(Node):
             self, "attach_timeout_s", 10.0, "once the bridge appears, wait this long for every "
             "recorded topic's publisher before taking snapshots (s); keep it below the "
             "bridge's own attach_timeout_s", read_only=True, minimum=0.0, maximum=600.0)
-        built = build_scenario(self.scenario_name, self.scenario)
+        built = build_scenario(self.scenario_name, self.scenario, self.settings.control)
         self.metrics = new_metrics(built)
         self.ids = built.controllable_ids
         self.counts = {"collisions": 0, "fallback_steps": 0, "clipped": 0, "rejected": 0,
@@ -230,9 +231,8 @@ class RecorderNode(Node):
         in_use = set(known.values())
         values = {f"{model}.{name}": value for model in sorted(in_use & set(self.model_values))
                   for name, value in self.model_values[model].items()}
-        scenario_values = {k: getattr(self.scenario, k)
-                           for k in self.scenario.__dataclass_fields__}
-        experiment = make_experiment(self.scenario_name, known, {**scenario_values, **values})
+        experiment = make_experiment(self.scenario_name, known,
+                                     {**self.settings.values(), **values})
         return replace(experiment, controller_label=label)
 
     def finish(self) -> None:

@@ -1,0 +1,28 @@
+"""How the controlled vehicles are driven, whoever drives them (a model, a policy or SUMO).
+
+Shared by the world and the science: the target headway is what every controller aims for
+and the ``tau`` of the controlled vehicles' own SUMO model (the fallback and the ``sumo``
+controller); the shield's settings say whether commands are filtered and how hard a
+controlled vehicle is guaranteed to brake when the shield overrides it (the World lets such
+a command go below the actuator limit ``accel_min``, down to ``emergency_decel``).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from cf_core.parameters import parameter
+from cf_core.vehicle_types import HUMAN_TIME_HEADWAY_S
+
+
+@dataclass(frozen=True)
+class ControlSettings:
+    """The controllers' common settings: target headway and the safety shield."""
+
+    target_headway: float = parameter(
+        HUMAN_TIME_HEADWAY_S, "desired time headway T of the controllers and of the "
+        "controlled vehicles' SUMO IDM (s)", minimum=0.1, maximum=5.0, read_only=True)
+    safety_shield: bool = parameter(False, "filter every command through the safe-distance "
+                                    "shield (off: the models are measured raw, as in the paper)")
+    emergency_decel: float = parameter(6.0, "strongest braking the vehicles can do, used only "
+                                       "by the safety shield (m/s^2)", minimum=0.5, maximum=15.0,
+                                       read_only=True)
