@@ -7,7 +7,7 @@ not as DDPG with switches.
 from __future__ import annotations
 
 import copy
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from typing import Sequence
 
 import numpy as np
@@ -20,10 +20,13 @@ from policies.learning.networks import Actor, Critic
 
 @dataclass(frozen=True)
 class LearnerConfig:
-    """Hyper-parameters shared by both learners (defaults: the authors' DDPG, see docs)."""
+    """Hyper-parameters shared by both learners (defaults: the authors' DDPG, see docs).
 
-    hidden: tuple[int, ...] = (128, 128)
-    actor_lr: float = 1e-4
+    A field with a ``help`` in its metadata is an option of scripts/train.py."""
+
+    hidden: tuple[int, ...] = field(default=(128, 128), metadata={"help": "hidden layer widths"})
+    actor_lr: float = field(default=1e-4, metadata={
+        "help": "actor learning rate (lower it to fine-tune gently)"})
     critic_lr: float = 1e-3
     critic_weight_decay: float = 1e-2
     gamma: float = 0.99
@@ -32,12 +35,22 @@ class LearnerConfig:
     policy_noise: float = 0.2      # TD3: target smoothing noise, fraction of max_action
     noise_clip: float = 0.5        # TD3: its clip, fraction of max_action
     policy_delay: int = 2          # TD3: critic updates per actor update
-    temporal_smoothness: float = 0.0  # CAPS λ_T: weight of |π(s) − π(s')| in the actor loss
-    spatial_smoothness: float = 0.0   # CAPS λ_S: weight of |π(s) − π(s + ε)|, ε ~ N(0, σ)
-    smoothness_sigma: float = 0.05    # CAPS σ, in normalised observation units
-    jacobian_smoothness: float = 0.0  # λ_J: weight of the squared gradient ‖∂π/∂s‖²
-    max_jerk: float = 0.0          # > 0: the actor outputs a jerk bounded by this (m/s^3)
-    imitation_weight: float = 0.0  # TD3+BC's 1/alpha: pull toward demonstrations (0: off)
+    temporal_smoothness: float = field(default=0.0, metadata={  # CAPS λ_T: |π(s) − π(s')|
+        "help": "CAPS weight of the action change between consecutive states in the actor "
+        "loss (0: off, the paper's learner)"})
+    spatial_smoothness: float = field(default=0.0, metadata={  # CAPS λ_S: |π(s) − π(s + ε)|
+        "help": "CAPS weight of the action change under a small state perturbation (0: off)"})
+    smoothness_sigma: float = 0.05    # CAPS σ (ε ~ N(0, σ)), in normalised observation units
+    jacobian_smoothness: float = field(default=0.0, metadata={  # λ_J: ‖∂π/∂s‖²
+        "help": "weight of the squared gradient of the action with respect to the "
+        "normalised state (the policy's feedback gains; 0: off)"})
+    max_jerk: float = field(default=0.0, metadata={"metavar": "J", "help": (
+        "beyond the paper: the actor outputs a jerk bounded by J m/s^3, integrated from the "
+        "previous acceleration in its observation (0: it outputs the acceleration, the "
+        "paper's)")})
+    imitation_weight: float = field(default=0.0, metadata={"metavar": "W", "help": (
+        "with --imitate: keep the actor near the demonstrator during RL (TD3+BC's term, "
+        "W = 1/alpha; 0.4 is its published alpha 2.5; 0: clone, then plain RL)")})
 
     def to_dict(self) -> dict:
         return {**asdict(self), "hidden": list(self.hidden)}

@@ -24,14 +24,26 @@ from cf_core.parameters import ParameterError
 
 @dataclass(frozen=True)
 class ImitationConfig:
-    """Which controller to clone, and how much."""
+    """Which controller to clone, and how much (metadata: the options of scripts/train.py)."""
 
-    model: str = ""                # a registry model name; "" = no imitation (the paper's)
-    parameters: dict = field(default_factory=dict)  # the model's parameters
-    episodes: int = 4              # demonstration episodes (scenario-length each)
+    model: str = field(default="", metadata={  # "" = no imitation (the paper's)
+        "flag": "--imitate", "metavar": "MODEL", "help": "beyond the paper: before RL, clone "
+        "this classical model (e.g. cfm) into the actor from demonstration episodes, which "
+        "also seed the replay buffer and fit the critics (off: from scratch)"})
+    parameters: dict = field(default_factory=dict, metadata={
+        "flag": "--imitate-param", "help": "a parameter of the --imitate model (e.g. "
+        "gap_gain:=0.05); its time_headway defaults to the target"})
+    episodes: int = field(default=4, metadata={
+        "flag": "--imitate-episodes", "help": "demonstration episodes (each --steps long; "
+        "they count toward the budget)"})
     noise: float = 0.1             # Gaussian noise on the applied command, x action bound
-    epochs: int = 30               # passes of the behaviour-cloning fit
-    critic_updates: int = 5000     # critic-only updates on the demonstrations afterwards
+    epochs: int = field(default=30, metadata={
+        "flag": "--clone-epochs", "metavar": "N", "help": "passes of the behaviour-cloning "
+        "fit over the demonstrations (a centralized agent has one joint sample per step, so "
+        "it gets fewer gradient steps per pass)"})
+    critic_updates: int = field(default=5000, metadata={
+        "flag": "--critic-warmup", "metavar": "N", "help": "critic-only updates on the "
+        "demonstrations after cloning"})
 
     @property
     def enabled(self) -> bool:

@@ -1,0 +1,74 @@
+"""One training run's configuration, the single declaration of its command-line options.
+
+A field with a ``help`` in its metadata is an option of ``scripts/train.py``
+(``cf_harness.config_cli``); the others are set in code only. Nested: the learner's
+(``policies.learning.algorithms.LearnerConfig``) and the imitation warm start's
+(``policies.learning.imitation.ImitationConfig``) options.
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+from cf_harness.config_cli import option
+from policies.learning.algorithms import LearnerConfig
+from policies.learning.imitation import ImitationConfig
+from policies.learning.reward import ComfortShaping
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """One training run."""
+
+    agent: str = option("bcm_dlrl", "the agent to train")
+    algo: str = option("td3", "the learner")
+    scenario: str = option("ring_ramps", "the training scenario")
+    target_headway: float = option(1.26, "the target time headway (s)")
+    episodes: int = option(120, "the budget is EPISODES x STEPS environment steps")
+    steps: int = option(3600, "episode length; a collision ends an episode early")
+    seed: int = option(0, "seed of the run's random numbers")
+    out: str = option("runs/train", "run folder")
+    learner: LearnerConfig = field(default_factory=LearnerConfig)
+    batch_size: int = option(128, "transitions per gradient update")
+    train_every: int = option(4, "environment steps per gradient update")
+    warmup_steps: int = 1000        # environment steps before the first update
+    replay_capacity: int = 1_000_000
+    exploration: str = option("gaussian", "exploration noise: gaussian (TD3's) or ou "
+                                  "(Ornstein-Uhlenbeck, DDPG's)", choices=("gaussian", "ou"))
+    exploration_sigma: float = option(0.1, "noise scale, fraction of the action bound")
+    collision_penalty: float = -100.0
+    eval_every: int = option(10, "episodes between deterministic evaluations")
+    save_every: int = 10            # episodes between resumable checkpoints
+    scenario_values: dict = option({}, "scenario parameter", flag="-p")
+    init_from: str = option(
+        "", "start from another run's networks (its folder or resume.pt; the actor is its "
+        "evaluation-selected one); episodes and checkpoint selection start afresh",
+        metavar="RUN")
+    init_replay: bool = option(
+        False, "with --init-from: also start from that run's replay buffer")
+    platoon_share: float = option(
+        0.0, "drive this share of the episodes on a platoon (10 followers; a centralized "
+        "agent: as many as it controls in --scenario) behind a leader with a random "
+        "sinusoidal speed profile (never the bang-bang test profile); 0: the paper's "
+        "ring_ramps only", metavar="P")
+    comfort_weight: float = option(
+        1.0, "weight of the reward's comfort term -jerk^2/3600 (eq. 15; 1: the paper's unit "
+        "weights)")
+    jerk_penalty: float = option(
+        0.0, "beyond the paper: also subtract this times |jerk| (m/s^3) from each step's "
+        "reward (0: off). With --init-replay the source's stored rewards are reshaped to "
+        "this run's comfort terms")
+    imitation: ImitationConfig = field(default_factory=ImitationConfig)  # warm start (off)
+    selection_reference: str = option(
+        "", "select (best_policy.pt) only evaluations with no collision and a TTC < 4 s "
+        "share no worse than this classical model's on the same evaluation episode "
+        "(default: the highest return, whatever)", flag="--select-safer-than",
+        metavar="MODEL")
+
+    @property
+    def comfort(self) -> ComfortShaping:
+        return ComfortShaping(self.comfort_weight, self.jerk_penalty)
+
+    def to_dict(self) -> dict:
+        out = asdict(self)
+        out["learner"] = self.learner.to_dict()
+        return out

@@ -1,0 +1,104 @@
+"""Deterministic evaluation of the actor, and checkpoint selection by it.
+
+Rule: an evaluation drives the deployed form of the actor (float64 NumPy, as the
+controllers do) without noise on the evaluation seed. Its score is the mean per-vehicle
+reward per step on the training scenario (with platoon training: the mean of that and a
+platoon's behind the fixed ``evaluation_sine_leader``); the recorder's figures come from
+one in-process experiment. ``select`` keeps every evaluated actor and makes the highest
+score the selected ``best_policy.pt``, with ``selection_reference`` only a collision-free
+evaluation whose TTC < 4 s share is no worse than the reference model's.
+"""
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+from cf_harness.env import CarFollowingEnv
+from cf_harness.training.checkpoints import current_policy, save_policy
+from cf_harness.training.envs import evaluation_sine_leader
+from policies.inference.policy import LoadedPolicy
+
+if TYPE_CHECKING:
+    from cf_harness.training.trainer import Trainer
+
+
+def evaluation_return(trainer: Trainer, policy: LoadedPolicy, env: CarFollowingEnv | None = None,
+                      options: dict | None = None) -> float:
+    """Mean per-vehicle reward per step of one deterministic episode (collision ends it,
+    penalty included) on the evaluation seed, on the training scenario unless ``env``.
+
+    ``policy`` is the deployed form of the actor (``current_policy``, float64 NumPy), as
+    the controllers and the recorded figures use it; the Torch actor (float32) differs
+    from it by up to ~1e-6 m/s^2, so scoring that would score a different controller.
+    """
+    env = env or trainer.env
+    observation, _ = env.reset(seed=trainer.config.seed, options=options)
+    total = 0.0
+    while True:
+        if trainer.kind.centralized:
+            action = policy.act(observation.reshape(1, -1))[0]
+        else:
+            action = policy.act(observation)[:, 0]
+        observation, _, terminated, truncated, info = env.step(action)
+        total += float(info["agent_rewards"].mean())
+        if terminated or truncated:
+            return total / trainer.config.steps
+
+
+def evaluate(trainer: Trainer) -> dict[str, Any]:
+    """Deterministic episodes with the current actor: the score and the recorder's figures."""
+    from cf_harness.experiment import make_experiment, run_direct
+    from policies.registry import rl_controller
+    config = trainer.config
+    policy = current_policy(trainer)
+    score = evaluation_return(trainer, policy)
+    parts = {}
+    if trainer.platoon is not None:
+        platoon = evaluation_return(trainer, policy, trainer.platoon, {
+            "leader_profile": evaluation_sine_leader(trainer.platoon.built.leader_profile)})
+        parts = {"eval_road_return": score, "eval_platoon_return": platoon}
+        score = (score + platoon) / 2.0
+    trainer.env.close()
+    values = {"steps": config.steps, "target_headway": config.target_headway,
+              "seed": config.seed, **config.scenario_values}
+    experiment = make_experiment(config.scenario, "idm", values)
+    controller = rl_controller(config.agent, policy)
+    experiment = type(experiment)(experiment.scenario_name, experiment.scenario,
+                                  {v: controller for v in experiment.controllers}, config.agent)
+    summary = run_direct(experiment)
+    figures = summary["controlled"]
+    row = {"eval_return": score, "eval_collisions": summary["collisions"],
+           "eval_headway_mean_s": figures["headway_mean_s"],
+           "eval_jerk_abs_mean": figures["jerk_abs_mean"],
+           "eval_unsafe_ttc_share": figures["unsafe_ttc_share"],
+           "eval_safety_mean": figures["safety_mean"],
+           "eval_speed_mean": figures["speed_mean"], **parts}
+    if config.selection_reference:
+        reference = reference_figures(trainer, values)
+        row["eval_eligible"] = (row["eval_collisions"] == 0 and row["eval_unsafe_ttc_share"]
+                                <= reference["unsafe_ttc_share"])
+    return row
+
+
+def reference_figures(trainer: Trainer, values: dict) -> dict:
+    """The selection reference model's figures on the evaluation episode (computed once,
+    kept as ``trainer.reference``)."""
+    if trainer.reference is None:
+        from cf_harness.experiment import make_experiment, run_direct
+        model = trainer.config.selection_reference
+        summary = run_direct(make_experiment(trainer.config.scenario, model, values))
+        trainer.reference = {"model": model, "collisions": summary["collisions"],
+                             "unsafe_ttc_share": summary["controlled"]["unsafe_ttc_share"]}
+    return trainer.reference
+
+
+def select(trainer: Trainer, row: dict) -> None:
+    """Evaluate into the episode's ``row``, keep the evaluated actor, select the best."""
+    row.update(evaluate(trainer))
+    evaluation = {k: v for k, v in row.items() if k.startswith("eval_")}
+    # every evaluated actor is kept (small), to study a run after the fact
+    save_policy(trainer, trainer.out / "evaluated" / f"episode_{trainer.episode}.pt",
+                evaluation, trainer.command)
+    if row["eval_return"] > trainer.best_return and row.get("eval_eligible", True):
+        trainer.best_return = row["eval_return"]
+        trainer.best_episode = trainer.episode
+        save_policy(trainer, trainer.out / "best_policy.pt", evaluation, trainer.command)

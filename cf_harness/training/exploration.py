@@ -1,0 +1,51 @@
+"""Acting while training: the actor's output head and the exploration noise added to it.
+
+Rule: the explored action is the actor's plus Gaussian noise (TD3's, ``exploration_sigma``
+x the action bound per vehicle and step) or Ornstein-Uhlenbeck noise (DDPG's, one process
+per vehicle, reset every episode); a jerk head's exploration stays within its jerk bound
+around the previous acceleration; every action is clipped to the action bound.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from cf_harness.env import CarFollowingEnv
+from cf_harness.training.config import TrainConfig
+from policies.inference.action_head import ACCELERATION, JERK, ActionHead
+from policies.learning.algorithms import LearnerConfig
+from policies.learning.noise import OrnsteinUhlenbeck
+
+
+def action_head(learner: LearnerConfig, env: CarFollowingEnv) -> ActionHead:
+    """The paper's acceleration output, or (``learner.max_jerk`` > 0) the jerk head."""
+    spec = env.spec_
+    if learner.max_jerk <= 0.0:
+        return ActionHead(ACCELERATION, learner.max_action)
+    return ActionHead(JERK, learner.max_action, learner.max_jerk, env.dt, spec.size,
+                      spec.names.index("previous_accel"), spec.accel_scale)
+
+
+class Exploration:
+    """The noise of one run: ``perturb`` an action of ``n`` vehicles, ``reset`` per episode."""
+
+    def __init__(self, config: TrainConfig, head: ActionHead, vehicles: int) -> None:
+        self.kind, self.head = config.exploration, head
+        self.scale = config.exploration_sigma * config.learner.max_action
+        self.noise = OrnsteinUhlenbeck(vehicles, self.scale)
+
+    def reset(self) -> None:
+        self.noise.reset()
+
+    def perturb(self, action: np.ndarray, observation: np.ndarray,
+                rng: np.random.Generator) -> np.ndarray:
+        """``action`` plus noise; ``observation`` (the actor's input) bounds a jerk head's."""
+        n = len(action)
+        if self.kind == "ou":
+            action = action + self.noise.sample(rng)[:n]
+        else:
+            action = action + self.scale * rng.standard_normal(n)
+        if self.head.kind == JERK:  # exploration stays within the jerk bound
+            previous = self.head.previous_accels(observation).reshape(n)
+            action = np.clip(action, previous - self.head.step_change,
+                             previous + self.head.step_change)
+        return action

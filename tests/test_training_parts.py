@@ -1,0 +1,132 @@
+"""The trainer's parts on their own: options from config dataclasses, the run log, resume."""
+from __future__ import annotations
+
+import csv
+import importlib.util
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from cf_harness.config_cli import add_options, from_options, option
+from cf_harness.run_options import OneLineParser
+from cf_harness.training import checkpoints
+from cf_harness.training.run_log import RunLog
+from cf_harness.training.trainer import TrainConfig, Trainer
+from policies.learning.algorithms import LearnerConfig
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@dataclass(frozen=True)
+class Inner:
+    rate: float = field(default=0.5, metadata={"help": "a rate", "metavar": "R"})
+    widths: tuple[int, ...] = field(default=(4, 4), metadata={"help": "widths"})
+    hidden_knob: int = 7  # no help: not an option
+
+
+@dataclass(frozen=True)
+class Outer:
+    name: str = option("a", "a name", choices=("a", "b"))
+    count: int = option(3, "a count")
+    switch: bool = option(False, "a switch")
+    values: dict = option({}, "a value", flag="-v")
+    inner: Inner = field(default_factory=Inner)
+
+
+def parser(**overrides) -> OneLineParser:
+    parser = OneLineParser(prog="prog")
+    add_options(parser, Outer, overrides)
+    return parser
+
+
+def test_options_come_from_the_fields_nested_ones_too():
+    args = parser().parse_args([])
+    assert from_options(Outer, args) == Outer()
+    args = parser().parse_args(["--name", "b", "--count", "5", "--switch", "-v", "x:=1",
+                                "-v", "y:=2", "--rate", "0.25", "--widths", "8,16"])
+    assert from_options(Outer, args) == Outer(
+        name="b", count=5, switch=True, values={"x": "1", "y": "2"},
+        inner=Inner(rate=0.25, widths=(8, 16)))
+    assert from_options(Outer, args, count=9).count == 9  # a value the caller computed
+    help_text = parser().format_help()
+    assert "--rate R" in help_text and "--count COUNT" in help_text
+    assert "hidden" not in help_text  # a field without help is config only
+    assert parser(count={"default": None}).parse_args([]).count is None
+
+
+@pytest.mark.parametrize("argv", [["--count", "x"], ["--widths", "4,a"], ["-v", "novalue"],
+                                  ["--name", "c"], ["--rate", "fast"]])
+def test_a_bad_value_is_one_line_and_exit_2(argv, capsys):
+    with pytest.raises(SystemExit) as stopped:
+        parser().parse_args(argv)
+    assert stopped.value.code == 2
+    error = capsys.readouterr().err
+    assert error.startswith("prog: error: argument ") and error.count("\n") == 1
+
+
+def train_script():
+    spec = importlib.util.spec_from_file_location("train_script", ROOT / "scripts" / "train.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_train_options_default_to_the_config():
+    train = train_script()
+    config = train.configure(train.make_parser().parse_args(["--agent", "bcm_dlrl"]))
+    assert config == TrainConfig(agent="bcm_dlrl", out="runs/bcm_dlrl_td3_h1.26")
+    config = train.configure(train.make_parser().parse_args(
+        ["--agent", "cfm_clrl", "--algo", "ddpg", "--hidden", "32,32", "--actor-lr", "3e-5",
+         "--imitate", "cfm", "--critic-warmup", "7", "-p", "steps:=50"]))
+    assert (config.exploration, config.exploration_sigma) == ("ou", 0.05)
+    assert config.learner == LearnerConfig(hidden=(32, 32), actor_lr=3e-5)
+    assert (config.imitation.model, config.imitation.critic_updates) == ("cfm", 7)
+    assert config.scenario_values == {"steps": "50"}
+
+
+def test_run_log_keeps_every_column(tmp_path):
+    log = RunLog(tmp_path)
+    history = [{"episode": 1, "return": 1.0}]
+    log.write(history, 10)
+    history.append({"episode": 2, "return": 2.0, "eval_return": 0.5})
+    log.write(history, 20)
+    log.close()
+    with (tmp_path / "log.csv").open() as handle:
+        rows = list(csv.DictReader(handle))
+    assert rows == [{"episode": "1", "return": "1.0", "eval_return": ""},
+                    {"episode": "2", "return": "2.0", "eval_return": "0.5"}]
+
+
+def test_resume_restores_what_the_next_episode_depends_on(tmp_path):
+    config = TrainConfig(agent="bcm_dlrl", scenario="platoon", steps=20, out=str(tmp_path),
+                         learner=LearnerConfig(hidden=(8,)), exploration="ou",
+                         scenario_values={"num_controlled": 2})
+    saved = Trainer(config)
+    saved.episode, saved.env_steps, saved.best_episode, saved.best_return = 3, 60, 2, -1.5
+    saved.history = [{"episode": 1}]
+    saved.rng.standard_normal(5)
+    saved.exploration.noise.sample(saved.rng)
+    observation, _ = saved.env.reset(seed=1)
+    saved.store(observation, saved.act(observation, explore=True),
+                np.ones(len(observation)), observation, False)
+    checkpoints.save_resume(saved)
+    metadata = checkpoints.metadata(saved, {"eval_return": 1.0}, "cmd")
+    checkpoints.save_policy(saved, tmp_path / "policy.pt", {"eval_return": 1.0}, "cmd")
+    assert json.loads((tmp_path / "policy.json").read_text()) == metadata
+    loaded = Trainer(config)
+    assert loaded.load_resume()
+    assert (loaded.episode, loaded.env_steps, loaded.best_episode, loaded.best_return) == \
+        (3, 60, 2, -1.5)
+    assert loaded.history == saved.history and loaded.buffer.size == saved.buffer.size
+    assert np.array_equal(loaded.exploration.noise.state, saved.exploration.noise.state)
+    assert loaded.rng.standard_normal() == saved.rng.standard_normal()
+    for name, module in saved.learner.modules().items():
+        if isinstance(module, torch.nn.Module):
+            other = loaded.learner.modules()[name].state_dict()
+            assert all(torch.equal(v, other[k]) for k, v in module.state_dict().items())
+    for trainer in (saved, loaded):
+        trainer.env.close()
