@@ -13,6 +13,7 @@ from policies.learning.networks import Actor
 from cf_harness.env import CarFollowingEnv
 from policies.inference.policy import load_policy
 from policies.learning.reward import ComfortShaping, back_terms, front_terms, reward
+from cf_harness.training import warm_start
 from cf_harness.training.trainer import TrainConfig, Trainer
 from policies.observation import Observation
 from policies.registry import make_controller
@@ -498,7 +499,8 @@ def test_a_seeded_imitation_run_is_reproducible(tmp_path):
     # imitation happens once: a resumed run does not imitate again
     resumed = Trainer(imitation_config(tmp_path, "a"))
     assert resumed.load_resume() and resumed.imitation_record == first.imitation_record
-    assert resumed.anchor_batch() is not None   # the imitation term keeps its demonstrations
+    # the imitation term keeps its demonstrations
+    assert warm_start.anchor_batch(resumed) is not None
     assert np.array_equal(resumed.demonstrations[1], first.demonstrations[1])
 
 
