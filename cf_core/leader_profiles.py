@@ -24,6 +24,14 @@ class LeaderProfile:
     brake_time: float
     start_time: float
 
+    def max_decel(self) -> float:
+        """The hardest braking (m/s^2) this profile asks of the leader."""
+        if self.kind == "brake":
+            return self.brake_decel
+        if self.kind == "sine":
+            return self.amplitude * 2.0 * math.pi / self.period
+        return self.accel
+
     def speed(self, time_s: float) -> float:
         """Leader speed (m/s) at ``time_s``."""
         v0 = self.initial_speed

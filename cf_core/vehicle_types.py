@@ -20,4 +20,7 @@ class IDMDefaults:
 
 
 IDM_DEFAULTS = IDMDefaults()
-HUMAN_TIME_HEADWAY_S = 1.26  # mode of human headways in the Shanghai naturalistic study
+HUMAN_TIME_HEADWAY_S = 1.26
+# SUMO's emergencyDecel of the human and the scripted-leader types (m/s^2): the hardest any
+# simulated leader brakes unless a scripted profile is told to brake harder
+PHYSICAL_EMERGENCY_DECEL = 9.0  # mode of human headways in the Shanghai naturalistic study

@@ -6,6 +6,7 @@ from the same pure parts (World, models, EpisodeMetrics).
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import dataclass
 from typing import Any, Callable, Mapping
 
@@ -16,7 +17,7 @@ from policies.safety import shield, shield_parameters
 from policies.trajectory import Trajectory, vehicles_of_interest
 from cf_core.parameters import ParameterError, as_dict
 from cf_core.control_settings import ControlSettings
-from cf_harness.settings import RunSettings, run_settings
+from cf_harness.settings import RunSettings, run_settings, shield_assumption_warning
 from sumo_bridge.runtime import RuntimeSettings
 from sumo_bridge.scenarios import build_scenario
 from sumo_bridge.scenarios.common import BuiltScenario, ScenarioParameters
@@ -138,6 +139,9 @@ def run_direct(experiment: Experiment, on_step: Callable[[int], None] | None = N
     from sumo_bridge.world import World
 
     built = experiment.build()
+    caution = shield_assumption_warning(built, experiment.control)
+    if caution is not None:
+        warnings.warn(caution, stacklevel=2)
     world = World(built, experiment.runtime)
     metrics = new_metrics(built)
     names = {v: c.name for v, c in experiment.controllers.items()}

@@ -16,7 +16,8 @@ from cf_core.control_settings import ControlSettings
 from cf_core.parameters import ParameterError, as_dict, from_values, specs
 from sumo_bridge.runtime import RuntimeSettings
 from sumo_bridge.scenarios import SCENARIOS, scenario_parameters
-from sumo_bridge.scenarios.common import ScenarioParameters, check_settings
+from sumo_bridge.scenarios.common import (BuiltScenario, ScenarioParameters, check_settings,
+                                          hardest_leader_braking)
 
 
 @dataclass(frozen=True)
@@ -56,3 +57,14 @@ def run_settings(scenario_name: str, values: Mapping[str, Any] | None = None) ->
     runtime = from_values(RuntimeSettings, split["runtime"])
     check_settings(scenario, control)
     return RunSettings(scenario_name, scenario, control, runtime)
+
+
+def shield_assumption_warning(built: BuiltScenario, control: ControlSettings) -> str | None:
+    """One line when the shield is on and a leader of ``built`` can brake harder than the
+    shield assumes (its guarantee then does not hold), else None."""
+    hardest = hardest_leader_braking(built)
+    if not control.safety_shield or hardest <= control.leader_max_decel:
+        return None
+    return (f"safety shield: a leader in {built.name} can brake at {hardest:g} m/s^2, harder "
+            f"than the shield assumes (leader_max_decel {control.leader_max_decel:g} m/s^2); "
+            f"its no-collision guarantee does not hold")

@@ -11,12 +11,20 @@ acceleration in [-emergency_decel, command] that does (braking at the emergency 
 none does). Guarantee (tested): no rear-end collision with a leader that brakes no harder
 than ``leader_decel``, starting from a state that satisfied the rule, when the follower can
 really brake at ``emergency_decel`` and gets a command every step.
+
+The two braking assumptions are separate parameters, as in RSS: ``emergency_decel`` is what
+this vehicle is guaranteed to brake, ``leader_decel`` the hardest braking assumed of its
+leader, chosen conservatively: by default (``ControlSettings.leader_max_decel``) the
+simulated vehicles' physical emergency deceleration, so the guarantee covers every leader
+SUMO produces; a run whose leader can brake harder says so with a warning
+(``cf_harness.settings.shield_assumption_warning``).
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 from cf_core.control_settings import ControlSettings
+from cf_core.vehicle_types import PHYSICAL_EMERGENCY_DECEL
 from policies.observation import Observation
 
 BISECTION_STEPS = 40
@@ -27,7 +35,8 @@ class ShieldParameters:
     """The shield's physical assumptions."""
 
     emergency_decel: float = 6.0  # what this vehicle can brake (m/s^2)
-    leader_decel: float = 6.0     # the hardest braking assumed of the leader (m/s^2)
+    leader_decel: float = PHYSICAL_EMERGENCY_DECEL  # the hardest braking assumed of the leader
+                                                    # (m/s^2)
     margin: float = 2.0           # standstill gap kept (m)
     accel_min: float = -3.0       # the actuator's normal braking limit: what an unshielded
                                   # command is clipped to
@@ -35,9 +44,9 @@ class ShieldParameters:
 
 def shield_parameters(control: ControlSettings, accel_min: float) -> ShieldParameters:
     """The shield's assumptions for the controlled vehicles of a run (``accel_min``: the
-    scenario's actuator limit); the leader is assumed to brake as hard as they can."""
+    scenario's actuator limit)."""
     return ShieldParameters(emergency_decel=control.emergency_decel,
-                            leader_decel=control.emergency_decel, accel_min=accel_min)
+                            leader_decel=control.leader_max_decel, accel_min=accel_min)
 
 
 def stopping_slack(obs: Observation, accel: float, p: ShieldParameters) -> float:

@@ -461,3 +461,27 @@ def test_realtime_mode_runs_at_the_wall_clock_rate(tmp_path):
     assert summary["steps_recorded"] == 100 and summary["collisions"] == 0
     assert 1.0 <= summary["wall_s"] <= 6.0          # 10 simulated s at 5x: about 2 s
     assert summary["fallback_steps"] < 100          # the controllers' commands were applied
+
+
+@pytest.mark.parametrize("headway, shielded", [(1.26, True), (0.8, True), (1.26, False)])
+def test_shield_through_the_graph_behind_a_leader_braking_at_the_physical_limit(headway,
+                                                                                  shielded):
+    """Every model a node can run, one per vehicle, behind a leader braking at 9 m/s^2 (the
+    simulated vehicles' physical limit) from 30 m/s: no collision with the shield; without
+    it, at least one (the premise)."""
+    from policies.models.rl import shipped_models
+    models = ["idm", "gipps", "bcm", "cfm", *shipped_models(headway)]
+    values = {"steps": 350, "num_controlled": len(models), "initial_speed": 30.0,
+              "leader_profile": "brake", "leader_brake_time": 20.0, "leader_brake_decel": 9.0,
+              "target_headway": headway, "safety_shield": shielded}
+    experiment = make_experiment("platoon", {f"av_{i}": m for i, m in enumerate(models)},
+                                 values)
+    ros = run_graph(experiment, {}, GraphOptions())
+    assert ros["fallback_steps"] == 0
+    if shielded:
+        assert ros["collisions"] == 0 and ros["shield_interventions"] > 0
+    else:
+        assert ros["collisions"] >= 1 and ros["shield_interventions"] == 0
+    direct = run_direct(experiment)
+    assert_same_figures(ros, direct)
+    assert ros["shield_interventions"] == direct["shield_interventions"]

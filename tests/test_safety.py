@@ -69,12 +69,39 @@ def test_metrics_never_raise_and_stay_in_range(gap, speed, leader_speed, length)
     assert metrics.comfort_term(metrics.jerk(3.0, -3.0, 0.1)) == pytest.approx(-1.0)
 
 
-@pytest.mark.parametrize("model", [*CLASSICAL, *shipped_models(1.26)])
-def test_shield_prevents_collisions_under_hardest_leader_braking(model):
-    values = {"steps": 1200, "leader_profile": "brake", "leader_brake_decel": 6.0,
-              "emergency_decel": 6.0, "leader_brake_time": 40.0}
+# The premise of the shield tests: a leader braking at the simulated vehicles' physical
+# limit (SUMO's emergencyDecel of the human and leader types, 9 m/s^2, written here by hand)
+# from 30 m/s, 20 s into the run; three controlled followers.
+HARD_BRAKING = {"steps": 350, "num_controlled": 3, "initial_speed": 30.0,
+                "leader_profile": "brake", "leader_brake_time": 20.0, "leader_brake_decel": 9.0}
+# every model a controller node can run; ``sumo`` (SUMO's own model) is not ours to filter
+SHIELDED_MODELS = [(headway, model) for headway in (1.26, 0.8)
+                   for model in (*CLASSICAL, *shipped_models(headway))]
+
+
+@pytest.mark.parametrize("headway, model", SHIELDED_MODELS)
+def test_shield_prevents_collisions_behind_a_leader_braking_at_the_physical_limit(headway, model):
+    values = {**HARD_BRAKING, "target_headway": headway}
     raw = run_direct(make_experiment("platoon", model, values))
+    assert raw["collisions"] >= 1  # the premise: unshielded, the actuator limit is too weak
     shielded = run_direct(make_experiment("platoon", model, {**values, "safety_shield": True}))
     assert shielded["collisions"] == 0
     assert shielded["shield_interventions"] > 0
-    assert raw["shield_interventions"] == 0
+
+
+def test_the_shield_assumes_the_physical_limit_by_default_and_warns_when_a_leader_exceeds_it():
+    from cf_harness.settings import run_settings, shield_assumption_warning
+    settings = run_settings("platoon", {"safety_shield": True, "leader_profile": "brake",
+                                        "leader_brake_decel": 12.0})
+    assert settings.control.leader_max_decel == 9.0
+    assert settings.control.emergency_decel == 6.0  # the ego's guarantee, a separate value
+    built = make_experiment("platoon", "idm", settings.values()).build()
+    assert shield_assumption_warning(built, settings.control) == (
+        "safety shield: a leader in platoon can brake at 12 m/s^2, harder than the shield "
+        "assumes (leader_max_decel 9 m/s^2); its no-collision guarantee does not hold")
+    calm = make_experiment("platoon", "idm", {**settings.values(), "leader_brake_decel": 9.0})
+    assert shield_assumption_warning(calm.build(), calm.control) is None
+    unshielded = make_experiment("platoon", "idm", {**settings.values(), "safety_shield": False})
+    assert shield_assumption_warning(unshielded.build(), unshielded.control) is None
+    with pytest.warns(UserWarning, match="leader_max_decel 9 m/s"):
+        run_direct(make_experiment("platoon", "idm", {**settings.values(), "steps": 5}))

@@ -16,7 +16,7 @@ from xml.sax.saxutils import quoteattr
 from cf_core.control_settings import ControlSettings
 from cf_core.leader_profiles import LeaderProfile
 from cf_core.parameters import ParameterError, as_dict, parameter
-from cf_core.vehicle_types import HUMAN_TIME_HEADWAY_S, IDM_DEFAULTS
+from cf_core.vehicle_types import HUMAN_TIME_HEADWAY_S, IDM_DEFAULTS, PHYSICAL_EMERGENCY_DECEL
 
 CONTROLLED_TYPE = "controlled"
 HUMAN_TYPE = "human"
@@ -106,6 +106,16 @@ class BuiltScenario:
         return self.parameters.dt
 
 
+def hardest_leader_braking(built: BuiltScenario) -> float:
+    """The hardest braking (m/s^2) any leader in ``built`` can do: a SUMO-driven vehicle's
+    physical emergency deceleration, a scripted leader's profile, or a controlled vehicle
+    that the shield lets brake down to ``emergency_decel``."""
+    hardest = max(PHYSICAL_EMERGENCY_DECEL, built.control.emergency_decel)
+    if built.leader_profile is not None:
+        hardest = max(hardest, built.leader_profile.max_decel())
+    return hardest
+
+
 def vehicle_types_xml(params: ScenarioParameters, control: ControlSettings) -> str:
     """SUMO vTypes: controlled and human IDM drivers, and a scripted leader.
 
@@ -125,9 +135,9 @@ def vehicle_types_xml(params: ScenarioParameters, control: ControlSettings) -> s
         f'  <vType id="{CONTROLLED_TYPE}" {controlled}tau="{control.target_headway}" '
         f'emergencyDecel="{max(brake, idm.comfortable_decel)}" color="1,0,0"/>',
         f'  <vType id="{HUMAN_TYPE}" {human}tau="{params.human_headway}" '
-        f'emergencyDecel="9" color="0.6,0.6,0.6"/>',
+        f'emergencyDecel="{PHYSICAL_EMERGENCY_DECEL:g}" color="0.6,0.6,0.6"/>',
         f'  <vType id="{LEADER_TYPE}" {controlled}tau="{params.human_headway}" '
-        f'emergencyDecel="9" color="0,0,1"/>',
+        f'emergencyDecel="{PHYSICAL_EMERGENCY_DECEL:g}" color="0,0,1"/>',
     ])
 
 

@@ -44,6 +44,7 @@ from cf_common.process import interrupt_on_signals, run_node
 from cf_common.qos import (CLOCK_QOS, CONTROL_QOS, DEPARTURE_QOS, SNAPSHOT_QOS, SNAPSHOT_TOPIC,
                            command_topic, departure_topic, state_topic)
 from cf_common.run_settings import declare_run_settings
+from cf_harness.settings import shield_assumption_warning
 from cf_msgs.msg import AccelCommand, TrafficSnapshot, VehicleState
 from policies.registry import SUMO_MODEL
 from cf_core.parameters import ParameterError
@@ -116,6 +117,9 @@ class BridgeNode(Node):
                             key=lambda s: s.step)
         self.built = build_scenario(self.scenario_name, self.scenario, self.settings.control)
         self.world = World(self.built, self.settings.runtime)
+        caution = shield_assumption_warning(self.built, self.settings.control)
+        if caution is not None:
+            self.get_logger().warning(caution)
         self.ids = self.built.controllable_ids
         self.clock_publisher = self.create_publisher(Clock, "/clock", CLOCK_QOS)
         self.snapshot_publisher = self.create_publisher(TrafficSnapshot, SNAPSHOT_TOPIC,
