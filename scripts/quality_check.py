@@ -10,7 +10,7 @@ with PASS/MISS per criterion. Nothing is tuned here: the figures are what the ru
 ``--checkpoint PATH`` measures a trained policy (e.g. ``runs/X/best_policy.pt``; any of
 cfm_clrl, bcm_clrl, bcm_dlrl, as its metadata says) in place of the shipped one of its agent
 for its own target headway. The speed column is not part of the
-bar; it shows when good-looking figures come from a crawl (docs/LEARNING.md). Nor is the
+bar; it shows when good-looking figures come from a crawl (docs/LEARNING_LOG.md). Nor is the
 worst pairwise amplification (the bar's string stability is head-to-tail): it shows how
 much a perturbation grows between neighbours before it dies out down the platoon. In the
 platoon the mean |jerk| is split into the first follower's (av_0, behind the bang-bang

@@ -5,10 +5,11 @@
       [--episodes 120] [--steps 3600] [--seed 0] [--out runs/bcm_dlrl] [--ship]
 
 The budget is EPISODES x STEPS environment steps (the paper: 120 x 3600); an episode ends
-at STEPS or at a collision, so a run may hold more, shorter episodes. Writes to --out: log.csv (one row per episode: return, collisions, losses, evaluation
-figures), resume.pt + replay.npz (resumable: rerun the same command to continue) and the
-final policy.pt + policy.json. ``--ship`` also copies the policy to
-policies/checkpoints/<agent>_h<T>.pt, where the registry finds it.
+at STEPS or at a collision, so a run may hold more, shorter episodes. Writes to --out:
+log.csv (one row per episode: return, collisions, losses, evaluation figures), resume.pt +
+replay.npz (resumable: rerun the same command to continue) and the final policy.pt +
+policy.json. ``--ship`` also copies the evaluation-best policy (best_policy.pt, else the
+final one) to policies/checkpoints/<agent>_h<T>.pt, where the registry finds it.
 """
 from __future__ import annotations
 
@@ -53,7 +54,8 @@ def make_parser() -> OneLineParser:
                            formatter_class=argparse.RawDescriptionHelpFormatter)
     add_options(parser, TrainConfig, OVERRIDES)
     parser.add_argument("--ship", action="store_true",
-                        help="copy the final policy to policies/checkpoints/")
+                        help="copy the evaluation-best policy (else the final one) to "
+                        "policies/checkpoints/")
     parser.add_argument("--quiet", action="store_true")
     return parser
 

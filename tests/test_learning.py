@@ -232,7 +232,7 @@ def test_every_committed_checkpoint_loads_and_says_how_it_was_made():
             chosen = resolve_policy(agent, RLParameters(time_headway=headway))
             assert chosen.metadata["target_headway"] == headway
             # the default centralized agents are the paper's recipe, trained without a warm
-            # start; the warm-started ones are opt-in (docs/LEARNING.md says why)
+            # start; the warm-started ones are opt-in (docs/LEARNING_LOG.md says why)
             assert "--imitate" not in chosen.metadata["command"] or agent == "bcm_dlrl"
 
 

@@ -5,7 +5,7 @@ vehicle's transition trains it. CL: one agent maps the joint observation (vehicl
 order) to the joint action; its reward is the mean of the vehicles' rewards.
 
 Compute budget (2 CPU cores, no GPU): one gradient update every ``train_every`` environment
-steps, batch ``batch_size``, networks ``hidden`` wide; see docs/LEARNING.md for the choice.
+steps, batch ``batch_size``, networks ``hidden`` wide; see docs/LEARNING_LOG.md for the choice.
 The parts beside this loop: ``config`` (TrainConfig), ``envs``, ``exploration``,
 ``warm_start`` (imitation, another run), ``evaluation`` (and selection), ``checkpoints``
 (policy records, resume), ``run_log`` (CSV, TensorBoard).

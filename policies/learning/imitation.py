@@ -2,7 +2,7 @@
 
 A deep-RL actor trained from scratch on the paper's reward ends up tracking its leader
 tightly: in the bang-bang platoon its first follower passes on most of the leader's jerk,
-although a low-gain linear CFM earns more of that same reward there (docs/LEARNING.md).
+although a low-gain linear CFM earns more of that same reward there (docs/LEARNING_LOG.md).
 Starting the actor from such a smooth demonstrator, and the critic from the
 demonstrator's own driving, lets reinforcement learning begin at a smooth policy and
 learn what the demonstrator lacks (braking for merges) instead of rediscovering
