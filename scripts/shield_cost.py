@@ -1,0 +1,100 @@
+#!/usr/bin/env python3
+"""What the safety shield costs and what it buys: every model with and without it.
+
+  scripts/shield_cost.py [--steps 3600] [--doc docs/RELIABILITY.md]
+
+In-process, seed 0, for idm, gipps, bcm, cfm and every learned model with a shipped
+checkpoint for the headway, with ``safety_shield`` off and on (its defaults: the ego brakes
+at emergency_decel 6 m/s^2, any leader is assumed to brake at up to leader_max_decel 9 m/s^2):
+- the cost in normal driving, on the suites of ``scripts/evaluate.py``: ring_ramps at 1.26 s
+  and the bang-bang platoon at 1.26 s and 0.8 s (mean headway and speed, interventions);
+- what it buys: the platoon leader braking at 9 m/s^2 (the simulated vehicles' physical
+  limit) from 30 m/s after 20 s, three followers, 350 steps (collisions).
+With ``--doc`` the tables replace the ``shield`` generated block of that document.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import warnings
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from cf_harness.experiment import make_experiment, run_direct
+from cf_harness.reporting.documents import replace_generated
+from policies.models.rl import shipped_models
+
+CLASSICAL = ("idm", "gipps", "bcm", "cfm")
+NORMAL = (("ring_ramps closed loop", "ring_ramps", 1.26, {}),
+          ("bang-bang platoon", "platoon", 1.26, {"leader_profile": "bangbang"}),
+          ("bang-bang platoon", "platoon", 0.8, {"leader_profile": "bangbang"}))
+HARD_BRAKING = {"steps": 350, "num_controlled": 3, "initial_speed": 30.0,
+                "leader_profile": "brake", "leader_brake_time": 20.0, "leader_brake_decel": 9.0}
+
+
+def pair(scenario: str, model: str, values: dict) -> tuple[dict, dict]:
+    """The summaries without and with the shield."""
+    off = run_direct(make_experiment(scenario, model, values))
+    on = run_direct(make_experiment(scenario, model, {**values, "safety_shield": True}))
+    return off, on
+
+
+def fmt(value) -> str:
+    return "-" if value is None else f"{value:.3f}"
+
+
+def cost_table(steps: int) -> list[str]:
+    lines = ["| case | target s | model | headway s off → on | speed m/s off → on | "
+             "interventions (share of commands) | collisions off → on |",
+             "|---|---|---|---|---|---|---|"]
+    for label, scenario, headway, extra in NORMAL:
+        for model in (*CLASSICAL, *shipped_models(headway)):
+            off, on = pair(scenario, model, {"steps": steps, "target_headway": headway,
+                                             **extra})
+            a, b = off["controlled"], on["controlled"]
+            commands = sum(f["samples"] for v, f in on["vehicles"].items()) or 1
+            lines.append(
+                f"| {label} | {headway} | {model} | {fmt(a['headway_mean_s'])} → "
+                f"{fmt(b['headway_mean_s'])} | {fmt(a['speed_mean'])} → {fmt(b['speed_mean'])} "
+                f"| {on['shield_interventions']} ({on['shield_interventions'] / commands:.3f}) "
+                f"| {off['collisions']} → {on['collisions']} |")
+    return lines
+
+
+def braking_table() -> list[str]:
+    lines = ["| target s | model | collisions off | collisions on | interventions | "
+             "headway s on |", "|---|---|---|---|---|---|"]
+    for headway in (1.26, 0.8):
+        for model in (*CLASSICAL, *shipped_models(headway)):
+            off, on = pair("platoon", model, {**HARD_BRAKING, "target_headway": headway})
+            lines.append(f"| {headway} | {model} | {off['collisions']} | {on['collisions']} | "
+                         f"{on['shield_interventions']} | "
+                         f"{fmt(on['controlled']['headway_mean_s'])} |")
+    return lines
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--steps", type=int, default=3600, help="steps of the normal cases")
+    parser.add_argument("--doc", default=None, help="document whose 'shield' block to replace")
+    args = parser.parse_args()
+    warnings.simplefilter("ignore", UserWarning)  # headway notes of named checkpoints
+    command = f"scripts/shield_cost.py --steps {args.steps}" + (
+        f" --doc {args.doc}" if args.doc else "")
+    text = "\n".join([
+        f"Produced by `{command}` (in-process, seed 0).", "",
+        "**Cost in normal driving** (pooled over the controlled vehicles; an intervention is "
+        "one command the shield replaced):", "", *cost_table(args.steps), "",
+        "**What it buys**: the platoon leader brakes at 9 m/s² (the simulated vehicles' "
+        "physical limit) from 30 m/s after 20 s; three followers, 350 steps:", "",
+        *braking_table()])
+    print(text)
+    if args.doc:
+        replace_generated(Path(args.doc), text, "Reliability", name="shield")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
