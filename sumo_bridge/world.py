@@ -9,6 +9,7 @@ detects collisions on real overlap.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import shutil
 from dataclasses import dataclass, field
@@ -35,6 +36,43 @@ class StepOutcome:
     clipped: set[str] = field(default_factory=set)
     rejected: set[str] = field(default_factory=set)
     collisions: list[tuple[str, str]] = field(default_factory=list)
+
+
+# The records the readers below pass between them, slotted dataclasses: their fields read
+# about as fast as a tuple index (a NamedTuple's field twice as slow). Neighbour and Reading
+# are built for every vehicle at every step and are not frozen, which would make that
+# slower, but never changed once built (dataclasses.replace makes a new one).
+@dataclass(frozen=True, slots=True)
+class Dimensions:
+    """A vehicle's fixed size, read once when it enters the network."""
+
+    length_m: float
+    min_gap_m: float  # SUMO's minGap: the standstill gap its own model keeps
+
+
+@dataclass(slots=True)
+class Neighbour:
+    """Another vehicle and the bumper-to-bumper gap to it (a leader ahead or a follower)."""
+
+    vehicle_id: str
+    gap_m: float
+
+
+@dataclass(slots=True)
+class Reading:
+    """One step's read of a vehicle, before leaders and followers are paired up."""
+
+    position_m: float        # distance driven since insertion
+    speed_mps: float
+    accel_mps2: float
+    length_m: float
+    speed_limit_mps: float   # of the lane it is on
+    leader: Neighbour | None  # nearest vehicle ahead within sensing range, if any
+
+
+# The neighbour, and its reading, of a vehicle that has none: VehicleState's defaults.
+NOBODY = Neighbour("", 0.0)
+NO_READING = Reading(0.0, 0.0, 0.0, 0.0, 0.0, None)
 
 
 @dataclass
@@ -97,7 +135,7 @@ class World:
         self.counters = WorldCounters()
         self._states: dict[str, VehicleState] = {}
         self._external: set[str] = set()
-        self._static: dict[str, tuple[float, float]] = {}
+        self._dimensions: dict[str, Dimensions] = {}
         self._last_collisions: set[tuple[str, str]] = set()
         self._rng = np.random.default_rng(0)
 
@@ -113,13 +151,13 @@ class World:
         self.step_index = 0
         self.counters = WorldCounters()
         self._external = set()
-        self._static = {}
+        self._dimensions = {}
         self._last_collisions = set()
         self._sumo.simulationStep()  # inserts the vehicles departing at t = 0
         self._note_departures_and_arrivals()
         if self.scenario.leader_id is not None:
             self._sumo.vehicle.setSpeedMode(self.scenario.leader_id, SPEED_MODE_EXTERNAL)
-        missing = [v for v in self.controllable_ids if v not in self._static]
+        missing = [v for v in self.controllable_ids if v not in self._dimensions]
         if missing:
             raise RuntimeError(f"controllable vehicles not inserted at reset: {missing}")
         self._states = self._read_states()
@@ -221,7 +259,7 @@ class World:
         for vehicle_id, state in self._states.items():
             if vehicle_id in self._controllable or not state.has_leader:
                 continue
-            gap_minus_min_gap = state.leader_gap - self._static[vehicle_id][1]
+            gap_minus_min_gap = state.leader_gap - self._dimensions[vehicle_id].min_gap_m
             follow = vehicle.getFollowSpeed(vehicle_id, state.speed, gap_minus_min_gap,
                                             state.leader_speed,
                                             vehicle.getDecel(state.leader_id), state.leader_id)
@@ -236,11 +274,11 @@ class World:
         simulation, vehicle = self._sumo.simulation, self._sumo.vehicle
         for vehicle_id in simulation.getDepartedIDList():
             self.counters.departed.append(vehicle_id)
-            self._static[vehicle_id] = (vehicle.getLength(vehicle_id),
-                                        vehicle.getMinGap(vehicle_id))
+            self._dimensions[vehicle_id] = Dimensions(vehicle.getLength(vehicle_id),
+                                                      vehicle.getMinGap(vehicle_id))
         for vehicle_id in simulation.getArrivedIDList():
             self.counters.arrived.append(vehicle_id)
-            self._static.pop(vehicle_id, None)
+            self._dimensions.pop(vehicle_id, None)
             self._external.discard(vehicle_id)
 
     def _new_collisions(self) -> list[tuple[str, str]]:
@@ -249,9 +287,9 @@ class World:
         self._last_collisions = pairs
         return new
 
-    def _merging_leaders(self, raw: dict) -> dict[str, tuple[str, float]]:
-        """Controlled vehicles' nearest merging minor-road vehicle ahead, as (id, gap)."""
-        found: dict[str, tuple[str, float]] = {}
+    def _merging_leaders(self, raw: Mapping[str, Reading]) -> dict[str, Neighbour]:
+        """Controlled vehicles' nearest merging minor-road vehicle ahead, with its gap."""
+        found: dict[str, Neighbour] = {}
         vehicle, edge = self._sumo.vehicle, self._sumo.edge
         sensing = self.scenario.parameters.sensing_range
         for merge in self.scenario.merges:
@@ -264,52 +302,58 @@ class World:
                         for v in (*majors, *minors)}
             for major in majors:
                 for minor in minors:
-                    gap = to_merge[major] - to_merge[minor] - raw[minor][3]
+                    gap = to_merge[major] - to_merge[minor] - raw[minor].length_m
                     if 0.0 <= gap <= sensing:  # wholly ahead; alongside, SUMO's zipper yields
                         best = found.get(major)
-                        if best is None or gap < best[1]:
-                            found[major] = (minor, gap)
+                        if best is None or gap < best.gap_m:
+                            found[major] = Neighbour(minor, gap)
         return found
 
     def _read_states(self) -> dict[str, VehicleState]:
         """Read every vehicle; followers are derived from leaders (reliable on loops)."""
         vehicle, lane = self._sumo.vehicle, self._sumo.lane
         sensing = self.scenario.parameters.sensing_range
-        raw = {}
+        raw: dict[str, Reading] = {}
         for vehicle_id in vehicle.getIDList():
-            length, min_gap = self._static[vehicle_id]
-            leader = vehicle.getLeader(vehicle_id, sensing)
-            if leader is not None and leader[0] and leader[1] + min_gap > sensing:
+            dimensions = self._dimensions[vehicle_id]
+            # SUMO's (id, gap beyond minGap), or None / ("", -1) when nothing is ahead
+            found = vehicle.getLeader(vehicle_id, sensing)
+            leader = Neighbour(found[0], found[1] + dimensions.min_gap_m) \
+                if found and found[0] else None
+            if leader is not None and leader.gap_m > sensing:
                 leader = None
-            raw[vehicle_id] = (vehicle.getDistance(vehicle_id), vehicle.getSpeed(vehicle_id),
-                               vehicle.getAcceleration(vehicle_id), length,
-                               lane.getMaxSpeed(vehicle.getLaneID(vehicle_id)),
-                               (leader[0], leader[1] + min_gap) if leader and leader[0] else None)
+            raw[vehicle_id] = Reading(
+                vehicle.getDistance(vehicle_id), vehicle.getSpeed(vehicle_id),
+                vehicle.getAcceleration(vehicle_id), dimensions.length_m,
+                lane.getMaxSpeed(vehicle.getLaneID(vehicle_id)), leader)
         for follower_id, leader in self._merging_leaders(raw).items():
-            current = raw[follower_id][5]
-            if current is None or leader[1] < current[1]:
-                raw[follower_id] = raw[follower_id][:5] + (leader,)
-        followers: dict[str, tuple[str, float]] = {}
-        for vehicle_id, values in raw.items():
-            leader = values[5]
-            if leader is None or leader[0] not in raw:
+            current = raw[follower_id].leader
+            if current is None or leader.gap_m < current.gap_m:
+                raw[follower_id] = dataclasses.replace(raw[follower_id], leader=leader)
+        followers: dict[str, Neighbour] = {}
+        for vehicle_id, reading in raw.items():
+            leader = reading.leader
+            if leader is None or leader.vehicle_id not in raw:
                 continue
-            best = followers.get(leader[0])
-            if best is None or leader[1] < best[1]:
-                followers[leader[0]] = (vehicle_id, leader[1])
+            best = followers.get(leader.vehicle_id)
+            if best is None or leader.gap_m < best.gap_m:
+                followers[leader.vehicle_id] = Neighbour(vehicle_id, leader.gap_m)
         states = {}
-        time_s = self.time_s
-        for vehicle_id, (position, speed, accel, length, limit, leader) in raw.items():
-            fields = dict(vehicle_id=vehicle_id, step=self.step_index, time_s=time_s,
-                          position=position, speed=speed, accel=accel, length=length,
-                          speed_limit=limit)
-            if leader is not None and leader[0] in raw:
-                leader_values = raw[leader[0]]
-                fields.update(has_leader=True, leader_id=leader[0], leader_gap=leader[1],
-                              leader_speed=leader_values[1], leader_length=leader_values[3])
-            follower = followers.get(vehicle_id)
-            if follower is not None:
-                fields.update(has_follower=True, follower_id=follower[0],
-                              follower_gap=follower[1], follower_speed=raw[follower[0]][1])
-            states[vehicle_id] = VehicleState(**fields)
+        step, time_s = self.step_index, self.time_s
+        for vehicle_id, reading in raw.items():
+            leader = reading.leader
+            if leader is None or leader.vehicle_id not in raw:
+                leader = NOBODY
+            ahead = raw.get(leader.vehicle_id, NO_READING)  # the leader's own reading
+            follower = followers.get(vehicle_id, NOBODY)
+            states[vehicle_id] = VehicleState(
+                vehicle_id=vehicle_id, step=step, time_s=time_s, position=reading.position_m,
+                speed=reading.speed_mps, accel=reading.accel_mps2, length=reading.length_m,
+                speed_limit=reading.speed_limit_mps,
+                has_leader=leader is not NOBODY, leader_id=leader.vehicle_id,
+                leader_gap=leader.gap_m, leader_speed=ahead.speed_mps,
+                leader_length=ahead.length_m,
+                has_follower=follower is not NOBODY, follower_id=follower.vehicle_id,
+                follower_gap=follower.gap_m,
+                follower_speed=raw.get(follower.vehicle_id, NO_READING).speed_mps)
         return states

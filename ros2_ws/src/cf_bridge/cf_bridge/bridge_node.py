@@ -17,15 +17,17 @@ Every state and snapshot carries the run's ``episode_id`` (a parameter; 0: drawn
 start) and a command is applied only if it echoes it: commands of another graph on the same
 domain, a replayed bag or a hand-published message are rejected and counted as foreign.
 Each step's ``/clock`` goes out before that step's states.
+
+The decisions are made in plain modules without ROS, tested by hand: ``cf_bridge.lockstep``
+(which commands count, the wait, attached controllers, departures) and ``cf_bridge.snapshot``
+(the snapshot of a step); this node moves messages, reads the clock, spins and logs.
 """
 from __future__ import annotations
 
 import json
-import math
 import secrets
 import sys
 import time
-from typing import Container, Sequence
 
 import rclpy
 from rclpy.experimental import EventsExecutor
@@ -35,8 +37,7 @@ from rclpy.parameter_client import AsyncParameterClient
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import UInt64
 
-from cf_common.cdr import (Command, Snapshot, decode_command, encode_snapshot,
-                           encode_vehicle_state, time_parts)
+from cf_common.cdr import decode_command, encode_snapshot, encode_vehicle_state
 from cf_common.conversions import sim_time
 from cf_common.publishing import publish
 from cf_common.parameters import declare_plain
@@ -45,24 +46,16 @@ from cf_common.qos import (CLOCK_QOS, CONTROL_QOS, DEPARTURE_QOS, SNAPSHOT_QOS, 
                            command_topic, departure_topic, state_topic)
 from cf_common.scenario_parameters import declare_scenario
 from cf_msgs.msg import AccelCommand, TrafficSnapshot, VehicleState
-from policies.registry import SUMO_MODEL
 from cf_core.parameters import ParameterError
 from sumo_bridge.scenarios import build_scenario
 from policies.swaps import parse_swap
-from sumo_bridge.world import StepOutcome, World
+from sumo_bridge.world import World
+
+from cf_bridge.lockstep import (AttachTracker, CommandInbox, LockstepWait, newly_departed,
+                                step_commands)
+from cf_bridge.snapshot import assemble_snapshot
 
 MODES = ("lockstep", "realtime")
-ATTACHED_REFRESH_S = 0.25  # how often the bridge asks DDS which controllers are alive
-
-
-def newly_departed(ids: Sequence[str], present: Container[str],
-                   announced: Container[str]) -> list[str]:
-    """Controllable vehicles not in the network this step and not yet announced as gone.
-
-    All of them are inserted at reset and teleporting is off, so a vehicle that is missing
-    has left for good.
-    """
-    return [v for v in ids if v not in present and v not in announced]
 
 
 def write_step_stats(path: str, step_times: list[float], wait_times: list[float]) -> None:
@@ -125,19 +118,12 @@ class BridgeNode(Node):
         self.departure_publishers = {v: self.create_publisher(
             UInt64, departure_topic(v), DEPARTURE_QOS) for v in self.ids}
         self.departed: set[str] = set()
-        self.received: dict[str, AccelCommand] = {}
-        self.latest: dict[str, AccelCommand] = {}
-        self.late_commands = 0
-        self.foreign_commands = 0
-        self.step_late = 0
-        self.step_future = 0
-        self.step_foreign = 0
+        self.inbox = CommandInbox(self.episode_id, lockstep=self.mode == "lockstep")
         self.command_subscriptions = {v: self.create_subscription(  # raw: cf_common.cdr
-            AccelCommand, command_topic(v), lambda data, v=v: self._on_command(
-                v, decode_command(data)), CONTROL_QOS, raw=True)
+            AccelCommand, command_topic(v), lambda data, v=v: self.inbox.offer(
+                v, decode_command(data), self.world.step_index), CONTROL_QOS, raw=True)
             for v in self.ids}
-        self._attached: set[str] = set()
-        self._attached_at = -math.inf
+        self.attach = AttachTracker()
         self.executor_ = EventsExecutor()  # C++ dispatch: see cf_common.process.spin_events
         self.executor_.add_node(self)
         self.clients_ = {}
@@ -150,39 +136,24 @@ class BridgeNode(Node):
                 self.get_logger().info(f"command_timeout_s is now {parameter.value} s")
 
     # ---------------------------------------------------------------- commands
-    def _on_command(self, vehicle_id: str, message: Command) -> None:
-        if message.episode_id != self.episode_id:
-            self.step_foreign += 1
-            return
-        step = self.world.step_index
-        if message.vehicle_id != vehicle_id or message.step > step:
-            self.step_future += 1
-            return
-        if message.step < step and self.mode == "lockstep":
-            self.step_late += 1
-            return
-        self.received[vehicle_id] = message
-        self.latest[vehicle_id] = message
-
     def attached(self) -> set[str]:
         """Vehicles with a live controller (a matched publisher on their command topic).
 
-        Asked of DDS at most every ATTACHED_REFRESH_S of wall time, not every step: with
-        100 controlled vehicles the per-step graph queries cost more than the step.
+        Asked of DDS at most every ``AttachTracker.refresh_s`` of wall time (see there).
         """
         now = time.monotonic()
-        if now >= self._attached_at + ATTACHED_REFRESH_S:
-            attached = {v for v, subscription in self.command_subscriptions.items()
-                        if subscription.get_publisher_count() > 0}
-            for vehicle_id in sorted(self._attached - attached - self.departed):
+        if self.attach.due(now):
+            change = self.attach.update({v for v, subscription in
+                                         self.command_subscriptions.items()
+                                         if subscription.get_publisher_count() > 0},
+                                        now, self.departed)
+            for vehicle_id in change.gone:
                 self.get_logger().warning(f"step {self.world.step_index}: the controller of "
                                           f"{vehicle_id} is gone; SUMO drives it")
-            for vehicle_id in sorted(attached - self._attached) if self._attached_at > 0 else ():
+            for vehicle_id in change.joined:
                 self.get_logger().info(f"step {self.world.step_index}: a controller for "
                                        f"{vehicle_id} attached")
-            self._attached = attached
-            self._attached_at = now
-        return self._attached
+        return self.attach.attached
 
     def wait_for_graph(self) -> None:
         """Wait until every controller and the recorder are matched, or the attach timeout.
@@ -241,69 +212,25 @@ class BridgeNode(Node):
 
     def _wait_lockstep(self, step: int, present: dict) -> None:
         """Wait for every attached controller whose vehicle is in the network this step."""
-        attached = [v for v in self.attached() if v in present]
-        # The first answer may take longer (a controller still warming up, or on a shared
-        # domain another graph's controller counted as attached before ours): step 0 waits
-        # up to attach_timeout_s; every later step command_timeout_s.
-        timeout = max(self.command_timeout_s, self.attach_timeout_s) if step == 0 \
-            else self.command_timeout_s
-        deadline = time.monotonic() + timeout
-        while any(v not in self.received for v in attached):
-            remaining = deadline - time.monotonic()
+        wait = LockstepWait.begin(step, self.attached(), present, time.monotonic(),
+                                  self.command_timeout_s, self.attach_timeout_s)
+        while not wait.complete(self.inbox.received):
+            remaining = wait.remaining(time.monotonic())
             if remaining <= 0.0:
-                missing = [v for v in attached if v not in self.received]
                 self.get_logger().warning(
-                    f"step {step}: no command from {', '.join(missing)} within "
-                    f"{timeout} s; SUMO drives them", throttle_duration_sec=5.0)
+                    f"step {step}: no command from "
+                    f"{', '.join(wait.missing(self.inbox.received))} within "
+                    f"{wait.timeout_s} s; SUMO drives them", throttle_duration_sec=5.0)
                 return
             self.executor_.spin_once(timeout_sec=remaining)
-
-    def _commands(self, step: int
-                  ) -> tuple[dict[str, float], list[str], dict[str, str], list[str]]:
-        commands, sumo_driven, names, shielded = {}, [], {}, []
-        source = self.received if self.mode == "lockstep" else {
-            v: m for v, m in self.latest.items() if step - m.step <= 2}
-        for vehicle_id, message in source.items():
-            names[vehicle_id] = message.controller
-            if message.controller == SUMO_MODEL:
-                sumo_driven.append(vehicle_id)
-            else:
-                commands[vehicle_id] = message.accel
-                if message.shield_active:
-                    shielded.append(vehicle_id)
-        return commands, sumo_driven, names, shielded
 
     def _start_step(self, states: dict) -> float:
         """Apply the step's swaps, forget the last step's commands, publish; the start time."""
         self._apply_swaps(self.world.step_index)
-        self.received = {}
+        self.inbox.new_step()
         started = time.perf_counter()
         self._publish_step(states)
         return started
-
-    def _snapshot(self, states: dict, outcome: StepOutcome, names: dict[str, str],
-                  shielded: list[str], rejected: int, late: int, foreign: int) -> bytes:
-        """The serialized /traffic/snapshot of a step (cf_common.cdr: no message objects)."""
-        sec, nanosec = time_parts(outcome.step * self.built.dt)
-        snapshot = Snapshot(sec, nanosec, outcome.step, self.episode_id, self.built.dt,
-                            rejected_commands=rejected, late_commands=late,
-                            foreign_commands=foreign)
-        controllable = set(self.ids)
-        for vehicle_id, state in states.items():
-            is_controlled = vehicle_id in controllable
-            snapshot.vehicles.append(state)
-            snapshot.controllable.append(is_controlled)
-            snapshot.commanded_accel.append(outcome.commanded.get(vehicle_id, math.nan))
-            snapshot.applied_accel.append(outcome.applied.get(vehicle_id, math.nan))
-            fallback = vehicle_id in outcome.fallback
-            snapshot.controller.append(SUMO_MODEL if fallback or not is_controlled
-                                       else names.get(vehicle_id, SUMO_MODEL))
-            snapshot.fallback.append(fallback)
-            snapshot.clipped.append(vehicle_id in outcome.clipped)
-            snapshot.shield_active.append(vehicle_id in shielded and not fallback)
-        snapshot.collision_colliders = [a for a, _ in outcome.collisions]
-        snapshot.collision_victims = [b for _, b in outcome.collisions]
-        return encode_snapshot(snapshot)
 
     def run(self) -> None:
         """Run the whole episode, then flush the snapshots.
@@ -311,6 +238,7 @@ class BridgeNode(Node):
         Step k's snapshot is built and published after step k+1's states have gone out, so
         its cost overlaps the controllers' work instead of adding to the step's round trip.
         """
+        controllable = frozenset(self.ids)
         self.get_logger().info(f"episode {self.episode_id}: {self.scenario_name}, "
                                f"{len(self.ids)} controllable vehicles, {self.mode}")
         self.wait_for_graph()
@@ -329,31 +257,28 @@ class BridgeNode(Node):
                     next_tick += period
                     while (remaining := next_tick - time.monotonic()) > 0.0:
                         self.executor_.spin_once(timeout_sec=remaining)
-                commands, sumo_driven, names, shielded = self._commands(step)
-                outcome = self.world.step(commands, sumo_driven, shielded)
+                given = step_commands(self.inbox.source(step))
+                outcome = self.world.step(given.commands, given.sumo_driven, given.shielded)
                 snapshot_states, states = states, self.world.states()
-                rejected, late = len(outcome.rejected) + self.step_future, self.step_late
-                foreign = self.step_foreign
-                if foreign and not self.foreign_commands:
+                counts = self.inbox.close_step(len(outcome.rejected))
+                if counts.first_foreign:
                     self.get_logger().warning(
                         f"step {step}: rejected a command of another episode (not "
                         f"{self.episode_id}): another graph on this domain, a replayed bag or "
                         "a hand-published message")
-                self.late_commands += self.step_late
-                self.foreign_commands += foreign
-                self.step_late = self.step_future = self.step_foreign = 0
                 step_times.append(time.perf_counter() - started)
                 if not self.world.done:
                     started = self._start_step(states)
-                publish(self.snapshot_publisher, self._snapshot(
-                    snapshot_states, outcome, names, shielded, rejected, late, foreign),
-                    self.get_logger())
+                publish(self.snapshot_publisher, encode_snapshot(assemble_snapshot(
+                    snapshot_states, outcome, controllable=controllable, names=given.names,
+                    shielded=given.shielded, counts=counts, episode_id=self.episode_id,
+                    dt=self.built.dt)), self.get_logger())
             self.snapshot_publisher.wait_for_all_acked(rclpy.duration.Duration(seconds=10.0))
             counters = self.world.counters
             self.get_logger().info(
                 f"done: {self.world.step_index} steps, {counters.collisions} collisions, "
-                f"{counters.fallback_steps} fallback steps, {self.late_commands} late commands, "
-                f"{self.foreign_commands} foreign commands")
+                f"{counters.fallback_steps} fallback steps, {self.inbox.late_total} late commands, "
+                f"{self.inbox.foreign_total} foreign commands")
             if self.stats_path:
                 write_step_stats(self.stats_path, step_times, wait_times)
         finally:
