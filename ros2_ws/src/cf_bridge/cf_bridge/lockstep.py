@@ -26,11 +26,11 @@ REALTIME_FRESHNESS_STEPS = 2  # realtime mode: a command older than this many st
 class Verdict(enum.Enum):
     """What becomes of one arriving command."""
 
-    ACCEPTED = "accepted"        # for the current step (realtime: or an older one): kept
-    FOREIGN = "foreign"          # another episode's (another graph, a bag, by hand): counted
-    MISADDRESSED = "misaddressed"  # another vehicle's topic or a step not published yet:
-    #                                counted with the World's rejected commands
-    LATE = "late"                # lockstep: answers a step already driven: discarded, counted
+    ACCEPTED = "accepted"  # for the current step (realtime: or an older one): kept
+    FOREIGN = "foreign"    # another episode's (another graph, a bag, by hand): counted
+    # for another vehicle, or a step not yet published: counted as rejected
+    MISADDRESSED = "misaddressed"
+    LATE = "late"          # lockstep: answers a step already driven: discarded, counted
 
 
 def judge(message: Command, vehicle_id: str, episode_id: int, step: int,
