@@ -365,6 +365,28 @@ def test_non_checkpoint_files_are_refused(tmp_path, content):
         make_controller("bcm_dlrl", {"checkpoint": str(tmp_path / "missing.pt")})
 
 
+class WritesAFile:
+    """Unpickled, it would create ``path`` (what a hostile checkpoint could do)."""
+
+    def __init__(self, path):
+        self.path = str(path)
+
+    def __reduce__(self):
+        return (open, (self.path, "w"))
+
+
+def test_loading_a_hostile_checkpoint_runs_no_code(tmp_path):
+    """A real torch file whose tensors hide a pickled call: refused, and the call never ran
+    (without ``weights_only=True`` the loader would create the marker file)."""
+    marker = tmp_path / "code_ran"
+    path = tmp_path / "hostile.pt"
+    torch.save({"body.0.weight": WritesAFile(marker), "action_scale": torch.tensor(3.0)}, path)
+    (tmp_path / "hostile.json").write_text('{"format": "cf-stack-policy/1"}')
+    with pytest.raises(ParameterError, match="cannot be loaded safely"):
+        make_controller("bcm_dlrl", {"checkpoint": str(path)})
+    assert not marker.exists()
+
+
 def jerk_config(tmp_path, name, max_jerk=5.0, agent="bcm_dlrl"):
     config = small_config(tmp_path, agent=agent, name=name)
     return TrainConfig(**{**config.__dict__, "learner": LearnerConfig(
