@@ -9,7 +9,8 @@ at emergency_decel 6 m/s^2, any leader is assumed to brake at up to leader_max_d
 - the cost in normal driving, on the suites of ``scripts/evaluate.py``: ring_ramps at 1.26 s
   and the bang-bang platoon at 1.26 s and 0.8 s (mean headway and speed, interventions);
 - what it buys: the platoon leader braking at 9 m/s^2 (the simulated vehicles' physical
-  limit) from 30 m/s after 20 s, three followers, 350 steps (collisions).
+  limit) from 30 m/s after 20 s, three followers, 350 steps (collisions), also with the
+  shield assuming the leader brakes no harder than the ego's 6 m/s^2 (its old assumption).
 With ``--doc`` the tables replace the ``shield`` generated block of that document.
 """
 from __future__ import annotations
@@ -64,13 +65,18 @@ def cost_table(steps: int) -> list[str]:
 
 def braking_table() -> list[str]:
     lines = ["| target s | model | collisions off | collisions on | interventions | "
-             "headway s on |", "|---|---|---|---|---|---|"]
+             "headway s on | collisions on, leader assumed at 6 m/s² |",
+             "|---|---|---|---|---|---|---|"]
     for headway in (1.26, 0.8):
         for model in (*CLASSICAL, *shipped_models(headway)):
-            off, on = pair("platoon", model, {**HARD_BRAKING, "target_headway": headway})
+            values = {**HARD_BRAKING, "target_headway": headway}
+            off, on = pair("platoon", model, values)
+            optimistic = run_direct(make_experiment("platoon", model, {
+                **values, "safety_shield": True, "leader_max_decel": 6.0}))
             lines.append(f"| {headway} | {model} | {off['collisions']} | {on['collisions']} | "
                          f"{on['shield_interventions']} | "
-                         f"{fmt(on['controlled']['headway_mean_s'])} |")
+                         f"{fmt(on['controlled']['headway_mean_s'])} | "
+                         f"{optimistic['collisions']} |")
     return lines
 
 
