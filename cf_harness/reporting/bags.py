@@ -2,24 +2,11 @@
 from __future__ import annotations
 
 import math
-import os
 from pathlib import Path
 
 from policies.trajectory import Trajectory
+from cf_core.message_definitions import message_folder
 from cf_core.vehicle_state import state_from_message
-
-SCHEMA = Path(__file__).resolve().parents[2] / "msgs_schema" / "msg"
-
-
-def message_folder() -> Path:
-    """The cf_msgs .msg files: the source tree's, else the installed package's share."""
-    if SCHEMA.is_dir():
-        return SCHEMA
-    for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
-        candidate = Path(prefix) / "share" / "cf_msgs" / "msg"
-        if candidate.is_dir():
-            return candidate
-    raise FileNotFoundError("cf_msgs message definitions not found")
 
 
 def typestore_with_cf_msgs():

@@ -1,31 +1,45 @@
-"""Direct CDR encoding and decoding of the cf_msgs types on the per-step hot path.
+"""Direct CDR encoding and decoding of the cf_msgs types, derived from their .msg files.
 
 rclpy turns every message into Python objects and converts them field by field (a
 ``getattr``/``setattr`` per field, a nested object per ``VehicleState``); with 100
 controlled vehicles that cost more than the simulation step itself. The nodes publish and
 subscribe these types as serialized bytes (``publish(bytes)``, ``raw=True`` subscriptions)
-and use the functions here, which read and write the same bytes rclpy would (XCDR1,
-little endian, as rmw_fastrtps writes them): ``tests/test_cdr.py`` checks them byte for
-byte against ``rclpy.serialization`` on random messages. The field order follows
-``msgs_schema/msg/*.msg``; a change there must be made here too (the test fails if not).
+and use the functions here, which read and write the same bytes rclpy does (XCDR1, little
+endian, as rmw_fastrtps writes them; ``tests/test_cdr.py`` compares them byte for byte).
 
-Every cf_msgs type starts with ``stamp``, ``step`` and ``episode_id``, so the sim time and
-the episode of any serialized message can be read at fixed offsets without decoding it
-(``stamp_ns_of``, ``episode_of``): the recorder stamps and filters what it bags that way.
+Nothing here lists a message's fields: at import, each type's .msg file (the installed
+cf_msgs' ``share/cf_msgs/msg``, which the rclpy types were generated from, else
+``msgs_schema/msg``) is parsed (``cf_core.message_definitions``) and compiled into a
+``MessageCodec``: runs of fixed-size fields become precompiled ``struct.Struct`` layouts
+(one per start offset modulo 8, padding included), each run ending in the length of the
+string or sequence that follows it. ``Command`` and ``Snapshot`` are dataclasses generated
+from the same lists; the ROS-free ``cf_core.vehicle_state.VehicleState`` is checked field by
+field against VehicleState.msg here (``check_against``), so a node refuses to start on a
+mismatch. Adding a field to a .msg thus changes every reader and writer, or stops them.
+
+Every cf_msgs type starts with ``stamp``, ``step`` and ``episode_id`` (checked at import),
+so the sim time and the episode of any serialized message can be read at fixed offsets
+without decoding it (``stamp_ns_of``, ``episode_of``): the recorder stamps and filters what
+it bags that way.
 """
 from __future__ import annotations
 
 import struct
-from dataclasses import dataclass, field
+from dataclasses import field as dataclass_field, fields, make_dataclass
+from operator import attrgetter, itemgetter
+from typing import Callable, Sequence
 
-from cf_core.vehicle_state import VehicleState
+from cf_core import message_definitions
+from cf_core.message_definitions import PRIMITIVES, Field
+from cf_core.vehicle_state import VehicleState, check_against
 
 HEADER = b"\x00\x01\x00\x00"  # CDR, little endian
-_U32, _I32, _U64, _F64 = struct.Struct("<I"), struct.Struct("<i"), struct.Struct("<Q"), \
-    struct.Struct("<d")
-_STAMP = struct.Struct("<iI")
-STAMP_OFFSET = 4     # builtin_interfaces/Time right after the header (also rosgraph_msgs/Clock)
-EPISODE_OFFSET = 20  # stamp (8 bytes), step (uint64 at 12), then episode_id (uint64 at 20)
+_U32 = struct.Struct("<I")
+_STAMP, _EPISODE = struct.Struct("<iI"), struct.Struct("<Q")
+LEADING = (Field("stamp", "builtin_interfaces/Time"), Field("step", "uint64"),
+           Field("episode_id", "uint64"))
+Writer = Callable[[bytearray, Sequence], None]
+Reader = Callable[[bytes, int, list], int]
 
 
 def stamp_ns_of(data: bytes) -> int:
@@ -36,7 +50,7 @@ def stamp_ns_of(data: bytes) -> int:
 
 def episode_of(data: bytes) -> int:
     """The episode_id of a serialized VehicleState, AccelCommand or TrafficSnapshot."""
-    return _U64.unpack_from(data, EPISODE_OFFSET)[0]
+    return _EPISODE.unpack_from(data, EPISODE_OFFSET)[0]
 
 
 def time_parts(time_s: float) -> tuple[int, int]:
@@ -45,266 +59,344 @@ def time_parts(time_s: float) -> tuple[int, int]:
     return nanoseconds // 1_000_000_000, nanoseconds % 1_000_000_000
 
 
-class Encoder:
-    """Appends CDR primitives with their alignment (relative to the end of the header)."""
+def load_definition(type_name: str) -> tuple[Field, ...]:
+    """The fields of ``package/Name``: the installed definition first (see module doc)."""
+    return message_definitions.load(type_name, installed_first=True)
 
-    def __init__(self) -> None:
-        self.buffer = bytearray(HEADER)
 
-    def _align(self, size: int) -> None:
-        padding = -(len(self.buffer) - 4) % size
-        if padding:
-            self.buffer += b"\x00" * padding
+# ------------------------------------------------------------------ the derived codec
+class _Run:
+    """Consecutive fixed-size fields as one struct per start offset modulo 8 (from the
+    end of the header), alignment padding included."""
 
-    def uint32(self, value: int) -> None:
-        self._align(4)
-        self.buffer += _U32.pack(value)
+    def __init__(self, formats: str) -> None:
+        self.formats = formats
+        self.layouts = []
+        for phase in range(8):
+            layout, position = "<", phase
+            for code in formats:
+                size = struct.calcsize(code)
+                padding = -position % size
+                layout += "x" * padding + code
+                position += padding + size
+            self.layouts.append(struct.Struct(layout))
 
-    def time(self, time_s: float) -> None:
-        self.stamp(*time_parts(time_s))
 
-    def stamp(self, sec: int, nanosec: int) -> None:
-        self._align(4)
-        self.buffer += _I32.pack(sec) + _U32.pack(nanosec)
+def _aligned(buffer: bytearray, size: int) -> None:
+    padding = -(len(buffer) - 4) % size
+    if padding:
+        buffer += b"\x00" * padding
 
-    def uint64(self, value: int) -> None:
-        self._align(8)
-        self.buffer += _U64.pack(value)
 
-    def float64(self, value: float) -> None:
-        self._align(8)
-        self.buffer += _F64.pack(value)
-
-    def float64s(self, *values: float) -> None:
-        self._align(8)
-        self.buffer += struct.pack(f"<{len(values)}d", *values)
-
-    def boolean(self, value: bool) -> None:
-        self.buffer.append(1 if value else 0)
-
-    def string(self, value: str) -> None:
+def _write_strings(buffer: bytearray, values: Sequence[str]) -> None:
+    for value in values:
         data = value.encode()
-        self.uint32(len(data) + 1)
-        self.buffer += data + b"\x00"
-
-    def sequence(self, values: list, write) -> None:
-        self.uint32(len(values))
-        for value in values:
-            write(value)
-
-    def booleans(self, values: list[bool]) -> None:
-        self.uint32(len(values))
-        self.buffer += bytes(1 if v else 0 for v in values)
-
-    def float64_sequence(self, values: list[float]) -> None:
-        self.uint32(len(values))
-        if values:
-            self.float64s(*values)
-
-    def vehicle_state(self, state: VehicleState, episode_id: int) -> None:
-        self.time(state.time_s)
-        self.uint64(state.step)
-        self.uint64(episode_id)
-        self.string(state.vehicle_id)
-        self.float64s(state.position, state.speed, state.accel, state.length,
-                      state.speed_limit)
-        self.boolean(state.has_leader)
-        self.string(state.leader_id)
-        self.float64s(state.leader_gap, state.leader_speed, state.leader_length)
-        self.boolean(state.has_follower)
-        self.string(state.follower_id)
-        self.float64s(state.follower_gap, state.follower_speed)
-
-    def bytes(self) -> bytes:
-        return bytes(self.buffer)
+        _aligned(buffer, 4)
+        buffer += _U32.pack(len(data) + 1)
+        buffer += data + b"\x00"
 
 
-class Decoder:
-    """Reads CDR primitives in order from serialized bytes."""
+def _read_strings(data: bytes, offset: int, count: int) -> tuple[list[str], int]:
+    values = []
+    for _ in range(count):
+        offset += -(offset - 4) % 4
+        (size,) = _U32.unpack_from(data, offset)
+        offset += 4
+        values.append(data[offset:offset + size - 1].decode())
+        offset += size
+    return values, offset
 
-    def __init__(self, data: bytes) -> None:
+
+class MessageCodec:
+    """Serialized bytes <-> the flat values of one message type, in .msg order.
+
+    Nested messages that are not in a sequence or array are flattened into their fields
+    (``stamp`` becomes ``sec``, ``nanosec``; a name taken already is prefixed with the
+    field's, ``other_sec``); a string, a sequence or an array is one value (a list; a
+    nested message in one is a list of its own codec's flat values).
+    """
+
+    def __init__(self, type_name: str, definition: Sequence[Field],
+                 load: Callable[[str], Sequence[Field]] = load_definition) -> None:
+        self.type_name, self.fields = type_name, tuple(definition)
+        self.leaves: list[Field] = []  # one per flat value, named by its flat name
+        self._flatten(self.fields, load, {f.name for f in self.fields}, "")
+        self.names = tuple(leaf.name for leaf in self.leaves)
+        self.nested = {leaf.name: MessageCodec(leaf.type, load(leaf.type), load)
+                       for leaf in self.leaves if leaf.type != "string" and not leaf.primitive}
+        self._writers: list[Writer] = []
+        self._readers: list[Reader] = []
+        formats, first = "", 0
+        for index, leaf in enumerate(self.leaves):
+            if leaf.primitive and leaf.array is None:
+                formats += PRIMITIVES[leaf.type][0]
+                continue
+            self._compile(formats, first, index, leaf)
+            formats, first = "", index + 1
+        if formats:
+            self._compile(formats, first, len(self.leaves), None)
+        self.offsets = {}  # the fixed offsets of the leading fixed-size fields
+        position = 4
+        for leaf in self.leaves:
+            if not leaf.primitive or leaf.array is not None:
+                break
+            size = struct.calcsize(PRIMITIVES[leaf.type][0])
+            position += -(position - 4) % size
+            self.offsets[leaf.name] = position
+            position += size
+
+    def _flatten(self, definition: Sequence[Field], load, taken: set[str], prefix: str) -> None:
+        for f in definition:
+            name = f.name if not prefix or f.name not in taken else f"{prefix}_{f.name}"
+            taken.add(name)
+            if f.array is None and f.type != "string" and not f.primitive:
+                self._flatten(load(f.type), load, taken, name)
+            else:
+                self.leaves.append(Field(name, f.type, f.array))
+
+    def encode(self, values: Sequence) -> bytes:
+        buffer = bytearray(HEADER)
+        self.write(buffer, values)
+        return bytes(buffer)
+
+    def decode(self, data: bytes) -> list:
         if data[:2] != HEADER[:2]:
-            raise ValueError("not a little-endian CDR message")
-        self.data = data
-        self.offset = 4
+            raise ValueError(f"not a little-endian CDR message ({self.type_name})")
+        return self.read(data, 4)[0]
 
-    def _align(self, size: int) -> None:
-        self.offset += -(self.offset - 4) % size
+    def write(self, buffer: bytearray, values: Sequence) -> None:
+        for writer in self._writers:
+            writer(buffer, values)
 
-    def uint32(self) -> int:
-        self._align(4)
-        (value,) = _U32.unpack_from(self.data, self.offset)
-        self.offset += 4
-        return value
+    def read(self, data: bytes, offset: int) -> tuple[list, int]:
+        values: list = []
+        for reader in self._readers:
+            offset = reader(data, offset, values)
+        return values, offset
 
-    def stamp(self) -> tuple[int, int]:
-        self._align(4)
-        sec, nanosec = struct.unpack_from("<iI", self.data, self.offset)
-        self.offset += 8
-        return sec, nanosec
+    def _compile(self, formats: str, first: int, index: int, leaf: Field | None) -> None:
+        """A writer and a reader for the fixed-size run ``leaves[first:index]`` and the
+        variable-size ``leaf`` after it (its length, when it has one, ends the run)."""
+        counted = leaf is not None and (leaf.type == "string" or leaf.sequence)
+        run = _Run(formats + ("I" if counted else ""))
+        layouts, span = run.layouts, slice(first, index)
+        if leaf is None:
+            def write(buffer, values):
+                buffer += layouts[(len(buffer) - 4) & 7].pack(*values[span])
 
-    def uint64(self) -> int:
-        self._align(8)
-        (value,) = _U64.unpack_from(self.data, self.offset)
-        self.offset += 8
-        return value
+            def read(data, offset, out):
+                layout = layouts[(offset - 4) & 7]
+                out += layout.unpack_from(data, offset)
+                return offset + layout.size
+        elif leaf.type == "string" and leaf.array is None:
+            def write(buffer, values):
+                text = values[index].encode()
+                buffer += layouts[(len(buffer) - 4) & 7].pack(*values[span], len(text) + 1)
+                buffer += text + b"\x00"
 
-    def float64s(self, count: int) -> tuple[float, ...]:
-        self._align(8)
-        values = struct.unpack_from(f"<{count}d", self.data, self.offset)
-        self.offset += 8 * count
-        return values
+            def read(data, offset, out):
+                layout = layouts[(offset - 4) & 7]
+                out += layout.unpack_from(data, offset)
+                offset += layout.size
+                end = offset + out.pop()
+                out.append(data[offset:end - 1].decode())
+                return end
+        else:
+            write_items, read_items = self._items(leaf)
+            length = leaf.length
 
-    def boolean(self) -> bool:
-        value = self.data[self.offset] != 0
-        self.offset += 1
-        return value
+            def write(buffer, values):
+                items = values[index]
+                if length is not None and len(items) != length:
+                    raise ValueError(f"{self.type_name}.{leaf.name} holds {length} elements, "
+                                     f"not {len(items)}")
+                head = (*values[span], len(items)) if counted else values[span]
+                if run.formats:
+                    buffer += layouts[(len(buffer) - 4) & 7].pack(*head)
+                if len(items):
+                    write_items(buffer, items)
 
-    def string(self) -> str:
-        size = self.uint32()
-        value = self.data[self.offset:self.offset + size - 1].decode()
-        self.offset += size
-        return value
+            def read(data, offset, out):
+                if run.formats:
+                    layout = layouts[(offset - 4) & 7]
+                    out += layout.unpack_from(data, offset)
+                    offset += layout.size
+                count = out.pop() if counted else length
+                items, offset = read_items(data, offset, count) if count else ([], offset)
+                out.append(items)
+                return offset
+        self._writers.append(write)
+        self._readers.append(read)
 
-    def booleans(self) -> list[bool]:
-        size = self.uint32()
-        values = [b != 0 for b in self.data[self.offset:self.offset + size]]
-        self.offset += size
-        return values
+    def _items(self, leaf: Field):
+        """Writer and reader of the elements of a sequence or array ``leaf``."""
+        if leaf.type == "string":
+            return _write_strings, _read_strings
+        if leaf.primitive:
+            code = PRIMITIVES[leaf.type][0]
+            size = struct.calcsize(code)
 
-    def float64_sequence(self) -> list[float]:
-        size = self.uint32()
-        return list(self.float64s(size)) if size else []
+            def write_items(buffer, items):
+                _aligned(buffer, size)
+                buffer += struct.pack(f"<{len(items)}{code}", *items)
 
-    def strings(self) -> list[str]:
-        return [self.string() for _ in range(self.uint32())]
+            def read_items(data, offset, count):
+                offset += -(offset - 4) % size
+                items = list(struct.unpack_from(f"<{count}{code}", data, offset))
+                return items, offset + count * size
+            return write_items, read_items
+        element = self.nested[leaf.name]
 
-    def vehicle_state(self) -> VehicleState:
-        sec, nanosec = self.stamp()
-        step = self.uint64()
-        self.uint64()  # episode_id: read with episode_of() where it matters
-        vehicle_id = self.string()
-        position, speed, accel, length, speed_limit = self.float64s(5)
-        has_leader = self.boolean()
-        leader_id = self.string()
-        leader_gap, leader_speed, leader_length = self.float64s(3)
-        has_follower = self.boolean()
-        follower_id = self.string()
-        follower_gap, follower_speed = self.float64s(2)
-        return VehicleState(vehicle_id, step, sec + nanosec * 1e-9, position, speed, accel,
-                            length, speed_limit, has_leader, leader_id, leader_gap,
-                            leader_speed, leader_length, has_follower, follower_id,
-                            follower_gap, follower_speed)
+        def write_items(buffer, items):
+            for item in items:
+                element.write(buffer, item)
+
+        def read_items(data, offset, count):
+            items = []
+            for _ in range(count):
+                item, offset = element.read(data, offset)
+                items.append(item)
+            return items, offset
+        return write_items, read_items
 
 
-# ------------------------------------------------------------------ VehicleState
+# ------------------------------------------------ Python types of the flat values
+def _getter(get, keys: Sequence) -> Callable:
+    """``attrgetter``/``itemgetter`` of ``keys`` that always returns a tuple."""
+    many = get(*keys)
+    return many if len(keys) > 1 else lambda source: (many(source),)
+
+
+class Binding:
+    """A Python type of a message and its conversion to and from the codec's flat values.
+
+    ``values(obj, episode_id)`` takes the episode of the enclosing message, if any (a
+    VehicleState in a TrafficSnapshot is stamped with the snapshot's episode)."""
+
+    def __init__(self, codec: MessageCodec, python_type: type,
+                 values: Callable[[object, int], Sequence], make: Callable[[list], object]):
+        self.codec, self.type, self.values, self.make = codec, python_type, values, make
+
+    def encode(self, obj, episode_id: int = 0) -> bytes:
+        return self.codec.encode(self.values(obj, episode_id))
+
+    def decode(self, data: bytes):
+        return self.make(self.codec.decode(data))
+
+
+def _default(leaf: Field):
+    if leaf.array is not None:
+        return dataclass_field(default_factory=list)
+    return {"bool": False, "int": 0, "float": 0.0, "str": ""}[leaf.python_type]
+
+
+def generated_binding(codec: MessageCodec, name: str, frozen: bool = False,
+                      bindings: dict[str, Binding] | None = None) -> Binding:
+    """A dataclass ``name`` with the codec's flat fields, and its Binding.
+
+    The fields before the first sequence or array are required, the rest default to
+    zero, "" or []; a nested message in a sequence is of its own Binding's type (from
+    ``bindings`` by type name, else generated the same way, named after the type)."""
+    bindings = {} if bindings is None else bindings
+    nested = {}
+    for index, leaf in enumerate(codec.leaves):
+        if leaf.name in codec.nested:
+            if leaf.type not in bindings:
+                bindings[leaf.type] = generated_binding(codec.nested[leaf.name],
+                                                        leaf.type.rsplit("/", 1)[-1],
+                                                        bindings=bindings)
+            nested[index] = bindings[leaf.type]
+    optional = next((i for i, leaf in enumerate(codec.leaves) if leaf.array is not None),
+                    len(codec.leaves))
+    specification = []
+    for index, leaf in enumerate(codec.leaves):
+        kind = nested[index].type.__name__ if index in nested else leaf.python_type
+        kind = f"list[{kind}]" if leaf.array is not None else kind
+        specification.append((leaf.name, kind) if index < optional
+                             else (leaf.name, kind, _default(leaf)))
+    python_type = make_dataclass(name, specification, frozen=frozen)
+    python_type.__module__ = __name__
+    python_type.__doc__ = f"The fields of {codec.type_name} (generated from its .msg)."
+    get = _getter(attrgetter, codec.names)
+    own_episode = codec.names.index("episode_id") if "episode_id" in codec.names else None
+
+    def values(obj, episode_id: int = 0) -> Sequence:
+        flat = get(obj)
+        if not nested:
+            return flat
+        flat = list(flat)
+        episode_id = episode_id if own_episode is None else flat[own_episode]
+        for i, inner in nested.items():
+            flat[i] = [inner.values(item, episode_id) for item in flat[i]]
+        return flat
+
+    def make(flat: list):
+        for i, inner in nested.items():
+            flat[i] = [inner.make(item) for item in flat[i]]
+        return python_type(*flat)
+    return Binding(codec, python_type, values, make)
+
+
+def vehicle_state_binding(codec: MessageCodec) -> Binding:
+    """cf_core's VehicleState (checked against the definition first): ``time_s`` is the
+    stamp, ``episode_id`` is given to ``values`` and dropped by ``make``."""
+    check_against(codec.fields, codec.type_name)
+    names = codec.names
+    if names[:4] != ("sec", "nanosec", "step", "episode_id"):
+        raise ValueError(f"{codec.type_name} must start with {LEADING}")
+    shared = _getter(attrgetter, names[4:])
+    order = _getter(itemgetter, [len(names) if f.name == "time_s" else names.index(f.name)
+                                 for f in fields(VehicleState)])
+
+    def values(state: VehicleState, episode_id: int) -> tuple:
+        return (*time_parts(state.time_s), state.step, episode_id, *shared(state))
+
+    def make(flat: list) -> VehicleState:
+        flat.append(flat[0] + flat[1] * 1e-9)
+        return VehicleState(*order(flat))
+    return Binding(codec, VehicleState, values, make)
+
+
+def _codec(type_name: str) -> MessageCodec:
+    codec = MessageCodec(type_name, load_definition(type_name))
+    if codec.fields[:3] != LEADING:
+        raise ValueError(f"{type_name} must start with {', '.join(map(str, LEADING))}")
+    return codec
+
+
+_STATE = vehicle_state_binding(_codec("cf_msgs/VehicleState"))
+_BINDINGS = {"cf_msgs/VehicleState": _STATE}
+_COMMAND = generated_binding(_codec("cf_msgs/AccelCommand"), "Command", frozen=True,
+                             bindings=_BINDINGS)
+_SNAPSHOT = generated_binding(_codec("cf_msgs/TrafficSnapshot"), "Snapshot", bindings=_BINDINGS)
+Command, Snapshot = _COMMAND.type, _SNAPSHOT.type
+# the same leading fields, so the same offsets in all three (stamp at 4, episode_id at 20)
+STAMP_OFFSET = _STATE.codec.offsets["sec"]  # also rosgraph_msgs/Clock's
+EPISODE_OFFSET = _STATE.codec.offsets["episode_id"]
+
+
 def encode_vehicle_state(state: VehicleState, episode_id: int) -> bytes:
     """cf_msgs/VehicleState of ``state`` (stamp = its simulation time) in ``episode_id``."""
-    encoder = Encoder()
-    encoder.vehicle_state(state, episode_id)
-    return encoder.bytes()
+    return _STATE.encode(state, episode_id)
 
 
 def decode_vehicle_state(data: bytes) -> VehicleState:
     """The state of a serialized VehicleState (its episode: ``episode_of(data)``)."""
-    return Decoder(data).vehicle_state()
-
-
-# ------------------------------------------------------------------ AccelCommand
-@dataclass(frozen=True)
-class Command:
-    """The fields of cf_msgs/AccelCommand."""
-
-    sec: int
-    nanosec: int
-    step: int
-    episode_id: int
-    vehicle_id: str
-    accel: float
-    controller: str
-    shield_active: bool
+    return _STATE.decode(data)
 
 
 def encode_command(command: Command) -> bytes:
-    encoder = Encoder()
-    encoder.stamp(command.sec, command.nanosec)
-    encoder.uint64(command.step)
-    encoder.uint64(command.episode_id)
-    encoder.string(command.vehicle_id)
-    encoder.float64(command.accel)
-    encoder.string(command.controller)
-    encoder.boolean(command.shield_active)
-    return encoder.bytes()
+    return _COMMAND.encode(command)
 
 
 def decode_command(data: bytes) -> Command:
-    decoder = Decoder(data)
-    sec, nanosec = decoder.stamp()
-    step = decoder.uint64()
-    episode_id = decoder.uint64()
-    vehicle_id = decoder.string()
-    (accel,) = decoder.float64s(1)
-    return Command(sec, nanosec, step, episode_id, vehicle_id, accel, decoder.string(),
-                   decoder.boolean())
-
-
-# ---------------------------------------------------------------- TrafficSnapshot
-@dataclass
-class Snapshot:
-    """The fields of cf_msgs/TrafficSnapshot, vehicles as VehicleState dataclasses."""
-
-    sec: int
-    nanosec: int
-    step: int
-    episode_id: int
-    dt: float
-    vehicles: list[VehicleState] = field(default_factory=list)
-    controllable: list[bool] = field(default_factory=list)
-    commanded_accel: list[float] = field(default_factory=list)
-    applied_accel: list[float] = field(default_factory=list)
-    controller: list[str] = field(default_factory=list)
-    fallback: list[bool] = field(default_factory=list)
-    clipped: list[bool] = field(default_factory=list)
-    shield_active: list[bool] = field(default_factory=list)
-    rejected_commands: int = 0
-    late_commands: int = 0
-    foreign_commands: int = 0
-    collision_colliders: list[str] = field(default_factory=list)
-    collision_victims: list[str] = field(default_factory=list)
+    return _COMMAND.decode(data)
 
 
 def encode_snapshot(snapshot: Snapshot) -> bytes:
-    encoder = Encoder()
-    encoder.stamp(snapshot.sec, snapshot.nanosec)
-    encoder.uint64(snapshot.step)
-    encoder.uint64(snapshot.episode_id)
-    encoder.float64(snapshot.dt)
-    encoder.sequence(snapshot.vehicles,
-                     lambda state: encoder.vehicle_state(state, snapshot.episode_id))
-    encoder.booleans(snapshot.controllable)
-    encoder.float64_sequence(snapshot.commanded_accel)
-    encoder.float64_sequence(snapshot.applied_accel)
-    encoder.sequence(snapshot.controller, encoder.string)
-    encoder.booleans(snapshot.fallback)
-    encoder.booleans(snapshot.clipped)
-    encoder.booleans(snapshot.shield_active)
-    encoder.uint32(snapshot.rejected_commands)
-    encoder.uint32(snapshot.late_commands)
-    encoder.uint32(snapshot.foreign_commands)
-    encoder.sequence(snapshot.collision_colliders, encoder.string)
-    encoder.sequence(snapshot.collision_victims, encoder.string)
-    return encoder.bytes()
+    """cf_msgs/TrafficSnapshot; its vehicles are stamped with the snapshot's episode."""
+    return _SNAPSHOT.encode(snapshot)
 
 
 def decode_snapshot(data: bytes) -> Snapshot:
-    decoder = Decoder(data)
-    sec, nanosec = decoder.stamp()
-    step = decoder.uint64()
-    episode_id = decoder.uint64()
-    (dt,) = decoder.float64s(1)
-    vehicles = [decoder.vehicle_state() for _ in range(decoder.uint32())]
-    return Snapshot(sec, nanosec, step, episode_id, dt, vehicles, decoder.booleans(),
-                    decoder.float64_sequence(), decoder.float64_sequence(), decoder.strings(),
-                    decoder.booleans(), decoder.booleans(), decoder.booleans(),
-                    decoder.uint32(), decoder.uint32(), decoder.uint32(), decoder.strings(),
-                    decoder.strings())
+    return _SNAPSHOT.decode(data)

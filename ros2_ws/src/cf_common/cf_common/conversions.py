@@ -1,4 +1,5 @@
-"""cf_msgs <-> the pure packages' dataclasses (one field list, in cf_core.vehicle_state)."""
+"""cf_msgs <-> the pure packages' dataclasses: the fields shared with VehicleState.msg are
+``MESSAGE_FIELDS``, checked against the .msg when cf_common.cdr is imported (here, too)."""
 from __future__ import annotations
 
 from builtin_interfaces.msg import Time
