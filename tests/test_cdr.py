@@ -247,6 +247,8 @@ int32[] lanes
 string[] notes
 builtin_interfaces/Time deadline  # flattened to deadline_sec, deadline_nanosec
 VehicleState[] seen
+float64[3] box                    # a fixed-size array (no length), after a sequence
+uint8 level
 """
 
 
@@ -259,7 +261,8 @@ def test_a_field_added_to_a_msg_needs_no_other_edit():
     command = binding.type(sec=1, nanosec=300_000_000, step=3, episode_id=2**63 + 5,
                            vehicle_id="av_1", accel=-2.5, controller="idm", shield_active=True,
                            jerk=-0.125, lanes=[-1, 2**31 - 1], notes=["", "é"], deadline_sec=-7,
-                           deadline_nanosec=9, seen=[state])
+                           deadline_nanosec=9, seen=[state], box=[1.0, -2.0, 3.5],
+                           level=255)
     data = binding.encode(command)
 
     store = get_typestore(Stores.ROS2_JAZZY)
@@ -276,7 +279,8 @@ def test_a_field_added_to_a_msg_needs_no_other_edit():
         stamp=Time(sec=1, nanosec=300_000_000), step=3, episode_id=2**63 + 5, vehicle_id="av_1",
         accel=-2.5, controller="idm", shield_active=True, jerk=-0.125,
         lanes=np.array([-1, 2**31 - 1], dtype=np.int32), notes=["", "é"],
-        deadline=Time(sec=-7, nanosec=9), seen=[seen])
+        deadline=Time(sec=-7, nanosec=9), seen=[seen],
+        box=np.array([1.0, -2.0, 3.5]), level=255)
     assert data == store.serialize_cdr(reference, "cf_msgs/msg/AccelCommand")
     assert binding.decode(data) == command
     assert episode_of(data) == 2**63 + 5 and stamp_ns_of(data) == 1_300_000_000
