@@ -401,11 +401,10 @@ def test_killed_recorder_leaves_a_bag_recoverable_up_to_its_last_chunk(tmp_path)
 def test_lockstep_trajectories_equal_direct_to_1e9(tmp_path):
     from cf_harness.experiment import new_trajectory
     from cf_harness.reporting.bags import trajectory_from_bag
-    from sumo_bridge.scenarios import build_scenario
     experiment = make_experiment("ring_ramps", "bcm", {"steps": 300})
     bag = tmp_path / "bag"
     run_graph(experiment, {}, GraphOptions(bag=str(bag)))
-    trace = new_trajectory(build_scenario("ring_ramps", experiment.scenario))
+    trace = new_trajectory(experiment.build())
     run_direct(experiment, trajectory=trace)
     recorded = trajectory_from_bag(bag)
     assert recorded.vehicles == trace.vehicles and recorded.steps == trace.steps
@@ -420,13 +419,12 @@ def test_centralized_policy_equals_direct_when_group_members_leave_the_network(t
     wait, so the graph still equals the in-process run."""
     from cf_harness.experiment import new_trajectory
     from cf_harness.reporting.bags import trajectory_from_bag
-    from sumo_bridge.scenarios import build_scenario
     import numpy as np
     experiment = make_experiment("platoon", "cfm_clrl", {"steps": 1000, "target_headway": 0.8})
     bag = tmp_path / "bag"
     run_graph(experiment, {}, GraphOptions(  # a wall-clock wait would now outlast the bridge's
         bag=str(bag), controller_parameters={"member_timeout_s": 60.0}))
-    trace = new_trajectory(build_scenario("platoon", experiment.scenario))
+    trace = new_trajectory(experiment.build())
     run_direct(experiment, trajectory=trace)
     recorded = trajectory_from_bag(bag)
     positions = trace.array("position")
@@ -463,3 +461,27 @@ def test_realtime_mode_runs_at_the_wall_clock_rate(tmp_path):
     assert summary["steps_recorded"] == 100 and summary["collisions"] == 0
     assert 1.0 <= summary["wall_s"] <= 6.0          # 10 simulated s at 5x: about 2 s
     assert summary["fallback_steps"] < 100          # the controllers' commands were applied
+
+
+@pytest.mark.parametrize("headway, shielded", [(1.26, True), (0.8, True), (1.26, False)])
+def test_shield_through_the_graph_behind_a_leader_braking_at_the_physical_limit(headway,
+                                                                                  shielded):
+    """Every model a node can run, one per vehicle, behind a leader braking at 9 m/s^2 (the
+    simulated vehicles' physical limit) from 30 m/s: no collision with the shield; without
+    it, at least one (the premise)."""
+    from policies.models.rl import shipped_models
+    models = ["idm", "gipps", "bcm", "cfm", *shipped_models(headway)]
+    values = {"steps": 350, "num_controlled": len(models), "initial_speed": 30.0,
+              "leader_profile": "brake", "leader_brake_time": 20.0, "leader_brake_decel": 9.0,
+              "target_headway": headway, "safety_shield": shielded}
+    experiment = make_experiment("platoon", {f"av_{i}": m for i, m in enumerate(models)},
+                                 values)
+    ros = run_graph(experiment, {}, GraphOptions())
+    assert ros["fallback_steps"] == 0
+    if shielded:
+        assert ros["collisions"] == 0 and ros["shield_interventions"] > 0
+    else:
+        assert ros["collisions"] >= 1 and ros["shield_interventions"] == 0
+    direct = run_direct(experiment)
+    assert_same_figures(ros, direct)
+    assert ros["shield_interventions"] == direct["shield_interventions"]

@@ -2,7 +2,7 @@
 
 A deep-RL actor trained from scratch on the paper's reward ends up tracking its leader
 tightly: in the bang-bang platoon its first follower passes on most of the leader's jerk,
-although a low-gain linear CFM earns more of that same reward there (docs/LEARNING.md).
+although a low-gain linear CFM earns more of that same reward there (docs/LEARNING_LOG.md).
 Starting the actor from such a smooth demonstrator, and the critic from the
 demonstrator's own driving, lets reinforcement learning begin at a smooth policy and
 learn what the demonstrator lacks (braking for merges) instead of rediscovering
@@ -24,14 +24,26 @@ from cf_core.parameters import ParameterError
 
 @dataclass(frozen=True)
 class ImitationConfig:
-    """Which controller to clone, and how much."""
+    """Which controller to clone, and how much (metadata: the options of scripts/train.py)."""
 
-    model: str = ""                # a registry model name; "" = no imitation (the paper's)
-    parameters: dict = field(default_factory=dict)  # the model's parameters
-    episodes: int = 4              # demonstration episodes (scenario-length each)
+    model: str = field(default="", metadata={  # "" = no imitation (the paper's)
+        "flag": "--imitate", "metavar": "MODEL", "help": "beyond the paper: before RL, clone "
+        "this classical model (e.g. cfm) into the actor from demonstration episodes, which "
+        "also seed the replay buffer and fit the critics (off: from scratch)"})
+    parameters: dict = field(default_factory=dict, metadata={
+        "flag": "--imitate-param", "help": "a parameter of the --imitate model (e.g. "
+        "gap_gain:=0.05); its time_headway defaults to the target"})
+    episodes: int = field(default=4, metadata={
+        "flag": "--imitate-episodes", "help": "demonstration episodes (each --steps long; "
+        "they count toward the budget)"})
     noise: float = 0.1             # Gaussian noise on the applied command, x action bound
-    epochs: int = 30               # passes of the behaviour-cloning fit
-    critic_updates: int = 5000     # critic-only updates on the demonstrations afterwards
+    epochs: int = field(default=30, metadata={
+        "flag": "--clone-epochs", "metavar": "N", "help": "passes of the behaviour-cloning "
+        "fit over the demonstrations (a centralized agent has one joint sample per step, so "
+        "it gets fewer gradient steps per pass)"})
+    critic_updates: int = field(default=5000, metadata={
+        "flag": "--critic-warmup", "metavar": "N", "help": "critic-only updates on the "
+        "demonstrations after cloning"})
 
     @property
     def enabled(self) -> bool:
