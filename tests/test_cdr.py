@@ -256,7 +256,7 @@ def test_a_field_added_to_a_msg_needs_no_other_edit():
     """A modified AccelCommand.msg: the derived codec and dataclass follow it, byte for byte
     against rosbags' serializer of the same modified text."""
     codec = MessageCodec("cf_msgs/AccelCommand", parse(EXTENDED_COMMAND))
-    binding = generated_binding(codec, "Command", bindings={"cf_msgs/VehicleState": cdr._STATE})
+    binding = generated_binding(codec, "Command", bindings=dict(cdr.BINDINGS))
     state = VehicleState("av_1", 3, 0.5, 10.0, 20.0, -1.0, 5.0, 28.0, True, "ℓ", 9.0, 19.0, 5.0)
     command = binding.type(sec=1, nanosec=300_000_000, step=3, episode_id=2**63 + 5,
                            vehicle_id="av_1", accel=-2.5, controller="idm", shield_active=True,

@@ -365,11 +365,12 @@ def _codec(type_name: str) -> MessageCodec:
 
 
 _STATE = vehicle_state_binding(_codec("cf_msgs/VehicleState"))
-_BINDINGS = {"cf_msgs/VehicleState": _STATE}
+BINDINGS = {"cf_msgs/VehicleState": _STATE}  # the Python type of each message type, by name
 _COMMAND = generated_binding(_codec("cf_msgs/AccelCommand"), "Command", frozen=True,
-                             bindings=_BINDINGS)
-_SNAPSHOT = generated_binding(_codec("cf_msgs/TrafficSnapshot"), "Snapshot", bindings=_BINDINGS)
+                             bindings=BINDINGS)
+_SNAPSHOT = generated_binding(_codec("cf_msgs/TrafficSnapshot"), "Snapshot", bindings=BINDINGS)
 Command, Snapshot = _COMMAND.type, _SNAPSHOT.type
+BINDINGS.update({"cf_msgs/AccelCommand": _COMMAND, "cf_msgs/TrafficSnapshot": _SNAPSHOT})
 # the same leading fields, so the same offsets in all three (stamp at 4, episode_id at 20)
 STAMP_OFFSET = _STATE.codec.offsets["sec"]  # also rosgraph_msgs/Clock's
 EPISODE_OFFSET = _STATE.codec.offsets["episode_id"]
