@@ -18,6 +18,8 @@ OVERLAY      := $(WS)/install/.build-complete
 WS_SOURCES   := $(shell find -L $(WS)/src -name __pycache__ -prune -o -print)
 SOURCE       := . $(WS)/install/setup.sh &&
 ROS2_TOOLS   ?= ../shared/ros2-tools
+# make reproduce: runs side by side, each in its own process and ROS domain (both cores)
+JOBS         ?= 2
 
 .PHONY: setup ros2-tools test run reproduce bench clean
 
@@ -61,7 +63,7 @@ run: setup
 
 reproduce: setup
 	rm -rf results/evaluation
-	$(SOURCE) $(PY) scripts/evaluate.py --suite all --out results/evaluation
+	$(SOURCE) $(PY) scripts/evaluate.py --suite all --jobs $(JOBS) --out results/evaluation
 	$(SOURCE) $(PY) scripts/results_report.py --results results/evaluation --doc docs/RESULTS.md
 
 clean:

@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
-"""Run one scenario with every controller model, one after the other; print a comparison.
+"""Run one scenario with every controller model; print a comparison.
 
   scripts/compare.py --scenario ring_ramps [--direct] [--container] [-p steps:=3600] [--out DIR]
+      [--jobs N]
 
 Through the ROS graph by default (bridge, a controller process per vehicle, recorder);
 ``--direct`` runs in-process. ``--out`` keeps each summary JSON (and, for the graph, the bag).
@@ -16,6 +17,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from cf_harness.experiment import make_experiment, run_direct, split_values
+from cf_harness.parallel import run_all
 from policies.models.rl import shipped_models
 from cf_harness.run_options import parse_assignments
 from cf_core.parameters import ParameterError
@@ -31,6 +33,17 @@ COLUMNS = (("headway_mean_s", "headway s"), ("jerk_abs_mean", "|jerk|"),
            ("unsafe_ttc_share", "TTC<4 share"), ("speed_mean", "speed m/s"))
 
 
+def run_model(scenario: str, model: str, values: dict, direct: bool, container: bool,
+              bag: Path | None) -> dict:
+    """One model's run, in-process or through the ROS graph; its summary."""
+    experiment = make_experiment(scenario, model, values)
+    if direct:
+        return run_direct(experiment)
+    from cf_common.graph_runner import GraphOptions, run_graph
+    return run_graph(experiment, split_values(values)[1],
+                     GraphOptions(container=container, bag=str(bag) if bag else None))
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--direct", action="store_true", help="in-process over libsumo")
@@ -41,8 +54,12 @@ def main() -> int:
                         help="comma-separated models (default: every available one)")
     parser.add_argument("-p", dest="params", action="append", default=[])
     parser.add_argument("--out", default=None, help="folder for one summary JSON per model")
+    parser.add_argument("--jobs", type=int, default=1, help="runs side by side, each in its "
+                        "own process (and ROS domain); the figures do not depend on it")
     args = parser.parse_args()
     try:
+        if args.jobs < 1:
+            raise ParameterError("--jobs must be at least 1")
         values = parse_assignments(args.params)
         base = make_experiment(args.scenario, "idm", values)
         models = args.models.split(",") if args.models else available_models(
@@ -57,20 +74,15 @@ def main() -> int:
     print(f"{args.scenario} ({mode}): pooled over the controllable vehicles "
           f"(command: scripts/compare.py {' '.join(sys.argv[1:])})")
     print(header)
-    for experiment in experiments:
-        if args.direct:
-            summary = run_direct(experiment)
-        else:
-            from cf_common.graph_runner import GraphOptions, run_graph
-            bag = None
-            if args.out:
-                bag = Path(args.out) / f"{args.scenario}-{experiment.controller_label}-bag"
-                if bag.exists():
-                    print(f"compare.py: error: {bag} already exists", file=sys.stderr)
-                    return 2
-            summary = run_graph(experiment, split_values(values)[1],
-                                GraphOptions(container=args.container,
-                                             bag=str(bag) if bag else None))
+    bags = [Path(args.out) / f"{args.scenario}-{e.controller_label}-bag"
+            if args.out and not args.direct else None for e in experiments]
+    for bag in bags:
+        if bag is not None and bag.exists():
+            print(f"compare.py: error: {bag} already exists", file=sys.stderr)
+            return 2
+    calls = [(args.scenario, model, values, args.direct, args.container, bag)
+             for model, bag in zip(models, bags)]
+    for experiment, summary in zip(experiments, run_all(run_model, calls, args.jobs)):
         figures = summary["controlled"]
         cells = "".join("{:>13}".format("-" if figures[k] is None else f"{figures[k]:.3f}")
                         for k, _ in COLUMNS)

@@ -2,7 +2,7 @@
 """Reproduce the paper's experiments: every controller on each suite, tables and figures.
 
   scripts/evaluate.py --suite {closed_loop,perturbation,perturbation_080,ring_waves,all}
-      [--direct] [--seeds N] [--steps N] [--models idm,bcm,...] [--out results]
+      [--direct] [--seeds N] [--steps N] [--models idm,bcm,...] [--out results] [--jobs N]
 
 Through the ROS graph by default (bags recorded), ``--direct`` in-process. Per suite, in
 OUT/SUITE/: table.md and table.json (mean and spread over seeds), summaries/ (one JSON per
@@ -23,6 +23,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 import numpy as np
 
 from cf_harness.experiment import make_experiment, new_trajectory, run_direct, split_values
+from cf_harness.parallel import run_all
 from policies.models.rl import LEARNED_MODELS, shipped_models
 from cf_harness.reporting import figures
 from cf_harness.reporting.tables import aggregate, markdown
@@ -132,16 +133,16 @@ def evaluate_suite(name: str, args) -> Path:
     models = models_for(suite.target_headway, args.models)
     runs: dict[str, list[dict]] = {}
     traces: dict[str, Trajectory] = {}
-    for case in suite.cases:
-        for model in models:
-            for seed in range(args.seeds):
-                label, summary, trace = run_one(suite, case, model, seed, args, folder)
-                runs.setdefault(label, []).append(summary)
-                if seed == 0:
-                    traces[label] = trace
-                print(f"{name}: {label} seed {seed}: collisions {summary['collisions']}, "
-                      f"headway {summary['controlled']['headway_mean_s']}", file=sys.stderr,
-                      flush=True)
+    calls = [(suite, case, model, seed, args, folder)
+             for case in suite.cases for model in models for seed in range(args.seeds)]
+    for done, ((_, _, _, seed, _, _), (label, summary, trace)) in enumerate(
+            zip(calls, run_all(run_one, calls, args.jobs)), start=1):
+        runs.setdefault(label, []).append(summary)
+        if seed == 0:
+            traces[label] = trace
+        print(f"{name} [{done}/{len(calls)}]: {label} seed {seed}: collisions "
+              f"{summary['collisions']}, headway {summary['controlled']['headway_mean_s']}",
+              file=sys.stderr, flush=True)
     table = {label: aggregate(summaries) for label, summaries in runs.items()}
     command = "scripts/evaluate.py " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     header = (f"## {name}: {suite.description}\n\nProduced by `{command}` at commit "
@@ -177,12 +178,17 @@ def main() -> int:
     parser.add_argument("-p", dest="params", action="append", default=[],
                         metavar="NAME:=VALUE", help="extra scenario parameter for every run")
     parser.add_argument("--out", default="results")
+    parser.add_argument("--jobs", type=int, default=1,
+                        help="runs side by side, each in its own process (and ROS domain); "
+                        "the tables do not depend on it")
     args = parser.parse_args()
     try:
         args.values = parse_assignments(args.params)
         args.models = args.models.split(",") if args.models else None
         if args.seeds < 1:
             raise ParameterError("--seeds must be at least 1")
+        if args.jobs < 1:
+            raise ParameterError("--jobs must be at least 1")
         for suite in ([*SUITES] if args.suite == "all" else [args.suite]):
             folder = evaluate_suite(suite, args)
             print((folder / "table.md").read_text())

@@ -16,8 +16,10 @@ def run(script, *args, timeout=600):
 
 @pytest.mark.parametrize("direct", [True, False])
 def test_evaluate_writes_tables_json_and_figures(tmp_path, direct):
+    # the graph's four runs two at a time: each in its own process and ROS domain
     result = run("evaluate.py", "--suite", "perturbation", "--steps", "400", "--seeds", "2",
-                 "--models", "idm,bcm", "--out", str(tmp_path), *(["--direct"] if direct else []))
+                 "--models", "idm,bcm", "--out", str(tmp_path),
+                 *(["--direct"] if direct else ["--jobs", "2"]))
     assert result.returncode == 0, result.stderr
     folder = tmp_path / "perturbation"
     table = json.loads((folder / "table.json").read_text())
@@ -33,6 +35,22 @@ def test_evaluate_writes_tables_json_and_figures(tmp_path, direct):
     assert len(list((folder / "summaries").glob("*.json"))) == 4
     if not direct:
         assert len(list((folder / "bags").glob("*/metadata.yaml"))) == 4
+
+
+def test_runs_side_by_side_give_the_same_table_in_the_same_order(tmp_path):
+    tables = []
+    for jobs in ("1", "3"):
+        result = run("evaluate.py", "--suite", "perturbation_080", "--direct", "--steps", "300",
+                     "--models", "bcm,idm,cfm", "--jobs", jobs, "--out", str(tmp_path / jobs))
+        assert result.returncode == 0, result.stderr
+        tables.append(json.loads((tmp_path / jobs / "perturbation_080" / "table.json")
+                                 .read_text())["table"])
+        assert [line.split("]")[0] for line in result.stderr.splitlines() if "[" in line] == [
+            "perturbation_080 [1/3", "perturbation_080 [2/3", "perturbation_080 [3/3"]
+    assert list(tables[0]) == list(tables[1]) == ["bcm", "idm", "cfm"]
+    assert tables[0] == tables[1]
+    bad = run("evaluate.py", "--suite", "perturbation", "--jobs", "0")
+    assert bad.returncode == 2 and bad.stderr.strip() == "evaluate.py: error: --jobs must be at least 1"
 
 
 def test_ring_waves_suite_direct(tmp_path):
