@@ -5,15 +5,17 @@ Pure Python (no ROS): the ROS side derives its codec and conversions from these 
 (``cf_core.vehicle_state.check_against``). The parser reads the subset of the ROS 2
 interface language the messages use, and rejects the rest by line: ``TYPE NAME`` with
 TYPE a primitive, ``string`` (bounded or not), ``Name`` or ``package/Name``, optionally
-followed by ``[]``, ``[<=N]`` (sequences) or ``[N]`` (arrays); comments; default values
-(ignored: they are not serialized) and constants ``TYPE NAME=VALUE`` (skipped: neither).
+followed by ``[]``, ``[<=N]`` (sequences) or ``[N]`` (arrays); comments; default values of
+primitive fields (``uint32 count 0``: not serialized, kept as ``Field.default`` for the
+Python types generated from the lists) and constants ``TYPE NAME=VALUE`` (skipped).
 """
 from __future__ import annotations
 
 import os
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field as dataclass_field
 from pathlib import Path
+from typing import Any
 
 SOURCE = Path(__file__).resolve().parents[1] / "msgs_schema" / "msg"
 PACKAGE = "cf_msgs"
@@ -40,6 +42,8 @@ class Field:
     name: str
     type: str
     array: str | None = None  # None, "[]" for any sequence (bounded or not), "[N]" for arrays
+    # the .msg default value of a primitive field (None: none given); not part of the contract
+    default: Any = dataclass_field(default=None, compare=False, repr=False)
 
     @property
     def sequence(self) -> bool:
@@ -87,8 +91,26 @@ def parse(text: str, package: str = PACKAGE, source: str = "<msg>") -> tuple[Fie
             array = "[]"
         if any(f.name == match["name"] for f in fields):
             raise DefinitionError(f"{source}:{number}: field {match['name']!r} twice")
-        fields.append(Field(match["name"], kind, array))
+        default = _default_value(kind, array, match["rest"].strip(), f"{source}:{number}")
+        fields.append(Field(match["name"], kind, array, default))
     return tuple(fields)
+
+
+def _default_value(kind: str, array: str | None, text: str, where: str) -> Any:
+    """The Python value of a primitive field's default (``text``; '' for none)."""
+    if not text:
+        return None
+    if array is not None or kind not in PRIMITIVES:
+        raise DefinitionError(f"{where}: defaults are supported for primitive fields only")
+    python_type = PRIMITIVES[kind][1]
+    try:
+        if python_type == "bool":
+            if text.lower() not in ("true", "false", "1", "0"):
+                raise ValueError(text)
+            return text.lower() in ("true", "1")
+        return int(text, 0) if python_type == "int" else float(text)
+    except ValueError:
+        raise DefinitionError(f"{where}: default {text!r} is not a {kind}") from None
 
 
 def message_folder(package: str = PACKAGE, installed_first: bool = False) -> Path:

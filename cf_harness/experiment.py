@@ -245,6 +245,11 @@ def format_table(summary: Mapping[str, Any]) -> str:
                  f"({_cell(summary['steps_per_s'])} steps/s)"
                  + (f"  shield interventions {summary['shield_interventions']}"
                     if summary.get("shield_interventions") else ""))
+    dropped = summary.get("malformed_messages") or {}
+    if any(dropped.values()) or summary.get("model_errors"):
+        lines.append("malformed messages dropped: " + ", ".join(
+            f"{role} {count}" for role, count in dropped.items())
+            + f"  model errors {summary.get('model_errors', 0)}")
     stability = summary.get("string_stability")
     if stability and stability.get("head_to_tail") is not None:
         lines.append(f"string stability: head-to-tail {stability['head_to_tail']:.3f}, "

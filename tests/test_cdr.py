@@ -277,7 +277,8 @@ def test_a_field_added_to_a_msg_needs_no_other_edit():
         follower_id="", follower_gap=0.0, follower_speed=0.0)
     reference = store.types["cf_msgs/msg/AccelCommand"](
         stamp=Time(sec=1, nanosec=300_000_000), step=3, episode_id=2**63 + 5, vehicle_id="av_1",
-        accel=-2.5, controller="idm", shield_active=True, jerk=-0.125,
+        accel=-2.5, controller="idm", shield_active=True, model_failed=False,
+        dropped_inputs=0, jerk=-0.125,  # rosbags' types take no .msg defaults
         lanes=np.array([-1, 2**31 - 1], dtype=np.int32), notes=["", "é"],
         deadline=Time(sec=-7, nanosec=9), seen=[seen],
         box=np.array([1.0, -2.0, 3.5]), level=255)

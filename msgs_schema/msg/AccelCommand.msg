@@ -12,3 +12,9 @@ float64 accel                   # requested acceleration (m/s^2); the bridge cli
 string controller               # name of the model that produced it, e.g. "idm", "bcm_dlrl"
 bool shield_active              # true: the safety shield replaced the model's command; the
                                 # bridge then allows braking down to the emergency limit
+bool model_failed false         # true: the model raised (or gave a non-finite value) on this
+                                # state; accel is NaN and SUMO's model drives the vehicle this
+                                # step (a fallback step, counted in the snapshot's model_errors)
+uint32 dropped_inputs 0         # messages this controller node dropped since its previous
+                                # command: undecodable, non-finite or out-of-range fields,
+                                # another vehicle's id on the topic (summed by the bridge)

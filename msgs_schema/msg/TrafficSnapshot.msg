@@ -24,6 +24,12 @@ uint32 late_commands                   # commands for an earlier step that arriv
                                        # were discarded this step
 uint32 foreign_commands                # commands of another episode (another graph, a replayed
                                        # bag, a hand-published message) rejected this step
+uint32 malformed_commands              # messages on the command topics that were not an
+                                       # AccelCommand (undecodable), dropped this step
+uint32 model_errors                    # commands this step whose model failed (model_failed):
+                                       # SUMO's model drove those vehicles
+uint32 controller_dropped_inputs       # inputs the controller nodes dropped, as reported by the
+                                       # commands (dropped_inputs) that arrived this step
 
 string[] collision_colliders           # vehicles that started a collision during this step
 string[] collision_victims             # the vehicle each collider ran into (parallel array)

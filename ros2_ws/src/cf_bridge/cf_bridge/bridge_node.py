@@ -17,6 +17,10 @@ Every state and snapshot carries the run's ``episode_id`` (a parameter; 0: drawn
 start) and a command is applied only if it echoes it: commands of another graph on the same
 domain, a replayed bag or a hand-published message are rejected and counted as foreign.
 Each step's ``/clock`` goes out before that step's states.
+A message on a command topic that does not decode is dropped and counted (the snapshot's
+``malformed_commands``), with a warning per topic at most every 5 s; the node runs on. A
+command whose model failed (``model_failed``) drives nothing: SUMO's model does (a fallback
+step), and it is counted in the snapshot's ``model_errors``.
 
 The decisions are made in plain modules without ROS, tested by hand: ``cf_bridge.lockstep``
 (which commands count, the wait, attached controllers, departures) and ``cf_bridge.snapshot``
@@ -37,8 +41,9 @@ from rclpy.parameter_client import AsyncParameterClient
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import UInt64
 
-from cf_common.cdr import decode_command, encode_snapshot, encode_vehicle_state
+from cf_common.cdr import DecodeError, decode_command, encode_snapshot, encode_vehicle_state
 from cf_common.conversions import sim_time
+from cf_common.input_checks import MALFORMED, DroppedInputs
 from cf_common.publishing import publish
 from cf_common.parameters import declare_plain
 from cf_common.process import interrupt_on_signals, run_node
@@ -124,10 +129,10 @@ class BridgeNode(Node):
             UInt64, departure_topic(v), DEPARTURE_QOS) for v in self.ids}
         self.departed: set[str] = set()
         self.inbox = CommandInbox(self.episode_id, lockstep=self.mode == "lockstep")
+        self.dropped = DroppedInputs(self.get_logger())
         self.command_subscriptions = {v: self.create_subscription(  # raw: cf_common.cdr
-            AccelCommand, command_topic(v), lambda data, v=v: self.inbox.offer(
-                v, decode_command(data), self.world.step_index), CONTROL_QOS, raw=True)
-            for v in self.ids}
+            AccelCommand, command_topic(v), lambda data, v=v: self._on_command(v, data),
+            CONTROL_QOS, raw=True) for v in self.ids}
         self.attach = AttachTracker()
         self.executor_ = EventsExecutor()  # C++ dispatch: see cf_common.process.spin_events
         self.executor_.add_node(self)
@@ -141,6 +146,16 @@ class BridgeNode(Node):
                 self.get_logger().info(f"command_timeout_s is now {parameter.value} s")
 
     # ---------------------------------------------------------------- commands
+    def _on_command(self, vehicle_id: str, data: bytes) -> None:
+        """Judge a command for the current step; count and drop what does not decode."""
+        try:
+            message = decode_command(data)
+        except DecodeError as error:
+            self.inbox.note_malformed()
+            self.dropped.drop(command_topic(vehicle_id), MALFORMED, str(error))
+            return
+        self.inbox.offer(vehicle_id, message, self.world.step_index)
+
     def attached(self) -> set[str]:
         """Vehicles with a live controller (a matched publisher on their command topic).
 
@@ -283,7 +298,9 @@ class BridgeNode(Node):
             self.get_logger().info(
                 f"done: {self.world.step_index} steps, {counters.collisions} collisions, "
                 f"{counters.fallback_steps} fallback steps, {self.inbox.late_total} late commands, "
-                f"{self.inbox.foreign_total} foreign commands")
+                f"{self.inbox.foreign_total} foreign commands, {self.inbox.malformed_total} "
+                f"malformed messages on command topics, {self.inbox.model_errors_total} model "
+                f"errors, {self.inbox.controller_dropped_total} inputs dropped by controllers")
             if self.stats_path:
                 write_step_stats(self.stats_path, step_times, wait_times)
         finally:

@@ -64,10 +64,14 @@ def step_commands(source: Mapping[str, Command]) -> StepCommands:
     """Split the step's commands into the World's arguments (``World.step``).
 
     A command from the ``sumo`` controller carries no acceleration to apply: its vehicle is
-    handed to SUMO on purpose, which the World does not count as a fallback.
+    handed to SUMO on purpose, which the World does not count as a fallback. A command
+    whose model failed (``model_failed``) is no command: the World's fallback drives that
+    vehicle and counts the step as a fallback step.
     """
     commands, sumo_driven, names, shielded = {}, [], {}, []
     for vehicle_id, message in source.items():
+        if message.model_failed:
+            continue
         names[vehicle_id] = message.controller
         if message.controller == SUMO_MODEL:
             sumo_driven.append(vehicle_id)
@@ -85,6 +89,9 @@ class StepCounts(NamedTuple):
     late: int      # lockstep answers to a step already driven
     foreign: int   # commands of another episode
     first_foreign: bool  # the episode's first foreign commands came this step (warn once)
+    malformed: int = 0       # messages on command topics that did not decode
+    model_errors: int = 0    # accepted commands whose model failed (``model_failed``)
+    controller_dropped: int = 0  # inputs the controllers reported dropped (``dropped_inputs``)
 
 
 @dataclass
@@ -95,6 +102,9 @@ class CommandInbox:
     nothing else; emptied by ``new_step``), ``latest`` each vehicle's newest accepted command
     (realtime applies these while fresh). Late, misaddressed and foreign commands are counted
     per step until ``close_step`` reports and resets them, and summed over the episode.
+    So are messages that did not decode (``note_malformed``), accepted commands whose model
+    failed, and the dropped inputs the controllers report in their own commands (accepted or
+    late: a late command is still ours).
     """
 
     episode_id: int
@@ -106,13 +116,26 @@ class CommandInbox:
     step_foreign: int = 0
     late_total: int = 0
     foreign_total: int = 0
+    step_malformed: int = 0
+    step_model_errors: int = 0
+    step_controller_dropped: int = 0
+    malformed_total: int = 0
+    model_errors_total: int = 0
+    controller_dropped_total: int = 0
+
+    def note_malformed(self) -> None:
+        """A message on a command topic that is not an AccelCommand (dropped)."""
+        self.step_malformed += 1
 
     def offer(self, vehicle_id: str, message: Command, step: int) -> Verdict:
         """Take in ``message`` from ``vehicle_id``'s command topic while ``step`` is current."""
         verdict = judge(message, vehicle_id, self.episode_id, step, self.lockstep)
+        if verdict in (Verdict.ACCEPTED, Verdict.LATE):
+            self.step_controller_dropped += message.dropped_inputs
         if verdict is Verdict.ACCEPTED:
             self.received[vehicle_id] = message
             self.latest[vehicle_id] = message
+            self.step_model_errors += message.model_failed
         elif verdict is Verdict.FOREIGN:
             self.step_foreign += 1
         elif verdict is Verdict.MISADDRESSED:
@@ -135,10 +158,16 @@ class CommandInbox:
     def close_step(self, world_rejected: int) -> StepCounts:
         """The driven step's counts (``world_rejected``: the World's); reset them, add them up."""
         counts = StepCounts(world_rejected + self.step_misaddressed, self.step_late,
-                            self.step_foreign, self.step_foreign > 0 and self.foreign_total == 0)
+                            self.step_foreign, self.step_foreign > 0 and self.foreign_total == 0,
+                            self.step_malformed, self.step_model_errors,
+                            self.step_controller_dropped)
         self.late_total += self.step_late
         self.foreign_total += self.step_foreign
+        self.malformed_total += self.step_malformed
+        self.model_errors_total += self.step_model_errors
+        self.controller_dropped_total += self.step_controller_dropped
         self.step_late = self.step_misaddressed = self.step_foreign = 0
+        self.step_malformed = self.step_model_errors = self.step_controller_dropped = 0
         return counts
 
 

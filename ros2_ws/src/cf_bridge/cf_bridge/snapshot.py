@@ -34,7 +34,9 @@ def assemble_snapshot(states: Mapping[str, VehicleState], outcome: StepOutcome, 
     sec, nanosec = time_parts(outcome.step * dt)
     snapshot = Snapshot(sec, nanosec, outcome.step, episode_id, dt,
                         rejected_commands=counts.rejected, late_commands=counts.late,
-                        foreign_commands=counts.foreign)
+                        foreign_commands=counts.foreign,
+                        malformed_commands=counts.malformed, model_errors=counts.model_errors,
+                        controller_dropped_inputs=counts.controller_dropped)
     for vehicle_id, state in states.items():
         is_controlled = vehicle_id in controllable
         snapshot.vehicles.append(state)

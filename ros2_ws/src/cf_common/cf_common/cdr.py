@@ -17,6 +17,13 @@ from the same lists; the ROS-free ``cf_core.vehicle_state.VehicleState`` is chec
 field against VehicleState.msg here (``check_against``), so a node refuses to start on a
 mismatch. Adding a field to a .msg thus changes every reader and writer, or stops them.
 
+Hostile input: every decoder here raises ``DecodeError`` (a ValueError) and nothing else on
+bytes that are not a message of its type: a wrong header, a truncated message, a string or
+sequence length that runs past the end (checked before anything is allocated: a length
+field of 2^32 - 1 in a 100-byte message is refused at once), a string without its NUL or
+not UTF-8, more than ``MAX_TRAILING`` bytes after the message. A node's callback catches
+exactly that, counts the message and drops it (``cf_common.input_checks``).
+
 Every cf_msgs type starts with ``stamp``, ``step`` and ``episode_id`` (checked at import),
 so the sim time and the episode of any serialized message can be read at fixed offsets
 without decoding it (``stamp_ns_of``, ``episode_of``): the recorder stamps and filters what
@@ -38,18 +45,29 @@ _U32 = struct.Struct("<I")
 _STAMP, _EPISODE = struct.Struct("<iI"), struct.Struct("<Q")
 LEADING = (Field("stamp", "builtin_interfaces/Time"), Field("step", "uint64"),
            Field("episode_id", "uint64"))
+# rmw_fastrtps may append up to 8 bytes of padding after a message's last field (rclpy's
+# serialize_message appends 0, 4 or 8); more than this after the last field is malformed
+MAX_TRAILING = 8
 Writer = Callable[[bytearray, Sequence], None]
 Reader = Callable[[bytes, int, list], int]
 
 
+class DecodeError(ValueError):
+    """Bytes that are not a serialized message of the expected type (see module doc)."""
+
+
 def stamp_ns_of(data: bytes) -> int:
     """The leading builtin_interfaces/Time of a serialized cf_msgs message or Clock, in ns."""
+    if len(data) < STAMP_OFFSET + _STAMP.size:
+        raise DecodeError(f"{len(data)} bytes: too short for a stamp")
     sec, nanosec = _STAMP.unpack_from(data, STAMP_OFFSET)
     return sec * 1_000_000_000 + nanosec
 
 
 def episode_of(data: bytes) -> int:
     """The episode_id of a serialized VehicleState, AccelCommand or TrafficSnapshot."""
+    if len(data) < EPISODE_OFFSET + _EPISODE.size:
+        raise DecodeError(f"{len(data)} bytes: too short for an episode_id")
     return _EPISODE.unpack_from(data, EPISODE_OFFSET)[0]
 
 
@@ -96,13 +114,30 @@ def _write_strings(buffer: bytearray, values: Sequence[str]) -> None:
         buffer += data + b"\x00"
 
 
+def _string_at(data: bytes, offset: int, size: int) -> str:
+    """The CDR string of ``size`` bytes (its NUL included) at ``offset``."""
+    end = offset + size
+    if size < 1 or end > len(data) or data[end - 1] != 0:
+        raise DecodeError(f"string of {size} bytes at {offset} in {len(data)} bytes: "
+                          "runs past the end or lacks its NUL")
+    return data[offset:end - 1].decode()
+
+
+def _check_count(data: bytes, offset: int, count: int, least: int, what: str) -> None:
+    """Refuse a sequence length that cannot fit before the end (before allocating it)."""
+    if count * least > len(data) - offset:
+        raise DecodeError(f"{what}: {count} elements of at least {least} bytes at {offset} "
+                          f"in {len(data)} bytes")
+
+
 def _read_strings(data: bytes, offset: int, count: int) -> tuple[list[str], int]:
+    _check_count(data, offset, count, 5, "string sequence")
     values = []
     for _ in range(count):
         offset += -(offset - 4) % 4
         (size,) = _U32.unpack_from(data, offset)
         offset += 4
-        values.append(data[offset:offset + size - 1].decode())
+        values.append(_string_at(data, offset, size))
         offset += size
     return values, offset
 
@@ -135,6 +170,7 @@ class MessageCodec:
             formats, first = "", index + 1
         if formats:
             self._compile(formats, first, len(self.leaves), None)
+        self.min_size = sum(self._least(leaf) for leaf in self.leaves)  # no padding counted
         self.offsets = {}  # the fixed offsets of the leading fixed-size fields
         position = 4
         for leaf in self.leaves:
@@ -152,7 +188,19 @@ class MessageCodec:
             if f.array is None and f.type != "string" and not f.primitive:
                 self._flatten(load(f.type), load, taken, name)
             else:
-                self.leaves.append(Field(name, f.type, f.array))
+                self.leaves.append(Field(name, f.type, f.array, f.default))
+
+    def _least(self, leaf: Field) -> int:
+        """The fewest bytes ``leaf`` takes (alignment padding aside)."""
+        if leaf.type == "string":
+            each = 5  # length and NUL
+        elif leaf.primitive:
+            each = struct.calcsize(PRIMITIVES[leaf.type][0])
+        else:
+            each = self.nested[leaf.name].min_size
+        if leaf.array is None:
+            return each
+        return 4 if leaf.sequence else each * leaf.length
 
     def encode(self, values: Sequence) -> bytes:
         buffer = bytearray(HEADER)
@@ -160,9 +208,17 @@ class MessageCodec:
         return bytes(buffer)
 
     def decode(self, data: bytes) -> list:
-        if data[:2] != HEADER[:2]:
-            raise ValueError(f"not a little-endian CDR message ({self.type_name})")
-        return self.read(data, 4)[0]
+        """The flat values of ``data``; DecodeError if it is not a message of this type."""
+        if len(data) < 4 or data[:2] != HEADER[:2]:
+            raise DecodeError(f"not a little-endian CDR message ({self.type_name})")
+        try:
+            values, end = self.read(data, 4)
+        except (struct.error, UnicodeDecodeError) as error:
+            raise DecodeError(f"malformed {self.type_name}: {error}") from None
+        if len(data) - end > MAX_TRAILING:
+            raise DecodeError(f"malformed {self.type_name}: {len(data) - end} bytes after "
+                              "its last field")
+        return values
 
     def write(self, buffer: bytearray, values: Sequence) -> None:
         for writer in self._writers:
@@ -198,9 +254,9 @@ class MessageCodec:
                 layout = layouts[(offset - 4) & 7]
                 out += layout.unpack_from(data, offset)
                 offset += layout.size
-                end = offset + out.pop()
-                out.append(data[offset:end - 1].decode())
-                return end
+                size = out.pop()
+                out.append(_string_at(data, offset, size))
+                return offset + size
         else:
             write_items, read_items = self._items(leaf)
             length = leaf.length
@@ -242,6 +298,7 @@ class MessageCodec:
 
             def read_items(data, offset, count):
                 offset += -(offset - 4) % size
+                _check_count(data, offset, count, size, f"{self.type_name}.{leaf.name}")
                 items = list(struct.unpack_from(f"<{count}{code}", data, offset))
                 return items, offset + count * size
             return write_items, read_items
@@ -252,6 +309,8 @@ class MessageCodec:
                 element.write(buffer, item)
 
         def read_items(data, offset, count):
+            _check_count(data, offset, count, max(1, element.min_size),
+                         f"{self.type_name}.{leaf.name}")
             items = []
             for _ in range(count):
                 item, offset = element.read(data, offset)
@@ -287,6 +346,8 @@ class Binding:
 def _default(leaf: Field):
     if leaf.array is not None:
         return dataclass_field(default_factory=list)
+    if leaf.default is not None:
+        return leaf.default
     return {"bool": False, "int": 0, "float": 0.0, "str": ""}[leaf.python_type]
 
 
@@ -294,8 +355,8 @@ def generated_binding(codec: MessageCodec, name: str, frozen: bool = False,
                       bindings: dict[str, Binding] | None = None) -> Binding:
     """A dataclass ``name`` with the codec's flat fields, and its Binding.
 
-    The fields before the first sequence or array are required, the rest default to
-    zero, "" or []; a nested message in a sequence is of its own Binding's type (from
+    The fields before the first sequence or array, or the first with a default in the .msg,
+    are required; the rest default to their .msg default, else zero, "" or []; a nested message in a sequence is of its own Binding's type (from
     ``bindings`` by type name, else generated the same way, named after the type)."""
     bindings = {} if bindings is None else bindings
     nested = {}
@@ -306,8 +367,8 @@ def generated_binding(codec: MessageCodec, name: str, frozen: bool = False,
                                                         leaf.type.rsplit("/", 1)[-1],
                                                         bindings=bindings)
             nested[index] = bindings[leaf.type]
-    optional = next((i for i, leaf in enumerate(codec.leaves) if leaf.array is not None),
-                    len(codec.leaves))
+    optional = next((i for i, leaf in enumerate(codec.leaves)
+                     if leaf.array is not None or leaf.default is not None), len(codec.leaves))
     specification = []
     for index, leaf in enumerate(codec.leaves):
         kind = nested[index].type.__name__ if index in nested else leaf.python_type
@@ -374,6 +435,18 @@ BINDINGS.update({"cf_msgs/AccelCommand": _COMMAND, "cf_msgs/TrafficSnapshot": _S
 # the same leading fields, so the same offsets in all three (stamp at 4, episode_id at 20)
 STAMP_OFFSET = _STATE.codec.offsets["sec"]  # also rosgraph_msgs/Clock's
 EPISODE_OFFSET = _STATE.codec.offsets["episode_id"]
+
+
+_UINT64 = MessageCodec("std_msgs/UInt64", (Field("data", "uint64"),))
+
+
+def decode_uint64(data: bytes) -> int:
+    """The value of a serialized std_msgs/UInt64 (the bridge's departure notices)."""
+    return _UINT64.decode(data)[0]
+
+
+def encode_uint64(value: int) -> bytes:
+    return _UINT64.encode((value,))
 
 
 def encode_vehicle_state(state: VehicleState, episode_id: int) -> bytes:

@@ -37,6 +37,7 @@ def main() -> int:
             spin_events(*nodes, holder)
         finally:
             for node in nodes:
+                node.report_dropped()
                 node.destroy_node()
             holder.destroy_node()
     return run_node(spin, "controller_container", own_signals=True)

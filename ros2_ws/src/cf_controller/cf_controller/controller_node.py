@@ -15,6 +15,16 @@ the next state; an invalid value is rejected with its reason and the old model k
 driving. Each command echoes the state's step and episode_id and names the model that
 produced it. With ``episode_id`` set (the graph runner and the launch files set it), states
 of any other episode (another graph on the domain, a replayed bag) are counted and ignored.
+
+Hostile input: a state (or departure notice) that does not decode, has a NaN, infinite or
+physically impossible field, or is another vehicle's on a vehicle's topic, is counted, logged
+(at most every 5 s per topic and kind) and dropped: no command answers it
+(``cf_common.input_checks``). The next command reports how many were dropped since the
+previous one (``dropped_inputs``), so the counts reach the bridge's snapshots and the summary.
+A model that raises, or returns a non-finite acceleration, does not stop the node: that
+step's command says so (``model_failed``, accel NaN), SUMO's model drives the vehicle for the
+step (a fallback step), an error naming the vehicle and the model is logged (at most every
+5 s), and the node answers the next state as usual.
 """
 from __future__ import annotations
 
@@ -30,8 +40,9 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import UInt64
 
-from cf_common.cdr import (Command, decode_vehicle_state, encode_command, episode_of,
-                           time_parts)
+from cf_common.cdr import (Command, DecodeError, decode_uint64, decode_vehicle_state,
+                           encode_command, episode_of, time_parts)
+from cf_common.input_checks import LOG_EVERY_S, MALFORMED, NON_FINITE, DroppedInputs, state_problem
 from cf_common.parameters import declare_from_specs, declare_plain
 from cf_common.process import run_node, spin_events
 from cf_common.publishing import publish
@@ -84,6 +95,9 @@ class ControllerNode(Node):
             self, "episode_id", 0, "answer only states of this episode (0: of any episode, "
             "echoing theirs)", read_only=True, minimum=0, maximum=2 ** 63 - 1)
         self.foreign_states = 0
+        self.dropped = DroppedInputs(self.get_logger())
+        self.model_errors = 0
+        self._model_error_logged_at = -math.inf
         self._episode = self.episode_id  # the episode of the states being answered
         model = declare_plain(self, "model", "idm", "car-following model: "
                               + ", ".join(MODELS))
@@ -97,7 +111,8 @@ class ControllerNode(Node):
         self.publisher = None  # created once every state we need is matched: _attach
         self.subscription = self.create_subscription(  # raw: decoded by cf_common.cdr
             VehicleStateMsg, state_topic(self.vehicle_id),
-            lambda data: self._on_state_data(data, self._on_state), CONTROL_QOS, raw=True)
+            lambda data: self._on_state_data(data, self.vehicle_id, self._on_state), CONTROL_QOS,
+            raw=True)
         self._matched = False
         self._group_subscriptions: dict[str, Any] = {}
         self._group_states: dict[int, dict[str, VehicleState]] = {}
@@ -188,15 +203,23 @@ class ControllerNode(Node):
         for vehicle_id in wanted - set(self._group_subscriptions):
             self._group_subscriptions[vehicle_id] = self.create_subscription(
                 VehicleStateMsg, state_topic(vehicle_id),
-                lambda data: self._on_state_data(data, self._collect), CONTROL_QOS, raw=True)
+                lambda data, v=vehicle_id: self._on_state_data(data, v, self._collect),
+                CONTROL_QOS, raw=True)
             self._departure_subscriptions[vehicle_id] = self.create_subscription(
                 UInt64, departure_topic(vehicle_id),
-                lambda message, v=vehicle_id: self._on_departed(v, message.data), DEPARTURE_QOS)
+                lambda data, v=vehicle_id: self._on_departure_data(v, data), DEPARTURE_QOS,
+                raw=True)
         self._group_states.clear()
 
     # ----------------------------------------------------------------- control
-    def _on_state_data(self, data: bytes, handle) -> None:
-        """Decode a state of our episode and hand it on; count and drop any other."""
+    def _on_state_data(self, data: bytes, vehicle_id: str, handle) -> None:
+        """Decode a state from ``vehicle_id``'s topic and hand it on if it is of our episode
+        and usable; count and drop any other (module doc)."""
+        try:
+            state = decode_vehicle_state(data)
+        except DecodeError as error:
+            self.dropped.drop(state_topic(vehicle_id), MALFORMED, str(error))
+            return
         episode = episode_of(data)
         if self.episode_id and episode != self.episode_id:
             self.foreign_states += 1
@@ -204,8 +227,52 @@ class ControllerNode(Node):
                 f"ignored {self.foreign_states} state(s) of another episode ({episode}, not "
                 f"{self.episode_id})", throttle_duration_sec=5.0)
             return
+        problem = state_problem(state, vehicle_id)
+        if problem is not None:
+            self.dropped.drop(state_topic(vehicle_id), problem.kind, problem.reason)
+            return
         self._episode = episode
-        handle(decode_vehicle_state(data))
+        handle(state)
+
+    def _on_departure_data(self, vehicle_id: str, data: bytes) -> None:
+        try:
+            step = decode_uint64(data)
+        except DecodeError as error:
+            self.dropped.drop(departure_topic(vehicle_id), MALFORMED, str(error))
+            return
+        self._on_departed(vehicle_id, step)
+
+    def report_dropped(self) -> None:
+        """At exit: what this node dropped and how often its model failed, if anything."""
+        if self.dropped.total or self.model_errors:
+            self.get_logger().warning(f"{self.vehicle_id}: dropped inputs: "
+                                      f"{self.dropped.describe()}; model errors: "
+                                      f"{self.model_errors}")
+
+    def _model_failed(self, step: int, name: str, reason: str) -> None:
+        """Count and report a model failure (an error at most every LOG_EVERY_S)."""
+        self.model_errors += 1
+        now = time.monotonic()
+        if now - self._model_error_logged_at >= LOG_EVERY_S:
+            self._model_error_logged_at = now
+            self.get_logger().error(
+                f"{self.vehicle_id}: model {name} failed at step {step} ({reason[:200]}); "
+                f"SUMO's model drives the vehicle this step ({self.model_errors} failed "
+                "step(s) so far)")
+
+    def _run_model(self, step: int, name: str, compute) -> float | None:
+        """``compute()``'s acceleration, or None (counted, logged) if the model raised or
+        gave a non-finite value. A model is arbitrary code (a learned policy, a checkpoint's
+        metadata): whatever it raises is caught here, and only here."""
+        try:
+            accel = float(compute())
+        except Exception as error:  # noqa: BLE001 - any model failure: fall back, go on
+            self._model_failed(step, name, f"{type(error).__name__}: {error}")
+            return None
+        if not math.isfinite(accel):
+            self._model_failed(step, name, f"{NON_FINITE} acceleration {accel}")
+            return None
+        return accel
 
     def _on_state(self, state: VehicleState) -> None:
         if self.controller.joint:
@@ -216,7 +283,8 @@ class ControllerNode(Node):
             self._publish(state, math.nan, controller.name)
             return
         obs = Observation.from_state(state, self.dt)
-        self._publish(state, controller.command(obs), controller.name, obs)
+        accel = self._run_model(state.step, controller.name, lambda: controller.command(obs))
+        self._publish(state, accel, controller.name, obs)
 
     def _collect(self, state: VehicleState) -> None:
         """Gather the group's states of one step; answer when all are there."""
@@ -273,14 +341,18 @@ class ControllerNode(Node):
         states = self._group_states[step]
         for old in [s for s in self._group_states if s <= step]:
             del self._group_states[old]
-        accel = self.controller.command_group(self.group(), states, self.dt)[self.vehicle_id]
+        controller, group = self.controller, self.group()
+        accel = self._run_model(step, controller.name, lambda: controller.command_group(
+            group, states, self.dt)[self.vehicle_id])
         self._answered_step = step
         obs = Observation.from_state(own, self.dt)
-        self._publish(own, accel, self.controller.name, obs)
+        self._publish(own, accel, controller.name, obs)
 
-    def _publish(self, state: VehicleState, accel: float, name: str,
+    def _publish(self, state: VehicleState, accel: float | None, name: str,
                  obs: Observation | None = None) -> None:
-        active = False
+        """Send the command answering ``state``; ``accel`` None: the model failed."""
+        active, failed = False, accel is None
+        accel = math.nan if accel is None else accel
         if self.control.safety_shield and obs is not None and math.isfinite(accel):
             accel, active = shield(obs, accel, self.shield)
         self._offer_commands()  # a no-op unless a state came before the timer saw it matched
@@ -290,10 +362,9 @@ class ControllerNode(Node):
                 time.sleep(0.005)
             self._matched = True
         sec, nanosec = time_parts(state.time_s)  # the state's stamp and step, echoed
-        publish(self.publisher, encode_command(Command(sec, nanosec, state.step, self._episode,
-                                                       self.vehicle_id, float(accel), name,
-                                                       active)),
-                self.get_logger())
+        publish(self.publisher, encode_command(Command(
+            sec, nanosec, state.step, self._episode, self.vehicle_id, float(accel), name,
+            active, failed, self.dropped.take())), self.get_logger())
 
 
 def main() -> int:
@@ -302,6 +373,7 @@ def main() -> int:
         try:
             spin_events(node)
         finally:
+            node.report_dropped()
             node.destroy_node()
     return run_node(spin, "controller_node", own_signals=True)
 

@@ -13,6 +13,14 @@ bag's ``/clock`` is the bridge's clock of each step, written from the step's sna
 bag replays with ``ros2 bag play --clock`` semantics, and no other graph's /clock can enter
 it). One episode: with ``episode_id`` 0 the recorder follows the first snapshot's episode;
 snapshots, states and commands of any other episode are neither bagged nor counted.
+Hostile input: a message that does not decode is counted and dropped, never bagged (a bag
+reader would fail on it); a snapshot whose arrays are not parallel, with a NaN, infinite or
+impossible number, another step length, or a step already recorded or past the episode,
+is counted and dropped too (``cf_common.input_checks``). The summary's
+``malformed_messages`` gives what each role dropped: the recorder's own count, and the
+bridge's and the controllers' as the snapshots report them; ``model_errors`` the steps a
+controller's model failed. Well-formed states and commands of the episode are bagged as
+they came: the bag is the record of the wire.
 The summary names the models that actually drove (from the snapshots' ``controller``
 fields) with the model parameters this node was given, as the controllers were.
 """
@@ -33,7 +41,9 @@ from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 
-from cf_common.cdr import decode_snapshot, episode_of, stamp_ns_of
+from cf_common.cdr import (DecodeError, decode_command, decode_snapshot, decode_vehicle_state,
+                           episode_of, stamp_ns_of)
+from cf_common.input_checks import MALFORMED, DroppedInputs, snapshot_problem
 from cf_common.parameters import declare_from_specs, declare_plain
 from cf_common.process import run_node, spin_events
 from cf_common.publishing import publish
@@ -81,7 +91,9 @@ class RecorderNode(Node):
         self.metrics = new_metrics(built)
         self.ids = built.controllable_ids
         self.counts = {"collisions": 0, "fallback_steps": 0, "clipped": 0, "rejected": 0,
-                       "late": 0, "foreign": 0, "shield": 0}
+                       "late": 0, "foreign": 0, "shield": 0, "malformed_commands": 0,
+                       "model_errors": 0, "controller_dropped": 0}
+        self.dropped = DroppedInputs(self.get_logger())
         self.timeline: list[dict] = []
         self.current: dict[str, str] = {}
         self.last_step = -1
@@ -103,10 +115,11 @@ class RecorderNode(Node):
                 self.bag.add_topic(state_topic(vehicle_id), "cf_msgs/msg/VehicleState")
                 self.bag.add_topic(command_topic(vehicle_id), "cf_msgs/msg/AccelCommand")
             for vehicle_id in self.ids:
-                for topic, kind in ((state_topic(vehicle_id), VehicleState),
-                                    (command_topic(vehicle_id), AccelCommand)):
+                for topic, kind, decode in (
+                        (state_topic(vehicle_id), VehicleState, decode_vehicle_state),
+                        (command_topic(vehicle_id), AccelCommand, decode_command)):
                     self.recorded_subscriptions.append(self.create_subscription(
-                        kind, topic, self._recorder(topic), RECORD_QOS, raw=True))
+                        kind, topic, self._recorder(topic, decode), RECORD_QOS, raw=True))
         self.figures_publisher = self.create_publisher(String, FIGURES_TOPIC, 10)
         self.snapshot_subscription = None
         self.bridge_seen_at: float | None = None
@@ -148,9 +161,19 @@ class RecorderNode(Node):
                                   throttle_duration_sec=5.0)
         return False
 
-    def _recorder(self, topic: str):
+    def _decodes(self, topic: str, data: bytes, decode):
+        """``decode(data)``, or None (counted, logged) if ``data`` is not such a message."""
+        try:
+            return decode(data)
+        except DecodeError as error:
+            self.dropped.drop(topic, MALFORMED, str(error))
+            return None
+
+    def _recorder(self, topic: str, decode):
         def write(data: bytes) -> None:
-            if self.bag is not None and not self.finished and self._ours(data):
+            if self.bag is None or self.finished or self._decodes(topic, data, decode) is None:
+                return
+            if self._ours(data):
                 self.bag.write(topic, stamp_ns_of(data), data)  # sim time, as the snapshot
                 self.last_recorded_at = time.monotonic()
         return write
@@ -166,11 +189,16 @@ class RecorderNode(Node):
     def _on_snapshot(self, data: bytes) -> None:
         if self.finished:
             return
-        if self.episode_id == 0:
-            self.episode_id = episode_of(data)  # the first snapshot fixes the episode
-        if not self._ours(data):
+        message = self._decodes(SNAPSHOT_TOPIC, data, decode_snapshot)
+        if message is None or (self.episode_id != 0 and not self._ours(data)):
             return
-        message = decode_snapshot(data)
+        problem = snapshot_problem(message, self.scenario.dt, self.scenario.steps,
+                                   self.last_step)
+        if problem is not None:
+            self.dropped.drop(SNAPSHOT_TOPIC, problem.kind, problem.reason)
+            return
+        if self.episode_id == 0:
+            self.episode_id = message.episode_id  # the first usable snapshot fixes the episode
         if self.bag is not None:
             stamp_ns = message.sec * 1_000_000_000 + message.nanosec
             self.bag.write("/clock", stamp_ns, serialize_message(
@@ -200,6 +228,9 @@ class RecorderNode(Node):
         self.counts["rejected"] += message.rejected_commands
         self.counts["late"] += message.late_commands
         self.counts["foreign"] += message.foreign_commands
+        self.counts["malformed_commands"] += message.malformed_commands
+        self.counts["model_errors"] += message.model_errors
+        self.counts["controller_dropped"] += message.controller_dropped_inputs
         self.metrics.add_step(message.step, states, applied)
         self.last_step = message.step
         if message.step % max(1, round(1.0 / message.dt)) == 0:
@@ -242,6 +273,13 @@ class RecorderNode(Node):
         self.finished = True
         if self.bag is not None:
             self.bag.close()
+        dropped = self.malformed_messages()
+        if any(dropped.values()) or self.counts["model_errors"]:
+            self.get_logger().warning(
+                "malformed messages dropped: " + ", ".join(f"{n} by the {role}" for role, n in
+                                                           dropped.items())
+                + f" (recorder: {self.dropped.describe()}); model errors: "
+                f"{self.counts['model_errors']}")
         if not self.summary_path:
             self.get_logger().info(f"recorded {self.last_step + 1} steps")
             return
@@ -254,6 +292,9 @@ class RecorderNode(Node):
         summary["late_commands"] = self.counts["late"]
         summary["foreign_commands"] = self.counts["foreign"]
         summary["foreign_messages_not_recorded"] = self.foreign_messages
+        summary["malformed_messages"] = self.malformed_messages()
+        summary["dropped_by_recorder"] = dict(self.dropped.counts)
+        summary["model_errors"] = self.counts["model_errors"]
         summary["episode_id"] = self.episode_id
         summary["controller_timeline"] = self.timeline
         summary["first_snapshot_unix"] = self.first_unix
@@ -261,6 +302,12 @@ class RecorderNode(Node):
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(json.dumps(summary, indent=2) + "\n")
         self.get_logger().info(f"summary of {self.last_step + 1} steps written to {path}")
+
+    def malformed_messages(self) -> dict[str, int]:
+        """Hostile input dropped, per role: the bridge's (undecodable commands) and the
+        controllers' (as the snapshots report them) and this node's own."""
+        return {"bridge": self.counts["malformed_commands"],
+                "controllers": self.counts["controller_dropped"], "recorder": self.dropped.total}
 
 
 def main() -> int:
