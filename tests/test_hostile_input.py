@@ -282,3 +282,47 @@ def test_a_controller_node_whose_model_raises_falls_back_that_step_and_serves_th
         probe.destroy_node()
     finally:
         rclpy.shutdown(context=context)
+
+
+# ------------------------------------------------- the graph, a learned policy raising
+def broken_policy(folder):
+    """The shipped bcm_dlrl policy with a speed scale of 0 in its metadata: it loads (the
+    metadata is not checked at load), and every inference raises ZeroDivisionError."""
+    from policies.models.rl import CHECKPOINT_DIR
+    checkpoint = folder / "bcm_dlrl_broken.pt"
+    shutil.copy(CHECKPOINT_DIR / "bcm_dlrl_h1.26.pt", checkpoint)
+    metadata = json.loads((CHECKPOINT_DIR / "bcm_dlrl_h1.26.json").read_text())
+    metadata["observation"]["speed_scale"] = 0.0
+    checkpoint.with_suffix(".json").write_text(json.dumps(metadata))
+    return checkpoint
+
+
+def test_a_policy_that_raises_in_the_graph_falls_back_each_step_until_swapped(tmp_path):
+    from cf_common.graph_runner import GraphOptions, run_graph
+    from cf_harness.experiment import make_experiment, parse_controller_assignment
+    from policies.models.rl import resolve_policy, RLParameters
+    from policies.registry import make_controller
+    from policies.observation import Observation
+
+    checkpoint = broken_policy(tmp_path)
+    broken = make_controller("bcm_dlrl", {"checkpoint": str(checkpoint)})
+    with pytest.raises(ZeroDivisionError):  # the premise: it loads, then raises when run
+        broken.command(Observation.from_state(good_state(), 0.1))
+    assert resolve_policy("bcm_dlrl", RLParameters(checkpoint=str(checkpoint)))
+    experiment = make_experiment("platoon", parse_controller_assignment("av_0=bcm_dlrl,av_1=idm"),
+                                 {"steps": 150, "num_controlled": 2,
+                                  "bcm_dlrl.checkpoint": str(checkpoint)})
+    logs = tmp_path / "logs"
+    summary = run_graph(experiment, {"bcm_dlrl": {"checkpoint": str(checkpoint)}},
+                        GraphOptions(swaps=["8:av_0=idm"], log_dir=logs))
+    assert summary["steps_recorded"] == 150 and summary["node_failures"] == []
+    assert summary["model_errors"] == 80        # steps 0..79, then idm from step 80
+    assert summary["fallback_steps"] == 80      # SUMO's model drove av_0 those steps
+    assert summary["rejected_commands"] == 0 and summary["late_commands"] == 0
+    assert {"step": 80, "vehicle": "av_0", "controller": "idm"} in summary["controller_timeline"]
+    log = (logs / "controller_av_0.log").read_text()
+    errors = [line for line in log.splitlines() if "model bcm_dlrl failed" in line]
+    assert errors and "av_0: model bcm_dlrl failed at step 0 (ZeroDivisionError" in errors[0]
+    assert len(errors) <= 3                      # throttled: at most one per 5 s
+    assert "model errors: 80" in log             # the node's own count at exit
+    assert "80 model errors" in (logs / "bridge.log").read_text()
