@@ -16,7 +16,7 @@ import struct
 import time
 
 import pytest
-from hypothesis import HealthCheck, given, settings, strategies as st
+from hypothesis import HealthCheck, Phase, given, settings, strategies as st
 
 rclpy = pytest.importorskip("rclpy")
 
@@ -326,3 +326,312 @@ def test_a_policy_that_raises_in_the_graph_falls_back_each_step_until_swapped(tm
     assert len(errors) <= 3                      # throttled: at most one per 5 s
     assert "model errors: 80" in log             # the node's own count at exit
     assert "80 model errors" in (logs / "bridge.log").read_text()
+
+
+# ------------------------------------------- the property test: a graph under fire
+STEPS = 120
+VEHICLES = ("av_0", "av_1", "av_2")
+FIRST_INJECTION = 3       # the first step whose state triggers a hostile message
+BAD_COMMAND_STEPS = range(60, 80)  # where av_0's own (peer) commands may be garbage
+# which controller nodes read each vehicle's state topic (av_2 runs the centralized bcm_clrl:
+# its group is av_0 .. av_2, so it also reads av_0's and av_1's states and departures; av_0
+# is driven by the test's peer, which is not a node of the graph)
+STATE_READERS = {"av_0": 1, "av_1": 2, "av_2": 1}
+DEPARTURE_TOPICS = ("av_0", "av_1")
+BROKEN = ("garbage", "truncated", "huge_length", "padded")  # not a message: DecodeError
+# a UInt64 has no length field, and Fast DDS sends no sample longer than a bounded type's
+# largest (12 bytes here: "cannot publish data"), so it cannot be padded either
+DEPARTURE_KINDS = ("garbage", "truncated")
+COMMAND_KINDS = (*BROKEN, "wrong_vehicle", "foreign", "stale_nan")
+STATE_KINDS = (*BROKEN, "nan", "inf", "out_of_range", "wrong_vehicle", "foreign")
+SNAPSHOT_KINDS = (*BROKEN, "unparallel", "nan_dt", "beyond", "bad_state", "foreign")
+FIRST_LENGTH_AT = {"command": 28, "state": 28, "snapshot": 36}  # vehicle_id / vehicles
+
+seeds = st.integers(0, 2**31 - 1)
+hostile_items = st.lists(st.one_of(
+    st.tuples(st.just("command"), st.sampled_from(VEHICLES), st.sampled_from(COMMAND_KINDS),
+              seeds),
+    st.tuples(st.just("state"), st.sampled_from(VEHICLES), st.sampled_from(STATE_KINDS), seeds),
+    st.tuples(st.just("departed"), st.sampled_from(DEPARTURE_TOPICS),
+              st.sampled_from(DEPARTURE_KINDS), seeds),
+    st.tuples(st.just("snapshot"), st.just(""), st.sampled_from(SNAPSHOT_KINDS), seeds)),
+    min_size=10, max_size=30)
+bad_commands = st.dictionaries(st.sampled_from(BAD_COMMAND_STEPS),
+                               st.sampled_from([math.nan, math.inf, -math.inf, 1e30]),
+                               max_size=6)
+
+
+def broken_bytes(kind, valid, seed, where):
+    """Bytes of ``kind`` (one of BROKEN) made from the valid encoding ``valid``."""
+    import random
+    rng = random.Random(seed)
+    if kind == "garbage":  # a big-endian CDR header (Fast DDS refuses to send some other
+        # encapsulation ids, e.g. 01 00: "cannot publish data"), then noise
+        longest = 8 if where == "departed" else 80
+        return b"\x00\x00\x00\x00" + bytes(rng.randrange(256)
+                                          for _ in range(rng.randrange(longest + 1)))
+    if kind == "truncated":
+        return valid[:rng.randrange(1, len(valid))]
+    if kind == "padded":
+        return valid + bytes(rng.randrange(256) for _ in range(cdr.MAX_TRAILING + 1 + seed % 40))
+    offset = FIRST_LENGTH_AT[where]  # "huge_length": the first length field says 2^32 - 1
+    return valid[:offset] + struct.pack("<I", 0xFFFFFFFF) + valid[offset + 4:]
+
+
+def hostile_payload(item, step):
+    """The bytes the peer sends for ``item`` on the state of ``step``."""
+    where, vehicle, kind, seed = item
+    other = VEHICLES[(VEHICLES.index(vehicle) + 1) % 3] if vehicle else "av_0"
+    if where == "command":
+        if kind == "wrong_vehicle":
+            return encode_command(good_command(other, step))
+        if kind == "foreign":
+            return encode_command(good_command(vehicle, step, episode_id=EPISODE + 1))
+        if kind == "stale_nan":  # this vehicle, this episode, an older step: late
+            return encode_command(good_command(vehicle, step - 1, accel=math.nan))
+        return broken_bytes(kind, encode_command(good_command(vehicle, step)), seed, where)
+    if where in ("state", "departed"):
+        if where == "departed":
+            return broken_bytes(kind, encode_uint64(step), seed, where)
+        changes = {"nan": {"speed": math.nan}, "inf": {"leader_gap": math.inf},
+                   "out_of_range": {"speed": 1e30}}.get(kind, {})
+        state = good_state(other if kind == "wrong_vehicle" else vehicle, step, **changes)
+        episode = EPISODE + 1 if kind == "foreign" else EPISODE
+        valid = encode_vehicle_state(state, episode)
+        return broken_bytes(kind, valid, seed, where) if kind in BROKEN else valid
+    snapshot = good_snapshot(step=STEPS + 7 if kind == "beyond" else STEPS - 1)
+    if kind == "unparallel":
+        snapshot.fallback = snapshot.fallback[:1]
+    elif kind == "nan_dt":
+        snapshot.dt = math.nan
+    elif kind == "bad_state":
+        snapshot.vehicles[0] = good_state(speed=1e30)
+    elif kind == "foreign":
+        snapshot.episode_id = EPISODE + 1
+    valid = encode_snapshot(snapshot)
+    return broken_bytes(kind, valid, seed, where) if kind in BROKEN else valid
+
+
+def expected_counts(items, bad):
+    """What the summary must say for ``items`` and av_0's ``bad`` commands."""
+    counts = {"bridge": 0, "controllers": 0, "recorder": 0, "rejected": 0, "late": 0,
+              "foreign_commands": 0, "foreign_not_recorded": 0, "fallback": 0, "clipped": 0,
+              "recorder_kinds": dict.fromkeys((MALFORMED, NON_FINITE, OUT_OF_RANGE,
+                                               WRONG_VEHICLE), 0)}
+    recorder_kind = {"unparallel": MALFORMED, "nan_dt": NON_FINITE, "beyond": OUT_OF_RANGE,
+                     "bad_state": OUT_OF_RANGE}
+    for where, vehicle, kind, _ in items:
+        if kind == "foreign":
+            counts["foreign_not_recorded"] += 1
+            counts["foreign_commands"] += where == "command"
+        elif where == "command":
+            if kind in BROKEN:
+                counts["bridge"] += 1
+                counts["recorder"] += 1
+                counts["recorder_kinds"][MALFORMED] += 1
+            else:
+                counts["rejected" if kind == "wrong_vehicle" else "late"] += 1
+        elif where == "state":
+            counts["controllers"] += STATE_READERS[vehicle]
+            if kind in BROKEN:
+                counts["recorder"] += 1
+                counts["recorder_kinds"][MALFORMED] += 1
+        elif where == "departed":
+            counts["controllers"] += 1
+        else:
+            counts["recorder"] += 1
+            counts["recorder_kinds"][recorder_kind.get(kind, MALFORMED)] += 1
+    for accel in bad.values():
+        if math.isfinite(accel):
+            counts["clipped"] += 1
+        else:
+            counts["rejected"] += 1
+            counts["fallback"] += 1
+    return counts
+
+
+def test_every_hostile_payload_is_of_the_kind_the_expectation_assumes():
+    """The premise of the property test, checked with the decoders and checks alone."""
+    decoders = {"command": decode_command, "state": decode_vehicle_state,
+                "departed": decode_uint64, "snapshot": decode_snapshot}
+    for where, kinds, vehicles in (("command", COMMAND_KINDS, VEHICLES),
+                                   ("state", STATE_KINDS, VEHICLES),
+                                   ("departed", DEPARTURE_KINDS, DEPARTURE_TOPICS),
+                                   ("snapshot", SNAPSHOT_KINDS, [""])):
+        for kind in kinds:
+            for vehicle in vehicles:
+                for seed in range(40):
+                    data = hostile_payload((where, vehicle, kind, seed), 10)
+                    if kind in BROKEN:
+                        with pytest.raises(DecodeError):
+                            decoders[where](data)
+                        continue
+                    message = decoders[where](data)
+                    if where == "state" and kind != "foreign":
+                        problem = state_problem(message, vehicle)
+                        assert problem is not None and (problem.kind == WRONG_VEHICLE) == (
+                            kind == "wrong_vehicle")
+                    if where == "snapshot" and kind != "foreign":
+                        assert snapshot_problem(message, 0.1, STEPS, 20) is not None
+
+
+class HostilePeer:
+    """av_0's controller (IDM, or the ``bad`` value at a step) and, from step 1 on, a
+    publisher on every topic a node of the graph subscribes to, sending one hostile message
+    (``items``, in order) on each state from FIRST_INJECTION on, before answering it."""
+
+    def __init__(self, items, bad):
+        from rclpy.executors import SingleThreadedExecutor
+
+        from cf_common.qos import CONTROL_QOS
+        from cf_msgs.msg import AccelCommand, VehicleState as VehicleStateMsg
+        from policies.registry import make_controller
+        self.items, self.bad = list(items), dict(bad)
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node("controller_av_0", context=self.context)
+        self.idm = make_controller("idm")
+        self.command_publisher = self.node.create_publisher(
+            AccelCommand, "/vehicles/av_0/cmd_accel", CONTROL_QOS)
+        self.node.create_subscription(VehicleStateMsg, "/vehicles/av_0/state", self.on_state,
+                                      CONTROL_QOS, raw=True)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.publishers = None
+        self.expected_step = 0
+        self.sent = []
+        self.matched = False
+
+    def open_hostile_publishers(self):
+        """One publisher per subscribed topic, used once every reader has matched it."""
+        from std_msgs.msg import UInt64
+
+        from cf_common.qos import CONTROL_QOS, DEPARTURE_QOS, SNAPSHOT_QOS, SNAPSHOT_TOPIC
+        from cf_msgs.msg import AccelCommand, TrafficSnapshot, VehicleState as VehicleStateMsg
+        create = self.node.create_publisher
+        publishers, readers = {}, {}
+        for v in VEHICLES:
+            publishers["command", v] = (self.command_publisher if v == "av_0" else
+                                        create(AccelCommand, f"/vehicles/{v}/cmd_accel",
+                                               CONTROL_QOS))
+            readers["command", v] = 2           # the bridge and the recorder
+            publishers["state", v] = create(VehicleStateMsg, f"/vehicles/{v}/state",
+                                            CONTROL_QOS)
+            readers["state", v] = STATE_READERS[v] + 1 + (v == "av_0")  # + recorder, + us
+        for v in DEPARTURE_TOPICS:
+            publishers["departed", v] = create(UInt64, f"/vehicles/{v}/departed",
+                                               DEPARTURE_QOS)
+            readers["departed", v] = 1
+        publishers["snapshot", ""] = create(TrafficSnapshot, SNAPSHOT_TOPIC, SNAPSHOT_QOS)
+        readers["snapshot", ""] = 1
+        deadline = time.monotonic() + 20.0
+        while time.monotonic() < deadline and any(
+                publishers[key].get_subscription_count() < n for key, n in readers.items()):
+            time.sleep(0.01)
+        self.matched = all(publishers[key].get_subscription_count() >= n
+                           for key, n in readers.items())
+        self.publishers = publishers
+
+    def on_state(self, data):
+        try:
+            state = decode_vehicle_state(data)
+        except DecodeError:
+            return  # our own hostile messages come back to us too
+        if (episode_of(data) != EPISODE or state.step != self.expected_step
+                or state_problem(state, "av_0") is not None):
+            return
+        step = state.step
+        self.expected_step = step + 1
+        if step == 1:
+            self.open_hostile_publishers()  # the bridge waits: we have not answered step 1
+        index = step - FIRST_INJECTION
+        if 0 <= index < len(self.items):
+            item = self.items[index]
+            self.publishers[item[0], item[1]].publish(hostile_payload(item, step))
+            self.sent.append(item)
+        from policies.observation import Observation
+        accel = self.bad.get(step, self.idm.command(Observation.from_state(state, 0.1)))
+        sec, nanosec = cdr.time_parts(state.time_s)
+        self.command_publisher.publish(encode_command(Command(
+            sec, nanosec, step, EPISODE, "av_0", accel, "peer", False)))
+
+    def spin_until(self, process, timeout=300.0):
+        deadline = time.monotonic() + timeout
+        while process.poll() is None and time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def close(self):
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.context)
+
+
+def run_graph_under_fire(folder, items, bad):
+    """Recorder, controllers av_1 (idm) and av_2 (bcm_clrl), bridge in processes; av_0 and
+    the fire from a HostilePeer. Returns the summary, each node's status, the log."""
+    import yaml
+
+    from cf_common.graph_runner import GraphOptions, executable, params_document
+    from cf_harness.experiment import make_experiment
+    from test_graph import exit_codes_after_sigint, start, stop_all
+
+    experiment = make_experiment("platoon", "idm", {"steps": STEPS, "num_controlled": 3})
+    params = folder / "params.yaml"
+    params.write_text(yaml.safe_dump(params_document(
+        experiment, {}, GraphOptions(command_timeout_s=30.0))))
+    common = ["--ros-args", "--params-file", str(params), "-p", f"episode_id:={EPISODE}"]
+    log_path = folder / "graph.log"
+    log = open(log_path, "w")
+    summary_path = folder / "summary.json"
+    recorder = start([executable("cf_recorder", "recorder_node"), *common,
+                      "-p", f"summary_path:={summary_path}", "-p", f"bag_path:={folder / 'bag'}"],
+                     log)
+    controllers = [start([executable("cf_controller", "controller_node"), *common, "-r",
+                          f"__node:=controller_{v}", "-p", f"vehicle_id:={v}", "-p",
+                          f"model:={model}"], log)
+                   for v, model in (("av_1", "idm"), ("av_2", "bcm_clrl"))]
+    peer = HostilePeer(items, bad)
+    bridge = start([executable("cf_bridge", "bridge_node"), *common], log)
+    try:
+        peer.spin_until(bridge)
+        alive_at_end = [p.poll() is None for p in controllers]
+        recorder.wait(timeout=30)
+        codes = {"bridge": bridge.wait(timeout=10), "recorder": recorder.returncode}
+        codes["controllers"] = exit_codes_after_sigint(controllers)
+    finally:
+        stop_all([bridge, recorder, *controllers])
+        peer.close()
+        log.close()
+    text = log_path.read_text()
+    assert peer.matched, text[-4000:]
+    assert peer.sent == items, text[-4000:]
+    summary = json.loads(summary_path.read_text()) if summary_path.exists() else None
+    return summary, codes, alive_at_end, text
+
+
+# no shrinking: each example is a whole graph run; a failure prints its example as drawn
+@settings(max_examples=3, deadline=None, suppress_health_check=list(HealthCheck),
+          phases=[Phase.explicit, Phase.reuse, Phase.generate], database=None)
+@given(hostile_items, bad_commands)
+def test_a_graph_under_fire_finishes_its_episode_and_counts_every_message(items, bad):
+    import tempfile
+    from pathlib import Path
+
+    with tempfile.TemporaryDirectory(prefix="cf-hostile-") as temporary:
+        summary, codes, alive, log = run_graph_under_fire(Path(temporary), items, bad)
+    assert alive == [True, True], log[-4000:]
+    assert codes == {"bridge": 0, "recorder": 0, "controllers": [0, 0]}, log[-4000:]
+    assert summary is not None and summary["steps_recorded"] == STEPS, log[-4000:]
+    expected = expected_counts(items, bad)
+    assert summary["malformed_messages"] == {"bridge": expected["bridge"],
+                                             "controllers": expected["controllers"],
+                                             "recorder": expected["recorder"]}, log[-4000:]
+    assert summary["dropped_by_recorder"] == expected["recorder_kinds"]
+    assert summary["rejected_commands"] == expected["rejected"]
+    assert summary["late_commands"] == expected["late"]
+    assert summary["foreign_commands"] == expected["foreign_commands"]
+    assert summary["foreign_messages_not_recorded"] == expected["foreign_not_recorded"]
+    assert summary["fallback_steps"] == expected["fallback"]
+    assert summary["clipped_commands"] == expected["clipped"]
+    assert summary["model_errors"] == 0
+    if expected["bridge"] or expected["controllers"] or expected["recorder"]:
+        assert "dropped" in log and "message(s) on /" in log  # said on the console
