@@ -258,7 +258,7 @@ def test_a_controller_node_whose_model_raises_falls_back_that_step_and_serves_th
         while (node.publisher is None or node.publisher.get_subscription_count() == 0) \
                 and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.05)
-        hostile = [b"\x00\x01\x00\x00garbage", b"\x07", encode_vehicle_state(good_state(), 1)[:-3],
+        hostile = [b"\x00\x01\x00\x00garbage", b"\x07", encode_vehicle_state(good_state(), 1)[:-8],
                    encode_vehicle_state(good_state(speed=math.nan), 1),
                    encode_vehicle_state(good_state(leader_gap=1e30), 1),
                    encode_vehicle_state(good_state("av_1"), 1)]
@@ -370,12 +370,18 @@ def broken_bytes(kind, valid, seed, where):
         longest = 8 if where == "departed" else 80
         return b"\x00\x00\x00\x00" + bytes(rng.randrange(256)
                                           for _ in range(rng.randrange(longest + 1)))
-    if kind == "truncated":
-        return valid[:rng.randrange(1, len(valid))]
+    if kind == "truncated":  # at least 4 bytes short: see on_the_wire
+        return valid[:rng.randrange(1, len(valid) - 3)]
     if kind == "padded":
         return valid + bytes(rng.randrange(256) for _ in range(cdr.MAX_TRAILING + 1 + seed % 40))
     offset = FIRST_LENGTH_AT[where]  # "huge_length": the first length field says 2^32 - 1
     return valid[:offset] + struct.pack("<I", 0xFFFFFFFF) + valid[offset + 4:]
+
+
+def on_the_wire(data):
+    """What a reader gets of raw bytes published through Fast DDS: zero-filled up to a
+    multiple of 4 bytes (so a message cut by 1 to 3 bytes arrives whole-length)."""
+    return data + b"\x00" * (-len(data) % 4)
 
 
 def hostile_payload(item, step):
@@ -461,7 +467,7 @@ def test_every_hostile_payload_is_of_the_kind_the_expectation_assumes():
         for kind in kinds:
             for vehicle in vehicles:
                 for seed in range(40):
-                    data = hostile_payload((where, vehicle, kind, seed), 10)
+                    data = on_the_wire(hostile_payload((where, vehicle, kind, seed), 10))
                     if kind in BROKEN:
                         with pytest.raises(DecodeError):
                             decoders[where](data)
@@ -504,6 +510,7 @@ class HostilePeer:
 
     def open_hostile_publishers(self):
         """One publisher per subscribed topic, used once every reader has matched it."""
+        from rclpy.qos import QoSProfile
         from std_msgs.msg import UInt64
 
         from cf_common.qos import CONTROL_QOS, DEPARTURE_QOS, SNAPSHOT_QOS, SNAPSHOT_TOPIC
@@ -518,9 +525,13 @@ class HostilePeer:
             publishers["state", v] = create(VehicleStateMsg, f"/vehicles/{v}/state",
                                             CONTROL_QOS)
             readers["state", v] = STATE_READERS[v] + 1 + (v == "av_0")  # + recorder, + us
+        # the bridge's departure QoS, but a deeper history: UInt64 is a bounded type, so Fast
+        # DDS may deliver it through shared memory, where a writer keeping only its last
+        # sample can overwrite one before the reader took it
+        deep = QoSProfile(depth=100, reliability=DEPARTURE_QOS.reliability,
+                          history=DEPARTURE_QOS.history, durability=DEPARTURE_QOS.durability)
         for v in DEPARTURE_TOPICS:
-            publishers["departed", v] = create(UInt64, f"/vehicles/{v}/departed",
-                                               DEPARTURE_QOS)
+            publishers["departed", v] = create(UInt64, f"/vehicles/{v}/departed", deep)
             readers["departed", v] = 1
         publishers["snapshot", ""] = create(TrafficSnapshot, SNAPSHOT_TOPIC, SNAPSHOT_QOS)
         readers["snapshot", ""] = 1
@@ -530,9 +541,13 @@ class HostilePeer:
             time.sleep(0.01)
         self.matched = all(publishers[key].get_subscription_count() >= n
                            for key, n in readers.items())
+        # matched on our side is not yet matched on the reader's: a reader drops samples of a
+        # writer it has not matched yet (a first message was lost so, now and then)
+        time.sleep(1.0)
         self.publishers = publishers
 
     def on_state(self, data):
+        from policies.observation import Observation
         try:
             state = decode_vehicle_state(data)
         except DecodeError:
@@ -547,9 +562,11 @@ class HostilePeer:
         index = step - FIRST_INJECTION
         if 0 <= index < len(self.items):
             item = self.items[index]
+            # one per step, reliable, each reader's queue deep enough: none is lost, and the
+            # episode goes on long after the last (no wait for acknowledgements: Fast DDS
+            # acknowledges at its heartbeat period, seconds)
             self.publishers[item[0], item[1]].publish(hostile_payload(item, step))
             self.sent.append(item)
-        from policies.observation import Observation
         accel = self.bad.get(step, self.idm.command(Observation.from_state(state, 0.1)))
         sec, nanosec = cdr.time_parts(state.time_s)
         self.command_publisher.publish(encode_command(Command(

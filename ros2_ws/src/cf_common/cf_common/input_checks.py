@@ -133,5 +133,8 @@ class DroppedInputs:
         return taken
 
     def describe(self) -> str:
-        """``3 malformed, 1 non_finite`` (kinds with a count), or ``none``."""
-        return ", ".join(f"{n} {kind}" for kind, n in self.counts.items() if n) or "none"
+        """``3 malformed (/a 2, /b 1), 1 non_finite (/a 1)``, or ``none``."""
+        return ", ".join(
+            f"{n} {kind} (" + ", ".join(f"{topic} {count}" for (topic, k), count
+                                       in sorted(self.by_topic.items()) if k == kind) + ")"
+            for kind, n in self.counts.items() if n) or "none"

@@ -7,6 +7,9 @@
 - clock: reliable, keep last 1: only the newest time matters.
 - departure notice: reliable, keep last 1, transient local: sent once when a vehicle
   leaves the network; a centralized controller that subscribes later must still get it.
+  Its subscribers keep the last 10 (``DEPARTURE_READ_QOS``): a burst of hand-published or
+  garbage samples on the topic must not push the bridge's one notice out of the queue
+  before the controller has taken it.
 - recording (the recorder's subscriptions to state, command and clock): reliable, keep all:
   a recorder that falls behind for a moment must not drop messages from a short queue.
 """
@@ -23,6 +26,9 @@ CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
 DEPARTURE_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                            history=HistoryPolicy.KEEP_LAST,
                            durability=DurabilityPolicy.TRANSIENT_LOCAL)
+DEPARTURE_READ_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                                history=HistoryPolicy.KEEP_LAST,
+                                durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def state_topic(vehicle_id: str) -> str:

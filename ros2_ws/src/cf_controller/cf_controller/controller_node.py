@@ -46,7 +46,7 @@ from cf_common.input_checks import LOG_EVERY_S, MALFORMED, NON_FINITE, DroppedIn
 from cf_common.parameters import declare_from_specs, declare_plain
 from cf_common.process import run_node, spin_events
 from cf_common.publishing import publish
-from cf_common.qos import (CONTROL_QOS, DEPARTURE_QOS, command_topic, departure_topic,
+from cf_common.qos import (CONTROL_QOS, DEPARTURE_READ_QOS, command_topic, departure_topic,
                            state_topic)
 from cf_msgs.msg import AccelCommand
 from cf_msgs.msg import VehicleState as VehicleStateMsg
@@ -207,8 +207,8 @@ class ControllerNode(Node):
                 CONTROL_QOS, raw=True)
             self._departure_subscriptions[vehicle_id] = self.create_subscription(
                 UInt64, departure_topic(vehicle_id),
-                lambda data, v=vehicle_id: self._on_departure_data(v, data), DEPARTURE_QOS,
-                raw=True)
+                lambda data, v=vehicle_id: self._on_departure_data(v, data),
+                DEPARTURE_READ_QOS, raw=True)
         self._group_states.clear()
 
     # ----------------------------------------------------------------- control
