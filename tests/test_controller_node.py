@@ -10,9 +10,6 @@ from rclpy.parameter import Parameter  # noqa: E402
 
 from cf_controller.controller_node import ControllerNode  # noqa: E402
 from cf_msgs.msg import AccelCommand, VehicleState  # noqa: E402
-from policies.models.idm import IDMParameters, idm_accel  # noqa: E402
-from policies.models.linear import LinearParameters, bcm_accel  # noqa: E402
-from policies.observation import Observation  # noqa: E402
 
 
 @pytest.fixture
@@ -75,12 +72,6 @@ def state(step, speed=20.0):
                         follower_id="y", follower_gap=30.0, follower_speed=20.5)
 
 
-def observation(speed):
-    return Observation(speed=speed, leader_gap=25.0, leader_relative_speed=19.0 - speed,
-                       follower_gap=30.0, follower_relative_speed=speed - 20.5,
-                       target_speed=28.0, previous_accel=0.1, dt=0.1, leader_length=5.0)
-
-
 def test_a_command_for_every_state_echoing_the_step(graph):
     node, probe, executor = graph
     commands = []
@@ -100,10 +91,16 @@ def test_a_command_for_every_state_echoing_the_step(graph):
     assert [c.step for c in commands] == [0, 1, 2, 3, 4]
     assert all(c.vehicle_id == "av_0" for c in commands)
     assert [c.controller for c in commands] == ["idm", "idm", "idm", "bcm", "bcm"]
-    idm = IDMParameters(time_headway=0.8)
-    assert commands[1].accel == pytest.approx(idm_accel(observation(21.0), idm), abs=1e-12)
-    bcm = LinearParameters(time_headway=0.8)
-    assert commands[4].accel == pytest.approx(bcm_accel(observation(24.0), bcm), abs=1e-12)
+    # step 1, IDM (eqs. 8-9; a = 3, b = 2, s0 = 2, delta = 4, T = the target headway 0.8):
+    # v = 21, v_lead = 19, s = 25, v0 = the limit 28
+    # s* = 2 + 21 * 0.8 + 21 * (21 - 19) / (2 sqrt(3 * 2)) = 18.8 + 42 / (2 sqrt 6)
+    s_star = 18.8 + 42.0 / (2.0 * math.sqrt(6.0))
+    assert commands[1].accel == pytest.approx(
+        3.0 * (1.0 - (21.0 / 28.0) ** 4 - (s_star / 25.0) ** 2), abs=1e-12)
+    # step 4, BCM (eq. 10; k_d = 0.2, k_v = 0.8): v = 24, leader 19 m/s at 25 m, follower
+    # 20.5 m/s at 30 m: 0.2 (25 - 30) + 0.8 ((19 - 24) - (24 - 20.5)) = -1 - 6.8 = -7.8,
+    # below the speed-limit cap 0.8 (28 - 24) = 3.2
+    assert commands[4].accel == pytest.approx(-7.8, abs=1e-12)
     assert all(math.isfinite(c.accel) for c in commands)
 
 

@@ -14,17 +14,24 @@ from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 
 from cf_common.graph_runner import (GraphOptions, cpu_seconds, executable,  # noqa: E402
                                     params_document, run_graph)
-from cf_common.qos import CONTROL_QOS, FIGURES_TOPIC  # noqa: E402
-from cf_msgs.msg import AccelCommand, VehicleState  # noqa: E402
+from cf_common.qos import (CONTROL_QOS, FIGURES_TOPIC, SNAPSHOT_QOS,  # noqa: E402
+                           SNAPSHOT_TOPIC)
+from cf_msgs.msg import AccelCommand, TrafficSnapshot, VehicleState  # noqa: E402
 from cf_harness.experiment import make_experiment, run_direct  # noqa: E402
-from test_graph import (FIGURE_KEYS, exit_codes_after_sigint, read_bag, start,  # noqa: E402
-                        start_long_platoon, stop_all, wait_for_message, wait_for_sim_time)
+from test_graph import (FIGURE_KEYS, PATIENT_S, exit_codes_after_sigint, read_bag,  # noqa: E402
+                        start, start_long_platoon, stop_all, wait_for_message)
 
 
 class FakeController:
-    """A real DDS peer on av_0's topics whose answers a test scripts step by step."""
+    """A real DDS peer on av_0's topics whose answers a test scripts step by step.
 
-    def __init__(self, answer):
+    ``answer(fake, step)`` runs for each of av_0's states; ``on_snapshot(fake, snapshot)``,
+    if given, for each ``/traffic/snapshot``. Nothing here reads the clock: a fault is tied
+    to a step (an answer held back until the next state, a message sent on seeing the last
+    snapshot), never to a delay, so what the bridge sees does not depend on the load.
+    """
+
+    def __init__(self, answer, on_snapshot=None):
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
         self.node = rclpy.create_node("controller_av_0", context=self.context)
@@ -32,10 +39,13 @@ class FakeController:
                                                     CONTROL_QOS)
         self.node.create_subscription(VehicleState, "/vehicles/av_0/state", self.on_state,
                                       CONTROL_QOS)
+        if on_snapshot is not None:
+            self.node.create_subscription(TrafficSnapshot, SNAPSHOT_TOPIC,
+                                          lambda message: on_snapshot(self, message),
+                                          SNAPSHOT_QOS)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.answer = answer
-        self.delayed = []
         self.episode_id = 0  # the bridge's, from its states
 
     def send(self, step, accel, vehicle="av_0", episode_id=None):
@@ -47,14 +57,10 @@ class FakeController:
         self.episode_id = message.episode_id
         self.answer(self, message.step)
 
-    def spin_until(self, process, timeout=120.0):
+    def spin_until(self, process, timeout=240.0):
         deadline = time.monotonic() + timeout
         while process.poll() is None and time.monotonic() < deadline:
             self.executor.spin_once(timeout_sec=0.01)
-            now = time.monotonic()
-            for item in [d for d in self.delayed if d[0] <= now]:
-                self.delayed.remove(item)
-                self.send(*item[1:])
 
     def close(self):
         self.node.destroy_node()
@@ -78,11 +84,11 @@ def graph_without_controllers(tmp_path, steps, timeout):
     return common, log, recorder, summary, bag
 
 
-def run_with_fake_controller(tmp_path, steps, timeout, answer):
+def run_with_fake_controller(tmp_path, steps, timeout, answer, on_snapshot=None):
     """Recorder and bridge in processes, av_0 answered by ``answer``; (summary, bag)."""
     common, log, recorder, summary_path, bag = graph_without_controllers(tmp_path, steps,
                                                                          timeout)
-    fake = FakeController(answer)
+    fake = FakeController(answer, on_snapshot)
     bridge = start([executable("cf_bridge", "bridge_node"), *common], log)
     try:
         fake.spin_until(recorder)
@@ -108,11 +114,14 @@ def test_bad_commands_are_rejected_clipped_or_discarded_and_counted(tmp_path):
             fake.send(step + 1, 0.5)              # a future step
             fake.send(step - 1, 0.5)              # a past step: late
             fake.send(step, 0.125)
-    summary, bag = run_with_fake_controller(tmp_path, 100, 0.5, answer)
+    # every step gets one valid command for av_0 or a non-finite one, so the bridge never
+    # waits out its timeout: it only has to be long enough that a real answer cannot miss it
+    summary, bag = run_with_fake_controller(tmp_path, 100, PATIENT_S, answer)
     assert summary["steps_recorded"] == 100
+    # 100 steps, 20 of each kind k = step % 5 (the step -1 of kind 4 never occurs: 0 % 5 = 0)
     assert summary["rejected_commands"] == 80      # NaN, inf, wrong id, future: 20 each
-    assert summary["clipped_commands"] == 20
-    assert summary["late_commands"] == 20
+    assert summary["clipped_commands"] == 20       # 1e9
+    assert summary["late_commands"] == 20          # the past step of kind 4
     assert summary["fallback_steps"] == 40          # NaN and inf steps: SUMO drove
     assert summary["collisions"] == 0
     snapshots = read_bag(bag)["/traffic/snapshot"]
@@ -124,37 +133,59 @@ def test_bad_commands_are_rejected_clipped_or_discarded_and_counted(tmp_path):
             assert snapshot.commanded_accel[index] == (0.25 if snapshot.step % 5 == 3 else 0.125)
 
 
-def test_slow_controller_answers_are_never_applied_to_a_later_step(tmp_path):
-    slow_steps = {5, 10, 15}
+def test_a_late_answer_is_never_applied_to_a_later_step(tmp_path):
+    """av_0's controller holds back its answers to steps 5, 10 and 15 and sends each one
+    only once it has the state of the next step, so it arrives after that step closed,
+    whatever the load. The bridge waits ``command_timeout_s`` (5 s) for each, SUMO drives
+    it, and the answer, when it comes, is discarded and counted as late. Every other answer
+    leaves within milliseconds of its state: 5 s is far beyond what load can add to that."""
+    held_back = {5, 10, 15}
+    held = []
 
     def answer(fake, step):
-        value = 0.01 * step
-        if step in slow_steps:
-            fake.delayed.append((time.monotonic() + 0.3, step, value))
+        for late in held:          # the previous step's answer: it closed without it
+            fake.send(late, 0.01 * late)
+        held.clear()
+        if step in held_back:
+            held.append(step)
         else:
-            fake.send(step, value)
-    summary, bag = run_with_fake_controller(tmp_path, 400, 0.1, answer)
+            fake.send(step, 0.01 * step)
+    summary, bag = run_with_fake_controller(tmp_path, 40, 5.0, answer)
+    assert summary["steps_recorded"] == 40
     assert summary["fallback_steps"] == 3
     assert summary["late_commands"] == 3
-    for snapshot in read_bag(bag)["/traffic/snapshot"]:
+    topics = read_bag(bag)
+    for snapshot in topics["/traffic/snapshot"]:
         index = [v.vehicle_id for v in snapshot.vehicles].index("av_0")
         commanded = snapshot.commanded_accel[index]
-        if snapshot.step in slow_steps:
+        if snapshot.step in held_back:
             assert math.isnan(commanded) and snapshot.fallback[index]
+            assert snapshot.controller[index] == "sumo"
         else:
             assert commanded == pytest.approx(0.01 * snapshot.step)
+            assert not snapshot.fallback[index] and snapshot.controller[index] == "fake"
+        # the late answer to step k is counted in the snapshot of step k + 1
+        assert snapshot.late_commands == (1 if snapshot.step - 1 in held_back else 0)
+    # every answer was sent, the late ones too (in the bag, after the next step's state)
+    assert sorted(c.step for c in topics["/vehicles/av_0/cmd_accel"]) == list(range(40))
+    # the bridge's warning names the vehicle and the first step it missed
+    assert "step 5: no command from av_0 within 5.0 s" in (tmp_path / "graph.log").read_text()
 
 
 def test_a_command_arriving_after_the_last_snapshot_is_still_in_the_bag(tmp_path):
     """The last step's messages come from other writers than the snapshot and may arrive
-    after it; the recorder keeps the bag open until its topics are quiet."""
+    after it; the recorder keeps the bag open until its topics are quiet. The second answer
+    to the last step is sent when the fake sees the last snapshot: after it by construction,
+    not after a delay that the load could stretch beyond the recorder's quiet time."""
     steps = 40
 
     def answer(fake, step):
         fake.send(step, 0.1)
-        if step == steps - 1:  # a second answer, 0.1 s after the bridge's last snapshot
-            fake.delayed.append((time.monotonic() + 0.1, step, 0.2))
-    summary, bag = run_with_fake_controller(tmp_path, steps, 1.0, answer)
+
+    def on_snapshot(fake, snapshot):
+        if snapshot.step == steps - 1:
+            fake.send(steps - 1, 0.2)
+    summary, bag = run_with_fake_controller(tmp_path, steps, PATIENT_S, answer, on_snapshot)
     assert summary["steps_recorded"] == steps
     commands = [(c.step, c.accel) for c in read_bag(bag)["/vehicles/av_0/cmd_accel"]]
     assert [step for step, _ in commands] == [*range(steps), steps - 1]
@@ -171,11 +202,16 @@ def test_controllers_and_recorder_idle_and_exit_cleanly_when_the_bridge_dies(tmp
         # the recorder's running figures prove it has recorded steps before the bridge dies
         wait_for_message(FIGURES_TOPIC, String, lambda m: json.loads(m.data)["step"] >= 30)
         bridge.send_signal(signal.SIGKILL)
-        bridge.wait(timeout=10)
-        time.sleep(1.0)
-        before = [cpu_seconds(p.pid) for p in others]
-        time.sleep(2.0)
-        used = [cpu_seconds(p.pid) - b for p, b in zip(others, before)]
+        assert bridge.wait(timeout=60) == -signal.SIGKILL
+        # Idle: a 2 s window in which none of them uses 0.2 s of CPU. Whatever they do
+        # when they notice the bridge is gone may take a while on a loaded machine, so the
+        # windows are tried one after another for up to 60 s; a node that spins never has
+        # one (even a quarter of a core is 0.5 s of CPU per window).
+        deadline, used = time.monotonic() + 60.0, None
+        while used is None or (any(u >= 0.2 for u in used) and time.monotonic() < deadline):
+            before = [cpu_seconds(p.pid) for p in others]
+            time.sleep(2.0)  # the measuring window, not a wait for an event
+            used = [cpu_seconds(p.pid) - b for p, b in zip(others, before)]
         assert all(u < 0.2 for u in used), used   # waiting, not spinning
         assert all(p.poll() is None for p in others)
         codes = exit_codes_after_sigint(others)
@@ -194,7 +230,8 @@ def test_two_graphs_on_different_domains_do_not_see_each_other():
 
     def run(index):
         results[index] = run_graph(experiments[index], {},
-                                   GraphOptions(domain_id=(base + 1 + index) % 100 + 1))
+                                   GraphOptions(domain_id=(base + 1 + index) % 100 + 1,
+                                                command_timeout_s=PATIENT_S))
     threads = [threading.Thread(target=run, args=(i,)) for i in range(2)]
     for thread in threads:
         thread.start()

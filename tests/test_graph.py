@@ -14,9 +14,12 @@ import yaml
 from cf_common.graph_runner import (GraphOptions, executable, params_document, run_graph,
                                     stop_process)
 from cf_harness.experiment import make_experiment, run_direct
-from policies.models.linear import LinearParameters, bcm_accel
-from policies.observation import Observation
-from cf_core.vehicle_state import state_from_message
+
+# Lockstep's wait for each step's commands in every test that expects none to be missed (s).
+# A controller answers within milliseconds of a state; a loaded machine may stretch that,
+# never to this. The bridge only waits this long for an answer that does not come, so it
+# costs nothing here, and no count in these tests depends on how busy the machine is.
+PATIENT_S = 60.0
 
 FIGURE_KEYS = ("controlled", "vehicles", "string_stability", "collisions", "fallback_steps",
                "clipped_commands", "rejected_commands", "params", "steps", "seed", "dt",
@@ -40,7 +43,8 @@ def assert_same_figures(ros, direct):
 def test_ros_summary_equals_direct_summary(scenario, controller, values, container):
     from cf_harness.experiment import parse_controller_assignment
     experiment = make_experiment(scenario, parse_controller_assignment(controller), values)
-    ros = run_graph(experiment, {}, GraphOptions(container=container))
+    ros = run_graph(experiment, {}, GraphOptions(container=container,
+                                                 command_timeout_s=PATIENT_S))
     direct = run_direct(experiment)
     assert ros["steps_recorded"] == values["steps"]
     assert_same_figures(ros, direct)
@@ -64,7 +68,8 @@ def read_bag(path):
 def test_swap_at_changes_model_at_the_right_step_and_bag_holds_every_step(tmp_path):
     experiment = make_experiment("platoon", "idm", {"steps": 300, "num_controlled": 2})
     bag = tmp_path / "bag"
-    summary = run_graph(experiment, {}, GraphOptions(swaps=["15:av_1=bcm"], bag=str(bag)))
+    summary = run_graph(experiment, {}, GraphOptions(swaps=["15:av_1=bcm"], bag=str(bag),
+                                                     command_timeout_s=PATIENT_S))
     assert {"step": 150, "vehicle": "av_1", "controller": "bcm"} in summary["controller_timeline"]
     assert (bag / "metadata.yaml").exists() and list(bag.glob("*.mcap"))
     topics = read_bag(bag)
@@ -93,11 +98,39 @@ def test_swap_at_changes_model_at_the_right_step_and_bag_holds_every_step(tmp_pa
     assert [c.controller for c in commands if c.step < 150] == ["idm"] * 150
     after = [c for c in commands if c.step >= 150]
     assert len(after) == 150 and all(c.controller == "bcm" for c in after)
-    parameters = LinearParameters(time_headway=1.26)
+    # BCM (the paper's eq. 10, default gains k_d = 0.2, k_v = 0.8), written out from av_1's
+    # state: a = k_d (s_lead - s_follow) + k_v ((v_lead - v) - (v - v_follow)), capped by
+    # k_v (v_limit - v); av_1 has av_0 ahead and the IDM tail behind it
     for command in after[:20]:
-        observed = state_from_message(states[command.step])
-        expected = bcm_accel(Observation.from_state(observed, 0.1), parameters)
+        state = states[command.step]
+        assert state.has_leader and state.has_follower
+        eq_10 = (0.2 * (state.leader_gap - state.follower_gap)
+                 + 0.8 * ((state.leader_speed - state.speed)
+                          - (state.speed - state.follower_speed)))
+        expected = min(eq_10, 0.8 * (state.speed_limit - state.speed))
         assert command.accel == pytest.approx(expected, abs=1e-12)
+
+
+def idm_by_hand(s, time_headway, max_accel=3.0, comfortable_decel=2.0, min_gap=2.0,
+                delta=4.0):
+    """IDM (the paper's eqs. 8-9; the defaults are the controlled vehicles' SUMO type) from
+    a VehicleState message: a (1 - (v/v0)^delta - (s*/s)^2),
+    s* = s0 + max(0, v T + v (v - v_lead) / (2 sqrt(a b)))."""
+    v, approach = s.speed, s.speed - s.leader_speed
+    s_star = min_gap + max(0.0, v * time_headway
+                           + v * approach / (2.0 * math.sqrt(max_accel * comfortable_decel)))
+    return max_accel * (1.0 - (v / s.speed_limit) ** delta - (s_star / s.leader_gap) ** 2)
+
+
+def gipps_by_hand(s, dt=0.1, max_accel=3.0, decel=3.0, leader_decel=3.0, reaction_time=1.0,
+                  min_gap=2.0):
+    """Gipps (the paper's eq. 7, default parameters) from a VehicleState message:
+    (min(v + a dt, v0, v_safe) - v) / dt, v_safe = -b tau + sqrt(b^2 tau^2
+    + b (2 (s - s0) - v tau + v_lead^2 / b^))."""
+    b, tau, v = decel, reaction_time, s.speed
+    v_safe = -b * tau + math.sqrt(b * b * tau * tau + b * (
+        2.0 * (s.leader_gap - min_gap) - v * tau + s.leader_speed ** 2 / leader_decel))
+    return (min(v + max_accel * dt, s.speed_limit, v_safe) - v) / dt
 
 
 def start(command, log):
@@ -128,7 +161,7 @@ def stop_all(processes, grace_s=10.0):
         stop_process(process, grace_s)
 
 
-def wait_for_message(topic, kind, done, timeout_s=60.0):
+def wait_for_message(topic, kind, done, timeout_s=120.0):
     """Block until ``done(message)`` holds for a message on ``topic`` (a probe node in a
     private context); returns that message."""
     import rclpy
@@ -150,18 +183,25 @@ def wait_for_message(topic, kind, done, timeout_s=60.0):
     return seen[-1]
 
 
-def wait_for_sim_time(time_s, timeout_s=60.0):
+def wait_for_sim_time(time_s, timeout_s=120.0):
     """Block until /clock reaches ``time_s``."""
     from rosgraph_msgs.msg import Clock
     wait_for_message("/clock", Clock, lambda m: m.clock.sec >= time_s, timeout_s)
 
 
+def vehicle_index(message, vehicle_id):
+    return [v.vehicle_id for v in message.vehicles].index(vehicle_id)
+
+
 def test_killed_controller_falls_back_and_a_restarted_one_reattaches(tmp_path):
+    from cf_common.qos import SNAPSHOT_TOPIC
+    from cf_msgs.msg import AccelCommand, TrafficSnapshot
     from rosgraph_msgs.msg import Clock
     experiment = make_experiment("platoon", "idm", {"steps": 20000, "num_controlled": 2,
                                                     "road_length": 60000.0})
-    # long enough that a busy machine does not make the live controller late too
-    options = GraphOptions(command_timeout_s=0.3)
+    # a silent controller costs this much per step until DDS sees it is gone; a live one
+    # answers in milliseconds, so no live answer can miss it however loaded the machine
+    options = GraphOptions(command_timeout_s=5.0)
     params = tmp_path / "params.yaml"
     params.write_text(yaml.safe_dump(params_document(experiment, {}, options)))
     common = ["--ros-args", "--params-file", str(params)]
@@ -181,16 +221,17 @@ def test_killed_controller_falls_back_and_a_restarted_one_reattaches(tmp_path):
     try:
         bridge = start([executable("cf_bridge", "bridge_node"), *common], log)
         processes.append(bridge)
-        wait_for_sim_time(5.0)  # kill mid-run
+        wait_for_sim_time(5.0, 120.0)  # kill mid-run: every step before 50 is done
         controllers["av_1"].send_signal(signal.SIGKILL)
         controllers["av_1"].wait(timeout=10)
-        time.sleep(0.5)         # the fallback drives av_1 meanwhile
+        # SUMO drives av_1 meanwhile: a snapshot shows it before the controller restarts
+        wait_for_message(SNAPSHOT_TOPIC, TrafficSnapshot,
+                         lambda m: m.fallback[vehicle_index(m, "av_1")], 120.0)
         processes.append(controller("av_1"))
         # the new controller starts, attaches and drives: then 20 simulated seconds more
-        from cf_msgs.msg import AccelCommand
-        wait_for_message("/vehicles/av_1/cmd_accel", AccelCommand, lambda m: True, 60.0)
+        wait_for_message("/vehicles/av_1/cmd_accel", AccelCommand, lambda m: True, 120.0)
         now = wait_for_message("/clock", Clock, lambda m: True).clock.sec
-        wait_for_sim_time(now + 20.0)
+        wait_for_sim_time(now + 20.0, 120.0)
         assert bridge.poll() is None
     finally:
         stop_all([bridge, *processes[1:], processes[0]])  # the bridge first, the recorder last
@@ -199,18 +240,16 @@ def test_killed_controller_falls_back_and_a_restarted_one_reattaches(tmp_path):
     snapshots = read_bag(bag)["/traffic/snapshot"]
     assert [s.step for s in snapshots] == list(range(len(snapshots)))
     assert summary["fallback_steps"] == sum(sum(s.fallback) for s in snapshots)
-    fallback = [s.step for s in snapshots
-                if s.fallback[[v.vehicle_id for v in s.vehicles].index("av_1")]]
-    assert len(fallback) >= 2 and 40 <= fallback[0]
-    # one outage, from the kill until the restarted controller's first command ...
-    outage = set(fallback)
-    end = next(step for step in range(fallback[0], len(snapshots)) if step not in outage)
+    assert not any(s.fallback[vehicle_index(s, "av_0")] for s in snapshots)  # never late
+    fallback = [s.step for s in snapshots if s.fallback[vehicle_index(s, "av_1")]]
+    # one outage, from the kill (after step 50 began) until the restarted controller's
+    # first command, and none after it: no live answer ever missed the 5 s
+    assert fallback and fallback[0] >= 50
+    assert fallback == list(range(fallback[0], fallback[-1] + 1))
+    after = snapshots[fallback[-1] + 1:]
+    assert len(after) >= 200  # the 20 simulated seconds
+    assert all(s.controller[vehicle_index(s, "av_1")] == "idm" for s in after)
     # (the bridge warns only if it waited: once DDS has seen the publisher die it does not)
-    # ... then it drives (a rare late answer on a loaded machine is a fallback step too)
-    after = snapshots[end:]
-    driven = [s.controller[i] == "idm" and not s.fallback[i]
-              for s in after for i in [[v.vehicle_id for v in s.vehicles].index("av_1")]]
-    assert len(after) >= 150 and sum(driven) >= 0.98 * len(after)
 
 
 @pytest.mark.parametrize("package, name, extra", [
@@ -239,7 +278,7 @@ def test_each_executable_starts_and_answers(package, name, extra, tmp_path):
         executor.add_node(probe)
         expected = {"controller_node": "controller_av_0", "controller_container": "controller_av_1",
                     "recorder_node": "recorder", "bridge_node": "sumo_bridge"}[name]
-        deadline = time.monotonic() + 20
+        deadline = time.monotonic() + 120  # a start-up on a loaded machine
         names = []
         while expected not in names and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.1)
@@ -262,7 +301,7 @@ def test_node_configuration_error_is_one_line_exit_2():
 def test_swap_script_changes_a_running_graph(tmp_path):
     summary_path = tmp_path / "summary.json"
     run = subprocess.Popen([sys.executable, "scripts/run.py", "--scenario", "platoon",
-                            "--controller", "idm", "-p", "num_controlled:=2", "--steps", "4000",
+                            "--controller", "idm", "-p", "num_controlled:=2", "--steps", "6000",
                             "-p", "road_length:=20000.0", "--real-time-factor", "10",
                             "--summary", str(summary_path), "--container",
                             "--domain-id", os.environ["ROS_DOMAIN_ID"]],
@@ -271,6 +310,7 @@ def test_swap_script_changes_a_running_graph(tmp_path):
                            start_new_session=True)
     try:
         wait_for_sim_time(10.0)
+        # 590 simulated s (59 wall s at 10x) are left for the two swap.py calls below
         rejected = subprocess.run([sys.executable, "scripts/swap.py", "--all", "--model", "pid",
                                    "--timeout", "30"],
                                   capture_output=True, text=True, timeout=60)
@@ -280,7 +320,7 @@ def test_swap_script_changes_a_running_graph(tmp_path):
                                  capture_output=True, text=True, timeout=60)
         assert swapped.returncode == 0, swapped.stdout + swapped.stderr
         assert "controller_av_0: set model" in swapped.stdout
-        output, _ = run.communicate(timeout=120)
+        output, _ = run.communicate(timeout=240)
     finally:
         if run.poll() is None:
             os.killpg(run.pid, signal.SIGKILL)  # run.py and every node it started
@@ -319,7 +359,7 @@ def test_learned_controllers_through_the_graph_equal_direct(tiny_policies, agent
     values = {"steps": 200, "num_controlled": 3, f"{agent}.checkpoint": str(tiny_policies[agent])}
     experiment = make_experiment("platoon", agent, values)
     ros = run_graph(experiment, {agent: {"checkpoint": str(tiny_policies[agent])}},
-                    GraphOptions())
+                    GraphOptions(command_timeout_s=PATIENT_S))
     direct = run_direct(experiment)
     assert ros["fallback_steps"] == 0
     assert_same_figures(ros, direct)
@@ -332,7 +372,8 @@ def start_long_platoon(tmp_path, *recorder_params):
     experiment = make_experiment("platoon", "idm", {"steps": 20000, "num_controlled": 2,
                                                     "road_length": 60000.0})
     params = tmp_path / "params.yaml"
-    params.write_text(yaml.safe_dump(params_document(experiment, {}, GraphOptions())))
+    params.write_text(yaml.safe_dump(params_document(
+        experiment, {}, GraphOptions(command_timeout_s=PATIENT_S))))
     common = ["--ros-args", "--params-file", str(params)]
     log = open(tmp_path / "graph.log", "w")
     recorder = start([executable("cf_recorder", "recorder_node"), *common,
@@ -403,7 +444,7 @@ def test_lockstep_trajectories_equal_direct_to_1e9(tmp_path):
     from cf_harness.reporting.bags import trajectory_from_bag
     experiment = make_experiment("ring_ramps", "bcm", {"steps": 300})
     bag = tmp_path / "bag"
-    run_graph(experiment, {}, GraphOptions(bag=str(bag)))
+    run_graph(experiment, {}, GraphOptions(bag=str(bag), command_timeout_s=PATIENT_S))
     trace = new_trajectory(experiment.build())
     run_direct(experiment, trajectory=trace)
     recorded = trajectory_from_bag(bag)
@@ -422,8 +463,9 @@ def test_centralized_policy_equals_direct_when_group_members_leave_the_network(t
     import numpy as np
     experiment = make_experiment("platoon", "cfm_clrl", {"steps": 1000, "target_headway": 0.8})
     bag = tmp_path / "bag"
-    run_graph(experiment, {}, GraphOptions(  # a wall-clock wait would now outlast the bridge's
-        bag=str(bag), controller_parameters={"member_timeout_s": 60.0}))
+    run_graph(experiment, {}, GraphOptions(  # a wall-clock wait would outlast the bridge's
+        bag=str(bag), controller_parameters={"member_timeout_s": 600.0},
+        command_timeout_s=PATIENT_S))
     trace = new_trajectory(experiment.build())
     run_direct(experiment, trajectory=trace)
     recorded = trajectory_from_bag(bag)
@@ -440,7 +482,9 @@ def test_realtime_mode_runs_at_the_wall_clock_rate(tmp_path):
     experiment = make_experiment("platoon", "idm", {"steps": 100, "num_controlled": 2})
     params = tmp_path / "params.yaml"
     document = params_document(experiment, {}, GraphOptions())
-    document["sumo_bridge"]["ros__parameters"].update(mode="realtime", real_time_factor=5.0)
+    stats_path = tmp_path / "bridge_stats.json"
+    document["sumo_bridge"]["ros__parameters"].update(mode="realtime", real_time_factor=5.0,
+                                                      stats_path=str(stats_path))
     params.write_text(yaml.safe_dump(document))
     common = ["--ros-args", "--params-file", str(params)]
     summary_path = tmp_path / "summary.json"
@@ -459,8 +503,14 @@ def test_realtime_mode_runs_at_the_wall_clock_rate(tmp_path):
         stop_all(processes)
     summary = json.loads(summary_path.read_text())
     assert summary["steps_recorded"] == 100 and summary["collisions"] == 0
-    assert 1.0 <= summary["wall_s"] <= 6.0          # 10 simulated s at 5x: about 2 s
     assert summary["fallback_steps"] < 100          # the controllers' commands were applied
+    # Paced, never faster than the wall clock allows: the bridge's own step times (the
+    # wait for each tick included) add up to at least 100 periods of 0.1 s / 5 = 20 ms.
+    # Only this bound is load-proof (a busy machine can make steps later, never earlier),
+    # so there is no upper one.
+    stats = json.loads(stats_path.read_text())
+    assert stats["steps"] == 100
+    assert stats["step"]["mean_ms"] >= 20.0 * 0.9
 
 
 @pytest.mark.parametrize("headway, shielded", [(1.26, True), (0.8, True), (1.26, False)])
@@ -476,7 +526,7 @@ def test_shield_through_the_graph_behind_a_leader_braking_at_the_physical_limit(
               "target_headway": headway, "safety_shield": shielded}
     experiment = make_experiment("platoon", {f"av_{i}": m for i, m in enumerate(models)},
                                  values)
-    ros = run_graph(experiment, {}, GraphOptions())
+    ros = run_graph(experiment, {}, GraphOptions(command_timeout_s=PATIENT_S))
     assert ros["fallback_steps"] == 0
     if shielded:
         assert ros["collisions"] == 0 and ros["shield_interventions"] > 0

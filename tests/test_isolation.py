@@ -14,7 +14,8 @@ rclpy = pytest.importorskip("rclpy")
 
 from cf_common.graph_runner import GraphOptions, run_graph  # noqa: E402
 from cf_harness.experiment import make_experiment, run_direct  # noqa: E402
-from test_graph import assert_same_figures, read_bag  # noqa: E402
+from test_graph import (PATIENT_S, assert_same_figures, read_bag,  # noqa: E402
+                        wait_for_sim_time)
 
 ROOT = Path(__file__).resolve().parent.parent
 RUNS = [("idm", 2), ("bcm", 3), ("gipps", 2)]
@@ -38,7 +39,7 @@ def test_three_graphs_at_once_each_equal_their_own_direct_run(tmp_path):
     runs = []
     for index, (model, count) in enumerate(RUNS):
         arguments = ["--scenario", "ring_ramps", "--controller", model, "--steps", "400",
-                     "-p", f"num_controlled:={count}",
+                     "-p", f"num_controlled:={count}", "--command-timeout", str(PATIENT_S),
                      "--summary", str(tmp_path / f"{index}.json")]
         runs.append(run_py(*arguments, env=env))
     outputs = [run.communicate(timeout=300) for run in runs]
@@ -62,7 +63,7 @@ def test_commands_of_another_episode_are_rejected_and_counted(tmp_path):
     def answer(fake, step):
         fake.send(step, -3.0, episode_id=fake.episode_id ^ 1)  # same step, other episode
         fake.send(step, 0.01 * step)
-    summary, bag = run_with_fake_controller(tmp_path, 200, 5.0, answer)
+    summary, bag = run_with_fake_controller(tmp_path, 200, PATIENT_S, answer)
     assert summary["foreign_commands"] == 200
     assert summary["rejected_commands"] == 0 and summary["fallback_steps"] == 0
     for snapshot in read_bag(bag)["/traffic/snapshot"]:
@@ -126,16 +127,35 @@ def test_a_killed_run_py_takes_its_nodes_with_it():
     assert left == []
 
 
+@pytest.mark.parametrize("signal_number", [signal.SIGINT, signal.SIGTERM])
+def test_a_stopped_run_py_stops_every_node_it_started_before_it_exits(signal_number):
+    run = run_py("--scenario", "platoon", "--controller", "idm", "-p", "num_controlled:=2",
+                 "-p", "road_length:=20000.0", "--steps", "3000", "--real-time-factor", "1")
+    nodes = wait_for_nodes(run, 4)  # recorder, two controllers, bridge
+    run.send_signal(signal_number)
+    try:
+        _, errors = run.communicate(timeout=120)
+    finally:
+        left = [pid for pid in nodes if alive(pid)]
+        for pid in left:
+            os.kill(pid, signal.SIGKILL)
+    assert run.returncode == 130, errors
+    assert "run.py: interrupted; the graph was stopped" in errors
+    assert left == []  # gone when run.py exited, not later through PR_SET_PDEATHSIG
+
+
 def test_a_controller_that_dies_is_reported_on_the_console_and_in_the_summary(tmp_path):
     summary = tmp_path / "summary.json"
+    # on this test's domain, to see its /clock: the controller is killed while the episode
+    # runs (after 5 simulated s; the 195 left take 19.5 wall s at 10x), not after a sleep
     run = run_py("--scenario", "platoon", "--controller", "idm", "-p", "num_controlled:=2",
-                 "-p", "road_length:=20000.0", "--steps", "2000", "--real-time-factor", "20",
-                 "--summary", str(summary))
+                 "-p", "road_length:=20000.0", "--steps", "2000", "--real-time-factor", "10",
+                 "--summary", str(summary), "--domain-id", os.environ["ROS_DOMAIN_ID"])
     try:
         nodes = wait_for_nodes(run, 4)
         victim = next(pid for pid in nodes
                       if "controller_av_1" in Path(f"/proc/{pid}/cmdline").read_text())
-        time.sleep(2.0)
+        wait_for_sim_time(5.0)
         os.kill(victim, signal.SIGKILL)
         _, errors = run.communicate(timeout=120)
     finally:

@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 import torch
 
-from policies import metrics
 from policies.learning.algorithms import LearnerConfig, imitation_penalty, smoothness_penalty
 from policies.learning.networks import Actor
 from cf_harness.env import CarFollowingEnv
@@ -61,7 +60,11 @@ def test_reward_terms_by_hand():
     # back: follower closes at 4 m/s over 12 m: TTC 3 -> ln(3/4); its H = (12 + 5) / 24
     back_safety, back_efficiency = back_terms(state, 1.26)
     assert back_safety == pytest.approx(math.log(0.75), abs=1e-12)
-    assert back_efficiency == pytest.approx(metrics.efficiency_term(17 / 24, 1.26), abs=1e-12)
+    # eq. 14 at the follower's headway h = 17/24, the paper's mu and sigma (target 1.26 s)
+    h = 17 / 24
+    assert back_efficiency == pytest.approx(
+        math.exp(-(math.log(h) - 0.4226) ** 2 / (2 * 0.4365 ** 2))
+        / (math.sqrt(2 * math.pi) * h * 0.4365), abs=1e-12)
     jerk = (1.1 - 0.5) / 0.1
     comfort = -jerk ** 2 / 3600
     assert reward(state, 1.1, 0.5, 0.1, 1.26, bilateral=False) == pytest.approx(

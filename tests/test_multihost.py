@@ -10,7 +10,7 @@ import pytest
 
 from cf_common.graph_runner import GraphOptions, run_graph
 from cf_harness.experiment import make_experiment, run_direct
-from test_graph import assert_same_figures, read_bag
+from test_graph import PATIENT_S, assert_same_figures, read_bag
 
 
 def ip(*arguments: str) -> None:
@@ -49,6 +49,7 @@ def test_controllers_on_another_host_equal_the_in_process_run(two_hosts, tmp_pat
     bag = tmp_path / "bag"
     ros = run_graph(experiment, {}, GraphOptions(
         domain_id=int(os.environ["ROS_DOMAIN_ID"]), bag=str(bag), log_dir=tmp_path / "logs",
+        command_timeout_s=PATIENT_S,
         wrap={"bridge": host_a, "recorder": host_a, "controller": host_b},
         # UDP only: no shared-memory shortcut between the two "hosts" of this one machine
         environment={"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET",

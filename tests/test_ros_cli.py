@@ -16,7 +16,8 @@ from pathlib import Path
 
 import pytest
 
-from test_graph import FIGURE_KEYS, exit_codes_after_sigint
+from cf_common.qos import FIGURES_TOPIC
+from test_graph import FIGURE_KEYS, PATIENT_S, exit_codes_after_sigint, wait_for_message
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -82,6 +83,7 @@ def test_launch_ends_by_itself_with_the_summary_of_run_py(launch_file, scenario,
                                                            values, tmp_path):
     summary_path = tmp_path / "summary.json"
     arguments = [f"scenario:={scenario}", f"model:={model}", f"summary_path:={summary_path}",
+                 f"command_timeout_s:={PATIENT_S}",  # no answer can miss it, however loaded
                  *(f"{name}:={value}" for name, value in values.items())]
     code, log = launch_to_the_end(launch_file, *arguments, log=tmp_path / "launch.log")
     assert code == 0, log[-3000:]
@@ -171,7 +173,16 @@ def test_a_running_graph_through_the_cli(tmp_path):
             == "2.5"
         read_only = ros2("param", "set", "/sumo_bridge", "mode", "lockstep")
         assert "Set parameter successful" not in read_only.stdout
-        time.sleep(1.0)  # a few more simulated seconds with bcm
+        # bcm drives av_1 (not the realtime fallback) and the recorder has that step: an
+        # event, not a sleep, so a loaded machine only makes it come later
+        from cf_common.qos import SNAPSHOT_TOPIC
+        from cf_msgs.msg import TrafficSnapshot
+        from std_msgs.msg import String
+        driven = wait_for_message(SNAPSHOT_TOPIC, TrafficSnapshot, lambda m: any(
+            v.vehicle_id == "av_1" and m.controller[i] == "bcm" and not m.fallback[i]
+            for i, v in enumerate(m.vehicles)), 120.0)
+        wait_for_message(FIGURES_TOPIC, String,
+                         lambda m: json.loads(m.data)["step"] > driven.step, 120.0)
     finally:
         process.send_signal(signal.SIGINT)
         try:

@@ -1,5 +1,6 @@
 """scripts/run.py: a summary with the documented schema; bad input -> one line, exit 2."""
 import json
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -42,11 +43,72 @@ def test_direct_platoon_summary(tmp_path):
     assert set(summary["string_stability"]) >= {"head_to_tail", "worst_pairwise"}
 
 
+def direct_figures(tmp_path, name, *args):
+    """The figures of a --direct 4-vehicle bcm platoon of 300 steps, seed 3."""
+    path = tmp_path / f"{name}.json"
+    result = run("--direct", "--scenario", "platoon", "--controller", "bcm", "--steps", "300",
+                 "--seed", "3", "-p", "num_controlled:=4", "--summary", str(path), *args)
+    assert result.returncode == 0, result.stderr
+    summary = json.loads(path.read_text())
+    return summary["controlled"], summary["vehicles"], summary["string_stability"]
+
+
+def test_params_file_values_drive_the_run(tmp_path):
+    """Not only echoed: each value of the file changes the run, as the same value given
+    with -p does."""
+    def params(text):
+        path = tmp_path / f"params{len(list(tmp_path.glob('params*')))}.yaml"
+        path.write_text(text)
+        return str(path)
+    both = direct_figures(tmp_path, "both", "--params-file",
+                          params("leader_start_time: 5.0\nbcm:\n  gap_gain: 0.3\n"))
+    same_by_p = direct_figures(tmp_path, "by_p", "-p", "leader_start_time:=5.0",
+                               "-p", "bcm.gap_gain:=0.3")
+    default_gain = direct_figures(tmp_path, "gain", "--params-file",
+                                  params("leader_start_time: 5.0\n"))
+    default_start = direct_figures(tmp_path, "start", "--params-file",
+                                   params("bcm:\n  gap_gain: 0.3\n"))
+    assert both == same_by_p
+    assert both[0] != default_gain[0]    # k_d 0.3 instead of 0.2 drives differently
+    # the bang-bang leader starts at 5 s instead of 30 s (= the end of these 300 steps), so
+    # only with it do the followers see a perturbation: their speeds vary
+    assert both[2] != default_start[2] and both[0] != default_start[0]
+
+
 def test_per_vehicle_controller_mapping(tmp_path):
-    result = run("--direct", "--scenario", "platoon", "--controller", "av_0=bcm,av_1=gipps",
-                 "-p", "num_controlled:=2", "--steps", "50")
+    """av_0=bcm,av_1=gipps: av_1's recorded commands are Gipps's (the paper's eq. 7 written
+    out in test_graph.gipps_by_hand) for the state it was sent, and not IDM's."""
+    pytest.importorskip("rclpy")
+    from test_graph import PATIENT_S, gipps_by_hand, idm_by_hand, read_bag
+    bag, summary_path = tmp_path / "bag", tmp_path / "summary.json"
+    result = run("--scenario", "platoon", "--controller", "av_0=bcm,av_1=gipps",
+                 "-p", "num_controlled:=2", "--steps", "50", "--bag", str(bag),
+                 "--command-timeout", str(PATIENT_S), "--summary", str(summary_path))
     assert result.returncode == 0, result.stderr
     assert "av_0=bcm,av_1=gipps" in result.stdout
+    summary = json.loads(summary_path.read_text())
+    assert summary["fallback_steps"] == 0
+    topics = read_bag(bag)
+    states = {m.step: m for m in topics["/vehicles/av_1/state"]}
+    commands = topics["/vehicles/av_1/cmd_accel"]
+    assert [c.step for c in commands] == list(range(50))
+    assert {c.controller for c in commands} == {"gipps"}
+    assert {c.controller for c in topics["/vehicles/av_0/cmd_accel"]} == {"bcm"}
+    # step 0 by hand: gap 30 m, av_1 and its leader av_0 at 20 m/s, limit 30 m/s; Gipps's
+    # defaults a = b = b^ = 3, tau = 1, s0 = 2: v_safe = -3 + sqrt(9 + 3 (2 (30 - 2) - 20
+    # + 20^2 / 3)) = -3 + sqrt(517) = 19.7377; a = (19.7377 - 20) / 0.1 = -2.623
+    first = states[0]
+    assert (first.leader_gap, first.speed, first.leader_speed, first.speed_limit) == \
+        pytest.approx((30.0, 20.0, 20.0, 30.0), abs=1e-9)
+    assert commands[0].accel == pytest.approx((-3.0 + math.sqrt(517.0) - 20.0) / 0.1,
+                                              abs=1e-9)
+    for command in commands:
+        state = states[command.step]
+        assert command.accel == pytest.approx(gipps_by_hand(state), abs=1e-9)
+    # IDM in the same state would have nearly held its speed: 3 (1 - (20/30)^4
+    # - ((2 + 20 * 1.26) / 30)^2) = -0.059
+    assert idm_by_hand(first, time_headway=1.26) == pytest.approx(-0.0587, abs=1e-3)
+    assert abs(commands[0].accel - idm_by_hand(first, time_headway=1.26)) > 2.0
 
 
 @pytest.mark.parametrize("args, message", [
