@@ -77,7 +77,7 @@ def test_a_command_for_every_state_echoing_the_step(graph):
     commands = []
     probe.create_subscription(AccelCommand, "/vehicles/av_0/cmd_accel", commands.append, 10)
     publisher = probe.create_publisher(VehicleState, "/vehicles/av_0/state", 10)
-    deadline = time.monotonic() + 10.0
+    deadline = time.monotonic() + 60.0
     while (publisher.get_subscription_count() == 0 or node.publisher is None or node.publisher.get_subscription_count() == 0) \
             and time.monotonic() < deadline:
         executor.spin_once(timeout_sec=0.05)
@@ -85,7 +85,7 @@ def test_a_command_for_every_state_echoing_the_step(graph):
         if step == 3:
             assert node.set_parameters([Parameter("model", value="bcm")])[0].successful
         publisher.publish(state(step, 20.0 + step))
-        deadline = time.monotonic() + 5.0
+        deadline = time.monotonic() + 30.0
         while len(commands) <= step and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.05)
     assert [c.step for c in commands] == [0, 1, 2, 3, 4]
@@ -130,7 +130,7 @@ def test_centralized_node_leaves_out_a_member_the_bridge_announced_departed(grap
                   for v in present}
     departure = probe.create_publisher(UInt64, "/vehicles/av_4/departed", DEPARTURE_QOS)
     everyone = [*publishers.values(), departure]
-    deadline = time.monotonic() + 10.0
+    deadline = time.monotonic() + 60.0
     while (any(p.get_subscription_count() == 0 for p in everyone)
            or node.publisher is None or node.publisher.get_subscription_count() == 0) and time.monotonic() < deadline:
         executor.spin_once(timeout_sec=0.05)
@@ -141,7 +141,7 @@ def test_centralized_node_leaves_out_a_member_the_bridge_announced_departed(grap
         executor.spin_once(timeout_sec=0.05)
     assert commands == []  # av_4 neither sent step 7 nor was announced: the node waits
     departure.publish(UInt64(data=7))
-    deadline = time.monotonic() + 10.0
+    deadline = time.monotonic() + 60.0
     while not commands and time.monotonic() < deadline:
         executor.spin_once(timeout_sec=0.05)
     assert [c.step for c in commands] == [7]

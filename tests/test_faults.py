@@ -14,9 +14,9 @@ from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 
 from cf_common.graph_runner import (GraphOptions, cpu_seconds, executable,  # noqa: E402
                                     params_document, run_graph)
-from cf_common.qos import (CONTROL_QOS, FIGURES_TOPIC, SNAPSHOT_QOS,  # noqa: E402
-                           SNAPSHOT_TOPIC)
-from cf_msgs.msg import AccelCommand, TrafficSnapshot, VehicleState  # noqa: E402
+from cf_common.qos import CONTROL_QOS, FIGURES_TOPIC  # noqa: E402
+from cf_msgs.msg import AccelCommand, VehicleState  # noqa: E402
+from std_msgs.msg import String  # noqa: E402
 from cf_harness.experiment import make_experiment, run_direct  # noqa: E402
 from test_graph import (FIGURE_KEYS, PATIENT_S, exit_codes_after_sigint, read_bag,  # noqa: E402
                         start, start_long_platoon, stop_all, wait_for_message)
@@ -25,13 +25,16 @@ from test_graph import (FIGURE_KEYS, PATIENT_S, exit_codes_after_sigint, read_ba
 class FakeController:
     """A real DDS peer on av_0's topics whose answers a test scripts step by step.
 
-    ``answer(fake, step)`` runs for each of av_0's states; ``on_snapshot(fake, snapshot)``,
-    if given, for each ``/traffic/snapshot``. Nothing here reads the clock: a fault is tied
-    to a step (an answer held back until the next state, a message sent on seeing the last
-    snapshot), never to a delay, so what the bridge sees does not depend on the load.
+    ``answer(fake, step)`` runs for each of av_0's states; ``on_figures(fake, figures)``,
+    if given, for each of the recorder's running figures (a dict; its ``step`` is the last
+    snapshot the recorder has taken in). Nothing here reads the clock: a fault is tied to a
+    step (an answer held back until the next state, a message sent once the recorder has a
+    given step), never to a delay, so what the bridge sees does not depend on the load.
+    (Not ``/traffic/snapshot`` itself: the bridge starts once it has a snapshot subscriber,
+    and a fake's would let it start before the recorder has subscribed.)
     """
 
-    def __init__(self, answer, on_snapshot=None):
+    def __init__(self, answer, on_figures=None):
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
         self.node = rclpy.create_node("controller_av_0", context=self.context)
@@ -39,10 +42,10 @@ class FakeController:
                                                     CONTROL_QOS)
         self.node.create_subscription(VehicleState, "/vehicles/av_0/state", self.on_state,
                                       CONTROL_QOS)
-        if on_snapshot is not None:
-            self.node.create_subscription(TrafficSnapshot, SNAPSHOT_TOPIC,
-                                          lambda message: on_snapshot(self, message),
-                                          SNAPSHOT_QOS)
+        self.figures = None
+        if on_figures is not None:
+            self.figures = self.node.create_subscription(
+                String, FIGURES_TOPIC, lambda m: on_figures(self, json.loads(m.data)), 10)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.answer = answer
@@ -56,6 +59,13 @@ class FakeController:
     def on_state(self, message):
         self.episode_id = message.episode_id
         self.answer(self, message.step)
+
+    def wait_for_recorder(self, timeout=120.0):
+        """Until the recorder's figures reach this node (before the bridge starts)."""
+        deadline = time.monotonic() + timeout
+        while (self.figures is not None and self.figures.get_publisher_count() == 0
+               and time.monotonic() < deadline):
+            self.executor.spin_once(timeout_sec=0.05)
 
     def spin_until(self, process, timeout=240.0):
         deadline = time.monotonic() + timeout
@@ -84,11 +94,12 @@ def graph_without_controllers(tmp_path, steps, timeout):
     return common, log, recorder, summary, bag
 
 
-def run_with_fake_controller(tmp_path, steps, timeout, answer, on_snapshot=None):
+def run_with_fake_controller(tmp_path, steps, timeout, answer, on_figures=None):
     """Recorder and bridge in processes, av_0 answered by ``answer``; (summary, bag)."""
     common, log, recorder, summary_path, bag = graph_without_controllers(tmp_path, steps,
                                                                          timeout)
-    fake = FakeController(answer, on_snapshot)
+    fake = FakeController(answer, on_figures)
+    fake.wait_for_recorder()
     bridge = start([executable("cf_bridge", "bridge_node"), *common], log)
     try:
         fake.spin_until(recorder)
@@ -118,7 +129,7 @@ def test_bad_commands_are_rejected_clipped_or_discarded_and_counted(tmp_path):
     # waits out its timeout: it only has to be long enough that a real answer cannot miss it
     summary, bag = run_with_fake_controller(tmp_path, 100, PATIENT_S, answer)
     assert summary["steps_recorded"] == 100
-    # 100 steps, 20 of each kind k = step % 5 (the step -1 of kind 4 never occurs: 0 % 5 = 0)
+    # 100 steps, 20 of each kind k = step % 5 (kind 4: steps 4, 9, ..., 99, none before 0)
     assert summary["rejected_commands"] == 80      # NaN, inf, wrong id, future: 20 each
     assert summary["clipped_commands"] == 20       # 1e9
     assert summary["late_commands"] == 20          # the past step of kind 4
@@ -175,17 +186,18 @@ def test_a_late_answer_is_never_applied_to_a_later_step(tmp_path):
 def test_a_command_arriving_after_the_last_snapshot_is_still_in_the_bag(tmp_path):
     """The last step's messages come from other writers than the snapshot and may arrive
     after it; the recorder keeps the bag open until its topics are quiet. The second answer
-    to the last step is sent when the fake sees the last snapshot: after it by construction,
-    not after a delay that the load could stretch beyond the recorder's quiet time."""
-    steps = 40
+    to the last step (40) is sent when the recorder's running figures (published once per
+    simulated second, so also for step 40) say it has taken in the last snapshot: after it
+    by construction, not after a delay that the load could stretch."""
+    steps = 41
 
     def answer(fake, step):
         fake.send(step, 0.1)
 
-    def on_snapshot(fake, snapshot):
-        if snapshot.step == steps - 1:
+    def on_figures(fake, figures):
+        if figures["step"] == steps - 1:
             fake.send(steps - 1, 0.2)
-    summary, bag = run_with_fake_controller(tmp_path, steps, PATIENT_S, answer, on_snapshot)
+    summary, bag = run_with_fake_controller(tmp_path, steps, PATIENT_S, answer, on_figures)
     assert summary["steps_recorded"] == steps
     commands = [(c.step, c.accel) for c in read_bag(bag)["/vehicles/av_0/cmd_accel"]]
     assert [step for step, _ in commands] == [*range(steps), steps - 1]
@@ -198,7 +210,6 @@ def test_controllers_and_recorder_idle_and_exit_cleanly_when_the_bridge_dies(tmp
     others = [recorder, *controllers]
     bridge = start(bridge_command, log)
     try:
-        from std_msgs.msg import String
         # the recorder's running figures prove it has recorded steps before the bridge dies
         wait_for_message(FIGURES_TOPIC, String, lambda m: json.loads(m.data)["step"] >= 30)
         bridge.send_signal(signal.SIGKILL)
@@ -223,20 +234,20 @@ def test_controllers_and_recorder_idle_and_exit_cleanly_when_the_bridge_dies(tmp
 
 
 def test_two_graphs_on_different_domains_do_not_see_each_other():
-    base = int(os.environ["ROS_DOMAIN_ID"])
     experiments = [make_experiment("platoon", model, {"steps": 300, "num_controlled": 2})
                    for model in ("idm", "bcm")]
     results = [None, None]
 
-    def run(index):
+    def run(index):  # each graph on a domain reserved for it (domain_coordinator)
         results[index] = run_graph(experiments[index], {},
-                                   GraphOptions(domain_id=(base + 1 + index) % 100 + 1,
-                                                command_timeout_s=PATIENT_S))
+                                   GraphOptions(command_timeout_s=PATIENT_S))
     threads = [threading.Thread(target=run, args=(i,)) for i in range(2)]
     for thread in threads:
         thread.start()
     for thread in threads:
         thread.join(timeout=300)
+    assert results[0]["ros_domain_id"] != results[1]["ros_domain_id"]
+    assert str(results[0]["ros_domain_id"]) != os.environ["ROS_DOMAIN_ID"]
     for experiment, ros in zip(experiments, results):
         direct = run_direct(experiment)
         assert ros["fallback_steps"] == 0 and ros["rejected_commands"] == 0

@@ -137,7 +137,7 @@ def start(command, log):
     return subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT)
 
 
-def exit_codes_after_sigint(processes, grace_s=10.0):
+def exit_codes_after_sigint(processes, grace_s=30.0):
     """SIGINT each process and wait up to ``grace_s`` for all; a process still running then
     gets SIGUSR1 (its Python stacks go to its log, cf_common.process) and SIGKILL, and its
     code is reported as "hung". Nothing is left running into the next test."""

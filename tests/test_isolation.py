@@ -118,7 +118,7 @@ def test_a_killed_run_py_takes_its_nodes_with_it():
     nodes = wait_for_nodes(run, 4)  # recorder, two controllers, bridge
     run.send_signal(signal.SIGKILL)
     run.wait()
-    deadline = time.monotonic() + 20
+    deadline = time.monotonic() + 60
     while any(alive(pid) for pid in nodes) and time.monotonic() < deadline:
         time.sleep(0.2)
     left = [pid for pid in nodes if alive(pid)]

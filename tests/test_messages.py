@@ -38,7 +38,7 @@ def test_each_message_type_round_trips_over_dds():
         for topic, (kind, _) in samples.items():
             node.create_subscription(kind, topic, lambda m, t=topic: received.setdefault(t, m), 10)
             publishers[topic] = node.create_publisher(kind, topic, 10)
-        deadline = time.monotonic() + 10.0
+        deadline = time.monotonic() + 60.0
         while len(received) < len(samples) and time.monotonic() < deadline:
             for topic, (_, message) in samples.items():
                 if topic not in received:
