@@ -391,15 +391,20 @@ def test_interrupted_recorder_closes_bag_and_summary(tmp_path, signal_number):
         tmp_path, f"summary_path:={summary_path}", f"bag_path:={bag}")
     processes = [recorder, *controllers]
     try:
+        from std_msgs.msg import String
+
+        from cf_common.qos import FIGURES_TOPIC
         processes.append(start(bridge, log))
-        wait_for_sim_time(5.0)
+        # the recorder's own figures, not /clock: the recorder may be some steps behind
+        # the bridge (a snapshot is published after the next step's states, and read later)
+        wait_for_message(FIGURES_TOPIC, String, lambda m: json.loads(m.data)["step"] >= 50)
         recorder.send_signal(signal_number)
         assert recorder.wait(timeout=30) == 0
     finally:
         stop_all(processes)
     summary = json.loads(summary_path.read_text())
     recorded = summary["steps_recorded"]
-    assert 50 <= recorded < 20000
+    assert 51 <= recorded < 20000   # it had step 50 when it was interrupted
     assert summary["controlled"]["samples"] == 2 * recorded
     snapshots = read_bag(bag)["/traffic/snapshot"]
     assert [s.step for s in snapshots] == list(range(recorded))

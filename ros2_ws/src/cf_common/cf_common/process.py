@@ -22,8 +22,9 @@ def default_discovery() -> None:
 def run_node(make_and_spin: Callable[[], None], name: str, own_signals: bool = False) -> int:
     """init, run, and always shut down; a configuration error is one line and exit 2.
 
-    ``own_signals``: rclpy installs no signal handlers; the node handles SIGINT/SIGTERM
-    itself (to stop between callbacks rather than inside one).
+    ``own_signals``: rclpy installs no signal handlers; SIGINT/SIGTERM raise
+    KeyboardInterrupt from before the node is made (``interrupt_on_signals``), and a node
+    may then install its own (to stop between callbacks rather than inside one).
     ``CF_PROFILE_DIR`` in the environment: the node runs under cProfile and writes
     ``NAME-PID.prof`` there when it ends (``scripts/bench.py --profile`` reads them).
     SIGUSR1 prints every thread's Python stack to stderr, so a node that hangs can be
@@ -43,6 +44,11 @@ def run_node(make_and_spin: Callable[[], None], name: str, own_signals: bool = F
         profiler = cProfile.Profile()
         profiler.enable()
     try:
+        if own_signals:
+            # before the node exists: one that inherited SIGINT as ignored (a background job
+            # of a non-interactive shell) would otherwise lose a SIGINT sent once it shows in
+            # the graph and before it spins (seen under load: a controller never stopped)
+            interrupt_on_signals()
         make_and_spin()
         return 0
     except ParameterError as error:
