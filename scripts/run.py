@@ -79,6 +79,9 @@ def _terminate(signum: int, frame: object) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    # SIGINT too, explicitly: started in the background of a non-interactive shell it is
+    # inherited as ignored, and Python then installs no KeyboardInterrupt handler
+    signal.signal(signal.SIGINT, _terminate)
     signal.signal(signal.SIGTERM, _terminate)
     args = arguments(argv)
     try:
