@@ -22,7 +22,21 @@ from test_graph import (FIGURE_KEYS, PATIENT_S, exit_codes_after_sigint, read_ba
                         start, start_long_platoon, stop_all, wait_for_message)
 
 
-class FakeController:
+class DdsPeer:
+    """A test's own DDS participant (``context``, ``node``, ``executor``): spins until a
+    graph process ends, then closes its context."""
+
+    def spin_until(self, process, timeout=300.0):
+        deadline = time.monotonic() + timeout
+        while process.poll() is None and time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def close(self):
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.context)
+
+
+class FakeController(DdsPeer):
     """A real DDS peer on av_0's topics whose answers a test scripts step by step.
 
     ``answer(fake, step)`` runs for each of av_0's states; ``on_figures(fake, figures)``,
@@ -67,14 +81,6 @@ class FakeController:
                and time.monotonic() < deadline):
             self.executor.spin_once(timeout_sec=0.05)
 
-    def spin_until(self, process, timeout=240.0):
-        deadline = time.monotonic() + timeout
-        while process.poll() is None and time.monotonic() < deadline:
-            self.executor.spin_once(timeout_sec=0.01)
-
-    def close(self):
-        self.node.destroy_node()
-        rclpy.shutdown(context=self.context)
 
 
 EPISODE = 4242

@@ -29,6 +29,7 @@ from cf_common.input_checks import (MALFORMED, NON_FINITE, OUT_OF_RANGE,  # noqa
                                     WRONG_VEHICLE, DroppedInputs, snapshot_problem,
                                     state_problem)
 from cf_core.vehicle_state import VehicleState  # noqa: E402
+from test_faults import DdsPeer  # noqa: E402
 
 EPISODE = 777
 
@@ -481,7 +482,7 @@ def test_every_hostile_payload_is_of_the_kind_the_expectation_assumes():
                         assert snapshot_problem(message, 0.1, STEPS, 20) is not None
 
 
-class HostilePeer:
+class HostilePeer(DdsPeer):
     """av_0's controller (IDM, or the ``bad`` value at a step) and, from step 1 on, a
     publisher on every topic a node of the graph subscribes to, sending one hostile message
     (``items``, in order) on each state from FIRST_INJECTION on, before answering it."""
@@ -572,14 +573,6 @@ class HostilePeer:
         self.command_publisher.publish(encode_command(Command(
             sec, nanosec, step, EPISODE, "av_0", accel, "peer", False)))
 
-    def spin_until(self, process, timeout=300.0):
-        deadline = time.monotonic() + timeout
-        while process.poll() is None and time.monotonic() < deadline:
-            self.executor.spin_once(timeout_sec=0.01)
-
-    def close(self):
-        self.node.destroy_node()
-        rclpy.shutdown(context=self.context)
 
 
 def run_graph_under_fire(folder, items, bad):
