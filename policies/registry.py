@@ -15,6 +15,8 @@ from cf_core.parameters import ParameterError, from_values, specs
 from cf_core.vehicle_state import VehicleState
 
 SUMO_MODEL = "sumo"
+# the paper's classical car-following models (the learned ones: policies.models.rl.LEARNED_MODELS)
+CLASSICAL_MODELS = ("idm", "gipps", "bcm", "cfm")
 
 
 @dataclass(frozen=True)

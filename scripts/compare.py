@@ -19,10 +19,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from cf_harness.experiment import make_experiment, run_direct, split_values
 from cf_harness.parallel import run_all
 from policies.models.rl import shipped_models
+from policies.registry import CLASSICAL_MODELS, SUMO_MODEL
 from cf_harness.run_options import parse_assignments
 from cf_core.parameters import ParameterError
 
-CLASSICAL = ("idm", "gipps", "bcm", "cfm", "sumo")
+CLASSICAL = (*CLASSICAL_MODELS, SUMO_MODEL)
 
 
 def available_models(target_headway: float) -> list[str]:

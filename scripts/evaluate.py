@@ -24,6 +24,7 @@ import numpy as np
 
 from cf_harness.experiment import make_experiment, new_trajectory, run_direct, split_values
 from cf_harness.parallel import run_all
+from policies.registry import CLASSICAL_MODELS
 from policies.models.rl import LEARNED_MODELS, shipped_models
 from cf_harness.reporting import figures
 from cf_harness.reporting.tables import aggregate, markdown
@@ -32,7 +33,6 @@ from policies.trajectory import Trajectory
 from cf_core.parameters import ParameterError
 
 ROOT = Path(__file__).resolve().parent.parent
-CLASSICAL = ("idm", "gipps", "bcm", "cfm")
 
 
 @dataclass(frozen=True)
@@ -72,7 +72,7 @@ def models_for(headway: float, wanted: list[str] | None) -> list[str]:
     """The wanted models (default all), the learned ones only where a checkpoint exists."""
     available = shipped_models(headway)
     out = []
-    for name in wanted or [*CLASSICAL, *LEARNED_MODELS]:
+    for name in wanted or [*CLASSICAL_MODELS, *LEARNED_MODELS]:
         if name in LEARNED_MODELS and name not in available:
             print(f"evaluate.py: skipping {name}: no checkpoint for {headway} s",
                   file=sys.stderr)

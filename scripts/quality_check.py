@@ -27,10 +27,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from cf_harness.experiment import make_experiment, run_direct
 from policies.inference.policy import load_policy
+from policies.registry import CLASSICAL_MODELS
 from policies.models.rl import LEARNED_MODELS, shipped_models
 from cf_core.parameters import ParameterError
 
-CLASSICAL = ("idm", "gipps", "bcm", "cfm")
 CASES = (("ring_ramps", 1.26, {}), ("platoon", 1.26, {"leader_profile": "bangbang"}),
          ("platoon", 0.8, {"leader_profile": "bangbang"}))
 
@@ -84,7 +84,7 @@ def main() -> int:
         results = {}
         learned = sorted({*shipped_models(headway), *(a for a, h in candidates if h == headway)},
                          key=LEARNED_MODELS.index)
-        for model in (*CLASSICAL, *learned):
+        for model in (*CLASSICAL_MODELS, *learned):
             own = ({f"{model}.checkpoint": candidates[(model, headway)]}
                    if (model, headway) in candidates else {})
             results[model] = figures(run_direct(make_experiment(scenario, model,
@@ -106,7 +106,7 @@ def main() -> int:
             continue
         tag = f"{scenario} {headway}"
         checks.append((f"{tag}: bcm_dlrl has zero collisions", dl["collisions"] == 0))
-        best_jerk = min(results[m]["jerk"] for m in CLASSICAL)
+        best_jerk = min(results[m]["jerk"] for m in CLASSICAL_MODELS)
         checks.append((f"{tag}: bcm_dlrl jerk {fmt(dl['jerk'])} below every classical "
                        f"(best {fmt(best_jerk)})", dl["jerk"] < best_jerk))
         if scenario == "ring_ramps":

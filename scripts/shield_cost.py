@@ -24,9 +24,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from cf_harness.experiment import make_experiment, run_direct
 from cf_harness.reporting.documents import replace_generated
+from policies.registry import CLASSICAL_MODELS
 from policies.models.rl import shipped_models
 
-CLASSICAL = ("idm", "gipps", "bcm", "cfm")
 NORMAL = (("ring_ramps closed loop", "ring_ramps", 1.26, {}),
           ("bang-bang platoon", "platoon", 1.26, {"leader_profile": "bangbang"}),
           ("bang-bang platoon", "platoon", 0.8, {"leader_profile": "bangbang"}))
@@ -50,7 +50,7 @@ def cost_table(steps: int) -> list[str]:
              "interventions (share of commands) | collisions off → on |",
              "|---|---|---|---|---|---|---|"]
     for label, scenario, headway, extra in NORMAL:
-        for model in (*CLASSICAL, *shipped_models(headway)):
+        for model in (*CLASSICAL_MODELS, *shipped_models(headway)):
             off, on = pair(scenario, model, {"steps": steps, "target_headway": headway,
                                              **extra})
             a, b = off["controlled"], on["controlled"]
@@ -68,7 +68,7 @@ def braking_table() -> list[str]:
              "headway s on | collisions on, leader assumed at 6 m/s² |",
              "|---|---|---|---|---|---|---|"]
     for headway in (1.26, 0.8):
-        for model in (*CLASSICAL, *shipped_models(headway)):
+        for model in (*CLASSICAL_MODELS, *shipped_models(headway)):
             values = {**HARD_BRAKING, "target_headway": headway}
             off, on = pair("platoon", model, values)
             optimistic = run_direct(make_experiment("platoon", model, {
