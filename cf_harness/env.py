@@ -51,6 +51,11 @@ class CarFollowingEnv(gymnasium.Env):
             -np.inf, np.inf, shape=(len(self.ids), self.spec_.size), dtype=np.float64)
         self._states: dict = {}
 
+    @property
+    def states(self) -> dict:
+        """Every vehicle's state now (``VehicleState`` by id)."""
+        return self._states
+
     def observations(self) -> list[Observation]:
         """Each controllable vehicle's observation now (what a classical controller reads)."""
         return [Observation.from_state(self._states[v], self.dt) for v in self.ids]
@@ -88,7 +93,7 @@ class CarFollowingEnv(gymnasium.Env):
         terminated = bool(outcome.collisions)
         truncated = self.world.done and not terminated
         info = {"agent_rewards": rewards, "collisions": outcome.collisions,
-                "step": self.world.step_index}
+                "step": self.world.step_index, "applied": outcome.applied}
         return self._observe(), float(rewards.sum()), terminated, truncated, info
 
     def close(self) -> None:

@@ -45,6 +45,9 @@ MODELS: dict[str, ModelSpec] = {
                           RLParameters, None, learned=True),
     "bcm_dlrl": ModelSpec("bcm_dlrl", "bilateral deep-RL, decentralized shared policy "
                           "(eq. 17; the paper's method)", RLParameters, None, learned=True),
+    "cfm_dlrl": ModelSpec("cfm_dlrl", "unilateral deep-RL, decentralized shared policy "
+                          "(eq. 16; bcm_dlrl's ablation without the follower)", RLParameters,
+                          None, learned=True),
 }
 
 

@@ -27,7 +27,9 @@ from cf_harness.parallel import run_all
 from policies.registry import CLASSICAL_MODELS
 from policies.models.rl import LEARNED_MODELS, shipped_models
 from cf_harness.reporting import figures
-from cf_harness.reporting.tables import aggregate, markdown
+from cf_harness.protocol import TEST_SEEDS, TEST_SUITES, Case, Suite, evaluation_seeds
+from cf_harness.reporting.tables import aggregate_over_training, markdown
+from cf_harness.tuned import TUNED_CFM, seed_checkpoints, tuned_cfm_values
 from cf_harness.run_options import parse_assignments
 from policies.trajectory import Trajectory
 from cf_core.parameters import ParameterError
@@ -35,49 +37,46 @@ from cf_core.parameters import ParameterError
 ROOT = Path(__file__).resolve().parent.parent
 
 
-@dataclass(frozen=True)
-class Case:
-    scenario: str
-    values: dict
-    label: str = ""
+SUITES = TEST_SUITES
 
 
 @dataclass(frozen=True)
-class Suite:
-    description: str
-    cases: tuple[Case, ...]
-    target_headway: float
-    platoon: bool = False
-    waves: bool = False
-    extra: dict = field(default_factory=dict)
+class Entry:
+    """One row's controller: a registry model, its parameters, and (a learned agent's)
+    training seed, whose checkpoint it drives."""
+
+    label: str
+    model: str
+    values: dict = field(default_factory=dict)
+    training_seed: int | None = None
 
 
-SUITES = {
-    "closed_loop": Suite("ring_ramps closed loop (paper Table II, Figs. 3-5)",
-                         (Case("ring_ramps", {"target_headway": 1.26}),), 1.26),
-    "perturbation": Suite("bang-bang platoon, target headway 1.26 s (Table III, Fig. 6)",
-                          (Case("platoon", {"target_headway": 1.26,
-                                            "leader_profile": "bangbang"}),), 1.26, platoon=True),
-    "perturbation_080": Suite("bang-bang platoon, target headway 0.8 s (Table IV)",
-                              (Case("platoon", {"target_headway": 0.8,
-                                                "leader_profile": "bangbang"}),), 0.8,
-                              platoon=True),
-    "ring_waves": Suite("ring stop-and-go benchmark with 1 and 4 controlled vehicles",
-                        (Case("ring", {"num_controlled": 1}, "1 AV"),
-                         Case("ring", {"num_controlled": 4}, "4 AVs")), 1.26, waves=True),
-}
-
-
-def models_for(headway: float, wanted: list[str] | None) -> list[str]:
-    """The wanted models (default all), the learned ones only where a checkpoint exists."""
+def entries_for(headway: float, wanted: list[str] | None) -> list[Entry]:
+    """The rows of a suite: the wanted models (default all); the tuned CFM where
+    ``scripts/tune_cfm.py`` has written its gains; a learned agent once per training seed
+    where seed checkpoints exist, else its shipped checkpoint, else skipped."""
     available = shipped_models(headway)
     out = []
-    for name in wanted or [*CLASSICAL_MODELS, *LEARNED_MODELS]:
-        if name in LEARNED_MODELS and name not in available:
+    for name in wanted or [*CLASSICAL_MODELS, TUNED_CFM, *LEARNED_MODELS]:
+        if name == TUNED_CFM:
+            gains = tuned_cfm_values(headway)
+            if gains is not None:
+                out.append(Entry(TUNED_CFM, "cfm", {f"cfm.{k}": v for k, v in gains.items()}))
+            elif wanted:
+                raise ParameterError(f"no tuned CFM for {headway} s: run scripts/tune_cfm.py")
+            continue
+        if name not in LEARNED_MODELS:
+            out.append(Entry(name, name))
+            continue
+        seeds = seed_checkpoints(name, headway)
+        if seeds:
+            out += [Entry(name, name, {f"{name}.checkpoint": str(path)}, seed)
+                    for seed, path in seeds.items()]
+        elif name in available:
+            out.append(Entry(name, name))
+        else:
             print(f"evaluate.py: skipping {name}: no checkpoint for {headway} s",
                   file=sys.stderr)
-            continue
-        out.append(name)
     return out
 
 
@@ -88,13 +87,15 @@ def speed_spread_mean(trace: Trajectory) -> float:
     return float(np.nanmean(np.nanstd(half, axis=1)))
 
 
-def run_one(suite: Suite, case: Case, model: str, seed: int, args, folder: Path):
-    values = {**case.values, **args.values, "seed": seed}
+def run_one(suite: Suite, case: Case, entry: Entry, seed: int, args, folder: Path):
+    values = {**case.values, **args.values, **entry.values, "seed": seed}
     if args.steps:
         values["steps"] = args.steps
-    experiment = make_experiment(case.scenario, model, values)
-    label = f"{model}" + (f" ({case.label})" if case.label else "")
-    stem = f"{model}{('-' + case.label.replace(' ', '')) if case.label else ''}-seed{seed}"
+    experiment = make_experiment(case.scenario, entry.model, values)
+    label = entry.label + (f" ({case.label})" if case.label else "")
+    trained = "" if entry.training_seed is None else f"-train{entry.training_seed}"
+    stem = (f"{entry.label.replace(' ', '_').replace('(', '').replace(')', '')}{trained}"
+            f"{('-' + case.label.replace(' ', '')) if case.label else ''}-seed{seed}")
     if args.direct:
         built = experiment.build()
         trace = new_trajectory(built)
@@ -120,6 +121,11 @@ def run_one(suite: Suite, case: Case, model: str, seed: int, args, folder: Path)
     return label, summary, trace
 
 
+def first_run(groups: dict[int | None, list[dict]]) -> dict:
+    """The summary on the first test seed (of training seed 0, for a learned agent)."""
+    return groups[min(groups, key=lambda seed: -1 if seed is None else seed)][0]
+
+
 def commit() -> str:
     result = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT,
                             capture_output=True, text=True)
@@ -130,25 +136,33 @@ def evaluate_suite(name: str, args) -> Path:
     suite = SUITES[name]
     folder = Path(args.out) / name
     folder.mkdir(parents=True, exist_ok=True)
-    models = models_for(suite.target_headway, args.models)
-    runs: dict[str, list[dict]] = {}
+    entries = entries_for(suite.target_headway, args.models)
+    seeds = evaluation_seeds(args.seeds)
+    # label -> training seed (None: not learned) -> that controller's summaries over seeds
+    runs: dict[str, dict[int | None, list[dict]]] = {}
     traces: dict[str, Trajectory] = {}
-    calls = [(suite, case, model, seed, args, folder)
-             for case in suite.cases for model in models for seed in range(args.seeds)]
-    for done, ((_, _, _, seed, _, _), (label, summary, trace)) in enumerate(
+    calls = [(suite, case, entry, seed, args, folder)
+             for case in suite.cases for entry in entries for seed in seeds]
+    for done, ((_, _, entry, seed, _, _), (label, summary, trace)) in enumerate(
             zip(calls, run_all(run_one, calls, args.jobs)), start=1):
-        runs.setdefault(label, []).append(summary)
-        if seed == 0:
+        runs.setdefault(label, {}).setdefault(entry.training_seed, []).append(summary)
+        if seed == seeds[0] and entry.training_seed in (None, 0):
             traces[label] = trace
-        print(f"{name} [{done}/{len(calls)}]: {label} seed {seed}: collisions "
+        trained = "" if entry.training_seed is None else f" (trained with seed {entry.training_seed})"
+        print(f"{name} [{done}/{len(calls)}]: {label}{trained} seed {seed}: collisions "
               f"{summary['collisions']}, headway {summary['controlled']['headway_mean_s']}",
               file=sys.stderr, flush=True)
-    table = {label: aggregate(summaries) for label, summaries in runs.items()}
+    table = {label: aggregate_over_training(list(groups.values()))
+             for label, groups in runs.items()}
     command = "scripts/evaluate.py " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     header = (f"## {name}: {suite.description}\n\nProduced by `{command}` at commit "
               f"{commit()}; {'in-process' if args.direct else 'through the ROS graph'}, "
-              f"{args.seeds} seed(s), mean ± std over seeds; pooled over the controlled "
-              "vehicles. TTC statistics over the steps where a vehicle closes in.")
+              f"test seeds {', '.join(map(str, seeds))}; pooled over the controlled "
+              "vehicles. A cell is the mean, ± the std over training seeds (learned agents, "
+              "one checkpoint per training seed) and in brackets the std over the test "
+              "seeds (averaged over training seeds). TTC statistics over the steps where a "
+              "vehicle closes in; string stability measured from the leader's first "
+              "perturbation.")
     (folder / "table.md").write_text(markdown(name, table, header))
     (folder / "table.json").write_text(json.dumps(
         {"suite": name, "command": command, "commit": commit(), "mode":
@@ -162,7 +176,7 @@ def evaluate_suite(name: str, args) -> Path:
         figures.accel_over_time(traces, folder / "accel_over_time.png")
     if suite.platoon:
         figures.space_time(traces, folder / "space_time.png")
-        figures.string_stability({label: runs[label][0] for label in runs},
+        figures.string_stability({label: first_run(runs[label]) for label in runs},
                                  folder / "string_stability.png")
     return folder
 
@@ -172,7 +186,8 @@ def main() -> int:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--suite", required=True, choices=[*SUITES, "all"])
     parser.add_argument("--direct", action="store_true")
-    parser.add_argument("--seeds", type=int, default=1)
+    parser.add_argument("--seeds", type=int, default=len(TEST_SEEDS),
+                        help=f"how many of the test seeds {TEST_SEEDS} (default all)")
     parser.add_argument("--steps", type=int, default=None, help="override episode length")
     parser.add_argument("--models", default=None, help="comma-separated (default: all)")
     parser.add_argument("-p", dest="params", action="append", default=[],
@@ -185,8 +200,8 @@ def main() -> int:
     try:
         args.values = parse_assignments(args.params)
         args.models = args.models.split(",") if args.models else None
-        if args.seeds < 1:
-            raise ParameterError("--seeds must be at least 1")
+        if not 1 <= args.seeds <= len(TEST_SEEDS):
+            raise ParameterError(f"--seeds must be 1 to {len(TEST_SEEDS)}")
         if args.jobs < 1:
             raise ParameterError("--jobs must be at least 1")
         for suite in ([*SUITES] if args.suite == "all" else [args.suite]):

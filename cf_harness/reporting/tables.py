@@ -57,12 +57,38 @@ def aggregate(summaries: Sequence[Mapping]) -> dict[str, dict[str, float | None]
     return out
 
 
+def aggregate_over_training(groups: Sequence[Sequence[Mapping]]) -> dict[str, dict]:
+    """Per figure: the mean over training seeds of each one's mean over test seeds, the std
+    of those means (``training_std``; None with one training seed), and the mean over
+    training seeds of the std over test seeds (``std``). ``groups``: one list of summaries
+    (over test seeds) per training seed; a controller that is not learned is one group."""
+    per_seed = [aggregate(group) for group in groups]
+    out = {}
+    for key, _ in COLUMNS:
+        figures = [f[key] for f in per_seed if f[key]["mean"] is not None]
+        if not figures:
+            out[key] = {"mean": None, "std": None, "n": 0, "training_std": None,
+                        "training_seeds": 0}
+            continue
+        means = [f["mean"] for f in figures]
+        out[key] = {"mean": float(np.mean(means)),
+                    "std": float(np.mean([f["std"] for f in figures])),
+                    "n": sum(f["n"] for f in figures),
+                    "training_std": float(np.std(means)) if len(figures) > 1 else None,
+                    "training_seeds": len(figures),
+                    "training_means": means}
+    return out
+
+
 def _cell(figure: Mapping) -> str:
     if figure["mean"] is None:
         return "-"
-    if figure["n"] > 1:
-        return f"{figure['mean']:.3f} ± {figure['std']:.3f}"
-    return f"{figure['mean']:.3f}"
+    text = f"{figure['mean']:.3f}"
+    if figure.get("training_std") is not None:
+        text += f" ± {figure['training_std']:.3f}"
+    if figure["n"] > figure.get("training_seeds", 1):
+        text += f" [{figure['std']:.3f}]"
+    return text
 
 
 def markdown(suite: str, table: Mapping[str, Mapping], header: str) -> str:

@@ -95,6 +95,7 @@ def save_resume(trainer: Trainer) -> None:
                 "updates": trainer.learner.updates, "train_seconds": trainer.train_seconds,
                 "noise": torch.as_tensor(trainer.exploration.noise.state),
                 "best_return": trainer.best_return, "best_episode": trainer.best_episode,
+                "best_tier": trainer.best_tier,
                 "rng": json.dumps(trainer.rng.bit_generator.state),
                 "torch_rng": torch.get_rng_state(),
                 "imitation": json.dumps(trainer.imitation_record)}, out / "resume.pt")
@@ -120,6 +121,7 @@ def load_resume(trainer: Trainer) -> bool:
     trainer.train_seconds = float(state["train_seconds"])
     trainer.best_return = float(state.get("best_return", -float("inf")))
     trainer.best_episode = int(state.get("best_episode", 0))
+    trainer.best_tier = int(state.get("best_tier", -1))
     trainer.exploration.noise.state = state["noise"].numpy()
     trainer.rng.bit_generator.state = json.loads(state["rng"])
     torch.set_rng_state(state["torch_rng"])

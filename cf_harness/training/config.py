@@ -37,8 +37,13 @@ class TrainConfig:
     exploration_sigma: float = option(0.1, "noise scale, fraction of the action bound")
     collision_penalty: float = -100.0
     eval_every: int = option(10, "episodes between deterministic evaluations")
+    validation_steps: int = 1800    # length of each validation episode (--protocol)
     save_every: int = 10            # episodes between resumable checkpoints
     scenario_values: dict = option({}, "scenario parameter", flag="-p")
+    protocol: bool = option(
+        False, "draw every episode from the learning protocol's randomized training "
+        "distribution (cf_harness/protocol.py; --platoon-share of them sine platoons) and "
+        "evaluate and select on its validation set, instead of --scenario on one seed")
     init_from: str = option(
         "", "start from another run's networks (its folder or resume.pt; the actor is its "
         "evaluation-selected one); episodes and checkpoint selection start afresh",

@@ -14,6 +14,7 @@ import numpy as np
 
 from cf_core.leader_profiles import LeaderProfile
 from cf_harness.env import CarFollowingEnv
+from cf_harness.protocol import Case
 from cf_harness.training.config import TrainConfig
 from policies.learning.agents import AgentKind
 
@@ -27,6 +28,11 @@ def _env(config: TrainConfig, kind: AgentKind, scenario: str, values: dict) -> C
     return CarFollowingEnv(scenario, values, observation=kind.observation,
                            bilateral_reward=kind.bilateral_reward,
                            collision_penalty=config.collision_penalty, comfort=config.comfort)
+
+
+def episode_env(config: TrainConfig, kind: AgentKind, case: Case) -> CarFollowingEnv:
+    """The env of one protocol training episode (``cf_harness.protocol``)."""
+    return _env(config, kind, case.scenario, case.values)
 
 
 def make_env(config: TrainConfig, kind: AgentKind) -> CarFollowingEnv:

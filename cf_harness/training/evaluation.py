@@ -1,12 +1,15 @@
 """Deterministic evaluation of the actor, and checkpoint selection by it.
 
-Rule: an evaluation drives the deployed form of the actor (float64 NumPy, as the
+A protocol run (``--protocol``) is scored on the validation set instead
+(``cf_harness.validation``: the same rule for the tuned baselines). Otherwise: an
+evaluation drives the deployed form of the actor (float64 NumPy, as the
 controllers do) without noise on the evaluation seed. Its score is the mean per-vehicle
 reward per step on the training scenario (with platoon training: the mean of that and a
 platoon's behind the fixed ``evaluation_sine_leader``); the recorder's figures come from
 one in-process experiment. ``select`` keeps every evaluated actor and makes the highest
 score the selected ``best_policy.pt``, with ``selection_reference`` only a collision-free
-evaluation whose TTC < 4 s share is no worse than the reference model's.
+evaluation whose TTC < 4 s share is no worse than the reference model's (a protocol run:
+``cf_harness.validation.selection_key``, which falls back to collision-free ones).
 """
 from __future__ import annotations
 
@@ -17,6 +20,8 @@ from typing import TYPE_CHECKING, Any
 from cf_harness.env import CarFollowingEnv
 from cf_harness.training.checkpoints import current_policy, save_policy
 from cf_harness.training.envs import evaluation_sine_leader
+from cf_harness.validation import (FIGURES, RewardSettings, classical_actor, eligible,
+                                   policy_actor, selection_key, validation_score)
 from policies.inference.policy import LoadedPolicy
 
 if TYPE_CHECKING:
@@ -46,12 +51,42 @@ def evaluation_return(trainer: Trainer, policy: LoadedPolicy, env: CarFollowingE
             return total / trainer.config.steps
 
 
+def validation_reward(trainer: Trainer) -> RewardSettings:
+    """The reward the run trains on, in which its validation score is measured."""
+    config = trainer.config
+    return RewardSettings(trainer.kind.observation, trainer.kind.bilateral_reward,
+                          config.comfort, config.collision_penalty)
+
+
+def evaluate_on_validation(trainer: Trainer, policy: LoadedPolicy) -> dict[str, Any]:
+    """A protocol run's evaluation: the validation score and figures (and eligibility
+    against the selection reference's on the same cases)."""
+    config = trainer.config
+    if trainer.validation_cases is None:
+        trainer.validation_cases = trainer.distribution.validation_cases(
+            steps=config.validation_steps)
+    result = validation_score(trainer.validation_cases, policy_actor(policy),
+                              validation_reward(trainer))
+    row = {"eval_return": result["score"], "eval_collisions": result["collisions"],
+           **{f"eval_{name}": result[name] for name in FIGURES}}
+    if config.selection_reference:
+        if trainer.reference is None:
+            trainer.reference = {"model": config.selection_reference, **validation_score(
+                trainer.validation_cases, classical_actor(config.selection_reference),
+                validation_reward(trainer))}
+        row["eval_eligible"] = eligible(result, trainer.reference)
+    row["eval_tier"] = selection_key(result, trainer.reference)[0]
+    return row
+
+
 def evaluate(trainer: Trainer) -> dict[str, Any]:
     """Deterministic episodes with the current actor: the score and the recorder's figures."""
     from cf_harness.experiment import make_experiment, run_direct
     from policies.registry import rl_controller
     config = trainer.config
     policy = current_policy(trainer)
+    if trainer.distribution is not None:
+        return evaluate_on_validation(trainer, policy)
     score = evaluation_return(trainer, policy)
     parts = {}
     if trainer.platoon is not None:
@@ -101,7 +136,13 @@ def select(trainer: Trainer, row: dict) -> None:
     # every evaluated actor is kept (small), to study a run after the fact
     save_policy(trainer, trainer.out / "evaluated" / f"episode_{trainer.episode}.pt",
                 evaluation, trainer.command)
-    if row["eval_return"] > trainer.best_return and row.get("eval_eligible", True):
+    if "eval_tier" in row:  # a protocol run: the validation rule (selection_key)
+        better = (row["eval_tier"], row["eval_return"]) > (trainer.best_tier,
+                                                           trainer.best_return)
+    else:
+        better = row["eval_return"] > trainer.best_return and row.get("eval_eligible", True)
+    if better:
+        trainer.best_tier = row.get("eval_tier", 0)
         trainer.best_return = row["eval_return"]
         trainer.best_episode = trainer.episode
         save_policy(trainer, trainer.out / "best_policy.pt", evaluation, trainer.command)

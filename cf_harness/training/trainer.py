@@ -23,7 +23,9 @@ import torch
 from cf_harness.env import CarFollowingEnv
 from cf_harness.training import checkpoints, evaluation, warm_start
 from cf_harness.training.config import TrainConfig
-from cf_harness.training.envs import make_env, make_platoon, platoon_episode
+from cf_harness.protocol import TrainingDistribution
+from cf_harness.training.envs import (PLATOON_SHARES, episode_env, make_env, make_platoon,
+                                      platoon_episode)
 from cf_harness.training.exploration import Exploration, action_head
 from cf_harness.training.run_log import RunLog
 from policies.inference.policy import LoadedPolicy
@@ -64,9 +66,20 @@ class Trainer:
                                              config.learner, self.head)
         self.buffer = ReplayBuffer(config.replay_capacity, self.observation_size,
                                    self.action_size)
-        self.platoon = platoon if platoon is not None else make_platoon(config, self.kind,
-                                                                         self.agents)
-        most = max(self.agents, len(self.platoon.ids) if self.platoon else 0)
+        # the protocol's randomized episodes, or one scenario (and a sine platoon)
+        self.distribution: TrainingDistribution | None = None
+        if config.protocol:
+            self.distribution = TrainingDistribution(
+                config.target_headway, config.platoon_share, config.steps,
+                fixed_vehicles=self.agents if self.kind.centralized else 0,
+                extra={k: v for k, v in config.scenario_values.items()
+                       if k in PLATOON_SHARES})
+            self.platoon = None
+            most = max(self.agents, TrainingDistribution.MOST_VEHICLES)
+        else:
+            self.platoon = platoon if platoon is not None else make_platoon(
+                config, self.kind, self.agents)
+            most = max(self.agents, len(self.platoon.ids) if self.platoon else 0)
         self.exploration = Exploration(config, self.head, most)
         self.episode = 0
         self.env_steps = 0
@@ -74,12 +87,14 @@ class Trainer:
         self.history: list[dict] = []
         self.out = Path(config.out)
         self.best_return = -float("inf")
+        self.best_tier = -1  # a protocol run's selection tier (validation.selection_key)
         self.best_episode = 0
         self.command = ""
         self.initialised_from: dict | None = None  # the run this one started from
         self.imitation_record: dict | None = None  # the warm start by imitation, if any
         self.demonstrations: tuple[np.ndarray, np.ndarray] | None = None  # states, commands
         self.reference: dict | None = None  # the selection reference's evaluation figures
+        self.validation_cases: tuple | None = None  # a protocol run's, drawn at first use
 
     def act(self, observation: np.ndarray, explore: bool) -> np.ndarray:
         x = observation.reshape(1, -1) if self.kind.centralized else observation
@@ -106,10 +121,13 @@ class Trainer:
 
     def run_episode(self) -> dict[str, Any]:
         config = self.config
-        env, options = self.env, None
-        if self.platoon is not None and self.rng.random() < config.platoon_share:
+        env, options, seed = self.env, None, config.seed * 100_003 + self.episode
+        if self.distribution is not None:
+            case = self.distribution.training_case(config.seed, self.episode, self.rng)
+            env, seed = episode_env(config, self.kind, case), case.values["seed"]
+        elif self.platoon is not None and self.rng.random() < config.platoon_share:
             env, options = platoon_episode(self.platoon, self.rng)
-        observation, _ = env.reset(seed=config.seed * 100_003 + self.episode, options=options)
+        observation, _ = env.reset(seed=seed, options=options)
         self.exploration.reset()
         episode_return, losses, collisions, steps = 0.0, {}, 0, 0
         while True:
@@ -127,6 +145,8 @@ class Trainer:
             observation = next_observation
             if terminated or truncated:
                 break
+        if env is not self.env and env is not self.platoon:
+            env.close()  # an episode's own env (the protocol's)
         self.episode += 1
         return {"episode": self.episode, "steps": steps, "env_steps": self.env_steps,
                 "updates": self.learner.updates, "return": episode_return,

@@ -23,4 +23,6 @@ AGENTS = {
     "cfm_clrl": AgentKind("cfm_clrl", UNILATERAL, False, True),
     "bcm_clrl": AgentKind("bcm_clrl", BILATERAL, True, True),
     "bcm_dlrl": AgentKind("bcm_dlrl", BILATERAL, True, False),
+    # the bilateral ablation: bcm_dlrl's recipe without the follower's inputs and terms
+    "cfm_dlrl": AgentKind("cfm_dlrl", UNILATERAL, False, False),
 }

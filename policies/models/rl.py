@@ -1,4 +1,5 @@
-"""Trained deep-RL controllers (``cfm_clrl``, ``bcm_clrl``, ``bcm_dlrl``) for the registry.
+"""Trained deep-RL controllers (``cfm_clrl``, ``bcm_clrl``, ``bcm_dlrl``, ``cfm_dlrl``) for the
+registry.
 
 The checkpoint is chosen by the ``checkpoint`` parameter or, when that is empty, the
 shipped one of this agent whose target headway matches ``time_headway`` (the scenario's
@@ -24,7 +25,7 @@ from cf_core.parameters import ParameterError, parameter
 from cf_core.vehicle_state import VehicleState
 
 CHECKPOINT_DIR = Path(__file__).resolve().parent.parent / "checkpoints"
-LEARNED_MODELS = ("cfm_clrl", "bcm_clrl", "bcm_dlrl")
+LEARNED_MODELS = ("cfm_clrl", "bcm_clrl", "bcm_dlrl", "cfm_dlrl")
 
 
 @dataclass(frozen=True)

@@ -49,6 +49,10 @@ class ScenarioParameters:
     human_comfortable_decel: float = parameter(IDM_DEFAULTS.comfortable_decel, "IDM b of the "
                                                "human drivers (m/s^2)", minimum=0.1,
                                                maximum=10.0)
+    human_speed_deviation: float = parameter(
+        0.0, "spread of the human drivers' desired speeds: SUMO's speedDev, the standard "
+        "deviation of each one's speed factor, drawn per vehicle from the seed (0: all drive "
+        "the speed limit)", minimum=0.0, maximum=0.5)
 
     def validate(self) -> None:
         """Cross-field checks; raise ParameterError with a one-line reason."""
@@ -124,12 +128,13 @@ def vehicle_types_xml(params: ScenarioParameters, control: ControlSettings) -> s
     """
     idm = IDM_DEFAULTS
 
-    def idm_type(accel: float, decel: float) -> str:
+    def idm_type(accel: float, decel: float, speed_deviation: float = 0.0) -> str:
         return (f'carFollowModel="IDM" accel="{accel}" decel="{decel}" '
                 f'minGap="{idm.min_gap}" delta="{idm.delta}" length="{idm.vehicle_length}" '
-                'speedFactor="1" speedDev="0" sigma="0" maxSpeed="60" ')
+                f'speedFactor="1" speedDev="{speed_deviation:g}" sigma="0" maxSpeed="60" ')
     controlled = idm_type(idm.max_accel, idm.comfortable_decel)
-    human = idm_type(params.human_max_accel, params.human_comfortable_decel)
+    human = idm_type(params.human_max_accel, params.human_comfortable_decel,
+                     params.human_speed_deviation)
     brake = -params.accel_min
     return "\n".join([
         f'  <vType id="{CONTROLLED_TYPE}" {controlled}tau="{control.target_headway}" '

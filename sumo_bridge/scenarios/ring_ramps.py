@@ -45,6 +45,9 @@ class RingRampsParameters(ScenarioParameters):
                                    maximum=2000.0)
     ramp_offset: float = parameter(150.0, "distance of each ramp from its end of the bottom "
                                    "straight (m)", minimum=20.0, maximum=5000.0)
+    inflow_random: bool = parameter(
+        False, "ramp arrivals at random (Poisson, drawn from the seed) at the mean rate "
+        "inflow_vph, instead of one every 3600/inflow_vph s")
     merge_type: str = parameter("zipper", "SUMO junction type of the merge",
                                 choices=("priority", "zipper"))
     initial_speed: float = parameter(10.0, "speed of the initial vehicles (m/s)",
@@ -141,9 +144,12 @@ def _routes_body(p: RingRampsParameters) -> str:
                              front - spacing * (p.num_controlled + 1), p.initial_speed))
     if p.inflow_vph > 0 and 3600.0 / p.inflow_vph < p.steps * p.dt:
         period = 3600.0 / p.inflow_vph  # first ramp vehicle one period in: 10 vehicles at t=0
+        # Poisson arrivals: SUMO's per-second insertion probability at the same mean rate
+        arrivals = (f'probability="{p.inflow_vph / 3600.0:.6f}"' if p.inflow_random
+                    else f'period="{period:.6f}"')
         lines.append(
             f'  <flow id="ramp" type="{HUMAN_TYPE}" begin="{period:.6f}" '
-            f'end="{p.steps * p.dt:.3f}" period="{period:.6f}" departLane="0" departPos="base" '
+            f'end="{p.steps * p.dt:.3f}" {arrivals} departLane="0" departPos="base" '
             f'departSpeed="max">\n    <route edges="{" ".join(HUMAN_ROUTE_FROM_RAMP)}"/>\n'
             '  </flow>')
     return "\n".join(lines)
