@@ -135,3 +135,21 @@ def test_a_protocol_run_trains_on_drawn_episodes_and_selects_on_validation(tmp_p
     assert trainer.reference["model"] == "idm" and len(trainer.reference["cases"]) == 4
     assert {row["scenario"] for row in history} <= {"ring_ramps", "platoon"}
     assert (tmp_path / "best_policy.pt").exists()
+
+
+def test_follower_sensitivity_of_the_linear_laws_is_their_gains():
+    from policies.registry import make_controller
+    from policies.sensitivity import follower_sensitivity, member_command, operating_points
+    points = operating_points(1.26)
+    bcm = make_controller("bcm", None, target_headway=1.26)
+    figures = follower_sensitivity(bcm.command, points)
+    # eq. 10 with k_d 0.2, k_v 0.8: -k_d x (50 - 15) m and +k_v x (2 - (-2)) m/s
+    assert figures["gap_effect"] == pytest.approx(-7.0)
+    assert figures["closing_effect"] == pytest.approx(3.2)
+    cfm = make_controller("cfm", None, target_headway=1.26)
+    assert follower_sensitivity(cfm.command, points) == {
+        "gap_effect": 0.0, "gap_effect_abs": 0.0, "closing_effect": 0.0,
+        "closing_effect_abs": 0.0}
+    # a joint controller where member 1 follows BCM and the others do nothing
+    joint = member_command(lambda group: [0.0, bcm.command(group[1]), 0.0], 3, 1)
+    assert follower_sensitivity(joint, points)["gap_effect"] == pytest.approx(-7.0)

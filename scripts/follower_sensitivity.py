@@ -1,0 +1,90 @@
+#!/usr/bin/env python3
+"""How much each controller's command changes with its follower (policies/sensitivity.py).
+
+  scripts/follower_sensitivity.py [--target-headway 1.26] [--checkpoint FILE ...]
+
+Rows: bcm and cfm (their laws, for scale), every learned agent's checkpoint per training
+seed (policies/checkpoints/seeds/) or its shipped one, and any --checkpoint given. Columns:
+the median change of the command when the follower is 50 m instead of 15 m behind, and
+when it closes in at 2 m/s instead of falling back at 2 m/s, at steady following at the
+target headway (10-25 m/s); the median absolute change in brackets.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+import numpy as np
+
+from cf_core.parameters import ParameterError
+from cf_harness.tuned import seed_checkpoints
+from policies.inference.observation_vector import vectorize
+from policies.inference.policy import LoadedPolicy, load_policy
+from policies.models.rl import LEARNED_MODELS, shipped_checkpoint
+from policies.registry import make_controller
+from policies.sensitivity import follower_sensitivity, member_command, operating_points
+
+CLASSICAL = ("bcm", "cfm")
+
+
+def policy_command(policy: LoadedPolicy):
+    """The policy as a function of one vehicle's observation (a centralized one: the middle
+    member of its group, the others steady)."""
+    if not policy.centralized:
+        return lambda obs: float(policy.act(vectorize(obs, policy.spec)[None, :])[0, 0])
+
+    def joint(group):
+        rows = np.concatenate([vectorize(obs, policy.spec) for obs in group])[None, :]
+        return policy.act(rows)[0]
+    return member_command(joint, policy.agents, policy.agents // 2)
+
+
+def checkpoints(headway: float, extra: list[str]) -> list[tuple[str, Path]]:
+    out = []
+    for agent in LEARNED_MODELS:
+        seeds = seed_checkpoints(agent, headway)
+        if seeds:
+            out += [(f"{agent} (training seed {seed})", path) for seed, path in seeds.items()]
+            continue
+        try:
+            out.append((f"{agent} (shipped)", shipped_checkpoint(agent, headway)))
+        except ParameterError:
+            continue
+    return out + [(path, Path(path)) for path in extra]
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--target-headway", type=float, default=1.26)
+    parser.add_argument("--checkpoint", action="append", default=[])
+    args = parser.parse_args()
+    points = operating_points(args.target_headway)
+    rows = []
+    try:
+        for model in CLASSICAL:
+            controller = make_controller(model, None, target_headway=args.target_headway)
+            rows.append((model, follower_sensitivity(controller.command, points)))
+        for label, path in checkpoints(args.target_headway, args.checkpoint):
+            rows.append((label, follower_sensitivity(policy_command(load_policy(path)), points)))
+    except (ParameterError, ValueError) as error:
+        print(f"follower_sensitivity.py: error: {error}", file=sys.stderr)
+        return 2
+    print(f"Follower sensitivity at target headway {args.target_headway} s (produced by "
+          f"`scripts/follower_sensitivity.py --target-headway {args.target_headway}`): median "
+          "change of the command (m/s², before the actuator limits), median absolute change "
+          "in brackets.\n")
+    print("| controller | follower 50 m instead of 15 m | follower closing at 2 m/s instead "
+          "of falling back |")
+    print("|---|---|---|")
+    for label, figures in rows:
+        print(f"| {label} | {figures['gap_effect']:+.3f} [{figures['gap_effect_abs']:.3f}] | "
+              f"{figures['closing_effect']:+.3f} [{figures['closing_effect_abs']:.3f}] |")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,128 @@
+#!/usr/bin/env python3
+"""Train the protocol's policies: every agent, target headway and training seed, one recipe.
+
+  scripts/train_protocol.py [--plan main|ablations|all] [--seeds 0,1,2] [--jobs 2]
+      [--runs runs/protocol] [--ship]
+
+Each run is ``scripts/train.py --protocol`` with the same recipe (``RECIPE``: TD3 from
+scratch on the paper's reward, eq. 16/17 with unit weights, CAPS smoothness terms on the
+actor, selection on the validation set against idm), in its own process, ``--jobs`` at a
+time. The plans:
+
+- ``main``: ``bcm_dlrl`` at 1.26 s and 0.8 s;
+- ``ablations`` (1.26 s): ``cfm_dlrl`` (the same recipe without the follower's inputs and
+  reward terms) and ``bcm_clrl`` (centralized over 5 vehicles; the same environment steps
+  and gradient updates).
+
+A finished run's selected policy is copied to
+``policies/checkpoints/seeds/<agent>_h<T>_s<seed>.pt`` (and .json), where
+``scripts/evaluate.py`` finds one checkpoint per training seed. ``--ship`` also makes the
+training seed with the best validation selection the default ``<agent>_h<T>.pt`` of
+``bcm_dlrl``. A run folder that exists is resumed (``train.py`` continues it).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import subprocess
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from cf_harness.tuned import SEED_DIR, seed_checkpoint
+from policies.models.rl import CHECKPOINT_DIR
+
+# one recipe for every agent: the budget is EPISODES x 3600 environment steps
+RECIPE = ("--protocol", "--algo", "td3", "--episodes", "90", "--steps", "3600",
+          "--train-every", "4", "--eval-every", "10", "--temporal-smoothness", "1",
+          "--spatial-smoothness", "0.5", "--platoon-share", "0.3",
+          "--select-safer-than", "idm", "--quiet")
+PLANS = {
+    "main": (("bcm_dlrl", 1.26), ("bcm_dlrl", 0.8)),
+    "ablations": (("cfm_dlrl", 1.26), ("bcm_clrl", 1.26)),
+}
+PLANS["all"] = PLANS["main"] + PLANS["ablations"]
+
+
+def run_folder(runs: Path, agent: str, headway: float, seed: int) -> Path:
+    return runs / f"{agent}_h{headway:.2f}_s{seed}"
+
+
+def train(job: tuple[str, float, int, Path]) -> tuple[str, int, float]:
+    """One run (resumed if its folder exists); its log is the folder's train.log."""
+    agent, headway, seed, runs = job
+    folder = run_folder(runs, agent, headway, seed)
+    folder.mkdir(parents=True, exist_ok=True)
+    command = [sys.executable, str(ROOT / "scripts" / "train.py"), "--agent", agent,
+               "--target-headway", str(headway), "--seed", str(seed), "--out", str(folder),
+               *RECIPE]
+    started = time.perf_counter()
+    with open(folder / "train.log", "a") as log:
+        code = subprocess.run(command, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT).returncode
+    return f"{agent} {headway:.2f} s seed {seed}", code, time.perf_counter() - started
+
+
+def copy_policy(source: Path, target: Path) -> None:
+    target.parent.mkdir(parents=True, exist_ok=True)
+    shutil.copy2(source, target)
+    shutil.copy2(source.with_suffix(".json"), target.with_suffix(".json"))
+
+
+def selection(path: Path) -> tuple[int, float]:
+    """A checkpoint's validation selection key (tier, score) from its metadata."""
+    evaluation = json.loads(path.with_suffix(".json").read_text())["evaluation"]
+    return int(evaluation.get("eval_tier", 0)), float(evaluation["eval_return"])
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--plan", choices=sorted(PLANS), default="all")
+    parser.add_argument("--seeds", default="0,1,2")
+    parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--runs", default="runs/protocol")
+    parser.add_argument("--ship", action="store_true",
+                        help="make each headway's best bcm_dlrl seed the default checkpoint")
+    args = parser.parse_args()
+    try:
+        seeds = [int(s) for s in args.seeds.split(",")]
+    except ValueError:
+        print(f"train_protocol.py: error: --seeds wants numbers like 0,1,2, got '{args.seeds}'",
+              file=sys.stderr)
+        return 2
+    if args.jobs < 1:
+        print("train_protocol.py: error: --jobs must be at least 1", file=sys.stderr)
+        return 2
+    runs = Path(args.runs)
+    jobs = [(agent, headway, seed, runs) for agent, headway in PLANS[args.plan] for seed in seeds]
+    failed = 0
+    with ThreadPoolExecutor(args.jobs) as pool:
+        for (agent, headway, seed, _), (name, code, wall) in zip(jobs, pool.map(train, jobs)):
+            best = run_folder(runs, agent, headway, seed) / "best_policy.pt"
+            if code != 0 or not best.exists():
+                print(f"{name}: failed (exit {code}; see its train.log)", file=sys.stderr)
+                failed += 1
+                continue
+            copy_policy(best, seed_checkpoint(agent, headway, seed))
+            tier, score = selection(best)
+            print(f"{name}: {wall / 60:.1f} min, validation tier {tier}, score {score:.4f}",
+                  flush=True)
+    if args.ship:
+        for agent, headway in PLANS[args.plan]:
+            if agent != "bcm_dlrl":
+                continue
+            trained = sorted(SEED_DIR.glob(f"{agent}_h{headway:.2f}_s*.pt"))
+            if trained:
+                best = max(trained, key=selection)
+                copy_policy(best, CHECKPOINT_DIR / f"{agent}_h{headway:.2f}.pt")
+                print(f"shipped {best.name} as {agent}_h{headway:.2f}.pt")
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
