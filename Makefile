@@ -20,6 +20,9 @@ SOURCE       := . $(WS)/install/setup.sh &&
 ROS2_TOOLS   ?= ../shared/ros2-tools
 # make reproduce: runs side by side, each in its own process and ROS domain (both cores)
 JOBS         ?= 2
+# the runs make reproduce repeats through the ROS graph (the rest run in-process)
+GRAPH_SUITES ?= closed_loop,perturbation
+GRAPH_MODELS ?= idm,gipps,bcm,cfm,bcm_dlrl
 
 .PHONY: setup ros2-tools test run reproduce bench clean
 
@@ -61,10 +64,19 @@ run: setup
 	rm -rf results/make-run
 	$(SOURCE) $(PY) scripts/compare.py --scenario ring_ramps --out results/make-run
 
+# every test suite over its 5 test seeds in-process (every controller, every training seed);
+# the first test seed of GRAPH_MODELS on GRAPH_SUITES again through the ROS graph, each
+# checked against its in-process twin; then the docs' generated parts
 reproduce: setup
-	rm -rf results/evaluation
-	$(SOURCE) $(PY) scripts/evaluate.py --suite all --jobs $(JOBS) --out results/evaluation
-	$(SOURCE) $(PY) scripts/results_report.py --results results/evaluation --doc docs/RESULTS.md
+	rm -rf results/evaluation results/evaluation-graph
+	$(SOURCE) $(PY) scripts/evaluate.py --suite all --direct --jobs $(JOBS) --out results/evaluation
+	$(SOURCE) $(PY) scripts/evaluate.py --suite $(GRAPH_SUITES) --seeds 1 --models $(GRAPH_MODELS) \
+	    --jobs $(JOBS) --out results/evaluation-graph
+	$(SOURCE) $(PY) scripts/results_report.py --results results/evaluation \
+	    --graph results/evaluation-graph --doc docs/RESULTS.md
+	$(SOURCE) $(PY) scripts/quality_check.py --results results/evaluation --out docs/QUALITY.md
+	$(SOURCE) $(PY) scripts/follower_sensitivity.py --target-headway 1.26 > results/sensitivity_h1.26.md
+	$(SOURCE) $(PY) scripts/follower_sensitivity.py --target-headway 0.8 > results/sensitivity_h0.80.md
 
 clean:
 	rm -rf build $(VENV) $(WS)/build $(WS)/install $(WS)/log

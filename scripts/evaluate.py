@@ -1,12 +1,17 @@
 #!/usr/bin/env python3
 """Reproduce the paper's experiments: every controller on each suite, tables and figures.
 
-  scripts/evaluate.py --suite {closed_loop,perturbation,perturbation_080,ring_waves,all}
-      [--direct] [--seeds N] [--steps N] [--models idm,bcm,...] [--out results] [--jobs N]
+  scripts/evaluate.py --suite SUITE[,SUITE...]|all [--direct] [--seeds N] [--steps N]
+      [--models idm,bcm,...] [--out results] [--jobs N]
 
-Through the ROS graph by default (bags recorded), ``--direct`` in-process. Per suite, in
-OUT/SUITE/: table.md and table.json (mean and spread over seeds), summaries/ (one JSON per
-run), bags/ (graph) or traces/ (direct), and the figures (*.png).
+The suites are the learning protocol's test suites (cf_harness/protocol.py: closed_loop,
+closed_loop_080, perturbation, perturbation_080, ring_waves), each over the first N of its
+test seeds (default all 5). Every classical model, the CFM tuned on the validation set
+(``cfm (tuned)``, scripts/tune_cfm.py) and every learned agent drive it, a learned agent
+once per training seed (policies/checkpoints/seeds/) where those exist. Through the ROS
+graph by default (bags recorded), ``--direct`` in-process. Per suite, in OUT/SUITE/:
+table.md and table.json (mean and spread over training and test seeds), summaries/ (one
+JSON per run), bags/ (graph) or traces/ (direct), and the figures (*.png).
 """
 from __future__ import annotations
 
@@ -121,6 +126,16 @@ def run_one(suite: Suite, case: Case, entry: Entry, seed: int, args, folder: Pat
     return label, summary, trace
 
 
+def suite_list(text: str) -> list[str]:
+    """'closed_loop,perturbation' (or 'all') -> the suites, for argparse."""
+    names = [*SUITES] if text == "all" else text.split(",")
+    unknown = [name for name in names if name not in SUITES]
+    if unknown:
+        raise argparse.ArgumentTypeError(f"unknown suite {', '.join(unknown)} (known: "
+                                         f"{', '.join(SUITES)}, all)")
+    return names
+
+
 def first_run(groups: dict[int | None, list[dict]]) -> dict:
     """The summary on the first test seed (of training seed 0, for a learned agent)."""
     return groups[min(groups, key=lambda seed: -1 if seed is None else seed)][0]
@@ -166,7 +181,7 @@ def evaluate_suite(name: str, args) -> Path:
     (folder / "table.md").write_text(markdown(name, table, header))
     (folder / "table.json").write_text(json.dumps(
         {"suite": name, "command": command, "commit": commit(), "mode":
-         "direct" if args.direct else "ros", "seeds": args.seeds, "table": table}, indent=2))
+         "direct" if args.direct else "ros", "seeds": list(seeds), "table": table}, indent=2))
     if suite.waves:
         figures.speed_spread(traces, folder / "speed_spread.png")
     else:
@@ -184,7 +199,8 @@ def evaluate_suite(name: str, args) -> Path:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--suite", required=True, choices=[*SUITES, "all"])
+    parser.add_argument("--suite", required=True, type=suite_list,
+                        help=f"comma-separated, of {', '.join(SUITES)}; or all")
     parser.add_argument("--direct", action="store_true")
     parser.add_argument("--seeds", type=int, default=len(TEST_SEEDS),
                         help=f"how many of the test seeds {TEST_SEEDS} (default all)")
@@ -204,7 +220,7 @@ def main() -> int:
             raise ParameterError(f"--seeds must be 1 to {len(TEST_SEEDS)}")
         if args.jobs < 1:
             raise ParameterError("--jobs must be at least 1")
-        for suite in ([*SUITES] if args.suite == "all" else [args.suite]):
+        for suite in args.suite:
             folder = evaluate_suite(suite, args)
             print((folder / "table.md").read_text())
     except ParameterError as error:

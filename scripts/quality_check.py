@@ -1,143 +1,120 @@
 #!/usr/bin/env python3
-"""Measure the shipped learned policies against the classical models, in one run.
+"""Check the learned policy against the paper's goals, on the test tables, per training seed.
 
-  scripts/quality_check.py [--out docs/QUALITY.md] [--steps 3600] [--checkpoint PATH ...]
+  scripts/quality_check.py [--results results/evaluation] [--agent bcm_dlrl]
+      [--out docs/QUALITY.md]
 
-Runs (in-process, seed 0) ring_ramps at 1.26 s and the bang-bang platoon at 1.26 s and
-0.8 s with idm, gipps, bcm, cfm and every learned model that has a shipped checkpoint for
-the headway, then checks the quality bar of the learning issue and prints/writes a table
-with PASS/MISS per criterion. Nothing is tuned here: the figures are what the runs give.
-``--checkpoint PATH`` measures a trained policy (e.g. ``runs/X/best_policy.pt``; any of
-cfm_clrl, bcm_clrl, bcm_dlrl, as its metadata says) in place of the shipped one of its agent
-for its own target headway. The speed column is not part of the
-bar; it shows when good-looking figures come from a crawl (docs/LEARNING_LOG.md). Nor is the
-worst pairwise amplification (the bar's string stability is head-to-tail): it shows how
-much a perturbation grows between neighbours before it dies out down the platoon. In the
-platoon the mean |jerk| is split into the first follower's (av_0, behind the bang-bang
-leader) and the other followers' (pooled): most of it is the first follower's, so the bar's
-jerk comparisons mostly measure how fast the rest of the platoon damps the leader's steps.
+Reads the tables that ``scripts/evaluate.py`` wrote (``make reproduce``: every test suite
+over its test seeds) and checks, for every training seed of the agent on its own (its mean
+over the test seeds), the goals of the learning protocol:
+
+- zero collisions on every test seed;
+- time headway (eq. 5, front to front) within 10 % of the target (closed loop and platoon);
+- mean abs jerk below every classical model's, the tuned CFM's included;
+- worst pairwise string amplification below 1 (platoons), head-to-tail beside it;
+- share of steps at TTC < 4 s no larger than idm's.
+
+Nothing is run or tuned here; a goal missed is written as MISS with the figures.
 """
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from cf_harness.experiment import make_experiment, run_direct
-from policies.inference.policy import load_policy
+from cf_harness.protocol import TEST_SUITES
+from cf_harness.tuned import TUNED_CFM
 from policies.registry import CLASSICAL_MODELS
-from policies.models.rl import LEARNED_MODELS, shipped_models
-from cf_core.parameters import ParameterError
 
-CASES = (("ring_ramps", 1.26, {}), ("platoon", 1.26, {"leader_profile": "bangbang"}),
-         ("platoon", 0.8, {"leader_profile": "bangbang"}))
+SUITES = ("closed_loop", "closed_loop_080", "perturbation", "perturbation_080")
+HEADWAY_TOLERANCE = 0.10
 
 
-def figures(summary: dict) -> dict:
-    c = summary["controlled"]
-    stability = summary.get("string_stability") or {}
-    vehicles = summary["vehicles"]
-    first = vehicles["av_0"] if stability else None  # a platoon: av_0 follows the leader
-    rest = [f for v, f in vehicles.items() if v.startswith("av_") and v != "av_0"] if first else []
-    rest_samples = sum(f["samples"] for f in rest)
-    return {"first_jerk": first["jerk_abs_mean"] if first else None,
-            "rest_jerk": (sum(f["jerk_abs_mean"] * f["samples"] for f in rest) / rest_samples
-                          if rest_samples else None),
-            "headway": c["headway_mean_s"], "jerk": c["jerk_abs_mean"],
-            "unsafe": c["unsafe_ttc_share"], "safety": c["safety_mean"],
-            "collisions": summary["collisions"], "head_to_tail": stability.get("head_to_tail"),
-            "worst_pairwise": stability.get("worst_pairwise"), "speed": c["speed_mean"]}
+def per_seed(cell: dict) -> list[float]:
+    """The figure of each training seed (a classical model: its one mean)."""
+    if cell["mean"] is None:
+        return []
+    return list(cell.get("training_means") or [cell["mean"]])
 
 
-def fmt(value) -> str:
-    return "-" if value is None else (f"{value:.3f}" if isinstance(value, float) else str(value))
+def fmt(value: float | None) -> str:
+    return "-" if value is None else f"{value:.3f}"
+
+
+def suite_checks(suite: str, table: dict, agent: str) -> list[tuple[str, list[bool], str]]:
+    """(goal, pass per training seed, figures) for one suite's table."""
+    target = TEST_SUITES[suite].target_headway
+    row = table[agent]
+    baselines = [m for m in (*CLASSICAL_MODELS, TUNED_CFM) if m in table]
+    checks = []
+    collisions = per_seed(row["collisions"])
+    checks.append(("zero collisions", [c == 0 for c in collisions],
+                   "mean collisions per test seed " + ", ".join(fmt(c) for c in collisions)))
+    headways = per_seed(row["headway_mean_s"])
+    low, high = target * (1 - HEADWAY_TOLERANCE), target * (1 + HEADWAY_TOLERANCE)
+    checks.append((f"headway within 10 % of {target} s ({low:.3f}-{high:.3f})",
+                   [low <= h <= high for h in headways],
+                   "headway " + ", ".join(fmt(h) for h in headways)))
+    jerks = per_seed(row["jerk_abs_mean"])
+    best = min(baselines, key=lambda m: table[m]["jerk_abs_mean"]["mean"])
+    best_jerk = table[best]["jerk_abs_mean"]["mean"]
+    checks.append((f"mean abs jerk below every classical model's (best: {best} {best_jerk:.3f})",
+                   [j < best_jerk for j in jerks], "jerk " + ", ".join(fmt(j) for j in jerks)))
+    if TEST_SUITES[suite].platoon:
+        pairwise = per_seed(row["worst_pairwise"])
+        tail = per_seed(row["head_to_tail"])
+        checks.append(("worst pairwise amplification below 1", [p < 1.0 for p in pairwise],
+                       "worst pairwise " + ", ".join(fmt(p) for p in pairwise)
+                       + "; head-to-tail " + ", ".join(fmt(t) for t in tail)))
+    unsafe = per_seed(row["unsafe_ttc_share"])
+    idm = table["idm"]["unsafe_ttc_share"]["mean"]
+    checks.append((f"TTC < 4 s share no larger than idm's ({idm:.4f})",
+                   [u <= idm for u in unsafe], "share " + ", ".join(f"{u:.4f}" for u in unsafe)))
+    return checks
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--steps", type=int, default=3600)
+    parser.add_argument("--results", default="results/evaluation")
+    parser.add_argument("--agent", default="bcm_dlrl")
     parser.add_argument("--out", default=None, help="also write the Markdown here")
-    parser.add_argument("--checkpoint", action="append", default=[], metavar="PATH",
-                        help="a trained policy to measure instead of the shipped one of its "
-                        "agent for its target headway (repeatable)")
     args = parser.parse_args()
-    try:
-        candidates = {}  # (agent, target headway) -> checkpoint path
-        for path in args.checkpoint:
-            metadata = load_policy(path).metadata
-            agent = metadata["agent"]["name"]
-            if agent not in LEARNED_MODELS:
-                raise ParameterError(f"checkpoint {path}: unknown agent '{agent}'")
-            candidates[(agent, metadata["target_headway"])] = path
-    except ParameterError as error:
-        print(f"quality_check.py: error: {error}", file=sys.stderr)
-        return 2
-    command = " ".join(["scripts/quality_check.py", f"--steps {args.steps}",
-                        *(f"--checkpoint {path}" for path in args.checkpoint)])
-    lines = [f"Produced by `{command}` (in-process, seed 0).", ""]
-    checks: list[tuple[str, bool]] = []
-    for scenario, headway, extra in CASES:
-        values = {"steps": args.steps, "target_headway": headway, **extra}
-        results = {}
-        learned = sorted({*shipped_models(headway), *(a for a, h in candidates if h == headway)},
-                         key=LEARNED_MODELS.index)
-        for model in (*CLASSICAL_MODELS, *learned):
-            own = ({f"{model}.checkpoint": candidates[(model, headway)]}
-                   if (model, headway) in candidates else {})
-            results[model] = figures(run_direct(make_experiment(scenario, model,
-                                                                {**values, **own})))
-        lines += [f"### {scenario}, target headway {headway} s", "",
-                  "| model | headway s | mean abs jerk | first follower's jerk | the others' "
-                  "jerk | TTC<4 share | safety | collisions | head-to-tail | worst pairwise | "
-                  "speed m/s |",
-                  "|---" * 11 + "|"]
-        for model, f in results.items():
-            lines.append(f"| {model} | {fmt(f['headway'])} | {fmt(f['jerk'])} | "
-                         f"{fmt(f['first_jerk'])} | {fmt(f['rest_jerk'])} | "
-                         f"{f['unsafe']:.4f} | {fmt(f['safety'])} | {f['collisions']} | "
-                         f"{fmt(f['head_to_tail'])} | {fmt(f['worst_pairwise'])} | "
-                         f"{fmt(f['speed'])} |")
-        lines.append("")
-        dl = results.get("bcm_dlrl")
-        if dl is None:
+    results = Path(args.results)
+    lines = [f"Produced by `scripts/quality_check.py --results {args.results} --agent "
+             f"{args.agent}` from the test tables of `scripts/evaluate.py`. One verdict per "
+             "training seed of the agent (its mean over the test seeds); PASS only when "
+             "every training seed meets the goal.", ""]
+    found = False
+    for suite in SUITES:
+        path = results / suite / "table.json"
+        if not path.exists():
             continue
-        tag = f"{scenario} {headway}"
-        checks.append((f"{tag}: bcm_dlrl has zero collisions", dl["collisions"] == 0))
-        best_jerk = min(results[m]["jerk"] for m in CLASSICAL_MODELS)
-        checks.append((f"{tag}: bcm_dlrl jerk {fmt(dl['jerk'])} below every classical "
-                       f"(best {fmt(best_jerk)})", dl["jerk"] < best_jerk))
-        if scenario == "ring_ramps":
-            for model in ("idm", "gipps", "bcm"):
-                other = results[model]["headway"]
-                checks.append((f"{tag}: bcm_dlrl headway {fmt(dl['headway'])} closer to "
-                               f"{headway} than {model} ({fmt(other)})",
-                               abs(dl["headway"] - headway) < abs(other - headway)))
-            checks.append((f"{tag}: bcm_dlrl TTC<4 share {dl['unsafe']:.4f} no worse than "
-                           f"idm ({results['idm']['unsafe']:.4f})",
-                           dl["unsafe"] <= results["idm"]["unsafe"]))
-        else:
-            checks.append((f"{tag}: bcm_dlrl string stable (head-to-tail "
-                           f"{fmt(dl['head_to_tail'])} < 1)",
-                           dl["head_to_tail"] is not None and dl["head_to_tail"] < 1.0))
-            checks.append((f"{tag}: bcm_dlrl headway {fmt(dl['headway'])} below idm "
-                           f"({fmt(results['idm']['headway'])})",
-                           dl["headway"] < results["idm"]["headway"]))
-            cfm_rl = results.get("cfm_clrl")
-            if headway == 0.8 and cfm_rl is not None:
-                checks.append((f"{tag}: bcm_dlrl beats cfm_clrl on jerk",
-                               dl["jerk"] < cfm_rl["jerk"]))
-                checks.append((f"{tag}: bcm_dlrl beats cfm_clrl on safety",
-                               dl["safety"] > cfm_rl["safety"]))
-    lines += ["### Quality bar", ""] + [f"- {'PASS' if ok else 'MISS'}: {text}"
-                                         for text, ok in checks]
+        record = json.loads(path.read_text())
+        table = record["table"]
+        if args.agent not in table:
+            continue
+        found = True
+        lines += [f"### {suite}: {TEST_SUITES[suite].description}", "",
+                  f"Test seeds {record['seeds']}, {record['mode']}, commit {record['commit']}.",
+                  "", "| goal | verdict | per training seed | figures |", "|---|---|---|---|"]
+        for goal, passed, figures in suite_checks(suite, table, args.agent):
+            verdict = "PASS" if passed and all(passed) else "MISS"
+            seeds = " ".join("✓" if ok else "✗" for ok in passed)
+            lines.append(f"| {goal} | {verdict} | {seeds} | {figures} |")
+        lines.append("")
+    if not found:
+        print(f"quality_check.py: error: no test table under {results} has {args.agent}",
+              file=sys.stderr)
+        return 2
     text = "\n".join(lines) + "\n"
     print(text)
     if args.out:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.out).write_text("# Learned policies against the classical models\n\n" + text)
+        Path(args.out).write_text(f"# {args.agent} against the paper's goals\n\n" + text)
     return 0
 
 

@@ -1,15 +1,18 @@
 #!/usr/bin/env python3
 """Write the generated part of docs/RESULTS.md from an evaluate.py output folder.
 
-  scripts/results_report.py [--results results] [--doc docs/RESULTS.md]
+  scripts/results_report.py [--results results] [--graph FOLDER] [--doc docs/RESULTS.md]
 
 Copies each suite's table and figures (to docs/figures/SUITE/) between the
 ``<!-- generated:begin -->`` and ``<!-- generated:end -->`` markers; the hand-written
-reading around them is kept as it is.
+reading around them is kept as it is. ``--graph``: an evaluate.py folder of runs through
+the ROS graph that repeat runs of ``--results`` (in-process); each is compared with its
+in-process twin and the comparison is written too (``graph_check``).
 """
 from __future__ import annotations
 
 import argparse
+import json
 import shutil
 import sys
 from pathlib import Path
@@ -18,7 +21,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from cf_harness.reporting.documents import replace_generated
 
-SUITES = ("closed_loop", "perturbation", "perturbation_080", "ring_waves")
+from cf_harness.protocol import TEST_SUITES
+
+SUITES = tuple(TEST_SUITES)
+# the figures a graph run must repeat exactly (to 1e-9) from its in-process twin
+COMPARED = ("headway_mean_s", "jerk_abs_mean", "ttc_min_s", "unsafe_ttc_share", "speed_mean")
 FIGURES = {"ttc_distribution": "TTC distribution (paper Fig. 3)",
            "headway_over_time": "Headway over time (Fig. 4)",
            "accel_over_time": "Acceleration over time (Fig. 5)",
@@ -27,11 +34,43 @@ FIGURES = {"ttc_distribution": "TTC distribution (paper Fig. 3)",
            "speed_spread": "Speed spread across the ring (stop-and-go waves)"}
 
 
+def graph_check(graph: Path, direct: Path) -> tuple[str, int]:
+    """A table of every graph run against the in-process run of the same name, and how
+    many differ."""
+    lines = ["### Runs repeated through the ROS graph", "",
+             f"Every run under `{graph}` (through the ROS graph: bridge, one controller node "
+             "per vehicle, recorder, bag) against the in-process run of the same suite, "
+             f"controller and seeds under `{direct}`; equal means every figure of "
+             f"{', '.join(COMPARED)} and the collision count agree to 1e-9.", "",
+             "| suite | run | collisions | headway s | equal to in-process |", "|---|---|---|---|---|"]
+    differ = 0
+    for path in sorted(graph.glob("*/summaries/*.json")):
+        suite = path.parent.parent.name
+        twin = direct / suite / "summaries" / path.name
+        ran = json.loads(path.read_text())
+        if not twin.exists():
+            lines.append(f"| {suite} | {path.stem} | {ran['collisions']} | - | no in-process run |")
+            differ += 1
+            continue
+        other = json.loads(twin.read_text())
+        same = ran["collisions"] == other["collisions"] and all(
+            (ran["controlled"][k] is None and other["controlled"][k] is None)
+            or (ran["controlled"][k] is not None and other["controlled"][k] is not None
+                and abs(ran["controlled"][k] - other["controlled"][k]) <= 1e-9)
+            for k in COMPARED)
+        differ += not same
+        headway = ran["controlled"]["headway_mean_s"]
+        lines.append(f"| {suite} | {path.stem} | {ran['collisions']} | "
+                     f"{headway:.3f} | {'yes' if same else 'NO'} |")
+    return "\n".join(lines) + "\n", differ
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--results", default="results")
     parser.add_argument("--doc", default="docs/RESULTS.md")
+    parser.add_argument("--graph", default=None, help="graph runs to check against --results")
     args = parser.parse_args()
     results, doc = Path(args.results), Path(args.doc)
     parts = []
@@ -50,8 +89,16 @@ def main() -> int:
     if not parts:
         print(f"results_report.py: error: no suite tables under {results}", file=sys.stderr)
         return 2
+    differ = 0
+    if args.graph:
+        check, differ = graph_check(Path(args.graph), results)
+        parts.append(check)
     replace_generated(doc, "\n".join(parts), "Results")
     print(f"wrote {doc}")
+    if differ:
+        print(f"results_report.py: {differ} graph run(s) differ from their in-process run",
+              file=sys.stderr)
+        return 1
     return 0
 
 

@@ -41,7 +41,7 @@ def test_runs_side_by_side_give_the_same_table_in_the_same_order(tmp_path):
     tables = []
     for jobs in ("1", "3"):
         result = run("evaluate.py", "--suite", "perturbation_080", "--direct", "--steps", "300",
-                     "--models", "bcm,idm,cfm", "--jobs", jobs, "--out", str(tmp_path / jobs))
+                     "--models", "bcm,idm,cfm", "--seeds", "1", "--jobs", jobs, "--out", str(tmp_path / jobs))
         assert result.returncode == 0, result.stderr
         tables.append(json.loads((tmp_path / jobs / "perturbation_080" / "table.json")
                                  .read_text())["table"])
@@ -55,7 +55,7 @@ def test_runs_side_by_side_give_the_same_table_in_the_same_order(tmp_path):
 
 def test_ring_waves_suite_direct(tmp_path):
     result = run("evaluate.py", "--suite", "ring_waves", "--direct", "--steps", "300",
-                 "--models", "idm", "--out", str(tmp_path))
+                 "--models", "idm", "--seeds", "1", "--out", str(tmp_path))
     assert result.returncode == 0, result.stderr
     table = json.loads((tmp_path / "ring_waves" / "table.json").read_text())["table"]
     assert set(table) == {"idm (1 AV)", "idm (4 AVs)"}

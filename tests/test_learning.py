@@ -222,7 +222,7 @@ def test_every_committed_checkpoint_loads_and_says_how_it_was_made():
     """Each file in policies/checkpoints loads safely and records its command and commit;
     the registry's default for (agent, T) is <agent>_h<T>.pt, never another file."""
     from policies.models.rl import CHECKPOINT_DIR, LEARNED_MODELS, resolve_policy, RLParameters
-    files = sorted(CHECKPOINT_DIR.glob("*.pt"))
+    files = sorted(CHECKPOINT_DIR.rglob("*.pt"))  # the training seeds' (seeds/) included
     assert len(files) >= 6
     for path in files:
         metadata = load_policy(path).metadata
@@ -230,7 +230,9 @@ def test_every_committed_checkpoint_loads_and_says_how_it_was_made():
         assert metadata["command"].startswith("scripts/train.py "), path.name
         assert len(metadata["git_commit"]) == 40, path.name
         assert f"--target-headway {metadata['target_headway']}" in metadata["command"], path.name
-    for agent in LEARNED_MODELS:
+    # the paper's three agents have defaults; the cfm_dlrl ablation only training seeds
+    assert not list(CHECKPOINT_DIR.glob("cfm_dlrl_h*.pt"))
+    for agent in ("cfm_clrl", "bcm_clrl", "bcm_dlrl"):
         for headway in (0.8, 1.26):
             chosen = resolve_policy(agent, RLParameters(time_headway=headway))
             assert chosen.metadata["target_headway"] == headway
