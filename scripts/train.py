@@ -81,6 +81,8 @@ def configure(args: argparse.Namespace) -> TrainConfig:
         raise ParameterError("--comfort-weight must be in [0, 100000]")
     if not 0.0 <= config.jerk_penalty <= 10.0:
         raise ParameterError("--jerk-penalty must be in [0, 10]")
+    if not 0.0 <= learner.free_road_gain <= 10.0:
+        raise ParameterError("--free-road-gain must be in [0, 10] 1/s")
     if not 0.0 <= learner.max_jerk <= 100.0:
         raise ParameterError("--max-jerk must be in [0, 100] m/s^3")
     if imitation.enabled:

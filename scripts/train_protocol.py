@@ -38,10 +38,10 @@ from cf_harness.tuned import SEED_DIR, seed_checkpoint
 from policies.models.rl import CHECKPOINT_DIR
 
 # one recipe for every agent: the budget is EPISODES x 3600 environment steps
-RECIPE = ("--protocol", "--algo", "td3", "--episodes", "90", "--steps", "3600",
+RECIPE = ("--protocol", "--algo", "td3", "--episodes", "75", "--steps", "3600",
           "--train-every", "4", "--eval-every", "10", "--temporal-smoothness", "1",
           "--spatial-smoothness", "0.5", "--platoon-share", "0.3",
-          "--select-safer-than", "idm", "--quiet")
+          "--free-road-gain", "0.8", "--select-safer-than", "idm", "--quiet")
 PLANS = {
     "main": (("bcm_dlrl", 1.26), ("bcm_dlrl", 0.8)),
     "ablations": (("cfm_dlrl", 1.26), ("bcm_clrl", 1.26)),

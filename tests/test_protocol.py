@@ -153,3 +153,29 @@ def test_follower_sensitivity_of_the_linear_laws_is_their_gains():
     # a joint controller where member 1 follows BCM and the others do nothing
     joint = member_command(lambda group: [0.0, bcm.command(group[1]), 0.0], 3, 1)
     assert follower_sensitivity(joint, points)["gap_effect"] == pytest.approx(-7.0)
+
+
+def test_free_road_rule_commands_the_free_road_law_with_no_leader_in_numpy_and_torch():
+    import torch
+    from cf_harness.training.exploration import action_head
+    from cf_harness.env import CarFollowingEnv
+    from policies.inference.observation_vector import ObservationSpec, vectorize
+    from policies.learning.networks import Actor
+    from policies.observation import Observation
+    env = CarFollowingEnv("platoon", {"num_controlled": 2, "steps": 10})
+    head = action_head(LearnerConfig(free_road_gain=0.5), env)
+    spec = ObservationSpec()
+    alone = Observation(speed=20.0, leader_gap=0.0, leader_relative_speed=0.0,
+                        follower_gap=20.0, follower_relative_speed=0.0, target_speed=28.0,
+                        previous_accel=0.0, dt=0.1, has_leader=False)
+    following = Observation(speed=20.0, leader_gap=20.0, leader_relative_speed=-1.0,
+                            follower_gap=20.0, follower_relative_speed=0.0, target_speed=28.0,
+                            previous_accel=0.0, dt=0.1)
+    rows = np.stack([vectorize(alone, spec), vectorize(following, spec)])
+    squashed = np.array([[-0.9], [-0.9]])
+    # 0.5 x (28 - 20) = 4, clipped to the 3 m/s^2 action bound; the follower keeps the actor's
+    assert head.accelerations(squashed, rows, np.clip, np.where).tolist() == [[3.0], [-2.7]]
+    actor = Actor(7, 1, (8,), 3.0, head)
+    torch_actions = actor(torch.as_tensor(rows, dtype=torch.float32)).detach().numpy()
+    assert torch_actions[0, 0] == pytest.approx(3.0)
+    assert abs(torch_actions[1, 0]) < 3.0

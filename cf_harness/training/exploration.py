@@ -19,10 +19,13 @@ from policies.learning.noise import OrnsteinUhlenbeck
 def action_head(learner: LearnerConfig, env: CarFollowingEnv) -> ActionHead:
     """The paper's acceleration output, or (``learner.max_jerk`` > 0) the jerk head."""
     spec = env.spec_
-    if learner.max_jerk <= 0.0:
-        return ActionHead(ACCELERATION, learner.max_action)
-    return ActionHead(JERK, learner.max_action, learner.max_jerk, env.dt, spec.size,
-                      spec.names.index("previous_accel"), spec.accel_scale)
+    kind = JERK if learner.max_jerk > 0.0 else ACCELERATION
+    return ActionHead(kind, learner.max_action, learner.max_jerk, env.dt, spec.size,
+                      spec.names.index("previous_accel"), spec.accel_scale,
+                      free_road_gain=learner.free_road_gain, speed_scale=spec.speed_scale,
+                      no_leader_gap=spec.sensing_range / spec.gap_scale,
+                      leader_gap_column=spec.names.index("leader_gap"),
+                      target_speed_column=spec.names.index("target_speed"))
 
 
 class Exploration:

@@ -6,6 +6,14 @@ previous_accel entry of the vehicle's own observation. The jerk head bounds |jer
 ``max_jerk`` by construction and starts (z near 0) from holding the acceleration, so a
 fresh policy absorbs a leader's swings rather than tracking them; it stays a function of
 the observation alone, so controllers and the direct path need no extra state.
+
+Free road (``free_road_gain`` k > 0, beyond the paper): a vehicle that senses no leader
+(its leader-gap entry at the sensing edge) is commanded the free-road law k (v_t - v) of
+the classical models (``policies/models/linear.py``) instead of the actor's output. The
+actor is a car-following policy; with no leader the paper's reward pays it only through
+the follower's terms (eq. 17), which reward braking towards the follower, and policies
+trained without this rule learned to stop on an empty road and be rear-ended
+(docs/LEARNING_LOG.md).
 One definition, used by the Torch actor (training) and the NumPy policy (deployment).
 """
 from __future__ import annotations
@@ -28,25 +36,41 @@ class ActionHead:
     block_size: int = 7            # entries per vehicle in the observation vector
     previous_accel_column: int = 6  # where a vehicle's previous_accel sits in its block
     accel_scale: float = 3.0       # previous_accel entry = acceleration / accel_scale
+    free_road_gain: float = 0.0    # > 0: no leader sensed -> free_road_gain (v_t - v)
+    speed_scale: float = 30.0      # speed entries = speed / speed_scale
+    no_leader_gap: float = 2.5     # the leader-gap entry of "no leader sensed"
+    leader_gap_column: int = 1
+    target_speed_column: int = 5
 
     def __post_init__(self) -> None:
         if self.kind not in (ACCELERATION, JERK):
             raise ValueError(f"action head must be {ACCELERATION!r} or {JERK!r}, not {self.kind!r}")
         if self.kind == JERK and not (self.max_jerk > 0.0 and self.dt > 0.0):
             raise ValueError("a jerk action head needs max_jerk > 0 and dt > 0")
+        if self.free_road_gain < 0.0:
+            raise ValueError("free_road_gain must be >= 0")
 
     @property
     def step_change(self) -> float:
         """The largest acceleration change per step of the jerk head (m/s^2)."""
         return self.max_jerk * self.dt
 
-    def accelerations(self, squashed: Any, observation: Any, clip: Any) -> Any:
+    def accelerations(self, squashed: Any, observation: Any, clip: Any,
+                      where: Any = None) -> Any:
         """Accelerations from tanh outputs ``squashed`` (rows x vehicles) and the rows'
-        observation vectors; ``clip(x, low, high)`` is the array library's (numpy or torch)."""
+        observation vectors; ``clip(x, low, high)`` and ``where(condition, x, y)`` are the
+        array library's (numpy or torch; ``where`` only for the free-road rule)."""
         if self.kind == ACCELERATION:
-            return self.max_action * squashed
-        return clip(self.previous_accels(observation) + self.step_change * squashed,
-                    -self.max_action, self.max_action)
+            out = self.max_action * squashed
+        else:
+            out = clip(self.previous_accels(observation) + self.step_change * squashed,
+                       -self.max_action, self.max_action)
+        if self.free_road_gain <= 0.0:
+            return out
+        rows = observation.reshape(observation.shape[0], -1, self.block_size)
+        speed_error = (rows[:, :, self.target_speed_column] - rows[:, :, 0]) * self.speed_scale
+        free = clip(self.free_road_gain * speed_error, -self.max_action, self.max_action)
+        return where(rows[:, :, self.leader_gap_column] >= self.no_leader_gap - 1e-9, free, out)
 
     def previous_accels(self, observation: Any) -> Any:
         """Each vehicle's previous acceleration (rows x vehicles) from observation rows."""

@@ -54,7 +54,7 @@ class LoadedPolicy:
             x = np.maximum(x, 0.0)
         last = self.layers[-1]
         return self.head.accelerations(np.tanh(x @ last.weight.T + last.bias), inputs,
-                                       np.clip)
+                                       np.clip, np.where)
 
 
 def metadata_path(checkpoint: Path) -> Path:

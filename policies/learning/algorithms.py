@@ -44,6 +44,10 @@ class LearnerConfig:
     jacobian_smoothness: float = field(default=0.0, metadata={  # λ_J: ‖∂π/∂s‖²
         "help": "weight of the squared gradient of the action with respect to the "
         "normalised state (the policy's feedback gains; 0: off)"})
+    free_road_gain: float = field(default=0.0, metadata={"metavar": "K", "help": (
+        "beyond the paper: a vehicle that senses no leader is commanded the classical "
+        "models' free-road law K (v_t - v) instead of the actor's output (0: the actor always "
+        "drives)")})
     max_jerk: float = field(default=0.0, metadata={"metavar": "J", "help": (
         "beyond the paper: the actor outputs a jerk bounded by J m/s^3, integrated from the "
         "previous acceleration in its observation (0: it outputs the acceleration, the "

@@ -39,7 +39,7 @@ class Actor(nn.Module):
 
     def forward(self, observation: torch.Tensor) -> torch.Tensor:
         return self.head.accelerations(torch.tanh(self.body(observation)), observation,
-                                       torch.clamp)
+                                       torch.clamp, torch.where)
 
 
 class Critic(nn.Module):
