@@ -200,6 +200,15 @@ def run_netconvert(directory: Path, nodes_xml: str, edges_xml: str, extra: list[
         raise RuntimeError(f"netconvert failed: {result.stderr.strip().splitlines()[-1:]}")
 
 
+def cached_network(name: str, layout: dict, nodes_xml: str, edges_xml: str) -> Path:
+    """The ``net.net.xml`` of a road layout, built once for every run with that ``layout``
+    (the parameters the road depends on): runs that differ only in their traffic share it."""
+    key = {**layout, "type": name, "generator": generator_digest()}
+    directory = cached_directory(f"{name}-net", key,
+                                 lambda d: run_netconvert(d, nodes_xml, edges_xml, []))
+    return directory / "net.net.xml"
+
+
 def routes_document(params: ScenarioParameters, control: ControlSettings, body: str) -> str:
     """A complete routes file with the vehicle types and ``body``."""
     return f"<routes>\n{vehicle_types_xml(params, control)}\n{body}\n</routes>\n"

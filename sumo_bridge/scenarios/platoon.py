@@ -13,7 +13,7 @@ from cf_core.parameters import ParameterError, parameter
 from cf_core.control_settings import ControlSettings
 from sumo_bridge.scenarios.common import (CONTROLLED_TYPE, HUMAN_TYPE, LEADER_TYPE,
                                           BuiltScenario, ScenarioParameters, cached_directory,
-                                          parameters_key, routes_document, run_netconvert,
+                                          cached_network, parameters_key, routes_document,
                                           vehicle_xml)
 from cf_core.vehicle_types import IDM_DEFAULTS
 
@@ -73,12 +73,15 @@ class PlatoonParameters(ScenarioParameters):
 
 def build(params: PlatoonParameters, control: ControlSettings) -> BuiltScenario:
     """Write (or reuse) the road and the platoon."""
+    network = cached_network("platoon", {"road_length": params.road_length,
+                                         "speed_limit": params.speed_limit},
+                             *_network_xml(params))
     directory = cached_directory("platoon", parameters_key(params, control),
-                                 lambda d: _write(d, params, control))
+                                 lambda d: _write_routes(d, params, control))
     ids = tuple(f"av_{i}" for i in range(params.num_controlled))
     return BuiltScenario(name="platoon", parameters=params, control=control,
                          directory=directory,
-                         net_file=directory / "net.net.xml",
+                         net_file=network,
                          route_file=directory / "routes.rou.xml", controllable_ids=ids,
                          leader_id=LEADER_ID, leader_profile=params.profile(),
                          network_length=params.road_length,
@@ -86,11 +89,15 @@ def build(params: PlatoonParameters, control: ControlSettings) -> BuiltScenario:
                          warmup_steps=round(params.perturbation_start() / params.dt))
 
 
-def _write(directory: Path, p: PlatoonParameters, control: ControlSettings) -> None:
+def _network_xml(p: PlatoonParameters) -> tuple[str, str]:
+    """The plain nodes and edge of the straight road."""
     nodes_xml = (f'  <node id="start" x="0" y="0" type="priority"/>\n'
                  f'  <node id="end" x="{p.road_length:.3f}" y="0" type="priority"/>')
-    edges_xml = f'  <edge id="road" from="start" to="end" numLanes="1" speed="{p.speed_limit}"/>'
-    run_netconvert(directory, nodes_xml, edges_xml, [])
+    return nodes_xml, (f'  <edge id="road" from="start" to="end" numLanes="1" '
+                       f'speed="{p.speed_limit}"/>')
+
+
+def _write_routes(directory: Path, p: PlatoonParameters, control: ControlSettings) -> None:
     spacing = IDM_DEFAULTS.vehicle_length + p.initial_gap
     front = 10.0 + (p.num_controlled + 2) * spacing
     lines = [vehicle_xml(LEADER_ID, LEADER_TYPE, ["road"], front, p.initial_speed)]

@@ -15,8 +15,8 @@ from pathlib import Path
 from cf_core.parameters import ParameterError, parameter
 from cf_core.control_settings import ControlSettings
 from sumo_bridge.scenarios.common import (CONTROLLED_TYPE, HUMAN_TYPE, BuiltScenario, Merge,
-                                          ScenarioParameters, cached_directory, parameters_key,
-                                          routes_document, run_netconvert, vehicle_xml)
+                                          ScenarioParameters, cached_directory, cached_network,
+                                          parameters_key, routes_document, vehicle_xml)
 from sumo_bridge.scenarios.geometry import arc, shape_attribute
 from cf_core.vehicle_types import IDM_DEFAULTS
 
@@ -75,21 +75,28 @@ class RingRampsParameters(ScenarioParameters):
         return (self.num_controlled + 2) * (IDM_DEFAULTS.vehicle_length + self.initial_gap)
 
 
+# the parameters the road itself depends on (the rest only change its traffic)
+LAYOUT = ("straight_length", "bend_radius", "straight_speed_limit", "bend_speed_limit",
+          "ramp_speed_limit", "ramp_length", "ramp_offset", "merge_type")
+
+
 def build(params: RingRampsParameters, control: ControlSettings) -> BuiltScenario:
     """Write (or reuse) the network and routes of ``params``."""
+    network = cached_network("ring_ramps", {name: getattr(params, name) for name in LAYOUT},
+                             *_network_xml(params))
     directory = cached_directory("ring_ramps", parameters_key(params, control),
-                                 lambda d: _write(d, params, control))
+                                 lambda d: _write_routes(d, params, control))
     ids = tuple(f"av_{i}" for i in range(params.num_controlled))
     length = 2 * params.straight_length + 2 * math.pi * params.bend_radius
     return BuiltScenario(name="ring_ramps", parameters=params, control=control,
-                         directory=directory,
-                         net_file=directory / "net.net.xml",
+                         directory=directory, net_file=network,
                          route_file=directory / "routes.rou.xml", controllable_ids=ids,
                          network_length=length,
                          merges=(Merge("bottom_east", "bottom_middle", "ramp_in"),))
 
 
-def _write(directory: Path, p: RingRampsParameters, control: ControlSettings) -> None:
+def _network_xml(p: RingRampsParameters) -> tuple[str, str]:
+    """The plain nodes and edges of the loop, its bends and ramps."""
     length, radius = p.straight_length, p.bend_radius
     x_exit, x_merge = p.ramp_offset, length - p.ramp_offset
     drop = p.ramp_length * 0.6
@@ -120,7 +127,10 @@ def _write(directory: Path, p: RingRampsParameters, control: ControlSettings) ->
         f'  <edge id="{eid}" from="{a}" to="{b}" numLanes="1" speed="{speed}" '
         f'priority="{prio}"' + (f' shape="{shape}"' if shape else "") + "/>"
         for eid, a, b, speed, prio, shape in edges)
-    run_netconvert(directory, nodes_xml, edges_xml, [])
+    return nodes_xml, edges_xml
+
+
+def _write_routes(directory: Path, p: RingRampsParameters, control: ControlSettings) -> None:
     (directory / "routes.rou.xml").write_text(routes_document(p, control, _routes_body(p)))
 
 
