@@ -178,6 +178,12 @@ def evaluate_suite(name: str, args) -> Path:
               "seeds (averaged over training seeds). TTC statistics over the steps where a "
               "vehicle closes in; string stability measured from the leader's first "
               "perturbation.")
+    single = sorted({e.label for e in entries if e.model in LEARNED_MODELS
+                     and e.training_seed is None})
+    if single:
+        header += (f" {', '.join(single)}: one shipped checkpoint each, trained before the "
+                   "learning protocol (no training seeds; its selection saw the old "
+                   "deterministic ring_ramps episode), shown for context.")
     (folder / "table.md").write_text(markdown(name, table, header))
     (folder / "table.json").write_text(json.dumps(
         {"suite": name, "command": command, "commit": commit(), "mode":
