@@ -2,6 +2,7 @@
 import math
 import time
 
+import numpy as np
 import pytest
 
 rclpy = pytest.importorskip("rclpy")
@@ -111,7 +112,8 @@ def test_centralized_node_leaves_out_a_member_the_bridge_announced_departed(grap
 
     from cf_common.conversions import state_to_msg
     from cf_common.qos import DEPARTURE_QOS
-    from policies.models.rl import centralized_accels
+    from policies.inference.observation_vector import vectorize
+    from policies.observation import Observation
     from cf_core.vehicle_state import VehicleState as State
 
     node, probe, executor = graph
@@ -145,6 +147,11 @@ def test_centralized_node_leaves_out_a_member_the_bridge_announced_departed(grap
     while not commands and time.monotonic() < deadline:
         executor.spin_once(timeout_sec=0.05)
     assert [c.step for c in commands] == [7]
-    expected = centralized_accels(node.controller.policy, node.group(), present, 0.1)["av_0"]
+    # by hand: the four members' observation rows in id order, then a row of zeros for av_4
+    # (the documented padding of an absent member), through the policy's joint actor
+    policy = node.controller.policy
+    rows = [vectorize(Observation.from_state(present[f"av_{i}"], 0.1), policy.spec)
+            for i in range(4)] + [np.zeros(7)]
+    expected = float(policy.act(np.concatenate(rows)[None, :])[0, 0])
     assert commands[0].accel == pytest.approx(expected, abs=1e-12)
     assert commands[0].controller == "bcm_clrl"

@@ -144,11 +144,37 @@ def test_malformed_yaml_one_line_exit_2(tmp_path):
 
 
 @pytest.mark.parametrize("scenario", ["ring_ramps", "ring", "platoon"])
-def test_bringup_params_files_drive_the_direct_run(scenario):
+def test_bringup_params_files_drive_the_direct_run(scenario, tmp_path):
+    """Every shared value of the bring-up file is the run's effective value, and changing a
+    model parameter in the file changes how the vehicles drive."""
+    import yaml
     params = ROOT / "ros2_ws" / "src" / "cf_bringup" / "config" / f"{scenario}.yaml"
-    result = run("--direct", "--params-file", str(params), "--steps", "60")
-    assert result.returncode == 0, result.stderr
-    assert result.stdout.startswith(f"{scenario} | controller idm")
+    shared = yaml.safe_load(params.read_text())["/**"]["ros__parameters"]
+    summaries = []
+    for name, text in (("file", params.read_text()),
+                       ("changed", params.read_text().replace("max_accel: 3.0",
+                                                              "max_accel: 0.6"))):
+        path = tmp_path / f"{name}.yaml"
+        path.write_text(text)
+        summary = tmp_path / f"{name}.json"
+        result = run("--direct", "--params-file", str(path), "--steps", "300",
+                     "--summary", str(summary))
+        assert result.returncode == 0, result.stderr
+        assert result.stdout.startswith(f"{scenario} | controller idm")
+        summaries.append(json.loads(summary.read_text()))
+    effective = summaries[0]["params"]
+    flat = {**effective["scenario"], **effective["control"]}
+    for name, value in shared.items():
+        if name in ("scenario", "model", "steps"):
+            continue
+        if isinstance(value, dict):  # a model's parameters
+            for key, item in value.items():
+                assert effective["controllers"][name][key] == item, (name, key)
+        else:
+            assert flat[name] == value, name
+    assert summaries[1]["params"]["controllers"]["idm"]["max_accel"] == 0.6
+    assert (summaries[1]["controlled"]["jerk_abs_mean"]
+            != summaries[0]["controlled"]["jerk_abs_mean"])
 
 
 @pytest.mark.parametrize("args, message", [
