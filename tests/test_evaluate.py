@@ -76,3 +76,55 @@ def test_plot_draws_from_a_bag_recorded_here(tmp_path):
         assert (tmp_path / "plots" / f"{name}.png").stat().st_size > 5000
     bad = run("plot.py", str(tmp_path / "missing"))
     assert bad.returncode == 2 and "does not exist" in bad.stderr
+
+
+def test_learned_rows_span_their_training_seeds_and_the_tuned_cfm_is_a_row(tmp_path):
+    from cf_harness.tuned import seed_checkpoints
+    trained = seed_checkpoints("bcm_dlrl", 1.26)
+    assert len(trained) >= 3  # the protocol's training seeds are committed
+    result = run("evaluate.py", "--suite", "closed_loop", "--direct", "--steps", "300",
+                 "--seeds", "2", "--models", "cfm (tuned),bcm_dlrl", "--jobs", "2",
+                 "--out", str(tmp_path))
+    assert result.returncode == 0, result.stderr
+    table = json.loads((tmp_path / "closed_loop" / "table.json").read_text())
+    assert table["seeds"] == [0, 1]
+    learned = table["table"]["bcm_dlrl"]["headway_mean_s"]
+    assert learned["training_seeds"] == len(trained) and learned["n"] == 2 * len(trained)
+    assert len(learned["training_means"]) == len(trained)
+    summaries = sorted(p.name for p in (tmp_path / "closed_loop" / "summaries").glob("*.json"))
+    assert "bcm_dlrl-train0-seed1.json" in summaries
+    tuned = json.loads((tmp_path / "closed_loop" / "summaries" / "cfm_tuned-seed0.json")
+                       .read_text())
+    gains = json.loads((ROOT / "policies" / "tuned" / "cfm_h1.26.json").read_text())
+    assert tuned["params"]["controllers"]["cfm"]["gap_gain"] == gains["parameters"]["gap_gain"]
+    assert table["table"]["cfm (tuned)"]["headway_mean_s"]["training_std"] is None
+
+
+def test_quality_check_gives_a_verdict_per_training_seed(tmp_path):
+    def cell(*means):
+        return {"mean": sum(means) / len(means), "std": 0.0, "n": len(means),
+                "training_std": None, "training_seeds": len(means),
+                "training_means": list(means)}
+    classical = {"headway_mean_s": cell(2.0), "jerk_abs_mean": cell(0.30),
+                 "unsafe_ttc_share": cell(0.001), "collisions": cell(0.0),
+                 "worst_pairwise": cell(0.9), "head_to_tail": cell(0.1)}
+    table = {"idm": classical, "gipps": classical, "bcm": classical, "cfm": classical,
+             # seed 0 meets every goal; seed 1 is too slow and jerkier than the classical
+             "bcm_dlrl": {"headway_mean_s": cell(1.30, 1.60), "jerk_abs_mean": cell(0.2, 0.4),
+                          "unsafe_ttc_share": cell(0.0, 0.0), "collisions": cell(0.0, 0.0),
+                          "worst_pairwise": cell(0.8, 0.95), "head_to_tail": cell(0.1, 0.2)}}
+    folder = tmp_path / "perturbation"
+    folder.mkdir()
+    (folder / "table.json").write_text(json.dumps(
+        {"table": table, "seeds": [0, 1, 2, 3, 4], "mode": "direct", "commit": "abc"}))
+    result = run("quality_check.py", "--results", str(tmp_path))
+    assert result.returncode == 0, result.stderr
+    rows = {line.split(" | ")[0].lstrip("| "): line.split(" | ")[1:3]
+            for line in result.stdout.splitlines() if line.startswith("| ") and "|---" not in line}
+    assert rows["zero collisions"] == ["PASS", "✓ ✓"]
+    assert rows["headway within 10 % of 1.26 s (1.134-1.386)"] == ["MISS", "✓ ✗"]
+    assert rows["mean abs jerk below every classical model's (best: idm 0.300)"] == ["MISS", "✓ ✗"]
+    assert rows["worst pairwise amplification below 1"] == ["PASS", "✓ ✓"]
+    assert rows["TTC < 4 s share no larger than idm's (0.0010)"] == ["PASS", "✓ ✓"]
+    missing = run("quality_check.py", "--results", str(tmp_path / "nothing"))
+    assert missing.returncode == 2 and "no test table" in missing.stderr
