@@ -73,7 +73,7 @@ reproduce: setup
 	$(SOURCE) $(PY) scripts/evaluate.py --suite $(GRAPH_SUITES) --seeds 1 --models $(GRAPH_MODELS) \
 	    --jobs $(JOBS) --out results/evaluation-graph
 	$(SOURCE) $(PY) scripts/results_report.py --results results/evaluation \
-	    --graph results/evaluation-graph --doc docs/RESULTS.md
+	    --graph results/evaluation-graph --doc docs/RESULTS.md --readme README.md
 	$(SOURCE) $(PY) scripts/quality_check.py --results results/evaluation --out docs/QUALITY.md
 	$(SOURCE) $(PY) scripts/follower_sensitivity.py --target-headway 1.26 > results/sensitivity_h1.26.md
 	$(SOURCE) $(PY) scripts/follower_sensitivity.py --target-headway 0.8 > results/sensitivity_h0.80.md

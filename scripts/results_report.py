@@ -65,12 +65,54 @@ def graph_check(graph: Path, direct: Path) -> tuple[str, int]:
     return "\n".join(lines) + "\n", differ
 
 
+# the README's summary: these suites, these figures
+README_SUITES = ("closed_loop", "perturbation", "closed_loop_080", "perturbation_080")
+README_FIGURES = (("headway_mean_s", "headway s"), ("jerk_abs_mean", "mean abs jerk m/s³"),
+                  ("unsafe_ttc_share", "share TTC<4 s"), ("collisions", "collisions"),
+                  ("worst_pairwise", "worst pairwise"))
+
+
+def readme_summary(results: Path) -> str:
+    """One compact table per suite for the README, from the suites' table.json."""
+    parts = []
+    for suite in README_SUITES:
+        path = results / suite / "table.json"
+        if not path.exists():
+            continue
+        record = json.loads(path.read_text())
+        table = record["table"]
+        used = [(k, label) for k, label in README_FIGURES
+                if any(table[m][k]["mean"] is not None for m in table)]
+        parts += [f"**{TEST_SUITES[suite].description}** (test seeds "
+                  f"{', '.join(map(str, record['seeds']))}; `{record['command']}` at "
+                  f"{record['commit']}):", "",
+                  "| controller | " + " | ".join(label for _, label in used) + " |",
+                  "|---" * (len(used) + 1) + "|"]
+        for model, figures in table.items():
+            cells = []
+            for key, _ in used:
+                cell = figures[key]
+                if cell["mean"] is None:
+                    cells.append("-")
+                    continue
+                digits = 4 if key == "unsafe_ttc_share" else 3
+                text = f"{cell['mean']:.{digits}f}"
+                if cell.get("training_std") is not None:
+                    text += f" ± {cell['training_std']:.{digits}f}"
+                cells.append(text)
+            parts.append(f"| {model} | " + " | ".join(cells) + " |")
+        parts.append("")
+    return "\n".join(parts)
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--results", default="results")
     parser.add_argument("--doc", default="docs/RESULTS.md")
     parser.add_argument("--graph", default=None, help="graph runs to check against --results")
+    parser.add_argument("--readme", default=None,
+                        help="also write the summary tables into this README's 'results' block")
     args = parser.parse_args()
     results, doc = Path(args.results), Path(args.doc)
     parts = []
@@ -95,6 +137,9 @@ def main() -> int:
         parts.append(check)
     replace_generated(doc, "\n".join(parts), "Results")
     print(f"wrote {doc}")
+    if args.readme:
+        replace_generated(Path(args.readme), readme_summary(results), "README", "results")
+        print(f"wrote the results block of {args.readme}")
     if differ:
         print(f"results_report.py: {differ} graph run(s) differ from their in-process run",
               file=sys.stderr)
