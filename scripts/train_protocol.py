@@ -18,7 +18,9 @@ A finished run's selected policy is copied to
 ``policies/checkpoints/seeds/<agent>_h<T>_s<seed>.pt`` (and .json), where
 ``scripts/evaluate.py`` finds one checkpoint per training seed. ``--ship`` also makes the
 training seed with the best validation selection the default ``<agent>_h<T>.pt`` of
-``bcm_dlrl``. A run folder that exists is resumed (``train.py`` continues it).
+``bcm_dlrl`` (``--ship-only``: without training). A run folder that exists is resumed
+(``train.py`` continues it). Every run commands the free-road law when no leader is sensed
+(``--free-road-gain``, docs/reference/learning.md).
 """
 from __future__ import annotations
 
@@ -88,6 +90,8 @@ def main() -> int:
     parser.add_argument("--runs", default="runs/protocol")
     parser.add_argument("--ship", action="store_true",
                         help="make each headway's best bcm_dlrl seed the default checkpoint")
+    parser.add_argument("--ship-only", action="store_true",
+                        help="train nothing: only --ship from the seeds' checkpoints there are")
     args = parser.parse_args()
     try:
         seeds = [int(s) for s in args.seeds.split(",")]
@@ -99,7 +103,8 @@ def main() -> int:
         print("train_protocol.py: error: --jobs must be at least 1", file=sys.stderr)
         return 2
     runs = Path(args.runs)
-    jobs = [(agent, headway, seed, runs) for agent, headway in PLANS[args.plan] for seed in seeds]
+    jobs = [] if args.ship_only else [
+        (agent, headway, seed, runs) for agent, headway in PLANS[args.plan] for seed in seeds]
     failed = 0
     with ThreadPoolExecutor(args.jobs) as pool:
         for (agent, headway, seed, _), (name, code, wall) in zip(jobs, pool.map(train, jobs)):
@@ -112,7 +117,7 @@ def main() -> int:
             tier, score = selection(best)
             print(f"{name}: {wall / 60:.1f} min, validation tier {tier}, score {score:.4f}",
                   flush=True)
-    if args.ship:
+    if args.ship or args.ship_only:
         for agent, headway in PLANS[args.plan]:
             if agent != "bcm_dlrl":
                 continue
