@@ -30,7 +30,7 @@ import numpy as np
 from cf_harness.experiment import make_experiment, new_trajectory, run_direct, split_values
 from cf_harness.parallel import run_all
 from policies.registry import CLASSICAL_MODELS
-from policies.models.rl import LEARNED_MODELS, shipped_models
+from policies.models.rl import LEARNED_MODELS, shipped_checkpoint, shipped_models
 from cf_harness.reporting import figures
 from cf_harness.protocol import TEST_SEEDS, TEST_SUITES, Case, Suite, evaluation_seeds
 from cf_harness.reporting.tables import aggregate_over_training, markdown
@@ -43,6 +43,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 SUITES = TEST_SUITES
+EARLIER = "(default, before the protocol)"
 
 
 @dataclass(frozen=True)
@@ -77,6 +78,11 @@ def entries_for(headway: float, wanted: list[str] | None) -> list[Entry]:
         if seeds:
             out += [Entry(name, name, {f"{name}.checkpoint": str(path)}, seed)
                     for seed, path in seeds.items()]
+            if name in available:  # the default checkpoint, when it is not a protocol seed
+                default = shipped_checkpoint(name, headway)
+                if not json.loads(default.with_suffix(".json").read_text())[
+                        "training"].get("protocol"):
+                    out.append(Entry(f"{name} {EARLIER}", name))
         elif name in available:
             out.append(Entry(name, name))
         else:
