@@ -10,9 +10,9 @@ actor, selection on the validation set against idm), in its own process, ``--job
 time. The plans:
 
 - ``main``: ``bcm_dlrl`` at 1.26 s and 0.8 s;
-- ``ablations`` (1.26 s): ``cfm_dlrl`` (the same recipe without the follower's inputs and
-  reward terms) and ``bcm_clrl`` (centralized over 5 vehicles; the same environment steps
-  and gradient updates).
+- ``ablations`` (1.26 s): ``unilateral``, ``cfm_dlrl`` (the same recipe without the
+  follower's inputs and reward terms), and ``centralized``, ``bcm_clrl`` (over 5 vehicles;
+  the same environment steps and gradient updates).
 
 A finished run's selected policy is copied to
 ``policies/checkpoints/seeds/<agent>_h<T>_s<seed>.pt`` (and .json), where
@@ -46,8 +46,10 @@ RECIPE = ("--protocol", "--algo", "td3", "--episodes", "75", "--steps", "3600",
           "--free-road-gain", "0.8", "--select-safer-than", "idm", "--quiet")
 PLANS = {
     "main": (("bcm_dlrl", 1.26), ("bcm_dlrl", 0.8)),
-    "ablations": (("cfm_dlrl", 1.26), ("bcm_clrl", 1.26)),
+    "unilateral": (("cfm_dlrl", 1.26),),
+    "centralized": (("bcm_clrl", 1.26),),
 }
+PLANS["ablations"] = PLANS["unilateral"] + PLANS["centralized"]
 PLANS["all"] = PLANS["main"] + PLANS["ablations"]
 
 
