@@ -2,6 +2,7 @@
 """How much each controller's command changes with its follower (policies/sensitivity.py).
 
   scripts/follower_sensitivity.py [--target-headway 1.26] [--checkpoint FILE ...]
+      [--doc docs/RESULTS.md]
 
 Rows: bcm and cfm (their laws, for scale), every learned agent's checkpoint per training
 seed (policies/checkpoints/seeds/) or its shipped one, and any --checkpoint given. Columns:
@@ -20,6 +21,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 import numpy as np
 
 from cf_core.parameters import ParameterError
+from cf_harness.reporting.documents import replace_generated
 from cf_harness.tuned import seed_checkpoints
 from policies.inference.observation_vector import vectorize
 from policies.inference.policy import LoadedPolicy, load_policy
@@ -61,6 +63,8 @@ def main() -> int:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--target-headway", type=float, default=1.26)
     parser.add_argument("--checkpoint", action="append", default=[])
+    parser.add_argument("--doc", default=None, help="also write the table into this "
+                        "document's generated block sensitivity_h<T>")
     args = parser.parse_args()
     points = operating_points(args.target_headway)
     rows = []
@@ -73,16 +77,21 @@ def main() -> int:
     except (ParameterError, ValueError) as error:
         print(f"follower_sensitivity.py: error: {error}", file=sys.stderr)
         return 2
-    print(f"Follower sensitivity at target headway {args.target_headway} s (produced by "
-          f"`scripts/follower_sensitivity.py --target-headway {args.target_headway}`): median "
-          "change of the command (m/s², before the actuator limits), median absolute change "
-          "in brackets.\n")
-    print("| controller | follower 50 m instead of 15 m | follower closing at 2 m/s instead "
-          "of falling back |")
-    print("|---|---|---|")
+    lines = [f"Follower sensitivity at target headway {args.target_headway} s (produced by "
+             f"`scripts/follower_sensitivity.py --target-headway {args.target_headway}`): "
+             "median change of the command (m/s², before the actuator limits), median "
+             "absolute change in brackets.", "",
+             "| controller | follower 50 m instead of 15 m | follower closing at 2 m/s "
+             "instead of falling back |", "|---|---|---|"]
     for label, figures in rows:
-        print(f"| {label} | {figures['gap_effect']:+.3f} [{figures['gap_effect_abs']:.3f}] | "
-              f"{figures['closing_effect']:+.3f} [{figures['closing_effect_abs']:.3f}] |")
+        lines.append(f"| {label} | {figures['gap_effect']:+.3f} "
+                     f"[{figures['gap_effect_abs']:.3f}] | {figures['closing_effect']:+.3f} "
+                     f"[{figures['closing_effect_abs']:.3f}] |")
+    text = "\n".join(lines) + "\n"
+    print(text)
+    if args.doc:
+        replace_generated(Path(args.doc), text, "Results",
+                          f"sensitivity_h{args.target_headway:.2f}")
     return 0
 
 
