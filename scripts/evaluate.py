@@ -105,7 +105,7 @@ def run_one(suite: Suite, case: Case, entry: Entry, seed: int, args, folder: Pat
     experiment = make_experiment(case.scenario, entry.model, values)
     label = entry.label + (f" ({case.label})" if case.label else "")
     trained = "" if entry.training_seed is None else f"-train{entry.training_seed}"
-    stem = (f"{entry.label.replace(' ', '_').replace('(', '').replace(')', '')}{trained}"
+    stem = (f"{file_name(entry.label)}{trained}"
             f"{('-' + case.label.replace(' ', '')) if case.label else ''}-seed{seed}")
     if args.direct:
         built = experiment.build()
@@ -130,6 +130,12 @@ def run_one(suite: Suite, case: Case, entry: Entry, seed: int, args, folder: Pat
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(summary, indent=2) + "\n")
     return label, summary, trace
+
+
+def file_name(label: str) -> str:
+    """A row label as a file name: 'cfm (tuned)' -> 'cfm_tuned'."""
+    words = "".join(c if c.isalnum() or c == "_" else " " for c in label).split()
+    return "_".join(words)
 
 
 def suite_list(text: str) -> list[str]:
