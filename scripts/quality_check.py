@@ -1,12 +1,13 @@
 #!/usr/bin/env python3
 """Check the learned policy against the paper's goals, on the test tables, per training seed.
 
-  scripts/quality_check.py [--results results/evaluation] [--agent bcm_dlrl]
+  scripts/quality_check.py [--results results/evaluation] [--agents bcm_dlrl,cfm_dlrl]
       [--out docs/QUALITY.md]
 
 Reads the tables that ``scripts/evaluate.py`` wrote (``make reproduce``: every test suite
-over its test seeds) and checks, for every training seed of the agent on its own (its mean
-over the test seeds), the goals of the learning protocol:
+over its test seeds) and checks, for every training seed of each agent on its own (its mean
+over the test seeds), the goals of the learning protocol (``bcm_dlrl``'s; its ablations are
+held to the same):
 
 - zero collisions on every test seed;
 - time headway (eq. 5, front to front) within 10 % of the target (closed loop and platoon);
@@ -80,41 +81,46 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--results", default="results/evaluation")
-    parser.add_argument("--agent", default="bcm_dlrl")
+    parser.add_argument("--agents", default="bcm_dlrl,cfm_dlrl",
+                        help="comma-separated learned agents")
     parser.add_argument("--out", default=None, help="also write the Markdown here")
     args = parser.parse_args()
     results = Path(args.results)
-    lines = [f"Produced by `scripts/quality_check.py --results {args.results} --agent "
-             f"{args.agent}` from the test tables of `scripts/evaluate.py`. One verdict per "
+    agents = args.agents.split(",")
+    lines = [f"Produced by `scripts/quality_check.py --results {args.results} --agents "
+             f"{args.agents}` from the test tables of `scripts/evaluate.py`. One verdict per "
              "training seed of the agent (its mean over the test seeds); PASS only when "
              "every training seed meets the goal.", ""]
     found = False
-    for suite in SUITES:
-        path = results / suite / "table.json"
-        if not path.exists():
-            continue
-        record = json.loads(path.read_text())
-        table = record["table"]
-        if args.agent not in table:
-            continue
-        found = True
-        lines += [f"### {suite}: {TEST_SUITES[suite].description}", "",
-                  f"Test seeds {record['seeds']}, {record['mode']}, commit {record['commit']}.",
-                  "", "| goal | verdict | per training seed | figures |", "|---|---|---|---|"]
-        for goal, passed, figures in suite_checks(suite, table, args.agent):
-            verdict = "PASS" if passed and all(passed) else "MISS"
-            seeds = " ".join("✓" if ok else "✗" for ok in passed)
-            lines.append(f"| {goal} | {verdict} | {seeds} | {figures} |")
-        lines.append("")
+    for agent in agents:
+        for suite in SUITES:
+            path = results / suite / "table.json"
+            if not path.exists():
+                continue
+            record = json.loads(path.read_text())
+            table = record["table"]
+            if agent not in table:
+                continue
+            found = True
+            lines += [f"### {agent}, {suite}: {TEST_SUITES[suite].description}", "",
+                      f"Test seeds {record['seeds']}, {record['mode']}, commit "
+                      f"{record['commit']}.", "",
+                      "| goal | verdict | per training seed | figures |", "|---|---|---|---|"]
+            for goal, passed, figures in suite_checks(suite, table, agent):
+                verdict = "PASS" if passed and all(passed) else "MISS"
+                seeds = " ".join("✓" if ok else "✗" for ok in passed)
+                lines.append(f"| {goal} | {verdict} | {seeds} | {figures} |")
+            lines.append("")
     if not found:
-        print(f"quality_check.py: error: no test table under {results} has {args.agent}",
-              file=sys.stderr)
+        print(f"quality_check.py: error: no test table under {results} has "
+              f"{' or '.join(agents)}", file=sys.stderr)
         return 2
     text = "\n".join(lines) + "\n"
     print(text)
     if args.out:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.out).write_text(f"# {args.agent} against the paper's goals\n\n" + text)
+        Path(args.out).write_text("# The learned policies against the paper's goals\n\n"
+                                  + text)
     return 0
 
 
