@@ -5,7 +5,8 @@
       [--doc docs/RESULTS.md]
 
 Rows: bcm and cfm (their laws, for scale), every learned agent's checkpoint per training
-seed (policies/checkpoints/seeds/) or its shipped one, and any --checkpoint given. Columns:
+seed (policies/checkpoints/seeds/) and its shipped default (when that is not one of them),
+and any --checkpoint given. Columns:
 the median change of the command when the follower is 50 m instead of 15 m behind, and
 when it closes in at 2 m/s instead of falling back at 2 m/s, at steady following at the
 target headway (10-25 m/s); the median absolute change in brackets.
@@ -48,13 +49,13 @@ def checkpoints(headway: float, extra: list[str]) -> list[tuple[str, Path]]:
     out = []
     for agent in LEARNED_MODELS:
         seeds = seed_checkpoints(agent, headway)
-        if seeds:
-            out += [(f"{agent} (training seed {seed})", path) for seed, path in seeds.items()]
-            continue
+        out += [(f"{agent} (training seed {seed})", path) for seed, path in seeds.items()]
         try:
-            out.append((f"{agent} (shipped)", shipped_checkpoint(agent, headway)))
+            default = shipped_checkpoint(agent, headway)
         except ParameterError:
             continue
+        if not seeds or not load_policy(default).metadata["training"].get("protocol"):
+            out.append((f"{agent} (shipped default)", default))
     return out + [(path, Path(path)) for path in extra]
 
 
