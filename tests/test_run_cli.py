@@ -230,3 +230,25 @@ def test_demonstrator_scan_bad_grid_one_line_exit_2(option, value, message):
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0], lines
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--seeds", "0,x"], "--seeds wants numbers like 0,1,2, got '0,x'"),
+    (["--jobs", "0"], "--jobs must be at least 1"),
+])
+def test_train_protocol_bad_input_one_line_exit_2(tmp_path, args, message):
+    result = subprocess.run([sys.executable, str(ROOT / "scripts" / "train_protocol.py"),
+                             "--runs", str(tmp_path / "runs"), *args],
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 2
+    assert result.stderr.strip() == f"train_protocol.py: error: {message}"
+    assert not (tmp_path / "runs").exists()
+
+
+def test_tune_cfm_refuses_a_bad_grid_in_one_line():
+    result = subprocess.run([sys.executable, str(ROOT / "scripts" / "tune_cfm.py"),
+                             "--target-headway", "1.26", "--gap-gains", "0.1,-2"],
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "gains must be in [0, 10], got '0.1,-2'" in lines[0]
