@@ -14,6 +14,7 @@
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -130,10 +131,8 @@ class TrainingDistribution:
         """The fixed validation set: ``road`` ring_ramps and ``platoons`` sine platoon
         episodes, each ``steps`` long, drawn from a stream of their own."""
         rng = np.random.default_rng(VALIDATION_STREAM)
-        road_only = TrainingDistribution(self.target_headway, 0.0, steps,
-                                         self.fixed_vehicles, self.extra)
-        platoon_only = TrainingDistribution(self.target_headway, 1.0, steps,
-                                            self.fixed_vehicles, self.extra)
+        road_only = dataclasses.replace(self, platoon_share=0.0, steps=steps)
+        platoon_only = dataclasses.replace(self, platoon_share=1.0, steps=steps)
         seeds = iter(VALIDATION_SEEDS)
         cases = [road_only.sample(rng, next(seeds)) for _ in range(road)]
         cases += [platoon_only.sample(rng, next(seeds)) for _ in range(platoons)]

@@ -30,6 +30,16 @@ def tuned_cfm_values(headway: float) -> dict | None:
     return json.loads(path.read_text())["parameters"]
 
 
+def earlier_default(agent: str, headway: float) -> Path | None:
+    """The agent's default checkpoint for ``headway`` when it was not trained under the
+    protocol (``train.py --protocol``), else None (no default, or a protocol one)."""
+    path = CHECKPOINT_DIR / f"{agent}_h{headway:.2f}.pt"
+    if not path.exists():
+        return None
+    training = json.loads(path.with_suffix(".json").read_text()).get("training", {})
+    return None if training.get("protocol") else path
+
+
 def seed_checkpoint(agent: str, headway: float, seed: int) -> Path:
     return SEED_DIR / f"{agent}_h{headway:.2f}_s{seed}.pt"
 

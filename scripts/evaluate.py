@@ -30,11 +30,11 @@ import numpy as np
 from cf_harness.experiment import make_experiment, new_trajectory, run_direct, split_values
 from cf_harness.parallel import run_all
 from policies.registry import CLASSICAL_MODELS
-from policies.models.rl import LEARNED_MODELS, shipped_checkpoint, shipped_models
+from policies.models.rl import LEARNED_MODELS, shipped_models
 from cf_harness.reporting import figures
 from cf_harness.protocol import TEST_SEEDS, TEST_SUITES, Case, Suite, evaluation_seeds
 from cf_harness.reporting.tables import aggregate_over_training, markdown
-from cf_harness.tuned import TUNED_CFM, seed_checkpoints, tuned_cfm_values
+from cf_harness.tuned import TUNED_CFM, earlier_default, seed_checkpoints, tuned_cfm_values
 from cf_harness.run_options import parse_assignments
 from policies.trajectory import Trajectory
 from cf_core.parameters import ParameterError
@@ -78,11 +78,8 @@ def entries_for(headway: float, wanted: list[str] | None) -> list[Entry]:
         if seeds:
             out += [Entry(name, name, {f"{name}.checkpoint": str(path)}, seed)
                     for seed, path in seeds.items()]
-            if name in available:  # the default checkpoint, when it is not a protocol seed
-                default = shipped_checkpoint(name, headway)
-                if not json.loads(default.with_suffix(".json").read_text())[
-                        "training"].get("protocol"):
-                    out.append(Entry(f"{name} {EARLIER}", name))
+            if earlier_default(name, headway) is not None:
+                out.append(Entry(f"{name} {EARLIER}", name))
         elif name in available:
             out.append(Entry(name, name))
         else:

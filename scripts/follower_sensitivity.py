@@ -23,10 +23,10 @@ import numpy as np
 
 from cf_core.parameters import ParameterError
 from cf_harness.reporting.documents import replace_generated
-from cf_harness.tuned import seed_checkpoints
+from cf_harness.tuned import earlier_default, seed_checkpoints
 from policies.inference.observation_vector import vectorize
 from policies.inference.policy import LoadedPolicy, load_policy
-from policies.models.rl import LEARNED_MODELS, shipped_checkpoint
+from policies.models.rl import CHECKPOINT_DIR, LEARNED_MODELS, decentralized_accel
 from policies.registry import make_controller
 from policies.sensitivity import follower_sensitivity, member_command, operating_points
 
@@ -37,7 +37,7 @@ def policy_command(policy: LoadedPolicy):
     """The policy as a function of one vehicle's observation (a centralized one: the middle
     member of its group, the others steady)."""
     if not policy.centralized:
-        return lambda obs: float(policy.act(vectorize(obs, policy.spec)[None, :])[0, 0])
+        return lambda obs: decentralized_accel(policy, obs)
 
     def joint(group):
         rows = np.concatenate([vectorize(obs, policy.spec) for obs in group])[None, :]
@@ -50,11 +50,8 @@ def checkpoints(headway: float, extra: list[str]) -> list[tuple[str, Path]]:
     for agent in LEARNED_MODELS:
         seeds = seed_checkpoints(agent, headway)
         out += [(f"{agent} (training seed {seed})", path) for seed, path in seeds.items()]
-        try:
-            default = shipped_checkpoint(agent, headway)
-        except ParameterError:
-            continue
-        if not seeds or not load_policy(default).metadata["training"].get("protocol"):
+        default = CHECKPOINT_DIR / f"{agent}_h{headway:.2f}.pt"
+        if default.exists() and (not seeds or earlier_default(agent, headway) is not None):
             out.append((f"{agent} (shipped default)", default))
     return out + [(path, Path(path)) for path in extra]
 

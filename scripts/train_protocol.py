@@ -36,7 +36,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from cf_harness.tuned import SEED_DIR, seed_checkpoint
+from cf_harness.tuned import seed_checkpoint, seed_checkpoints
 from policies.models.rl import CHECKPOINT_DIR
 
 # one recipe for every agent: the budget is EPISODES x 3600 environment steps
@@ -123,7 +123,7 @@ def main() -> int:
         for agent, headway in PLANS[args.plan]:
             if agent != "bcm_dlrl":
                 continue
-            trained = sorted(SEED_DIR.glob(f"{agent}_h{headway:.2f}_s*.pt"))
+            trained = list(seed_checkpoints(agent, headway).values())
             if trained:
                 best = max(trained, key=selection)
                 copy_policy(best, CHECKPOINT_DIR / f"{agent}_h{headway:.2f}.pt")

@@ -38,14 +38,11 @@ def evaluation_return(trainer: Trainer, policy: LoadedPolicy, env: CarFollowingE
     from it by up to ~1e-6 m/s^2, so scoring that would score a different controller.
     """
     env = env or trainer.env
+    act = policy_actor(policy)
     observation, _ = env.reset(seed=trainer.config.seed, options=options)
     total = 0.0
     while True:
-        if trainer.kind.centralized:
-            action = policy.act(observation.reshape(1, -1))[0]
-        else:
-            action = policy.act(observation)[:, 0]
-        observation, _, terminated, truncated, info = env.step(action)
+        observation, _, terminated, truncated, info = env.step(act(env, observation))
         total += float(info["agent_rewards"].mean())
         if terminated or truncated:
             return total / trainer.config.steps
