@@ -39,6 +39,14 @@ def needs_ros2_cli():
                     "../shared/ros2-tools/install .venv")
 
 
+@pytest.fixture(autouse=True, scope="module")
+def no_daemon_left_behind():
+    """The CLI starts a ros2 daemon for this domain; stop it when the module is done."""
+    yield
+    if ROS2 is not None:
+        subprocess.run([ROS2, "daemon", "stop"], capture_output=True, timeout=60)
+
+
 def ros2(*arguments: str, timeout: float = 60.0) -> subprocess.CompletedProcess:
     return subprocess.run([ROS2, *arguments], capture_output=True, text=True, timeout=timeout)
 
@@ -147,8 +155,10 @@ def wait_for_nodes(expected: set[str], timeout: float = 90.0) -> set[str]:
 def test_a_running_graph_through_the_cli(tmp_path):
     """node list, topic info/echo of every message type, param get/set, on one launch."""
     summary_path = tmp_path / "summary.json"
+    # 60000 steps at 10x real time outlast the test's own timeout: the graph never ends by
+    # itself while the checks below wait for it, however slow the machine
     process = launch("graph.launch.py", "scenario:=platoon", "num_controlled:=2",
-                     "steps:=20000", "road_length:=60000.0", "mode:=realtime",
+                     "steps:=60000", "road_length:=160000.0", "mode:=realtime",
                      "real_time_factor:=10.0", f"summary_path:={summary_path}",
                      log=tmp_path / "launch.log")
     try:
@@ -178,6 +188,7 @@ def test_a_running_graph_through_the_cli(tmp_path):
         from cf_common.qos import SNAPSHOT_TOPIC
         from cf_msgs.msg import TrafficSnapshot
         from std_msgs.msg import String
+        assert process.poll() is None, (tmp_path / "launch.log").read_text()[-3000:]
         driven = wait_for_message(SNAPSHOT_TOPIC, TrafficSnapshot, lambda m: any(
             v.vehicle_id == "av_1" and m.controller[i] == "bcm" and not m.fallback[i]
             for i, v in enumerate(m.vehicles)), 120.0)
