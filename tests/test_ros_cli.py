@@ -167,6 +167,11 @@ def test_a_running_graph_through_the_cli(tmp_path):
         # no node takes /clock: none reads sim time
         info = ros2("topic", "info", "/clock").stdout
         assert "Publisher count: 1" in info and "Subscription count: 0" in info, info
+        # without a bag the recorder takes only the snapshot: a state has one reader (its
+        # controller), a command one (the bridge)
+        for topic in ("/vehicles/av_0/state", "/vehicles/av_0/cmd_accel"):
+            info = ros2("topic", "info", topic).stdout
+            assert "Publisher count: 1" in info and "Subscription count: 1" in info, info
         for topic, field in (("/vehicles/av_0/state", "episode_id:"),
                              ("/vehicles/av_0/cmd_accel", "controller: idm"),
                              ("/traffic/snapshot", "foreign_commands:"),
