@@ -175,8 +175,13 @@ def test_the_selection_score_drives_the_deployed_policy(tmp_path):
                 return total / config.steps
 
     assert drive(lambda o: policy.act(o)[:, 0]) == score
+    # ... as the trainer acts (numpy on the live weights: training drives like deployment)
+    assert drive(lambda o: trainer.act(o, explore=False)) == score
     # ... which the float32 Torch actor does not: the two differ by ~1e-6 m/s^2
-    assert drive(lambda o: trainer.act(o, explore=False)) != score
+    with torch.no_grad():
+        torch_actor = lambda o: trainer.learner.actor(  # noqa: E731
+            torch.as_tensor(o, dtype=torch.float32)).numpy()[:, 0].astype(np.float64)
+        assert drive(torch_actor) != score
     env.close()
 
 

@@ -28,7 +28,7 @@ from cf_harness.training.envs import (PLATOON_SHARES, episode_env, make_env, mak
                                       platoon_episode)
 from cf_harness.training.exploration import Exploration, action_head
 from cf_harness.training.run_log import RunLog
-from policies.inference.policy import LoadedPolicy
+from policies.inference.policy import LoadedPolicy, forward, layers_from_state
 from policies.learning.agents import AGENTS
 from policies.learning.algorithms import LEARNERS
 from policies.learning.replay import ReplayBuffer
@@ -95,11 +95,16 @@ class Trainer:
         self.demonstrations: tuple[np.ndarray, np.ndarray] | None = None  # states, commands
         self.reference: dict | None = None  # the selection reference's evaluation figures
         self.validation_cases: tuple | None = None  # a protocol run's, drawn at first use
+        self.acting_layers: list | None = None  # numpy views of the actor (act), per episode
 
     def act(self, observation: np.ndarray, explore: bool) -> np.ndarray:
+        """The actor's actions (explored or not), computed in numpy as a deployed policy does,
+        on views of the live weights: half a Torch call's time for a few rows, and training
+        drives exactly as the checkpoint will."""
         x = observation.reshape(1, -1) if self.kind.centralized else observation
-        with torch.no_grad():
-            action = self.learner.actor(torch.as_tensor(x, dtype=torch.float32)).numpy()
+        if self.acting_layers is None:
+            self.acting_layers = layers_from_state(self.learner.actor.state_dict(), copy=False)
+        action = forward(self.acting_layers, self.learner.actor.head, x)
         n = self.agents if self.kind.centralized else len(observation)
         action = action.reshape(n).astype(np.float64)
         if explore:
@@ -121,6 +126,7 @@ class Trainer:
 
     def run_episode(self) -> dict[str, Any]:
         config = self.config
+        self.acting_layers = None  # views again: a load may have replaced the tensors
         env, options, seed = self.env, None, config.seed * 100_003 + self.episode
         if self.distribution is not None:
             case = self.distribution.training_case(config.seed, self.episode, self.rng)

@@ -44,17 +44,21 @@ class LoadedPolicy:
 
     def act(self, vectors: np.ndarray) -> np.ndarray:
         """Actions for a batch of observation vectors (rows)."""
-        inputs = np.asarray(vectors, dtype=np.float64)
-        x = inputs
-        for layer in self.layers[:-1]:
-            x = x @ layer.weight.T + layer.bias
-            mean = x.mean(axis=-1, keepdims=True)
-            var = x.var(axis=-1, keepdims=True)
-            x = (x - mean) / np.sqrt(var + 1e-5) * layer.norm_weight + layer.norm_bias
-            x = np.maximum(x, 0.0)
-        last = self.layers[-1]
-        return self.head.accelerations(np.tanh(x @ last.weight.T + last.bias), inputs,
-                                       np.clip, np.where)
+        return forward(self.layers, self.head, vectors)
+
+
+def forward(layers: list[Layer], head: ActionHead, vectors: np.ndarray) -> np.ndarray:
+    """The actor in numpy (float64): Linear -> LayerNorm -> ReLU ..., Linear, tanh, head."""
+    inputs = np.asarray(vectors, dtype=np.float64)
+    x = inputs
+    for layer in layers[:-1]:
+        x = x @ layer.weight.T + layer.bias
+        centred = x - x.mean(axis=-1, keepdims=True)
+        variance = (centred * centred).mean(axis=-1, keepdims=True)  # np.var's own steps
+        x = centred / np.sqrt(variance + 1e-5) * layer.norm_weight + layer.norm_bias
+        x = np.maximum(x, 0.0)
+    last = layers[-1]
+    return head.accelerations(np.tanh(x @ last.weight.T + last.bias), inputs, np.clip, np.where)
 
 
 def metadata_path(checkpoint: Path) -> Path:
@@ -63,10 +67,25 @@ def metadata_path(checkpoint: Path) -> Path:
 
 def policy_from_state(state: dict, metadata: dict) -> LoadedPolicy:
     """Build the numpy policy from an actor state dict (tensors or arrays)."""
+    layers = layers_from_state(state)
+    return LoadedPolicy(layers, float(state_array(state, "action_scale")),
+                        metadata)
+
+
+def state_array(state: dict, name: str, copy: bool = True) -> np.ndarray:
+    """One entry of an actor state dict as an array: a float64 copy, or (``copy`` False) a
+    view of the tensor's own memory that follows its in-place updates."""
+    value = state[name]
+    if hasattr(value, "detach"):
+        value = value.detach().cpu().numpy()
+        return value.astype(np.float64) if copy else value
+    return np.asarray(value, dtype=np.float64)
+
+
+def layers_from_state(state: dict, copy: bool = True) -> list[Layer]:
+    """The layers of an actor state dict (``body.K.weight`` / ``.bias``, LayerNorms between)."""
     def array(name: str) -> np.ndarray:
-        value = state[name]
-        return value.detach().cpu().numpy().astype(np.float64) if hasattr(value, "detach") \
-            else np.asarray(value, dtype=np.float64)
+        return state_array(state, name, copy)
     indices = sorted({int(k.split(".")[1]) for k in state if k.startswith("body.")})
     layers, pending = [], None
     for index in indices:
@@ -79,7 +98,7 @@ def policy_from_state(state: dict, metadata: dict) -> LoadedPolicy:
         else:  # LayerNorm after the pending linear layer
             pending = Layer(pending.weight, pending.bias, weight, array(f"{prefix}.bias"))
     layers.append(pending)
-    return LoadedPolicy(layers, float(array("action_scale")), metadata)
+    return layers
 
 
 @functools.lru_cache(maxsize=32)

@@ -61,19 +61,26 @@ class LearnerConfig:
 
 
 def soft_update(target: nn.Module, source: nn.Module, tau: float) -> None:
-    """target <- tau * source + (1 - tau) * target."""
+    """target <- tau * source + (1 - tau) * target, every parameter in one multi-tensor op."""
     with torch.no_grad():
-        for t, s in zip(target.parameters(), source.parameters()):
-            t.mul_(1.0 - tau).add_(s, alpha=tau)
+        torch._foreach_lerp_(list(target.parameters()), list(source.parameters()), tau)
+
+
+def adam(parameters, **settings) -> torch.optim.Adam:
+    """Adam that updates all its tensors in one multi-tensor step (the CPU default is one
+    tensor at a time, a third of a small network's update in Python)."""
+    return torch.optim.Adam(parameters, foreach=True, **settings)
 
 
 def _tensors(batch: Sequence[np.ndarray]) -> list[torch.Tensor]:
     return [torch.from_numpy(np.ascontiguousarray(x)) for x in batch]
 
 
-def smoothness_penalty(actor: nn.Module, observation: torch.Tensor,
-                       next_observation: torch.Tensor, config: LearnerConfig) -> torch.Tensor:
-    """Action-smoothness regularisation of the actor (CAPS, Mysore et al. 2021, and a gain term).
+def actor_and_smoothness(actor: nn.Module, observation: torch.Tensor,
+                         next_observation: torch.Tensor,
+                         config: LearnerConfig) -> tuple[torch.Tensor, torch.Tensor]:
+    """The actor's actions on ``observation`` and its action-smoothness penalty (CAPS,
+    Mysore et al. 2021, and a gain term), from one forward pass over the stacked batches.
 
     The rewards' comfort term (eq. 15, jerk²/3600) is too small to stop a policy from
     alternating its action step by step; this term penalises, in units of the action
@@ -81,27 +88,37 @@ def smoothness_penalty(actor: nn.Module, observation: torch.Tensor,
     small perturbation of the state (spatial), and the squared gradient of the action with
     respect to the (normalised) state: the policy's feedback gains. Squaring makes the
     gain term bite where the policy is steepest, at the switching surfaces where it
-    chatters. It shapes the learner, not the reward.
+    chatters. It shapes the learner, not the reward. The actor's rows are independent
+    (LayerNorm normalises each row), so one pass over [states; next states; perturbed
+    states] gives the same actions as three, for a third of the Python calls.
     """
-    if (config.temporal_smoothness == 0.0 and config.spatial_smoothness == 0.0
-            and config.jacobian_smoothness == 0.0):
-        return torch.zeros(())
     if config.jacobian_smoothness != 0.0:
         observation = observation.detach().requires_grad_(True)
-    action = actor(observation)
+    batches = [observation]
+    if config.temporal_smoothness != 0.0:
+        batches.append(next_observation)
+    if config.spatial_smoothness != 0.0:
+        batches.append(observation + torch.randn_like(observation) * config.smoothness_sigma)
+    outputs = actor(torch.cat(batches)) if len(batches) > 1 else actor(observation)
+    action, *others = outputs.split(len(observation))
     penalty = torch.zeros(())
     if config.temporal_smoothness != 0.0:
-        temporal = (action - actor(next_observation)).abs().mean()
+        temporal = (action - others.pop(0)).abs().mean()
         penalty = penalty + config.temporal_smoothness * temporal / config.max_action
     if config.spatial_smoothness != 0.0:
-        noisy = observation + torch.randn_like(observation) * config.smoothness_sigma
-        spatial = (action - actor(noisy)).abs().mean()
+        spatial = (action - others.pop(0)).abs().mean()
         penalty = penalty + config.spatial_smoothness * spatial / config.max_action
     if config.jacobian_smoothness != 0.0:
         (gradient,) = torch.autograd.grad(action.sum(), observation, create_graph=True)
         gains = gradient.pow(2).sum(dim=-1).mean()
         penalty = penalty + config.jacobian_smoothness * gains / config.max_action ** 2
-    return penalty
+    return action, penalty
+
+
+def smoothness_penalty(actor: nn.Module, observation: torch.Tensor,
+                       next_observation: torch.Tensor, config: LearnerConfig) -> torch.Tensor:
+    """The actor's action-smoothness penalty alone (see ``actor_and_smoothness``)."""
+    return actor_and_smoothness(actor, observation, next_observation, config)[1]
 
 
 def imitation_penalty(actor: nn.Module, q_values: torch.Tensor,
@@ -131,8 +148,8 @@ class DDPG:
         self.critic = Critic(observation_size, action_size, config.hidden)
         self.actor_target = copy.deepcopy(self.actor)
         self.critic_target = copy.deepcopy(self.critic)
-        self.actor_optimizer = torch.optim.Adam(self.actor.parameters(), lr=config.actor_lr)
-        self.critic_optimizer = torch.optim.Adam(self.critic.parameters(), lr=config.critic_lr,
+        self.actor_optimizer = adam(self.actor.parameters(), lr=config.actor_lr)
+        self.critic_optimizer = adam(self.critic.parameters(), lr=config.critic_lr,
                                                  weight_decay=config.critic_weight_decay)
         self.updates = 0
 
@@ -152,10 +169,10 @@ class DDPG:
             soft_update(self.critic_target, self.critic, self.config.tau)
             self.updates += 1
             return {"critic_loss": critic_loss.item()}
-        q_values = self.critic(observation, self.actor(observation))
-        actor_loss = (-q_values.mean()
-                      + smoothness_penalty(self.actor, observation, next_observation,
-                                           self.config)
+        action, smoothness = actor_and_smoothness(self.actor, observation, next_observation,
+                                                  self.config)
+        q_values = self.critic(observation, action)
+        actor_loss = (-q_values.mean() + smoothness
                       + imitation_penalty(self.actor, q_values, anchor, self.config))
         self.actor_optimizer.zero_grad()
         actor_loss.backward()
@@ -186,8 +203,8 @@ class TD3:
         self.actor_target = copy.deepcopy(self.actor)
         self.critic_1_target = copy.deepcopy(self.critic_1)
         self.critic_2_target = copy.deepcopy(self.critic_2)
-        self.actor_optimizer = torch.optim.Adam(self.actor.parameters(), lr=config.actor_lr)
-        self.critic_optimizer = torch.optim.Adam(
+        self.actor_optimizer = adam(self.actor.parameters(), lr=config.actor_lr)
+        self.critic_optimizer = adam(
             [*self.critic_1.parameters(), *self.critic_2.parameters()], lr=config.critic_lr)
         self.updates = 0
         self._last_actor_loss = 0.0
@@ -217,10 +234,10 @@ class TD3:
             soft_update(self.critic_2_target, self.critic_2, self.config.tau)
             return {"critic_loss": critic_loss.item()}
         if self.updates % self.config.policy_delay == 0:
-            q_values = self.critic_1(observation, self.actor(observation))
-            actor_loss = (-q_values.mean()
-                          + smoothness_penalty(self.actor, observation, next_observation,
-                                               self.config)
+            action, smoothness = actor_and_smoothness(self.actor, observation,
+                                                      next_observation, self.config)
+            q_values = self.critic_1(observation, action)
+            actor_loss = (-q_values.mean() + smoothness
                           + imitation_penalty(self.actor, q_values, anchor, self.config))
             self.actor_optimizer.zero_grad()
             actor_loss.backward()
