@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Check the learned policy against the paper's goals, on the test tables, per training seed.
 
-  scripts/quality_check.py [--results results/evaluation] [--agents bcm_dlrl,cfm_dlrl]
+  scripts/quality_check.py [--results results/evaluation] [--agents bcm_dlrl,cfm_dlrl,bcm_clrl]
       [--out docs/QUALITY.md]
 
 Reads the tables that ``scripts/evaluate.py`` wrote (``make reproduce``: every test suite
@@ -81,7 +81,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--results", default="results/evaluation")
-    parser.add_argument("--agents", default="bcm_dlrl,cfm_dlrl",
+    parser.add_argument("--agents", default="bcm_dlrl,cfm_dlrl,bcm_clrl",
                         help="comma-separated learned agents")
     parser.add_argument("--out", default=None, help="also write the Markdown here")
     args = parser.parse_args()
