@@ -60,19 +60,49 @@ def inference_us(name: str, repeats: int = 3000) -> float | None:
     return (time.perf_counter() - started) / repeats * 1e6
 
 
-def training_rate(steps: int = 3000) -> dict:
+TRAINING_SETUPS = {
+    # the configuration of every earlier bench run, kept so figures compare across runs
+    "bench": ("one update per 2 environment steps, no smoothing terms", {"train_every": 2}),
+    # what scripts/train_protocol.py trains with (its RECIPE's learner settings)
+    "recipe": ("one update per 4 environment steps, CAPS 1 / 0.5, free-road rule 0.8",
+               {"train_every": 4, "learner": {"temporal_smoothness": 1.0,
+                                              "spatial_smoothness": 0.5,
+                                              "free_road_gain": 0.8}}),
+}
+
+
+def training_rate(setup: str, steps: int = 3000) -> dict:
+    """Environment steps and gradient updates per second of one bcm_dlrl TD3 run (128-128,
+    batch 128) on ring_ramps, its set-up excluded."""
     from cf_harness.training.trainer import TrainConfig, Trainer
+    from policies.learning.algorithms import LearnerConfig
     import tempfile
+    note, values = TRAINING_SETUPS[setup]
+    values = dict(values)
+    learner = LearnerConfig(**values.pop("learner", {}))
     with tempfile.TemporaryDirectory() as folder:
         config = TrainConfig(agent="bcm_dlrl", algo="td3", episodes=1, steps=steps, out=folder,
-                             warmup_steps=200, eval_every=0, save_every=0, train_every=2)
+                             warmup_steps=200, eval_every=0, save_every=0,
+                             learner=learner, **values)
         trainer = Trainer(config)
         started = time.perf_counter()
         trainer.train()
         wall = time.perf_counter() - started
     return {"env_steps_per_s": trainer.env_steps / wall,
             "updates_per_s": trainer.learner.updates / wall,
-            "note": "bcm_dlrl TD3, 128-128, batch 128, one update per 2 environment steps"}
+            "note": note}
+
+
+def progress(message: str) -> None:
+    """One line per stage on stderr, with the time so far."""
+    print(f"bench: {message} ({time.perf_counter() - STARTED:.0f} s so far)", file=sys.stderr,
+          flush=True)
+
+
+STARTED = time.perf_counter()
+# the training throughput the scale issue started from: the bench setup's figure in
+# docs/PERFORMANCE.md as make bench wrote it before the learner was made faster (b00b441)
+TRAINING_BEFORE = {"env_steps_per_s": 407.0, "measured": "make bench, docs/PERFORMANCE.md at b00b441"}
 
 
 def main() -> int:
@@ -90,13 +120,16 @@ def main() -> int:
     base = {"steps": args.steps}
     ring_ramps = make_experiment("ring_ramps", "idm", base)
     record["direct_libsumo"] = run_direct(ring_ramps)["steps_per_s"]
+    progress("in-process loop over libsumo")
     traci_steps = min(args.steps, 1000)
     record["direct_traci"] = run_direct(make_experiment(
         "ring_ramps", "idm", {"steps": traci_steps, "backend": "traci"}))["steps_per_s"]
+    progress("in-process loop over TraCI")
     graphs = {}
     for label, container in (("ros_processes", False), ("ros_container", True)):
         summary = run_graph(ring_ramps, {}, GraphOptions(container=container, profile=True))
         graphs[label] = {"steps_per_s": summary["steps_per_s"], **summary["graph_stats"]}
+        progress(f"graph {label}")
     record["direct_rings"] = {}
     for vehicles in (50, 200):
         experiment = make_experiment("ring", "idm", {
@@ -107,9 +140,14 @@ def main() -> int:
         graphs[f"ring_{vehicles}_container"] = {"steps_per_s": summary["steps_per_s"],
                                                 "real_time_factor": summary["steps_per_s"] * 0.1,
                                                 **summary["graph_stats"]}
+        progress(f"ring of {vehicles}, in-process and container")
     record["graphs"] = graphs
     record["inference_us"] = {name: inference_us(name) for name in MODELS if name != "sumo"}
-    record["training"] = training_rate()
+    progress("inference")
+    record["training"] = {}
+    for setup in TRAINING_SETUPS:
+        record["training"][setup] = training_rate(setup)
+        progress(f"training, {setup} setup")
     direct, traci_rate = record["direct_libsumo"], record["direct_traci"]
     ros = graphs["ros_processes"]["steps_per_s"]
     lines = ["# Performance", "",
@@ -145,22 +183,29 @@ def main() -> int:
     lines += ["", "| model | inference µs per vehicle and step |", "|---|---|"]
     for name, value in record["inference_us"].items():
         lines.append(f"| {name} | {'-' if value is None else f'{value:.1f}'} |")
-    t = record["training"]
-    lines += ["", f"Training: {t['env_steps_per_s']:.0f} environment steps/s, "
-              f"{t['updates_per_s']:.0f} gradient updates/s ({t['note']}).", ""]
+    lines += ["", "Training (bcm_dlrl TD3, 128-128, batch 128, on ring_ramps; start-up excluded):", "",
+              "| setup | environment steps/s | gradient updates/s |", "|---|---|---|"]
+    for figures in record["training"].values():
+        lines.append(f"| {figures['note']} | {figures['env_steps_per_s']:.0f} | "
+                     f"{figures['updates_per_s']:.0f} |")
+    lines.append("")
     ring_200 = graphs["ring_200_container"]
     container = graphs["ros_container"]["steps_per_s"]
     startup = max(f["startup_s"] or 0.0 for f in graphs.values())
+    training = record["training"]["bench"]["env_steps_per_s"]
     targets = [
-        ("graph (5 processes + recorder) ≥ 1/10 of direct libsumo", ros >= direct / 10,
-         f"{ros:.0f} vs {direct / 10:.0f} steps/s"),
+        ("graph (5 processes + recorder) ≥ 1/8 of direct libsumo", ros >= direct / 8,
+         f"{ros:.0f} vs {direct / 8:.0f} steps/s"),
         ("graph ≥ 2× direct TraCI", ros >= 2 * traci_rate,
          f"{ros:.0f} vs {2 * traci_rate:.0f} steps/s"),
-        ("container ≥ 1/6 of direct libsumo", container >= direct / 6,
-         f"{container:.0f} vs {direct / 6:.0f} steps/s"),
-        ("200 vehicles (100 controlled), container, ≥ 10× real time",
-         ring_200["real_time_factor"] >= 10, f"{ring_200['real_time_factor']:.1f}× real time"),
+        ("container ≥ 1/5 of direct libsumo", container >= direct / 5,
+         f"{container:.0f} vs {direct / 5:.0f} steps/s"),
+        ("200 vehicles (100 controlled), container, ≥ 20× real time",
+         ring_200["real_time_factor"] >= 20, f"{ring_200['real_time_factor']:.1f}× real time"),
         ("graph start-up < 5 s", startup < 5.0, f"slowest {startup:.2f} s"),
+        (f"training ≥ 2× the {TRAINING_BEFORE['env_steps_per_s']:.0f} environment steps/s "
+         f"before ({TRAINING_BEFORE['measured']})", training >= 2 * TRAINING_BEFORE[
+             "env_steps_per_s"], f"{training:.0f} steps/s (bench setup)"),
     ]
     record["targets"] = [{"target": t, "met": bool(ok), "measured": m} for t, ok, m in targets]
     lines += ["| target | measured | met |", "|---|---|---|"]

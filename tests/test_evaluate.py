@@ -1,5 +1,6 @@
 """evaluate.py on a shortened suite and plot.py on a bag recorded here."""
 import json
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -128,3 +129,19 @@ def test_quality_check_gives_a_verdict_per_training_seed(tmp_path):
     assert rows["TTC < 4 s share no larger than idm's (0.0010)"] == ["PASS", "✓ ✓"]
     missing = run("quality_check.py", "--results", str(tmp_path / "nothing"))
     assert missing.returncode == 2 and "no test table" in missing.stderr
+
+
+def test_scaling_figures_by_hand(tmp_path):
+    """The scaling curve's message count and linear fit against values worked by hand."""
+    from cf_harness.reporting.scaling import linear_cost, messages_per_step, scaling_figure
+    # 5 controlled: 5 states + 5 commands + snapshot + clock written, 5 + 5 + 1 taken
+    assert messages_per_step("container", 5) == 23
+    assert messages_per_step("processes", 100) == 403
+    assert messages_per_step("direct", 100) == 0
+    fixed, per_vehicle = linear_cost([10, 20, 40], [3.0, 5.0, 9.0])  # 1 + 0.2 n exactly
+    assert fixed == pytest.approx(1.0) and per_vehicle == pytest.approx(0.2)
+    assert all(math.isnan(v) for v in linear_cost([10], [3.0]))
+    rows = {"direct": [{"vehicles": 10, "steps_per_s": 100.0, "cpu_ms_per_step": 10.0},
+                       {"vehicles": 50, "steps_per_s": 20.0, "cpu_ms_per_step": 50.0}],
+            "processes": [{"vehicles": 10, "skipped": "does not fit"}]}
+    assert scaling_figure(rows, tmp_path / "scaling.png").stat().st_size > 0

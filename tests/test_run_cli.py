@@ -252,3 +252,18 @@ def test_tune_cfm_refuses_a_bad_grid_in_one_line():
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and "gains must be in [0, 10], got '0.1,-2'" in lines[0]
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--vehicles", "10,x"], "--vehicles wants numbers like 10,50, got '10,x'"),
+    (["--vehicles", "1"], "--vehicles takes 2 to 2000 vehicles per point, got '1'"),
+    (["--loops", "direct,gpu"], "--loops takes direct, container, processes, got 'direct,gpu'"),
+    (["--steps", "3"], "--steps must be at least 10, got 3"),
+])
+def test_scaling_bad_input_one_line_exit_2(tmp_path, args, message):
+    result = subprocess.run([sys.executable, str(ROOT / "scripts" / "scaling.py"),
+                             "--out", str(tmp_path / "PERFORMANCE.md"), *args],
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 2
+    assert result.stderr.strip() == f"scaling.py: error: {message}"
+    assert not (tmp_path / "PERFORMANCE.md").exists()

@@ -36,7 +36,7 @@ def _panels(count: int, title: str):
     return figure, flat
 
 
-def _save(figure, path: Path) -> Path:
+def save_figure(figure, path: Path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     figure.tight_layout()
     figure.savefig(path, dpi=90)
@@ -59,7 +59,7 @@ def ttc_distribution(traces: Mapping[str, Trajectory], path: Path) -> Path:
         axis.set_title(label)
         axis.set_xlabel("TTC (s)")
     axes[0].set_ylabel("steps")
-    return _save(figure, path)
+    return save_figure(figure, path)
 
 
 def _over_time(traces: Mapping[str, Trajectory], field: str, title: str, unit: str,
@@ -75,7 +75,7 @@ def _over_time(traces: Mapping[str, Trajectory], field: str, title: str, unit: s
         axis.set_title(label)
         axis.set_xlabel("time (s)")
     axes[0].set_ylabel(unit)
-    return _save(figure, path)
+    return save_figure(figure, path)
 
 
 def headway_over_time(traces, path: Path, target: float) -> Path:
@@ -101,7 +101,7 @@ def space_time(traces: Mapping[str, Trajectory], path: Path) -> Path:
         axis.set_title(label)
         axis.set_xlabel("time (s)")
     axes[0].set_ylabel("relative position (m)")
-    return _save(figure, path)
+    return save_figure(figure, path)
 
 
 def string_stability(summaries: Mapping[str, dict], path: Path) -> Path:
@@ -115,7 +115,7 @@ def string_stability(summaries: Mapping[str, dict], path: Path) -> Path:
     axis.set_ylabel("speed perturbation / leader's")
     axis.set_title("String stability (below 1: perturbation damped)")
     axis.legend(fontsize=8)
-    return _save(figure, path)
+    return save_figure(figure, path)
 
 
 def speed_spread(traces: Mapping[str, Trajectory], path: Path) -> Path:
@@ -128,4 +128,4 @@ def speed_spread(traces: Mapping[str, Trajectory], path: Path) -> Path:
     axis.set_ylabel("speed std across vehicles (m/s)")
     axis.set_title("Stop-and-go waves: spread of speeds")
     axis.legend(fontsize=8)
-    return _save(figure, path)
+    return save_figure(figure, path)

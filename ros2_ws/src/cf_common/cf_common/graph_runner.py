@@ -95,6 +95,9 @@ def _peak_kb(pid: int) -> int:
     return 0
 
 
+CPU_SAMPLE_S = 0.05  # how often a profiled run keeps the nodes' CPU times
+
+
 def cpu_seconds(pid: int) -> float:
     """User + system CPU time of a live process so far (s); 0 once it is gone."""
     try:
@@ -102,6 +105,15 @@ def cpu_seconds(pid: int) -> float:
         return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
     except (OSError, IndexError, ValueError):
         return 0.0
+
+
+def running_cpu(total: dict[str, float], history: list[tuple[float, dict[str, float]]],
+                since_unix: float | None) -> dict[str, float]:
+    """CPU time of each node after ``since_unix`` (the first snapshot): ``total`` less the
+    last sample of ``history`` taken before then (start-up excluded, to within a sample)."""
+    before = [sample for at, sample in history if since_unix is not None and at <= since_unix]
+    start = before[-1] if before else {}
+    return {label: cpu - start.get(label, 0.0) for label, cpu in total.items()}
 
 
 def stop_process(process: subprocess.Popen, grace_s: float = 5.0) -> None:
@@ -200,11 +212,14 @@ def _run_graph(experiment: Experiment, model_values: dict[str, dict[str, Any]],
             deadline = time.monotonic() + options.timeout_s
             peak_kb: dict[str, int] = {}
             cpu_s: dict[str, float] = {}
+            cpu_history: list[tuple[float, dict[str, float]]] = []  # (unix time, cpu_s)
             while bridge.poll() is None and time.monotonic() < deadline:
                 if options.profile:
                     for label, process in processes:
                         peak_kb[label] = max(peak_kb.get(label, 0), _peak_kb(process.pid))
                         cpu_s[label] = max(cpu_s.get(label, 0.0), cpu_seconds(process.pid))
+                    if not cpu_history or time.time() - cpu_history[-1][0] >= CPU_SAMPLE_S:
+                        cpu_history.append((time.time(), dict(cpu_s)))
                 note_failures()
                 time.sleep(0.02)
             if bridge.poll() is None:
@@ -234,5 +249,7 @@ def _run_graph(experiment: Experiment, model_values: dict[str, dict[str, Any]],
                 "startup_s": (first - started_unix) if first else None,
                 "peak_rss_mb": {k: v / 1024 for k, v in peak_kb.items()},
                 "cpu_s": cpu_s,  # CPU time of each node, start-up included
+                # ... and from the last sample before the first snapshot: the episode's own
+                "cpu_s_running": running_cpu(cpu_s, cpu_history, first),
                 **(json.loads(stats_path.read_text()) if stats_path.exists() else {})}
         return summary

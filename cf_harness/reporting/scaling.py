@@ -1,0 +1,65 @@
+"""How the cost of a step grows with the fleet: message counts, a linear fit, the plot.
+
+``scripts/scaling.py`` measures steps/s and CPU per step of each loop against the number
+of vehicles on a ring (half of them controlled); this module turns those rows into the
+per-vehicle and per-message figures of docs/PERFORMANCE.md and the scaling plot.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Mapping, Sequence
+
+import numpy as np
+
+from cf_harness.reporting.figures import plt, save_figure
+
+LOOPS = ("direct", "container", "processes")
+LOOP_LABELS = {"direct": "in-process loop (libsumo)",
+               "container": "graph, controllers in one container",
+               "processes": "graph, one process per controller"}
+
+
+def messages_per_step(loop: str, controlled: int) -> int:
+    """DDS writes plus takes on one lockstep step of a graph without a bag (0 in-process).
+
+    The bridge writes one state per controlled vehicle, the snapshot and /clock; each
+    controller takes its state and writes its command; the bridge takes every command and
+    the recorder the snapshot. /clock has no reader (no node reads sim time).
+    """
+    if loop == "direct":
+        return 0
+    writes = controlled + controlled + 2
+    takes = controlled + controlled + 1
+    return writes + takes
+
+
+def linear_cost(vehicles: Sequence[float], cost_ms: Sequence[float]) -> tuple[float, float]:
+    """Least-squares ``cost = fixed + per_vehicle * vehicles``: (fixed ms, ms per vehicle)."""
+    if len(vehicles) < 2:
+        return float("nan"), float("nan")
+    slope, intercept = np.polyfit(np.asarray(vehicles, float), np.asarray(cost_ms, float), 1)
+    return float(intercept), float(slope)
+
+
+def scaling_figure(rows: Mapping[str, Sequence[dict]], path: Path) -> Path:
+    """Two log-log panels: steps/s and CPU ms per step against vehicles, one line per loop."""
+    figure, (rate_axis, cpu_axis) = plt.subplots(1, 2, figsize=(10.0, 3.8))
+    for loop, measured in rows.items():
+        done = [r for r in measured if r.get("steps_per_s")]
+        if not done:
+            continue
+        vehicles = [r["vehicles"] for r in done]
+        rate_axis.plot(vehicles, [r["steps_per_s"] for r in done], marker="o",
+                       label=LOOP_LABELS.get(loop, loop))
+        cpu_axis.plot(vehicles, [r["cpu_ms_per_step"] for r in done], marker="o",
+                      label=LOOP_LABELS.get(loop, loop))
+    for axis, label in ((rate_axis, "steps/s"), (cpu_axis, "CPU ms per step (all processes)")):
+        axis.set_xscale("log")
+        axis.set_yscale("log")
+        axis.set_xlabel("vehicles on the ring (half controlled)")
+        axis.set_ylabel(label)
+        axis.grid(True, which="both", alpha=0.3)
+    rate_axis.axhline(10.0, color="grey", linestyle=":", label="real time (dt 0.1 s)")
+    rate_axis.legend(fontsize=8)
+    figure.suptitle("Cost of a step against the number of vehicles")
+    return save_figure(figure, path)

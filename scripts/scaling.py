@@ -1,0 +1,196 @@
+#!/usr/bin/env python3
+"""The scaling curve: steps/s and CPU per step against the number of vehicles.
+
+  scripts/scaling.py [--vehicles 10,50,100,200,500,1000] [--steps 500]
+                     [--loops direct,container,processes] [--processes-up-to 200]
+                     [--out docs/PERFORMANCE.md] [--json results/scaling.json]
+                     [--figure docs/figures/scaling.png]
+
+Each point is the ``ring`` scenario with N vehicles, N/2 controlled by idm, 12 m of ring
+per vehicle, driven by: the in-process loop over libsumo, the lockstep ROS graph with all
+controllers in one container process, and the graph with one process per controller (up
+to ``--processes-up-to`` vehicles, and only while the memory it needs, estimated from the
+last measured controller process, fits in what this machine has free). CPU per step is
+the CPU time of every process of the run after its first step, over the steps (start-up
+excluded); the in-process loop is one thread, so its CPU per step is its wall time per step.
+Writes the ``scaling`` block of docs/PERFORMANCE.md, a JSON record and the plot; one
+progress line per point on stderr.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from cf_core.parameters import ParameterError
+from cf_harness.experiment import make_experiment, run_direct
+from cf_harness.reporting.documents import replace_generated
+from cf_harness.reporting.scaling import (LOOP_LABELS, LOOPS, linear_cost, messages_per_step,
+                                          scaling_figure)
+
+METRES_PER_VEHICLE = 12.0
+# what a graph needs besides its controllers (bridge, recorder, the runner), MB
+GRAPH_BASE_MB = 400.0
+FIRST_CONTROLLER_MB = 70.0  # a controller process, until one has been measured
+
+
+def available_mb() -> float:
+    """MemAvailable of this machine (MB)."""
+    for line in Path("/proc/meminfo").read_text().splitlines():
+        if line.startswith("MemAvailable:"):
+            return int(line.split()[1]) / 1024
+    return 0.0
+
+
+def refuse(message: str) -> None:
+    """Bad input: one line on stderr, exit status 2 (as argparse does)."""
+    print(f"scaling.py: error: {message}", file=sys.stderr)
+    sys.exit(2)
+
+
+def vehicle_counts(text: str) -> list[int]:
+    try:
+        values = [int(v) for v in text.split(",")]
+    except ValueError:
+        refuse(f"--vehicles wants numbers like 10,50, got '{text}'")
+    if any(v < 2 or v > 2000 for v in values):
+        refuse(f"--vehicles takes 2 to 2000 vehicles per point, got '{text}'")
+    return values
+
+
+def experiment_for(vehicles: int, steps: int):
+    return make_experiment("ring", "idm", {
+        "steps": steps, "num_vehicles": vehicles, "num_controlled": vehicles // 2,
+        "ring_length": max(METRES_PER_VEHICLE * vehicles, 50.0)})
+
+
+def measure_direct(vehicles: int, steps: int) -> dict:
+    summary = run_direct(experiment_for(vehicles, steps))
+    rate = summary["steps_per_s"]
+    return {"steps_per_s": rate, "cpu_ms_per_step": 1e3 / rate}
+
+
+def measure_graph(vehicles: int, steps: int, container: bool) -> dict:
+    from cf_common.graph_runner import GraphOptions, run_graph
+    summary = run_graph(experiment_for(vehicles, steps), {},
+                        GraphOptions(container=container, profile=True, timeout_s=1800.0))
+    stats = summary["graph_stats"]
+    running = stats["cpu_s_running"]
+    peak = stats["peak_rss_mb"]
+    controllers = [v for k, v in peak.items() if k.startswith("controller")]
+    return {"steps_per_s": summary["steps_per_s"],
+            "cpu_ms_per_step": 1e3 * sum(running.values()) / steps,
+            "cpu_ms_per_step_by_role": {
+                role: 1e3 * sum(v for k, v in running.items() if k.startswith(role)) / steps
+                for role in ("bridge", "controller", "recorder")},
+            "startup_s": stats["startup_s"], "memory_mb": sum(peak.values()),
+            "controller_process_mb": max(controllers) if controllers else 0.0,
+            "messages_per_step": messages_per_step(
+                "container" if container else "processes", vehicles // 2)}
+
+
+def row_text(loop: str, vehicles: int, row: dict) -> str:
+    if "skipped" in row:
+        return f"| {vehicles} | {loop} | - | - | - | - | - | - | not run: {row['skipped']} |"
+    messages = row.get("messages_per_step", 0)
+    per_message = (f"{1e3 * row['cpu_ms_per_step'] / messages:.0f}" if messages else "-")
+    by_role = row.get("cpu_ms_per_step_by_role")
+    roles = (" / ".join(f"{by_role[r]:.1f}" for r in ("bridge", "controller", "recorder"))
+             if by_role else "-")
+    graph = (f"{row['startup_s']:.1f} s, {row['memory_mb']:.0f} MB"
+             if row.get("startup_s") is not None else "-")
+    return (f"| {vehicles} | {loop} | {row['steps_per_s']:.1f} | {row['steps_per_s'] * 0.1:.1f} | "
+            f"{row['cpu_ms_per_step']:.2f} | {roles} | {messages or '-'} | {per_message} | "
+            f"{graph} |")
+
+
+def document(rows: dict[str, list[dict]], command: str, figure: Path, out: Path) -> str:
+    lines = [f"Produced by `{command}` on this 2-core machine, all points from one run; "
+             "ring scenario, half the vehicles controlled by idm, 12 m of ring per vehicle, "
+             "lockstep graphs without a bag.", "",
+             f"![scaling curve]({os.path.relpath(figure, out.parent)})",
+             "",
+             "| vehicles | loop | steps/s | × real time | CPU ms/step | bridge / controllers / "
+             "recorder ms | DDS messages/step | CPU µs per message | start-up, memory |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for loop in LOOPS:
+        for row in rows.get(loop, []):
+            lines.append(row_text(loop, row["vehicles"], row))
+    lines += ["", "| loop | fixed CPU ms per step | CPU ms per added vehicle (fit over the points "
+              "run) |", "|---|---|---|"]
+    for loop in LOOPS:
+        done = [r for r in rows.get(loop, []) if "steps_per_s" in r]
+        fixed, per_vehicle = linear_cost([r["vehicles"] for r in done],
+                                         [r["cpu_ms_per_step"] for r in done])
+        if done:
+            lines.append(f"| {LOOP_LABELS[loop]} | {fixed:.2f} | {per_vehicle:.3f} |")
+    return "\n".join(lines)
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--vehicles", default="10,50,100,200,500,1000")
+    parser.add_argument("--steps", type=int, default=500)
+    parser.add_argument("--loops", default=",".join(LOOPS))
+    parser.add_argument("--processes-up-to", type=int, default=200,
+                        help="largest fleet run with one process per controller")
+    parser.add_argument("--out", default="docs/PERFORMANCE.md")
+    parser.add_argument("--json", default="results/scaling.json")
+    parser.add_argument("--figure", default="docs/figures/scaling.png")
+    args = parser.parse_args()
+    sizes = vehicle_counts(args.vehicles)
+    loops = args.loops.split(",")
+    if any(loop not in LOOPS for loop in loops):
+        refuse(f"--loops takes {', '.join(LOOPS)}, got '{args.loops}'")
+    if args.steps < 10:
+        refuse(f"--steps must be at least 10, got {args.steps}")
+    command = "scripts/scaling.py " + " ".join(sys.argv[1:]) if sys.argv[1:] else \
+        "scripts/scaling.py"
+    points = [(loop, n) for loop in loops for n in sizes]
+    rows: dict[str, list[dict]] = {loop: [] for loop in loops}
+    controller_mb = FIRST_CONTROLLER_MB
+    started = time.perf_counter()
+    for index, (loop, vehicles) in enumerate(points, 1):
+        try:
+            if loop == "direct":
+                row = measure_direct(vehicles, args.steps)
+            elif loop == "container":
+                row = measure_graph(vehicles, args.steps, container=True)
+            else:
+                needed = GRAPH_BASE_MB + controller_mb * (vehicles // 2)
+                if vehicles > args.processes_up_to:
+                    row = {"skipped": f"{vehicles // 2} controller processes, ~{needed / 1024:.1f} GB "
+                           f"by the measured {controller_mb:.0f} MB each (beyond "
+                           f"--processes-up-to {args.processes_up_to})"}
+                elif needed > 0.8 * available_mb():
+                    row = {"skipped": f"needs ~{needed / 1024:.1f} GB, "
+                           f"{available_mb() / 1024:.1f} GB free"}
+                else:
+                    row = measure_graph(vehicles, args.steps, container=False)
+                    controller_mb = row["controller_process_mb"] or controller_mb
+        except (ParameterError, RuntimeError) as error:
+            row = {"skipped": f"failed: {str(error).splitlines()[0]}"}
+        row["vehicles"] = vehicles
+        rows[loop].append(row)
+        result = (f"{row['steps_per_s']:.1f} steps/s, {row['cpu_ms_per_step']:.2f} CPU ms/step"
+                  if "steps_per_s" in row else row["skipped"])
+        elapsed = time.perf_counter() - started
+        print(f"[{index}/{len(points)}] {loop}, {vehicles} vehicles: {result} "
+              f"({elapsed / 60:.1f} min so far)", file=sys.stderr, flush=True)
+    figure = scaling_figure(rows, Path(args.figure))
+    replace_generated(Path(args.out), document(rows, command, figure, Path(args.out)),
+                      "Performance", name="scaling")
+    Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.json).write_text(json.dumps({"command": command, "rows": rows}, indent=2))
+    print(f"wrote {args.out}, {args.json}, {figure}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
