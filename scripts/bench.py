@@ -85,12 +85,29 @@ def training_rate(setup: str, steps: int = 3000) -> dict:
                              warmup_steps=200, eval_every=0, save_every=0,
                              learner=learner, **values)
         trainer = Trainer(config)
+        spent = {"update": 0.0, "env": 0.0, "act": 0.0}
+        for name, owner, method in (("update", trainer.learner, "update"),
+                                    ("env", trainer.env, "step"), ("act", trainer, "act")):
+            setattr(owner, method, timed(getattr(owner, method), spent, name))
         started = time.perf_counter()
         trainer.train()
         wall = time.perf_counter() - started
     return {"env_steps_per_s": trainer.env_steps / wall,
-            "updates_per_s": trainer.learner.updates / wall,
-            "note": note}
+            "updates_per_s": trainer.learner.updates / wall, "note": note,
+            # where a step's time goes: gradient updates, the env step (SUMO, observation,
+            # reward), the actor's action; the rest is replay storage and bookkeeping
+            "share": {k: v / wall for k, v in spent.items()}}
+
+
+def timed(function, spent: dict, name: str):
+    """``function``, adding its wall time to ``spent[name]``."""
+    def wrapper(*args, **kwargs):
+        started = time.perf_counter()
+        try:
+            return function(*args, **kwargs)
+        finally:
+            spent[name] += time.perf_counter() - started
+    return wrapper
 
 
 def progress(message: str) -> None:
@@ -184,10 +201,13 @@ def main() -> int:
     for name, value in record["inference_us"].items():
         lines.append(f"| {name} | {'-' if value is None else f'{value:.1f}'} |")
     lines += ["", "Training (bcm_dlrl TD3, 128-128, batch 128, on ring_ramps; start-up excluded):", "",
-              "| setup | environment steps/s | gradient updates/s |", "|---|---|---|"]
+              "| setup | environment steps/s | gradient updates/s | share of the time: updates / "
+              "env step / acting |", "|---|---|---|---|"]
     for figures in record["training"].values():
+        share = figures["share"]
         lines.append(f"| {figures['note']} | {figures['env_steps_per_s']:.0f} | "
-                     f"{figures['updates_per_s']:.0f} |")
+                     f"{figures['updates_per_s']:.0f} | {share['update']:.0%} / "
+                     f"{share['env']:.0%} / {share['act']:.0%} |")
     lines.append("")
     ring_200 = graphs["ring_200_container"]
     container = graphs["ros_container"]["steps_per_s"]
