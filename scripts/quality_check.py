@@ -27,7 +27,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from cf_harness.protocol import TEST_SUITES
-from cf_harness.tuned import TUNED_CFM
+from cf_harness.tuned import TUNED_CFM, seed_checkpoints
 from policies.registry import CLASSICAL_MODELS
 
 SUITES = ("closed_loop", "closed_loop_080", "perturbation", "perturbation_080")
@@ -90,7 +90,9 @@ def main() -> int:
     lines = [f"Produced by `scripts/quality_check.py --results {args.results} --agents "
              f"{args.agents}` from the test tables of `scripts/evaluate.py`. One verdict per "
              "training seed of the agent (its mean over the test seeds); PASS only when "
-             "every training seed meets the goal.", ""]
+             "every training seed meets the goal. An agent is judged on the suites where it "
+             "has training seeds of the learning protocol (a single checkpoint from before it "
+             "is not).", ""]
     found = False
     for agent in agents:
         for suite in SUITES:
@@ -99,8 +101,9 @@ def main() -> int:
                 continue
             record = json.loads(path.read_text())
             table = record["table"]
-            if agent not in table:
-                continue
+            if agent not in table or not seed_checkpoints(agent,
+                                                          TEST_SUITES[suite].target_headway):
+                continue  # judged only where it has training seeds of the protocol
             found = True
             lines += [f"### {agent}, {suite}: {TEST_SUITES[suite].description}", "",
                       f"Test seeds {record['seeds']}, {record['mode']}, commit "
