@@ -60,7 +60,8 @@ class Entry:
 def entries_for(headway: float, wanted: list[str] | None) -> list[Entry]:
     """The rows of a suite: the wanted models (default all); the tuned CFM where
     ``scripts/tune_cfm.py`` has written its gains; a learned agent once per training seed
-    where seed checkpoints exist, else its shipped checkpoint, else skipped."""
+    where seed checkpoints exist, else its shipped checkpoint, else skipped. A shipped
+    checkpoint from before the protocol is labelled so, with or without seeds beside it."""
     available = shipped_models(headway)
     out = []
     for name in wanted or [*CLASSICAL_MODELS, TUNED_CFM, *LEARNED_MODELS]:
@@ -80,8 +81,9 @@ def entries_for(headway: float, wanted: list[str] | None) -> list[Entry]:
                     for seed, path in seeds.items()]
             if earlier_default(name, headway) is not None:
                 out.append(Entry(f"{name} {EARLIER}", name))
-        elif name in available:
-            out.append(Entry(name, name))
+        elif name in available:  # its shipped checkpoint, named for what it is
+            out.append(Entry(f"{name} {EARLIER}" if earlier_default(name, headway) else name,
+                             name))
         else:
             print(f"evaluate.py: skipping {name}: no checkpoint for {headway} s",
                   file=sys.stderr)

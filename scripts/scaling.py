@@ -37,6 +37,7 @@ METRES_PER_VEHICLE = 12.0
 # what a graph needs besides its controllers (bridge, recorder, the runner), MB
 GRAPH_BASE_MB = 400.0
 FIRST_CONTROLLER_MB = 70.0  # a controller process, until one has been measured
+LOG_DIR = None  # where the graphs write their node logs (None: a temporary folder)
 
 
 def available_mb() -> float:
@@ -77,8 +78,14 @@ def measure_direct(vehicles: int, steps: int) -> dict:
 
 def measure_graph(vehicles: int, steps: int, container: bool) -> dict:
     from cf_common.graph_runner import GraphOptions, run_graph
-    summary = run_graph(experiment_for(vehicles, steps), {},
-                        GraphOptions(container=container, profile=True, timeout_s=1800.0))
+    controlled = vehicles // 2
+    # discovery among many processes on two cores takes long: wait for it, then require it
+    summary = run_graph(experiment_for(vehicles, steps), {}, GraphOptions(
+        container=container, profile=True, timeout_s=1800.0,
+        attach_timeout_s=min(600.0, 20.0 + 2.0 * controlled), log_dir=LOG_DIR))
+    if summary["fallback_steps"] or not summary["steps_per_s"]:
+        raise RuntimeError(f"not every controller attached in time ({summary['fallback_steps']} "
+                           f"fallback steps of {steps * controlled})")
     stats = summary["graph_stats"]
     running = stats["cpu_s_running"]
     peak = stats["peak_rss_mb"]
@@ -132,6 +139,11 @@ def document(rows: dict[str, list[dict]], command: str, figure: Path, out: Path)
     return "\n".join(lines)
 
 
+def record(path: str, command: str, rows: dict) -> None:
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    Path(path).write_text(json.dumps({"command": command, "rows": rows}, indent=2))
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -183,11 +195,10 @@ def main() -> int:
         elapsed = time.perf_counter() - started
         print(f"[{index}/{len(points)}] {loop}, {vehicles} vehicles: {result} "
               f"({elapsed / 60:.1f} min so far)", file=sys.stderr, flush=True)
+        record(args.json, command, rows)  # what is measured survives a later failure
     figure = scaling_figure(rows, Path(args.figure))
     replace_generated(Path(args.out), document(rows, command, figure, Path(args.out)),
                       "Performance", name="scaling")
-    Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.json).write_text(json.dumps({"command": command, "rows": rows}, indent=2))
     print(f"wrote {args.out}, {args.json}, {figure}")
     return 0
 

@@ -55,6 +55,9 @@ class GraphOptions:
     swaps: list[str] = field(default_factory=list)
     bag: str | None = None
     command_timeout_s: float = 1.0
+    # the bridge's wait at start for every controller and the recorder (None: its default);
+    # a large graph on few cores needs longer for discovery (the recorder waits half of it)
+    attach_timeout_s: float | None = None
     real_time_factor: float | None = None  # None: lockstep; else the bridge's realtime mode
     timeout_s: float = 3600.0
     log_dir: Path | None = None
@@ -81,7 +84,12 @@ def params_document(experiment: Experiment, model_values: dict[str, dict[str, An
         bridge["swap_schedule"] = list(options.swaps)
     if options.real_time_factor is not None:
         bridge.update(mode="realtime", real_time_factor=options.real_time_factor)
-    return {"/**": {"ros__parameters": shared}, "sumo_bridge": {"ros__parameters": bridge}}
+    document = {"/**": {"ros__parameters": shared}, "sumo_bridge": {"ros__parameters": bridge}}
+    if options.attach_timeout_s is not None:
+        bridge["attach_timeout_s"] = options.attach_timeout_s
+        document["recorder"] = {"ros__parameters": {
+            "attach_timeout_s": options.attach_timeout_s / 2}}
+    return document
 
 
 def _peak_kb(pid: int) -> int:
