@@ -37,6 +37,9 @@ METRES_PER_VEHICLE = 12.0
 # what a graph needs besides its controllers (bridge, recorder, the runner), MB
 GRAPH_BASE_MB = 400.0
 FIRST_CONTROLLER_MB = 70.0  # a controller process, until one has been measured
+# a point counts if its controllers drove all but this share of the vehicle-steps (a
+# command later than the bridge's command_timeout_s falls back to SUMO for that step)
+FALLBACK_TOLERATED = 0.01
 LOG_DIR = None  # where the graphs write their node logs (None: a temporary folder)
 
 
@@ -83,9 +86,10 @@ def measure_graph(vehicles: int, steps: int, container: bool) -> dict:
     summary = run_graph(experiment_for(vehicles, steps), {}, GraphOptions(
         container=container, profile=True, timeout_s=1800.0,
         attach_timeout_s=min(600.0, 20.0 + 2.0 * controlled), log_dir=LOG_DIR))
-    if summary["fallback_steps"] or not summary["steps_per_s"]:
-        raise RuntimeError(f"not every controller attached in time ({summary['fallback_steps']} "
-                           f"fallback steps of {steps * controlled})")
+    vehicle_steps = steps * controlled
+    if not summary["steps_per_s"] or summary["fallback_steps"] > FALLBACK_TOLERATED * vehicle_steps:
+        raise RuntimeError(f"the controllers did not drive ({summary['fallback_steps']} "
+                           f"fallback steps of {vehicle_steps}: not attached in time)")
     stats = summary["graph_stats"]
     running = stats["cpu_s_running"]
     peak = stats["peak_rss_mb"]
@@ -95,6 +99,7 @@ def measure_graph(vehicles: int, steps: int, container: bool) -> dict:
             "cpu_ms_per_step_by_role": {
                 role: 1e3 * sum(v for k, v in running.items() if k.startswith(role)) / steps
                 for role in ("bridge", "controller", "recorder")},
+            "fallback_steps": summary["fallback_steps"],
             "startup_s": stats["startup_s"], "memory_mb": sum(peak.values()),
             "controller_process_mb": max(controllers) if controllers else 0.0,
             "messages_per_step": messages_per_step(
@@ -109,8 +114,9 @@ def row_text(loop: str, vehicles: int, row: dict) -> str:
     by_role = row.get("cpu_ms_per_step_by_role")
     roles = (" / ".join(f"{by_role[r]:.1f}" for r in ("bridge", "controller", "recorder"))
              if by_role else "-")
-    graph = (f"{row['startup_s']:.1f} s, {row['memory_mb']:.0f} MB"
-             if row.get("startup_s") is not None else "-")
+    graph = (f"{row['startup_s']:.1f} s, {row['memory_mb']:.0f} MB, "
+             f"{row['fallback_steps']} fallback steps" if row.get("startup_s") is not None
+             else "-")
     return (f"| {vehicles} | {loop} | {row['steps_per_s']:.1f} | {row['steps_per_s'] * 0.1:.1f} | "
             f"{row['cpu_ms_per_step']:.2f} | {roles} | {messages or '-'} | {per_message} | "
             f"{graph} |")
@@ -123,7 +129,7 @@ def document(rows: dict[str, list[dict]], command: str, figure: Path, out: Path)
              f"![scaling curve]({os.path.relpath(figure, out.parent)})",
              "",
              "| vehicles | loop | steps/s | × real time | CPU ms/step | bridge / controllers / "
-             "recorder ms | DDS messages/step | CPU µs per message | start-up, memory |",
+             "recorder ms | DDS messages/step | CPU µs per message | start-up, memory, fallbacks |",
              "|---|---|---|---|---|---|---|---|---|"]
     for loop in LOOPS:
         for row in rows.get(loop, []):
