@@ -44,6 +44,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 SUITES = TEST_SUITES
 EARLIER = "(default, before the protocol)"
+GRAPH_COMMAND_TIMEOUT_S = 30.0  # the bridge's wait for a command, through the graph (s)
 
 
 @dataclass(frozen=True)
@@ -120,7 +121,10 @@ def run_one(suite: Suite, case: Case, entry: Entry, seed: int, args, folder: Pat
         if bag.exists():
             raise ParameterError(f"{bag} exists: use a fresh --out folder")
         bag.parent.mkdir(parents=True, exist_ok=True)
-        summary = run_graph(experiment, split_values(values)[1], GraphOptions(bag=str(bag)))
+        # a reproduction of the in-process run: the command timeout is there for a dead
+        # controller, not for a machine busy with the other jobs (1 s made a step fall back)
+        summary = run_graph(experiment, split_values(values)[1],
+                            GraphOptions(bag=str(bag), command_timeout_s=GRAPH_COMMAND_TIMEOUT_S))
         summary["bag"] = str(bag)
         trace = trajectory_from_bag(bag, all_vehicles=suite.waves)
     if suite.waves:
