@@ -619,6 +619,9 @@ def run_graph_under_fire(folder, items, bad):
 
 
 # no shrinking: each example is a whole graph run; a failure prints its example as drawn
+# several whole graph runs (the explicit examples and 3 drawn ones): on a slow machine they
+# took longer than the suite's 300 s per test, so this one gets 900 s
+@pytest.mark.timeout(900)
 @settings(max_examples=3, deadline=None, suppress_health_check=list(HealthCheck),
           phases=[Phase.explicit, Phase.reuse, Phase.generate], database=None)
 @given(hostile_items, bad_commands)
