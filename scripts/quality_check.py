@@ -20,13 +20,13 @@ Nothing is run or tuned here; a goal missed is written as MISS with the figures.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from cf_harness.protocol import TEST_SUITES
+from cf_harness.reporting.tables import suite_records
 from cf_harness.tuned import TUNED_CFM, seed_checkpoints
 from policies.registry import CLASSICAL_MODELS
 
@@ -94,12 +94,9 @@ def main() -> int:
              "has training seeds of the learning protocol (a single checkpoint from before it "
              "is not).", ""]
     found = False
+    records = list(suite_records(results, SUITES))
     for agent in agents:
-        for suite in SUITES:
-            path = results / suite / "table.json"
-            if not path.exists():
-                continue
-            record = json.loads(path.read_text())
+        for suite, record in records:
             table = record["table"]
             if agent not in table or not seed_checkpoints(agent,
                                                           TEST_SUITES[suite].target_headway):

@@ -20,6 +20,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from cf_harness.reporting.documents import replace_generated
+from cf_harness.reporting.tables import suite_records
 
 from cf_harness.protocol import TEST_SUITES
 
@@ -75,11 +76,7 @@ README_FIGURES = (("headway_mean_s", "headway s"), ("jerk_abs_mean", "mean abs j
 def readme_summary(results: Path) -> str:
     """One compact table per suite for the README, from the suites' table.json."""
     parts = []
-    for suite in README_SUITES:
-        path = results / suite / "table.json"
-        if not path.exists():
-            continue
-        record = json.loads(path.read_text())
+    for suite, record in suite_records(results, README_SUITES):
         table = record["table"]
         used = [(k, label) for k, label in README_FIGURES
                 if any(table[m][k]["mean"] is not None for m in table)]

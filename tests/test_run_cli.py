@@ -232,19 +232,6 @@ def test_demonstrator_scan_bad_grid_one_line_exit_2(option, value, message):
     assert len(lines) == 1 and message in lines[0], lines
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--seeds", "0,x"], "--seeds wants numbers like 0,1,2, got '0,x'"),
-    (["--jobs", "0"], "--jobs must be at least 1"),
-])
-def test_train_protocol_bad_input_one_line_exit_2(tmp_path, args, message):
-    result = subprocess.run([sys.executable, str(ROOT / "scripts" / "train_protocol.py"),
-                             "--runs", str(tmp_path / "runs"), *args],
-                            capture_output=True, text=True, timeout=120)
-    assert result.returncode == 2
-    assert result.stderr.strip() == f"train_protocol.py: error: {message}"
-    assert not (tmp_path / "runs").exists()
-
-
 def test_tune_cfm_refuses_a_bad_grid_in_one_line():
     result = subprocess.run([sys.executable, str(ROOT / "scripts" / "tune_cfm.py"),
                              "--target-headway", "1.26", "--gap-gains", "0.1,-2"],
@@ -254,16 +241,29 @@ def test_tune_cfm_refuses_a_bad_grid_in_one_line():
     assert len(lines) == 1 and "gains must be in [0, 10], got '0.1,-2'" in lines[0]
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--vehicles", "10,x"], "--vehicles wants numbers like 10,50, got '10,x'"),
-    (["--vehicles", "1"], "--vehicles takes 2 to 2000 vehicles per point, got '1'"),
-    (["--loops", "direct,gpu"], "--loops takes direct, container, processes, got 'direct,gpu'"),
-    (["--steps", "3"], "--steps must be at least 10, got 3"),
-])
-def test_scaling_bad_input_one_line_exit_2(tmp_path, args, message):
-    result = subprocess.run([sys.executable, str(ROOT / "scripts" / "scaling.py"),
-                             "--out", str(tmp_path / "PERFORMANCE.md"), *args],
+# scripts that must refuse bad input in one line, exit 2, and write nothing: (script, the
+# option naming what it would write, that path's name, bad arguments, the message)
+REFUSING_SCRIPTS = [
+    ("train_protocol.py", "--runs", "runs", ["--seeds", "0,x"],
+     "--seeds wants numbers like 0,1,2, got '0,x'"),
+    ("train_protocol.py", "--runs", "runs", ["--jobs", "0"], "--jobs must be at least 1"),
+    ("scaling.py", "--out", "PERFORMANCE.md", ["--vehicles", "10,x"],
+     "--vehicles wants numbers like 10,50, got '10,x'"),
+    ("scaling.py", "--out", "PERFORMANCE.md", ["--vehicles", "1"],
+     "--vehicles takes 2 to 2000 vehicles per point, got '1'"),
+    ("scaling.py", "--out", "PERFORMANCE.md", ["--loops", "direct,gpu"],
+     "--loops takes direct, container, processes, got 'direct,gpu'"),
+    ("scaling.py", "--out", "PERFORMANCE.md", ["--steps", "3"],
+     "--steps must be at least 10, got 3"),
+]
+
+
+@pytest.mark.parametrize("script, option, output, args, message", REFUSING_SCRIPTS)
+def test_bad_input_one_line_exit_2_nothing_written(tmp_path, script, option, output, args,
+                                                   message):
+    result = subprocess.run([sys.executable, str(ROOT / "scripts" / script),
+                             option, str(tmp_path / output), *args],
                             capture_output=True, text=True, timeout=120)
     assert result.returncode == 2
-    assert result.stderr.strip() == f"scaling.py: error: {message}"
-    assert not (tmp_path / "PERFORMANCE.md").exists()
+    assert result.stderr.strip() == f"{script}: error: {message}"
+    assert not (tmp_path / output).exists()

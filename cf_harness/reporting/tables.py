@@ -1,8 +1,10 @@
 """Suite tables: mean and spread over seeds per controller, next to the paper's figures."""
 from __future__ import annotations
 
+import json
 import math
-from typing import Mapping, Sequence
+from pathlib import Path
+from typing import Iterable, Iterator, Mapping, Sequence
 
 import numpy as np
 
@@ -107,3 +109,12 @@ def markdown(suite: str, table: Mapping[str, Mapping], header: str) -> str:
         for model, values in paper["rows"].items():
             lines.append(f"| {model} | " + " | ".join(f"{v:.3f}" for v in values) + " |")
     return "\n".join(lines) + "\n"
+
+
+def suite_records(results: Path, suites: Iterable[str]) -> Iterator[tuple[str, dict]]:
+    """(suite, its table.json record) for each of ``suites`` that ``scripts/evaluate.py``
+    has written under ``results``, in the given order."""
+    for suite in suites:
+        path = results / suite / "table.json"
+        if path.exists():
+            yield suite, json.loads(path.read_text())
