@@ -11,7 +11,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from policies.models.rl import CHECKPOINT_DIR
+from policies.models.rl import CHECKPOINT_DIR, default_checkpoint_path
 
 TUNED_CFM = "cfm (tuned)"
 TUNED_DIR = CHECKPOINT_DIR.parent / "tuned"
@@ -33,7 +33,7 @@ def tuned_cfm_values(headway: float) -> dict | None:
 def earlier_default(agent: str, headway: float) -> Path | None:
     """The agent's default checkpoint for ``headway`` when it was not trained under the
     protocol (``train.py --protocol``), else None (no default, or a protocol one)."""
-    path = CHECKPOINT_DIR / f"{agent}_h{headway:.2f}.pt"
+    path = default_checkpoint_path(agent, headway)
     if not path.exists():
         return None
     training = json.loads(path.with_suffix(".json").read_text()).get("training", {})

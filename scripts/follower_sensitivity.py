@@ -26,7 +26,7 @@ from cf_harness.reporting.documents import replace_generated
 from cf_harness.tuned import earlier_default, seed_checkpoints
 from policies.inference.observation_vector import vectorize
 from policies.inference.policy import LoadedPolicy, load_policy
-from policies.models.rl import CHECKPOINT_DIR, LEARNED_MODELS, decentralized_accel
+from policies.models.rl import LEARNED_MODELS, decentralized_accel, default_checkpoint_path
 from policies.registry import make_controller
 from policies.sensitivity import follower_sensitivity, member_command, operating_points
 
@@ -50,7 +50,7 @@ def checkpoints(headway: float, extra: list[str]) -> list[tuple[str, Path]]:
     for agent in LEARNED_MODELS:
         seeds = seed_checkpoints(agent, headway)
         out += [(f"{agent} (training seed {seed})", path) for seed, path in seeds.items()]
-        default = CHECKPOINT_DIR / f"{agent}_h{headway:.2f}.pt"
+        default = default_checkpoint_path(agent, headway)
         if default.exists() and (not seeds or earlier_default(agent, headway) is not None):
             out.append((f"{agent} (shipped default)", default))
     return out + [(path, Path(path)) for path in extra]

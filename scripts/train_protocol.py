@@ -37,7 +37,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from cf_harness.tuned import seed_checkpoint, seed_checkpoints
-from policies.models.rl import CHECKPOINT_DIR
+from policies.models.rl import default_checkpoint_path
 
 # one recipe for every agent: the budget is EPISODES x 3600 environment steps
 RECIPE = ("--protocol", "--algo", "td3", "--episodes", "75", "--steps", "3600",
@@ -126,8 +126,9 @@ def main() -> int:
             trained = list(seed_checkpoints(agent, headway).values())
             if trained:
                 best = max(trained, key=selection)
-                copy_policy(best, CHECKPOINT_DIR / f"{agent}_h{headway:.2f}.pt")
-                print(f"shipped {best.name} as {agent}_h{headway:.2f}.pt")
+                target = default_checkpoint_path(agent, headway)
+                copy_policy(best, target)
+                print(f"shipped {best.name} as {target.name}")
     return 1 if failed else 0
 
 

@@ -38,9 +38,15 @@ class RLParameters:
                                     "selects the shipped checkpoint", minimum=0.1, maximum=5.0)
 
 
+def default_checkpoint_path(agent: str, time_headway: float) -> Path:
+    """Where the agent's default checkpoint for a target headway lives (it may not exist):
+    ``policies/checkpoints/<agent>_h<T>.pt``."""
+    return CHECKPOINT_DIR / f"{agent}_h{time_headway:.2f}.pt"
+
+
 def shipped_checkpoint(agent: str, time_headway: float) -> Path:
     """``policies/checkpoints/<agent>_h<T>.pt``; ParameterError naming what exists."""
-    path = CHECKPOINT_DIR / f"{agent}_h{time_headway:.2f}.pt"
+    path = default_checkpoint_path(agent, time_headway)
     if not path.exists():
         have = sorted(p.name for p in CHECKPOINT_DIR.glob(f"{agent}_h*.pt"))
         raise ParameterError(f"no shipped {agent} checkpoint for target headway "
