@@ -44,8 +44,8 @@ class FakeController(DdsPeer):
     snapshot the recorder has taken in). Nothing here reads the clock: a fault is tied to a
     step (an answer held back until the next state, a message sent once the recorder has a
     given step), never to a delay, so what the bridge sees does not depend on the load.
-    (Not ``/traffic/snapshot`` itself: the bridge starts once it has a snapshot subscriber,
-    and a fake's would let it start before the recorder has subscribed.)
+    (It watches the recorder's figures; a subscription to ``/traffic/snapshot`` would do
+    too, since the bridge starts on the recorder's own subscription only.)
     """
 
     def __init__(self, answer, on_figures=None):

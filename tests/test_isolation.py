@@ -165,3 +165,69 @@ def test_a_controller_that_dies_is_reported_on_the_console_and_in_the_summary(tm
     assert "graph: controller_av_1 exited with status -9 while the episode ran" in errors
     failures = json.loads(summary.read_text())["node_failures"]
     assert [(f["node"], f["exit_code"]) for f in failures] == [("controller_av_1", -9)]
+
+
+def test_probes_started_first_neither_start_the_bridge_nor_count_as_its_controllers(tmp_path):
+    """A ``ros2 topic echo`` of the snapshots and of the states and a ``ros2 topic pub`` on
+    every command topic, all matched with the bridge before any real node exists: the bridge
+    does not start on them (no state or snapshot reaches the probes), it waits for the recorder and the
+    controllers, and then the recorder has every step and no step falls back."""
+    import yaml
+    from rclpy.executors import SingleThreadedExecutor
+
+    from cf_common.graph_runner import executable, params_document
+    from cf_common.qos import CONTROL_QOS, SNAPSHOT_QOS, SNAPSHOT_TOPIC
+    from cf_msgs.msg import AccelCommand, TrafficSnapshot, VehicleState
+    from test_graph import start, stop_all
+
+    vehicles = ("av_0", "av_1")
+    experiment = make_experiment("platoon", "idm", {"steps": 40, "num_controlled": 2})
+    params = tmp_path / "params.yaml"
+    document = params_document(experiment, {}, GraphOptions(command_timeout_s=PATIENT_S))
+    document["sumo_bridge"]["ros__parameters"]["attach_timeout_s"] = 300.0
+    params.write_text(yaml.safe_dump(document))
+    common = ["--ros-args", "--params-file", str(params)]
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    echo = rclpy.create_node("probe_echo", context=context)
+    publisher_node = rclpy.create_node("probe_pub", context=context)
+    snapshots = []
+    subscriptions = [echo.create_subscription(TrafficSnapshot, SNAPSHOT_TOPIC, snapshots.append,
+                                              SNAPSHOT_QOS)]
+    states = []   # a bridge that started publishes step 0's states at once
+    subscriptions += [echo.create_subscription(VehicleState, f"/vehicles/{v}/state",
+                                               states.append, CONTROL_QOS) for v in vehicles]
+    publishers = [publisher_node.create_publisher(AccelCommand, f"/vehicles/{v}/cmd_accel",
+                                                  CONTROL_QOS) for v in vehicles]
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(echo)
+    executor.add_node(publisher_node)
+    log = open(tmp_path / "graph.log", "w")
+    processes = [start([executable("cf_bridge", "bridge_node"), *common], log)]
+    try:
+        deadline = time.monotonic() + 120.0
+        while (any(s.get_publisher_count() == 0 for s in subscriptions)
+               or any(p.get_subscription_count() == 0 for p in publishers)):
+            assert time.monotonic() < deadline, "the bridge never matched the probes"
+            executor.spin_once(timeout_sec=0.05)
+        # the window in which a bridge that took the probes for its graph would start: this
+        # is what makes the test fail without the rule; passing does not depend on its length
+        window = time.monotonic() + 3.0
+        while time.monotonic() < window:
+            executor.spin_once(timeout_sec=0.05)
+        assert states == [] and snapshots == [] and processes[0].poll() is None
+        summary_path = tmp_path / "summary.json"
+        processes.append(start([executable("cf_recorder", "recorder_node"), *common,
+                                "-p", f"summary_path:={summary_path}"], log))
+        processes += [start([executable("cf_controller", "controller_node"), *common, "-r",
+                             f"__node:=controller_{v}", "-p", f"vehicle_id:={v}"], log)
+                      for v in vehicles]
+        assert processes[0].wait(timeout=240) == 0
+        assert processes[1].wait(timeout=60) == 0
+    finally:
+        stop_all(processes)
+        executor.shutdown()
+        rclpy.shutdown(context=context)
+    summary = json.loads(summary_path.read_text())
+    assert summary["steps_recorded"] == 40 and summary["fallback_steps"] == 0
+    assert summary["late_commands"] == 0

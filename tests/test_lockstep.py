@@ -15,8 +15,9 @@ import pytest
 pytest.importorskip("cf_bridge", reason="the overlay: `. ros2_ws/install/setup.sh` first")
 
 from cf_bridge.lockstep import (AttachTracker, CommandInbox, LockstepWait,  # noqa: E402
-                                StepCounts, Verdict, judge, newly_departed, step_commands,
-                                step_timeout)
+                                StepCounts, Verdict, every_discovered_matched, judge,
+                                newly_departed, one_node_controls, recorder_listening,
+                                step_commands, step_timeout)
 from cf_bridge.snapshot import assemble_snapshot  # noqa: E402
 from cf_common.cdr import Command, decode_snapshot, encode_snapshot  # noqa: E402
 from cf_core.vehicle_state import VehicleState  # noqa: E402
@@ -150,6 +151,25 @@ def test_attach_tracker_refreshes_at_most_every_refresh_s_and_reports_changes():
     change = tracker.update({"av_0", "av_2"}, now=10.25, departed=())
     assert change.gone == ["av_1"] and change.joined == ["av_2"]
     assert tracker.attached == {"av_0", "av_2"}
+
+
+def test_only_a_node_taking_the_states_and_publishing_the_commands_is_a_controller():
+    controller, recorder, pub = ("/", "controller_av_0"), ("/", "recorder"), ("/", "_ros2cli_9")
+    assert one_node_controls([controller], [recorder, controller])
+    assert not one_node_controls([pub], [recorder])            # ros2 topic pub + the recorder
+    assert not one_node_controls([("/a", "controller_av_0")], [("/b", "controller_av_0")])
+    assert not one_node_controls([], [controller])
+
+
+def test_the_bridge_starts_on_the_recorders_matched_subscription_only():
+    recorder, echo = ("/", "recorder"), ("/", "_ros2cli_echo")
+    assert not recorder_listening(1, [echo], "recorder")              # ros2 topic echo alone
+    assert not recorder_listening(1, [echo, recorder], "recorder")    # recorder not matched yet
+    assert recorder_listening(2, [echo, recorder], "recorder")
+    assert not recorder_listening(0, [recorder], "recorder")
+    assert recorder_listening(1, [echo], "")                           # '': any subscriber
+    assert every_discovered_matched(2, 1)      # matched before the graph shows it
+    assert not every_discovered_matched(0, 0) and not every_discovered_matched(1, 2)
 
 
 def test_a_departed_vehicle_is_announced_once_and_its_lost_controller_not_reported():

@@ -51,9 +51,19 @@ def ros2(*arguments: str, timeout: float = 60.0) -> subprocess.CompletedProcess:
     return subprocess.run([ROS2, *arguments], capture_output=True, text=True, timeout=timeout)
 
 
+def default_sigint() -> None:
+    """SIGINT back to its default in the child, as a terminal's Ctrl-C finds it. A suite run
+    as a background job of a non-interactive shell (``nohup make test &``) inherits SIGINT
+    ignored, and upstream ``ros2 launch`` then installs no signal handler: it never stops on
+    SIGINT, and SIGTERM kills it without stopping its nodes (seen in a run beside two CPU
+    burners)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def launch(launch_file: str, *arguments: str, log: Path, **popen) -> subprocess.Popen:
     return subprocess.Popen([ROS2, "launch", "cf_bringup", launch_file, *arguments],
-                            stdout=log.open("w"), stderr=subprocess.STDOUT, **popen)
+                            stdout=log.open("w"), stderr=subprocess.STDOUT,
+                            preexec_fn=default_sigint, **popen)
 
 
 def launch_to_the_end(launch_file: str, *arguments: str, log: Path,

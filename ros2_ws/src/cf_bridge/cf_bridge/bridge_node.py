@@ -5,8 +5,8 @@ Publishes ``/clock``, ``/vehicles/<id>/state`` per controllable vehicle and
 controllable vehicle leaves the network it publishes, once and before that step's states,
 the step on ``/vehicles/<id>/departed``: centralized controllers then stop waiting for it.
 
-Lockstep (default): publish step k, wait until every attached controller (one with a live
-publisher on its command topic) has answered step k or ``command_timeout_s`` (wall clock)
+Lockstep (default): publish step k, wait until every attached controller (a node that
+publishes the vehicle's commands and takes its states) has answered step k or ``command_timeout_s`` (wall clock)
 passed, apply, advance. A vehicle without an answer is driven by SUMO's own model that step
 (a fallback step); late answers for an older step are discarded and counted. Real time:
 step on a wall-clock period (``real_time_factor``) with the freshest command.
@@ -38,12 +38,14 @@ from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
+from rclpy.qos import QoSCompatibility, qos_check_compatible
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import UInt64
 
 from cf_common.cdr import DecodeError, decode_command, encode_snapshot, encode_vehicle_state
 from cf_common.conversions import sim_time
 from cf_common.input_checks import MALFORMED, DroppedInputs
+from cf_common.node_plan import RECORDER_NODE
 from cf_common.publishing import publish
 from cf_common.parameters import declare_plain
 from cf_common.process import interrupt_on_signals, run_node
@@ -57,8 +59,9 @@ from sumo_bridge.scenarios import build_scenario
 from policies.swaps import parse_swap
 from sumo_bridge.world import World
 
-from cf_bridge.lockstep import (AttachTracker, CommandInbox, LockstepWait, newly_departed,
-                                step_commands)
+from cf_bridge.lockstep import (AttachTracker, CommandInbox, LockstepWait,  # noqa: I100
+                                every_discovered_matched, newly_departed, one_node_controls,
+                                recorder_listening, step_commands)
 from cf_bridge.snapshot import assemble_snapshot
 
 MODES = ("lockstep", "realtime")
@@ -101,8 +104,11 @@ class BridgeNode(Node):
             self, "attach_timeout_s", 20.0, "wait at start for every controller and the recorder "
             "to appear (s)", read_only=True, minimum=0.0, maximum=600.0)
         self.wait_for_recorder = declare_plain(self, "wait_for_recorder", True, "do not start "
-                                               "before a snapshot subscriber exists",
+                                               "before the recorder takes the snapshots",
                                                read_only=True)
+        self.recorder_node = declare_plain(
+            self, "recorder_node", RECORDER_NODE, "the node name whose /traffic/snapshot "
+            "subscription lets the bridge start ('': any subscriber's)", read_only=True)
         self.real_time_factor = declare_plain(self, "real_time_factor", 1.0, "realtime mode: "
                                               "simulated seconds per wall second",
                                               read_only=True, minimum=0.01, maximum=1000.0)
@@ -134,6 +140,7 @@ class BridgeNode(Node):
             AccelCommand, command_topic(v), lambda data, v=v: self._on_command(v, data),
             CONTROL_QOS, raw=True) for v in self.ids}
         self.attach = AttachTracker()
+        self.publisher_counts: dict[str, int] = {}  # per command topic, at the last refresh
         self.executor_ = EventsExecutor()  # C++ dispatch: see cf_common.process.spin_events
         self.executor_.add_node(self)
         self.clients_ = {}
@@ -157,16 +164,21 @@ class BridgeNode(Node):
         self.inbox.offer(vehicle_id, message, self.world.step_index)
 
     def attached(self) -> set[str]:
-        """Vehicles with a live controller (a matched publisher on their command topic).
+        """Vehicles with a live controller: a matched publisher on their command topic, of a
+        node that also takes their states (``lockstep.one_node_controls``).
 
-        Asked of DDS at most every ``AttachTracker.refresh_s`` of wall time (see there).
+        Asked of DDS at most every ``AttachTracker.refresh_s`` of wall time (see there); the
+        graph is looked up only for a vehicle whose publisher count changed, or that is not
+        yet attached.
         """
         now = time.monotonic()
         if self.attach.due(now):
-            change = self.attach.update({v for v, subscription in
-                                         self.command_subscriptions.items()
-                                         if subscription.get_publisher_count() > 0},
-                                        now, self.departed)
+            counts = {v: s.get_publisher_count() for v, s in self.command_subscriptions.items()}
+            live = {v for v, count in counts.items() if count > 0 and (
+                (v in self.attach.attached and self.publisher_counts.get(v) == count)
+                or self._controlled(v))}
+            self.publisher_counts = counts
+            change = self.attach.update(live, now, self.departed)
             for vehicle_id in change.gone:
                 self.get_logger().warning(f"step {self.world.step_index}: the controller of "
                                           f"{vehicle_id} is gone; SUMO drives it")
@@ -175,26 +187,70 @@ class BridgeNode(Node):
                                        f"{vehicle_id} attached")
         return self.attach.attached
 
+    def _controlled(self, vehicle_id: str) -> bool:
+        """One node in the graph publishes ``vehicle_id``'s commands and takes its states."""
+        return one_node_controls(
+            [(e.node_namespace, e.node_name)
+             for e in self.get_publishers_info_by_topic(command_topic(vehicle_id))],
+            [(e.node_namespace, e.node_name)
+             for e in self.get_subscriptions_info_by_topic(state_topic(vehicle_id))])
+
+    def _compatible_subscribers(self, topic: str) -> list[tuple[str, str]] | None:
+        """The nodes whose subscriptions on ``topic`` the graph shows and this node's own
+        publisher there can match (QoS compared as the graph reports both: a profile made
+        here has "default" deadline and lease, which reads as incompatible with any
+        discovered one); None while the graph does not show this node's publisher yet."""
+        own = [e.qos_profile for e in self.get_publishers_info_by_topic(topic)
+               if e.node_name == self.get_name() and e.node_namespace == self.get_namespace()]
+        if not own:
+            return None
+        return [(e.node_namespace, e.node_name)
+                for e in self.get_subscriptions_info_by_topic(topic)
+                if qos_check_compatible(own[0], e.qos_profile)[0] != QoSCompatibility.ERROR]
+
+    def _controller_ready(self, vehicle_id: str) -> bool:
+        """A controller takes ``vehicle_id``'s states and publishes its commands, and every
+        subscriber the graph shows on its state topic is matched to this node's publisher."""
+        if self.command_subscriptions[vehicle_id].get_publisher_count() == 0:
+            return False
+        subscribers = self._compatible_subscribers(state_topic(vehicle_id))
+        return (subscribers is not None
+                and every_discovered_matched(
+                    self.state_publishers[vehicle_id].get_subscription_count(), len(subscribers))
+                and self._controlled(vehicle_id))
+
+    def _recorder_ready(self) -> bool:
+        """The recorder's snapshot subscription is matched (``lockstep.recorder_listening``)."""
+        subscribers = self._compatible_subscribers(SNAPSHOT_TOPIC)
+        return subscribers is not None and recorder_listening(
+            self.snapshot_publisher.get_subscription_count(), subscribers, self.recorder_node)
+
     def wait_for_graph(self) -> None:
         """Wait until every controller and the recorder are matched, or the attach timeout.
 
         Matched to this node's own endpoints (state publisher, command subscription), not
         merely discovered in the graph: a state published to a subscriber that is known but
-        not yet matched can miss it, and step 0 would then fall back to SUMO's model.
+        not yet matched can miss it, and step 0 would then fall back to SUMO's model. Only a
+        node that takes the states and publishes the commands counts as a vehicle's
+        controller, and only the recorder's snapshot subscription (``recorder_node``) lets
+        the bridge start: a ``ros2 topic pub`` or ``ros2 topic echo`` started first does not.
         """
         deadline = time.monotonic() + self.attach_timeout_s
+        ready: set[str] = set()
+        recorder = not self.wait_for_recorder
         while time.monotonic() < deadline:
-            ready = all(self.state_publishers[v].get_subscription_count() > 0
-                        and self.command_subscriptions[v].get_publisher_count() > 0
-                        for v in self.ids)
-            recorder = (not self.wait_for_recorder
-                        or self.snapshot_publisher.get_subscription_count() > 0)
-            if ready and recorder:
+            ready |= {v for v in self.ids if v not in ready and self._controller_ready(v)}
+            recorder = recorder or self._recorder_ready()
+            if recorder and len(ready) == len(self.ids):
                 return
             self.executor_.spin_once(timeout_sec=0.02)
-        missing = [v for v in self.ids if self.command_subscriptions[v].get_publisher_count() == 0]
-        self.get_logger().warning(f"starting without controllers for: {', '.join(missing)}"
-                                  if missing else "starting without a recorder")
+        missing = [v for v in self.ids if v not in ready]
+        if missing:
+            self.get_logger().warning(f"starting without controllers for: {', '.join(missing)}")
+        if not recorder:
+            self.get_logger().warning(
+                "starting without a recorder: no matched subscription of "
+                f"{self.recorder_node or 'any node'} on {SNAPSHOT_TOPIC}")
 
     # ------------------------------------------------------------------- swaps
     def _apply_swaps(self, step: int) -> None:

@@ -3,8 +3,9 @@
 What the bridge node decides every step, apart from moving messages: which commands count for
 the step being driven (``judge``, ``CommandInbox``), which of them the World gets
 (``StepCommands``), how long it waits for them and for whom (``LockstepWait``), which
-controllers are attached or gone (``AttachTracker``) and which vehicles have left the
-network (``newly_departed``). Times are passed in (wall-clock seconds from whatever monotonic
+controllers are attached or gone (``AttachTracker``, ``one_node_controls``), whether the
+recorder listens (``recorder_listening``) and which vehicles have left the network
+(``newly_departed``). Times are passed in (wall-clock seconds from whatever monotonic
 clock the caller reads), so every decision here is deterministic and tested by hand in
 ``tests/test_lockstep.py``; the node (``bridge_node``) only reads the clock, spins, logs and
 publishes.
@@ -185,7 +186,7 @@ def step_timeout(step: int, command_timeout_s: float, attach_timeout_s: float) -
 class LockstepWait:
     """One step's wait: the vehicles whose commands it waits for, until ``deadline``.
 
-    Only attached controllers (a live publisher on the command topic) whose vehicle is in
+    Only attached controllers (``one_node_controls``) whose vehicle is in
     the network this step are waited for. A vehicle still ``missing`` at the deadline gets
     no command, so the World hands it to SUMO's own model for the step (a fallback step,
     counted in ``World.counters.fallback_steps`` and flagged in the snapshot).
@@ -247,6 +248,43 @@ class AttachTracker:
         self.attached = attached
         self.refreshed_at = now
         return AttachChange(gone, joined)
+
+
+Endpoint = tuple[str, str]  # a node seen in the ROS graph: (namespace, node name)
+
+
+def one_node_controls(command_publishers: Iterable[Endpoint],
+                      state_subscribers: Iterable[Endpoint]) -> bool:
+    """Whether one node both publishes a vehicle's commands and takes its states.
+
+    That is what a controller does (a node of its own, one in a container, a centralized
+    group's node). A ``ros2 topic pub``, a probe or a replayed bag only publishes commands and
+    the recorder only takes states, so neither alone makes the vehicle's controller
+    "attached": the bridge neither starts nor waits for it.
+    """
+    return bool(set(command_publishers) & set(state_subscribers))
+
+
+def every_discovered_matched(matched: int, discovered: int) -> bool:
+    """At least one subscriber, and every compatible one the graph shows is matched.
+
+    ``matched`` is what the publisher itself counts; a subscriber already in the graph but
+    not yet matched could miss the next message, so the count must reach the graph's.
+    """
+    return matched > 0 and matched >= discovered
+
+
+def recorder_listening(matched: int, snapshot_subscribers: Sequence[Endpoint],
+                       recorder_node: str) -> bool:
+    """Whether the recorder's own snapshot subscription is matched, so the bridge may start.
+
+    ``snapshot_subscribers`` are the compatible subscriptions the graph shows on the
+    snapshot topic. Any other subscriber (``ros2 topic echo``, a probe) does not count: the
+    recorder subscribes only once it is matched with every recorded topic, and starting
+    before that loses the first steps. An empty ``recorder_node`` accepts any subscriber.
+    """
+    named = not recorder_node or any(name == recorder_node for _, name in snapshot_subscribers)
+    return named and every_discovered_matched(matched, len(snapshot_subscribers))
 
 
 def newly_departed(ids: Sequence[str], present: Container[str],
