@@ -67,9 +67,11 @@ def soft_update(target: nn.Module, source: nn.Module, tau: float) -> None:
 
 
 def adam(parameters, **settings) -> torch.optim.Adam:
-    """Adam that updates all its tensors in one multi-tensor step (the CPU default is one
-    tensor at a time, a third of a small network's update in Python)."""
-    return torch.optim.Adam(parameters, foreach=True, **settings)
+    """Adam with PyTorch's fused kernel: one native call per tensor for the whole step, with
+    the bias corrections computed inside it (the default CPU path runs a dozen small ops per
+    tensor from Python; its multi-tensor path still spends half its time on Python-side
+    step counts and casts: 13 % of an update, measured in docs/PERFORMANCE.md)."""
+    return torch.optim.Adam(parameters, fused=True, **settings)
 
 
 def _tensors(batch: Sequence[np.ndarray]) -> list[torch.Tensor]:

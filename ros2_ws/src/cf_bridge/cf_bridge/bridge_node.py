@@ -16,7 +16,7 @@ nodes' parameter services just before step round(T/dt) is published, so they lan
 Every state and snapshot carries the run's ``episode_id`` (a parameter; 0: drawn at random at
 start) and a command is applied only if it echoes it: commands of another graph on the same
 domain, a replayed bag or a hand-published message are rejected and counted as foreign.
-Each step's ``/clock`` goes out before that step's states.
+Each step's ``/clock`` goes out before that step's states (while anything subscribes to it).
 A message on a command topic that does not decode is dropped and counted (the snapshot's
 ``malformed_commands``), with a warning per topic at most every 5 s; the node runs on. A
 command whose model failed (``model_failed``) drives nothing: SUMO's model does (a fallback
@@ -273,9 +273,15 @@ class BridgeNode(Node):
 
     # -------------------------------------------------------------------- loop
     def _publish_step(self, states: dict) -> None:
-        """/clock, departures, then the step's states (each carries its own stamp)."""
-        publish(self.clock_publisher, Clock(clock=sim_time(self.world.time_s)),
-                self.get_logger())
+        """/clock, departures, then the step's states (each carries its own stamp).
+
+        /clock only while something takes it (no node of ours does; ``ros2 topic echo``, a
+        ``use_sim_time`` node or ``ros2 bag record`` would): a publish nobody reads costs the
+        bridge a DDS write on every step's critical path, and a late subscriber of this
+        volatile topic never gets an earlier step's clock either way."""
+        if self.clock_publisher.get_subscription_count() > 0:
+            publish(self.clock_publisher, Clock(clock=sim_time(self.world.time_s)),
+                    self.get_logger())
         for vehicle_id in newly_departed(self.ids, states, self.departed):
             self.departed.add(vehicle_id)
             publish(self.departure_publishers[vehicle_id],
