@@ -518,7 +518,8 @@ def test_realtime_mode_runs_at_the_wall_clock_rate(tmp_path):
     assert stats["step"]["mean_ms"] >= 20.0 * 0.9
 
 
-@pytest.mark.parametrize("headway, shielded", [(1.26, True), (0.8, True), (1.26, False)])
+@pytest.mark.parametrize("headway, shielded", [(1.26, True), (0.8, True), (1.26, False),
+                                               (0.8, False)])
 def test_shield_through_the_graph_behind_a_leader_braking_at_the_physical_limit(headway,
                                                                                   shielded):
     """Every model a node can run, one per vehicle, behind a leader braking at 9 m/s^2 (the
