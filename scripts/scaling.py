@@ -87,7 +87,10 @@ def measure_graph(vehicles: int, steps: int, container: bool) -> dict:
         container=container, profile=True, timeout_s=1800.0,
         attach_timeout_s=min(600.0, 20.0 + 2.0 * controlled), log_dir=LOG_DIR))
     vehicle_steps = steps * controlled
-    if not summary["steps_per_s"] or summary["fallback_steps"] > FALLBACK_TOLERATED * vehicle_steps:
+    if not summary["steps_per_s"]:
+        raise RuntimeError(f"no step was recorded ({summary.get('steps_recorded', 0)} of "
+                           f"{steps}): the graph did not come up in time")
+    if summary["fallback_steps"] > FALLBACK_TOLERATED * vehicle_steps:
         raise RuntimeError(f"the controllers did not drive ({summary['fallback_steps']} "
                            f"fallback steps of {vehicle_steps}: not attached in time)")
     stats = summary["graph_stats"]
