@@ -84,6 +84,26 @@ def interrupt_on_signals() -> None:
     signal.signal(signal.SIGTERM, interrupt)
 
 
+def stop_on_signals() -> Callable[[], bool]:
+    """SIGINT and SIGTERM ask the spin to stop between callbacks; a second one interrupts at
+    once (KeyboardInterrupt), for a callback that never returns.
+
+    Raising from the first signal would end a callback halfway, and rclpy's executor logs
+    that as a FATAL "Exception in 'timers' callback" with a traceback although the node then
+    exits 0. Returns whether a stop was asked for.
+    """
+    requested: list[int] = []
+
+    def request(signum: int, frame: object) -> None:
+        if requested:
+            raise KeyboardInterrupt
+        requested.append(signum)
+
+    signal.signal(signal.SIGINT, request)
+    signal.signal(signal.SIGTERM, request)
+    return lambda: bool(requested)
+
+
 def spin_events(*nodes, until: Callable[[], bool] | None = None) -> None:
     """Spin ``nodes`` with rclpy's EventsExecutor until SIGINT/SIGTERM or shutdown.
 
@@ -92,20 +112,19 @@ def spin_events(*nodes, until: Callable[[], bool] | None = None) -> None:
     every wake-up, so its cost grows with the number of nodes and entities: a container of
     100 controllers spent ~4 ms per message there). Its ``spin()`` never returns to Python, so signals would not be
     handled; short ``spin_once`` calls do return. Use with ``run_node(own_signals=True)``:
-    SIGINT and SIGTERM raise KeyboardInterrupt between callbacks.
-    With ``until``, spinning also ends when it returns True (asked between callbacks) and
-    the caller handles signals itself: the recorder turns them into a flag, so a snapshot is
-    never half-recorded.
+    SIGINT and SIGTERM end the spin between callbacks (``stop_on_signals``).
+    With ``until``, spinning ends when it returns True (asked between callbacks) and the
+    caller handles signals itself: the recorder also stops when its episode is written.
     """
     from rclpy.experimental import EventsExecutor
     if until is None:
-        interrupt_on_signals()
+        until = stop_on_signals()
     context = nodes[0].context
     executor = EventsExecutor(context=context)
     for node in nodes:
         executor.add_node(node)
     try:
-        while context.ok() and not (until is not None and until()):
+        while context.ok() and not until():
             executor.spin_once(timeout_sec=0.1)
     finally:
         executor.shutdown()
