@@ -67,6 +67,11 @@ from cf_bridge.snapshot import assemble_snapshot
 MODES = ("lockstep", "realtime")
 
 
+def endpoint_nodes(endpoints) -> list[tuple[str, str]]:
+    """(namespace, node name) of each endpoint the ROS graph reports."""
+    return [(e.node_namespace, e.node_name) for e in endpoints]
+
+
 def write_step_stats(path: str, step_times: list[float], wait_times: list[float]) -> None:
     """Median and p99 of the wall time per step and of the wait for commands (ms)."""
     def figures(values: list[float]) -> dict:
@@ -190,10 +195,8 @@ class BridgeNode(Node):
     def _controlled(self, vehicle_id: str) -> bool:
         """One node in the graph publishes ``vehicle_id``'s commands and takes its states."""
         return one_node_controls(
-            [(e.node_namespace, e.node_name)
-             for e in self.get_publishers_info_by_topic(command_topic(vehicle_id))],
-            [(e.node_namespace, e.node_name)
-             for e in self.get_subscriptions_info_by_topic(state_topic(vehicle_id))])
+            endpoint_nodes(self.get_publishers_info_by_topic(command_topic(vehicle_id))),
+            endpoint_nodes(self.get_subscriptions_info_by_topic(state_topic(vehicle_id))))
 
     def _compatible_subscribers(self, topic: str) -> list[tuple[str, str]] | None:
         """The nodes whose subscriptions on ``topic`` the graph shows and this node's own
@@ -204,9 +207,9 @@ class BridgeNode(Node):
                if e.node_name == self.get_name() and e.node_namespace == self.get_namespace()]
         if not own:
             return None
-        return [(e.node_namespace, e.node_name)
-                for e in self.get_subscriptions_info_by_topic(topic)
-                if qos_check_compatible(own[0], e.qos_profile)[0] != QoSCompatibility.ERROR]
+        return endpoint_nodes(e for e in self.get_subscriptions_info_by_topic(topic)
+                              if qos_check_compatible(own[0], e.qos_profile)[0]
+                              != QoSCompatibility.ERROR)
 
     def _controller_ready(self, vehicle_id: str) -> bool:
         """A controller takes ``vehicle_id``'s states and publishes its commands, and every
