@@ -48,7 +48,7 @@ from cf_common.input_checks import MALFORMED, DroppedInputs
 from cf_common.node_plan import RECORDER_NODE
 from cf_common.publishing import publish
 from cf_common.parameters import declare_plain
-from cf_common.process import interrupt_on_signals, run_node
+from cf_common.process import interrupt_on_signals, limit_teardown, run_node
 from cf_common.qos import (CLOCK_QOS, CONTROL_QOS, DEPARTURE_QOS, SNAPSHOT_QOS, SNAPSHOT_TOPIC,
                            command_topic, departure_topic, state_topic)
 from cf_common.run_settings import declare_run_settings
@@ -379,6 +379,7 @@ def main() -> int:
         try:
             node.run()
         finally:
+            limit_teardown()
             node.executor_.shutdown()
             node.destroy_node()
     return run_node(spin, "bridge_node", own_signals=True)

@@ -13,6 +13,11 @@ from rclpy.executors import ExternalShutdownException
 
 from cf_core.parameters import ParameterError
 
+# How long a node's DDS teardown (destroy_node, shutdown) may take once its work is done.
+# It takes milliseconds; once, after its bridge was SIGKILLed, a controller hung inside
+# rcl_node_fini with the GIL held (CI, stop 22), where no Python code can run again.
+TEARDOWN_LIMIT_S = 15.0
+
 
 def default_discovery() -> None:
     """Localhost-only discovery unless the user chose otherwise."""
@@ -60,12 +65,26 @@ def run_node(make_and_spin: Callable[[], None], name: str, own_signals: bool = F
     except (KeyboardInterrupt, ExternalShutdownException):
         return 0
     finally:
+        limit_teardown()
         rclpy.try_shutdown()
+        faulthandler.cancel_dump_traceback_later()
         if profiler is not None:
             profiler.disable()
             os.makedirs(profile_dir, exist_ok=True)
             profiler.dump_stats(os.path.join(profile_dir, f"{name}-{os.getpid()}.prof"))
 
+
+
+def limit_teardown() -> None:
+    """From now on the process ends within ``TEARDOWN_LIMIT_S``: call it when a node's work
+    is done, before ``destroy_node``. A teardown that hangs in DDS then prints every
+    thread's stack ("Timeout (0:00:15)!") and exits with code 1, rather than never exiting.
+
+    The limit is faulthandler's watchdog, a C thread: a hang inside rclpy's C++ code holds
+    the GIL, so neither a Python thread nor a signal handler could act on it. Calling it
+    again restarts the limit.
+    """
+    faulthandler.dump_traceback_later(TEARDOWN_LIMIT_S, exit=True)
 
 
 def interrupt_on_signals() -> None:

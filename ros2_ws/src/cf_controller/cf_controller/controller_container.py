@@ -11,7 +11,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from cf_common.parameters import declare_plain
-from cf_common.process import run_node, spin_events
+from cf_common.process import limit_teardown, run_node, spin_events
 from cf_controller.controller_node import ControllerNode
 from cf_core.parameters import ParameterError
 
@@ -36,6 +36,7 @@ def main() -> int:
         try:
             spin_events(*nodes, holder)
         finally:
+            limit_teardown()
             for node in nodes:
                 node.report_dropped()
                 node.destroy_node()

@@ -44,7 +44,7 @@ from cf_common.cdr import (Command, DecodeError, decode_uint64, decode_vehicle_s
                            encode_command, episode_of, time_parts)
 from cf_common.input_checks import LOG_EVERY_S, MALFORMED, NON_FINITE, DroppedInputs, state_problem
 from cf_common.parameters import declare_from_specs, declare_plain
-from cf_common.process import run_node, spin_events
+from cf_common.process import limit_teardown, run_node, spin_events
 from cf_common.publishing import publish
 from cf_common.qos import (CONTROL_QOS, DEPARTURE_READ_QOS, command_topic, departure_topic,
                            state_topic)
@@ -373,6 +373,7 @@ def main() -> int:
         try:
             spin_events(node)
         finally:
+            limit_teardown()
             node.report_dropped()
             node.destroy_node()
     return run_node(spin, "controller_node", own_signals=True)

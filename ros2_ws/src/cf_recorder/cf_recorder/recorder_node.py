@@ -45,7 +45,7 @@ from cf_common.cdr import (DecodeError, decode_command, decode_snapshot, decode_
                            episode_of, stamp_ns_of)
 from cf_common.input_checks import MALFORMED, DroppedInputs, snapshot_problem
 from cf_common.parameters import declare_from_specs, declare_plain
-from cf_common.process import run_node, spin_events
+from cf_common.process import limit_teardown, run_node, spin_events
 from cf_common.publishing import publish
 from cf_common.qos import (FIGURES_TOPIC, RECORD_QOS, SNAPSHOT_QOS, SNAPSHOT_TOPIC,
                            command_topic, state_topic)
@@ -324,6 +324,7 @@ def main() -> int:
             spin_events(node, until=lambda: bool(stop) or node.finished)
         finally:
             node.finish()
+            limit_teardown()  # after the bag and summary are written, however long that takes
             node.destroy_node()
     return run_node(spin, "recorder_node", own_signals=True)
 
