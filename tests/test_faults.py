@@ -14,7 +14,7 @@ from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 
 from cf_common.graph_runner import (GraphOptions, cpu_seconds, executable,  # noqa: E402
                                     params_document, run_graph)
-from cf_common.qos import CONTROL_QOS, FIGURES_TOPIC  # noqa: E402
+from cf_common.qos import CONTROL_QOS, CONTROL_WRITE_QOS, FIGURES_TOPIC  # noqa: E402
 from cf_msgs.msg import AccelCommand, VehicleState  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 from cf_harness.experiment import make_experiment, run_direct  # noqa: E402
@@ -53,7 +53,7 @@ class FakeController(DdsPeer):
         rclpy.init(context=self.context)
         self.node = rclpy.create_node("controller_av_0", context=self.context)
         self.publisher = self.node.create_publisher(AccelCommand, "/vehicles/av_0/cmd_accel",
-                                                    CONTROL_QOS)
+                                                    CONTROL_WRITE_QOS)  # as controllers write
         self.node.create_subscription(VehicleState, "/vehicles/av_0/state", self.on_state,
                                       CONTROL_QOS)
         self.figures = None
@@ -113,6 +113,40 @@ def run_with_fake_controller(tmp_path, steps, timeout, answer, on_figures=None):
         stop_all([bridge, recorder])
         fake.close()
     return json.loads(summary_path.read_text()), bag
+
+
+def test_a_recorder_stalled_for_600_steps_still_bags_every_state_and_command(tmp_path):
+    """The recorder stopped (SIGSTOP) when av_0's controller answers step 300 and continued
+    when it answers step 900: the lockstep does not wait for the recorder, so it falls ~600
+    steps behind. It still bags every step's snapshot, state and command: the writers keep
+    the last 1000 samples (``CONTROL_WRITE_QOS``; with 10 the stalled span was lost) and
+    the recorder closes only once the bag holds everything the snapshots say was sent (the
+    repair of a stalled reader comes on the writer's heartbeat, seconds later)."""
+    steps = 1200
+    common, log, recorder, summary_path, bag = graph_without_controllers(tmp_path, steps,
+                                                                         PATIENT_S)
+
+    def answer(fake, step):
+        if step == 300:
+            recorder.send_signal(signal.SIGSTOP)
+        elif step == 900:
+            recorder.send_signal(signal.SIGCONT)
+        fake.send(step, 0.0)
+    fake = FakeController(answer)
+    fake.wait_for_recorder()
+    bridge = start([executable("cf_bridge", "bridge_node"), *common], log)
+    try:
+        fake.spin_until(recorder)
+    finally:
+        recorder.send_signal(signal.SIGCONT)
+        stop_all([bridge, recorder])
+        fake.close()
+    summary = json.loads(summary_path.read_text())
+    assert summary["steps_recorded"] == steps and summary["fallback_steps"] == 0
+    topics = read_bag(bag)
+    assert [s.step for s in topics["/traffic/snapshot"]] == list(range(steps))
+    assert [m.step for m in topics["/vehicles/av_0/state"]] == list(range(steps))
+    assert sorted(c.step for c in topics["/vehicles/av_0/cmd_accel"]) == list(range(steps))
 
 
 def test_bad_commands_are_rejected_clipped_or_discarded_and_counted(tmp_path):

@@ -237,3 +237,23 @@ def test_the_pure_modules_import_no_ros():
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                             timeout=120)
     assert result.returncode == 0, result.stdout + result.stderr
+
+
+def test_the_bag_ledger_owes_what_the_snapshots_say_was_sent_until_it_is_bagged():
+    from cf_recorder.ledger import BagLedger
+    ledger = BagLedger(("av_0", "av_1"))
+    ledger.states["av_0"].bagged(0)                 # a state usually comes before its snapshot
+    ledger.snapshot(0, {"av_0": False, "av_1": True, "human_0": False})  # av_1 fell back
+    assert ledger.owed() == (1, 1)                  # av_1's state, av_0's command
+    ledger.commands["av_0"].bagged(0)
+    ledger.states["av_1"].bagged(0)
+    assert ledger.owed() == (0, 0)
+    ledger.snapshot(1, {"av_0": False})             # av_1 has left the network
+    assert ledger.owed() == (1, 1)
+    ledger.states["av_0"].bagged(1)
+    ledger.commands["av_0"].bagged(1)
+    ledger.commands["av_0"].bagged(1)               # a duplicate (e.g. hostile) owes nothing
+    assert ledger.owed() == (0, 0)
+    ledger.snapshot(2, {"av_0": False})
+    ledger.states["av_0"].bagged(2)
+    assert ledger.owed() == (0, 1)                  # the command of step 2 is still owed

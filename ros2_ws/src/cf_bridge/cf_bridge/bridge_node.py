@@ -49,8 +49,9 @@ from cf_common.node_plan import RECORDER_NODE
 from cf_common.publishing import publish
 from cf_common.parameters import declare_plain
 from cf_common.process import interrupt_on_signals, limit_teardown, run_node
-from cf_common.qos import (CLOCK_QOS, CONTROL_QOS, DEPARTURE_QOS, SNAPSHOT_QOS, SNAPSHOT_TOPIC,
-                           command_topic, departure_topic, state_topic)
+from cf_common.qos import (CLOCK_QOS, CONTROL_QOS, CONTROL_WRITE_QOS, DEPARTURE_QOS,
+                           SNAPSHOT_QOS, SNAPSHOT_TOPIC, command_topic, departure_topic,
+                           state_topic)
 from cf_common.run_settings import declare_run_settings
 from cf_harness.settings import shield_assumption_warning
 from cf_msgs.msg import AccelCommand, TrafficSnapshot, VehicleState
@@ -135,7 +136,7 @@ class BridgeNode(Node):
                                                         SNAPSHOT_QOS)
         self.state_publishers = {v: self.create_publisher(
             VehicleState,
-            state_topic(v), CONTROL_QOS) for v in self.ids}
+            state_topic(v), CONTROL_WRITE_QOS) for v in self.ids}
         self.departure_publishers = {v: self.create_publisher(
             UInt64, departure_topic(v), DEPARTURE_QOS) for v in self.ids}
         self.departed: set[str] = set()

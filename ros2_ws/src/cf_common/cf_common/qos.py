@@ -1,7 +1,12 @@
 """QoS profiles, chosen per topic.
 
-- state and command: reliable, keep last 10, volatile: one message per step each way; a
-  lost one would cost a fallback step, a deep queue would only hold stale steps.
+- state and command, as read by a controller or the bridge (``CONTROL_QOS``): reliable,
+  keep last 10, volatile: one message per step each way; a lost one would cost a fallback
+  step, a deep queue would only hold stale steps.
+- state and command, as written (``CONTROL_WRITE_QOS``): the same but keep last 1000, as
+  deep as the snapshot's queue: a reliable writer resends only what its history still
+  holds, so with 10 a recorder stalled for more than 10 steps lost the states and commands
+  it missed while it kept every snapshot. Keep-last never blocks the step loop.
 - snapshot: reliable, keep all: the recorder must see every step (back-pressure rather
   than loss).
 - clock: reliable, keep last 1: only the newest time matters.
@@ -17,6 +22,9 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, DurabilityPo
 
 CONTROL_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                          history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.VOLATILE)
+CONTROL_WRITE_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                               history=HistoryPolicy.KEEP_LAST,
+                               durability=DurabilityPolicy.VOLATILE)
 SNAPSHOT_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                           history=HistoryPolicy.KEEP_ALL, durability=DurabilityPolicy.VOLATILE)
 RECORD_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,

@@ -46,8 +46,8 @@ from cf_common.input_checks import LOG_EVERY_S, MALFORMED, NON_FINITE, DroppedIn
 from cf_common.parameters import declare_from_specs, declare_plain
 from cf_common.process import limit_teardown, run_node, spin_events
 from cf_common.publishing import publish
-from cf_common.qos import (CONTROL_QOS, DEPARTURE_READ_QOS, command_topic, departure_topic,
-                           state_topic)
+from cf_common.qos import (CONTROL_QOS, CONTROL_WRITE_QOS, DEPARTURE_READ_QOS, command_topic,
+                           departure_topic, state_topic)
 from cf_msgs.msg import AccelCommand
 from cf_msgs.msg import VehicleState as VehicleStateMsg
 from policies.models.rl import group_members
@@ -143,7 +143,7 @@ class ControllerNode(Node):
         self._attach_timer.cancel()
         if self.publisher is None:
             self.publisher = self.create_publisher(AccelCommand, command_topic(self.vehicle_id),
-                                                   CONTROL_QOS)
+                                                   CONTROL_WRITE_QOS)
 
     # ------------------------------------------------------------- parameters
     def _model_values(self, model: str, changes: dict[str, Any]) -> dict[str, Any]:

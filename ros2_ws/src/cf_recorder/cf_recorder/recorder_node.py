@@ -5,8 +5,11 @@ snapshots, publishes running figures on ``/recorder/figures`` (JSON in std_msgs/
 once per simulated second), records the snapshot and every vehicle's state and command
 topics into a rosbag2 MCAP bag (``bag_path``), and writes the summary JSON
 (``summary_path``, ``mode: ros``) when the last step is in or on SIGINT/SIGTERM. After the
-last snapshot it keeps recording until the recorded topics are quiet (``FINAL_QUIET_S``):
-the last step's command, from another writer, can arrive after it.
+last snapshot it keeps recording until the bag holds every state and command the snapshots
+say were sent (``cf_recorder.ledger``) and the recorded topics are quiet (``FINAL_QUIET_S``;
+``FINAL_MAX_WAIT_S`` at most, then a warning says what it closes without): the last step's
+command, from another writer, can arrive after it, and after a stall the reliable repair
+of what the recorder missed comes on each writer's heartbeat, seconds later.
 
 One clock: every message is bagged at the simulation time it carries (its stamp), and the
 bag's ``/clock`` is the bridge's clock of each step, written from the step's snapshot (so a
@@ -46,6 +49,7 @@ from cf_common.cdr import (DecodeError, decode_command, decode_snapshot, decode_
 from cf_common.input_checks import MALFORMED, DroppedInputs, snapshot_problem
 from cf_common.parameters import declare_from_specs, declare_plain
 from cf_common.process import limit_teardown, run_node, spin_events
+from cf_recorder.ledger import BagLedger, Owed
 from cf_common.publishing import publish
 from cf_common.qos import (FIGURES_TOPIC, RECORD_QOS, SNAPSHOT_QOS, SNAPSHOT_TOPIC,
                            command_topic, state_topic)
@@ -59,7 +63,7 @@ from sumo_bridge.scenarios import build_scenario
 # they come from other writers than the snapshot, and DDS orders samples only per writer.
 # The bag is closed once the recorded topics have been quiet this long (or at the latest).
 FINAL_QUIET_S = 0.25
-FINAL_MAX_WAIT_S = 3.0
+FINAL_MAX_WAIT_S = 10.0
 
 
 class RecorderNode(Node):
@@ -106,6 +110,7 @@ class RecorderNode(Node):
         self.final_timer = None
         self.bag = None
         self.recorded_subscriptions = []
+        self.ledger = BagLedger(tuple(self.ids))
         if self.bag_path:
             from cf_recorder.bag import BagWriter
             self.bag = BagWriter(self.bag_path)
@@ -115,11 +120,14 @@ class RecorderNode(Node):
                 self.bag.add_topic(state_topic(vehicle_id), "cf_msgs/msg/VehicleState")
                 self.bag.add_topic(command_topic(vehicle_id), "cf_msgs/msg/AccelCommand")
             for vehicle_id in self.ids:
-                for topic, kind, decode in (
-                        (state_topic(vehicle_id), VehicleState, decode_vehicle_state),
-                        (command_topic(vehicle_id), AccelCommand, decode_command)):
+                for topic, kind, decode, owed in (
+                        (state_topic(vehicle_id), VehicleState, decode_vehicle_state,
+                         self.ledger.states[vehicle_id]),
+                        (command_topic(vehicle_id), AccelCommand, decode_command,
+                         self.ledger.commands[vehicle_id])):
                     self.recorded_subscriptions.append(self.create_subscription(
-                        kind, topic, self._recorder(topic, decode), RECORD_QOS, raw=True))
+                        kind, topic, self._recorder(topic, decode, owed), RECORD_QOS,
+                        raw=True))
         self.figures_publisher = self.create_publisher(String, FIGURES_TOPIC, 10)
         self.snapshot_subscription = None
         self.bridge_seen_at: float | None = None
@@ -169,22 +177,32 @@ class RecorderNode(Node):
             self.dropped.drop(topic, MALFORMED, str(error))
             return None
 
-    def _recorder(self, topic: str, decode):
+    def _recorder(self, topic: str, decode, owed: Owed):
         def write(data: bytes) -> None:
-            if self.bag is None or self.finished or self._decodes(topic, data, decode) is None:
-                return
-            if self._ours(data):
+            message = None if self.bag is None or self.finished else self._decodes(topic, data,
+                                                                                  decode)
+            if message is not None and self._ours(data):
                 self.bag.write(topic, stamp_ns_of(data), data)  # sim time, as the snapshot
+                owed.bagged(message.step)
                 self.last_recorded_at = time.monotonic()
         return write
 
     def _finish_when_quiet(self) -> None:
-        """After the last snapshot: close once the recorded topics are quiet (FINAL_QUIET_S)."""
+        """After the last snapshot: close once the bag holds every state and command the
+        snapshots say were sent (``BagLedger``) and the recorded topics are quiet
+        (FINAL_QUIET_S), or after FINAL_MAX_WAIT_S, saying what it closes without."""
         now = time.monotonic()
-        if (now - self.last_recorded_at >= FINAL_QUIET_S
+        states, commands = self.ledger.owed()
+        complete = states == commands == 0
+        if not ((complete and now - self.last_recorded_at >= FINAL_QUIET_S)
                 or now - self.final_started_at >= FINAL_MAX_WAIT_S):
-            self.final_timer.cancel()
-            self.finish()
+            return
+        if not complete:
+            self.get_logger().warning(
+                f"closing the bag without {states} states and {commands} commands the "
+                f"snapshots say were sent (not received within {FINAL_MAX_WAIT_S:.0f} s)")
+        self.final_timer.cancel()
+        self.finish()
 
     def _on_snapshot(self, data: bytes) -> None:
         if self.finished:
@@ -200,6 +218,9 @@ class RecorderNode(Node):
         if self.episode_id == 0:
             self.episode_id = message.episode_id  # the first usable snapshot fixes the episode
         if self.bag is not None:
+            self.ledger.snapshot(message.step, {
+                vehicle.vehicle_id: message.fallback[index]
+                for index, vehicle in enumerate(message.vehicles) if message.controllable[index]})
             stamp_ns = message.sec * 1_000_000_000 + message.nanosec
             self.bag.write("/clock", stamp_ns, serialize_message(
                 Clock(clock=Time(sec=message.sec, nanosec=message.nanosec))))
