@@ -121,7 +121,9 @@ def test_a_recorder_stalled_for_600_steps_still_bags_every_state_and_command(tmp
     steps behind. It still bags every step's snapshot, state and command: the writers keep
     the last 1000 samples (``CONTROL_WRITE_QOS``; with 10 the stalled span was lost) and
     the recorder closes only once the bag holds everything the snapshots say was sent (the
-    repair of a stalled reader comes on the writer's heartbeat, seconds later)."""
+    repair of a stalled reader comes on the writer's heartbeat, seconds later), and the
+    bridge exits only once its states are acknowledged (``wait_until_acknowledged``; before,
+    it had often exited with the resends: every state after step ~471 was lost)."""
     steps = 1200
     common, log, recorder, summary_path, bag = graph_without_controllers(tmp_path, steps,
                                                                          PATIENT_S)

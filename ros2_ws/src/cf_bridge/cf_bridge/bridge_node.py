@@ -46,7 +46,7 @@ from cf_common.cdr import DecodeError, decode_command, encode_snapshot, encode_v
 from cf_common.conversions import sim_time
 from cf_common.input_checks import MALFORMED, DroppedInputs
 from cf_common.node_plan import RECORDER_NODE
-from cf_common.publishing import publish
+from cf_common.publishing import publish, wait_until_acknowledged
 from cf_common.parameters import declare_plain
 from cf_common.process import interrupt_on_signals, limit_teardown, run_node
 from cf_common.qos import (CLOCK_QOS, CONTROL_QOS, CONTROL_WRITE_QOS, DEPARTURE_QOS,
@@ -66,6 +66,9 @@ from cf_bridge.lockstep import (AttachTracker, CommandInbox, LockstepWait,  # no
 from cf_bridge.snapshot import assemble_snapshot
 
 MODES = ("lockstep", "realtime")
+# after the last step, how long the bridge waits for its snapshots and states to be
+# acknowledged before it exits (a reader that fell behind gets its resends meanwhile)
+ACKNOWLEDGE_WAIT_S = 10.0
 
 
 def endpoint_nodes(endpoints) -> list[tuple[str, str]]:
@@ -359,7 +362,13 @@ class BridgeNode(Node):
                     snapshot_states, outcome, controllable=controllable, names=given.names,
                     shielded=given.shielded, counts=counts, episode_id=self.episode_id,
                     dt=self.built.dt)), self.get_logger())
-            self.snapshot_publisher.wait_for_all_acked(rclpy.duration.Duration(seconds=10.0))
+            late = wait_until_acknowledged(
+                [self.snapshot_publisher, *self.state_publishers.values()], ACKNOWLEDGE_WAIT_S)
+            if late:
+                self.get_logger().warning(
+                    f"{len(late)} topics not acknowledged by every subscriber within "
+                    f"{ACKNOWLEDGE_WAIT_S:.0f} s of the last step (first: {late[0]}): a reader "
+                    "that fell behind may miss their last samples")
             counters = self.world.counters
             self.get_logger().info(
                 f"done: {self.world.step_index} steps, {counters.collisions} collisions, "

@@ -34,3 +34,22 @@ def publish(publisher: Any, message: Any, logger: Any) -> bool:
                 return False
             time.sleep(RETRY_PAUSE_S)
     return False
+
+
+def wait_until_acknowledged(publishers: list[Any], timeout_s: float) -> list[str]:
+    """Wait, at most ``timeout_s`` in all, until every reliable subscriber has acknowledged
+    every sample of ``publishers``; return the topics still unacknowledged then.
+
+    A reliable writer resends a lost sample only while it exists: a node that exits right
+    after its last publish takes with it the repairs a reader that fell behind still needs
+    (a recorder stalled for 600 steps lost every state after the stall: the bridge had
+    finished and exited before the resends).
+    """
+    from rclpy.duration import Duration
+    deadline = time.monotonic() + timeout_s
+    late = []
+    for publisher in publishers:
+        remaining = max(0.0, deadline - time.monotonic())
+        if not publisher.wait_for_all_acked(Duration(nanoseconds=int(remaining * 1e9))):
+            late.append(publisher.topic_name)
+    return late
