@@ -25,6 +25,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 import numpy as np
 
 from cf_harness.experiment import make_experiment, run_direct
+from cf_harness.reporting.scaling import graph_bound
 from cf_harness.reporting.documents import replace_generated
 from policies.observation import Observation
 from policies.registry import MODELS, make_controller
@@ -145,7 +146,8 @@ def main() -> int:
     graphs = {}
     for label, container in (("ros_processes", False), ("ros_container", True)):
         summary = run_graph(ring_ramps, {}, GraphOptions(container=container, profile=True))
-        graphs[label] = {"steps_per_s": summary["steps_per_s"], **summary["graph_stats"]}
+        graphs[label] = {"steps_per_s": summary["steps_per_s"], "container": container,
+                         "controlled": len(ring_ramps.controllers), **summary["graph_stats"]}
         progress(f"graph {label}")
     record["direct_rings"] = {}
     for vehicles in (50, 200):
@@ -156,6 +158,8 @@ def main() -> int:
         summary = run_graph(experiment, {}, GraphOptions(container=True, profile=True))
         graphs[f"ring_{vehicles}_container"] = {"steps_per_s": summary["steps_per_s"],
                                                 "real_time_factor": summary["steps_per_s"] * 0.1,
+                                                "container": True,
+                                                "controlled": vehicles // 2,
                                                 **summary["graph_stats"]}
         progress(f"ring of {vehicles}, in-process and container")
     record["graphs"] = graphs
@@ -213,23 +217,42 @@ def main() -> int:
     container = graphs["ros_container"]["steps_per_s"]
     startup = max(f["startup_s"] or 0.0 for f in graphs.values())
     training = record["training"]["bench"]["env_steps_per_s"]
+    cores = record["machine"]["cpus"]
+
+    def bound(label: str) -> str:
+        f = graphs[label]
+        return graph_bound(f["cpu_s_running"], f["steps"], f["steps_per_s"],
+                           "container" if f["container"] else "processes", f["controlled"],
+                           cores)
+    bench_training = record["training"]["bench"]
+    share = bench_training["share"]
+    training_bound = (f"updates {share['update']:.0%} of the time "
+                      f"({1e3 * share['update'] / bench_training['updates_per_s']:.2f} ms "
+                      f"each), env step {share['env']:.0%}, acting {share['act']:.0%}")
     targets = [
         ("graph (5 processes + recorder) ≥ 1/8 of direct libsumo", ros >= direct / 8,
-         f"{ros:.0f} vs {direct / 8:.0f} steps/s"),
+         f"{ros:.0f} vs {direct / 8:.0f} steps/s", bound("ros_processes")),
         ("graph ≥ 2× direct TraCI", ros >= 2 * traci_rate,
-         f"{ros:.0f} vs {2 * traci_rate:.0f} steps/s"),
+         f"{ros:.0f} vs {2 * traci_rate:.0f} steps/s", bound("ros_processes")),
         ("container ≥ 1/5 of direct libsumo", container >= direct / 5,
-         f"{container:.0f} vs {direct / 5:.0f} steps/s"),
+         f"{container:.0f} vs {direct / 5:.0f} steps/s", bound("ros_container")),
         ("200 vehicles (100 controlled), container, ≥ 20× real time",
-         ring_200["real_time_factor"] >= 20, f"{ring_200['real_time_factor']:.1f}× real time"),
-        ("graph start-up < 5 s", startup < 5.0, f"slowest {startup:.2f} s"),
+         ring_200["real_time_factor"] >= 20, f"{ring_200['real_time_factor']:.1f}× real time",
+         bound("ring_200_container")),
+        ("graph start-up < 5 s", startup < 5.0, f"slowest {startup:.2f} s", "-"),
         (f"training ≥ 2× the {TRAINING_BEFORE['env_steps_per_s']:.0f} environment steps/s "
          f"before ({TRAINING_BEFORE['measured']})", training >= 2 * TRAINING_BEFORE[
-             "env_steps_per_s"], f"{training:.0f} steps/s (bench setup)"),
+             "env_steps_per_s"], f"{training:.0f} steps/s (bench setup)", training_bound),
     ]
-    record["targets"] = [{"target": t, "met": bool(ok), "measured": m} for t, ok, m in targets]
-    lines += ["| target | measured | met |", "|---|---|---|"]
-    lines += [f"| {t} | {m} | {'yes' if ok else 'no'} |" for t, ok, m in targets]
+    record["targets"] = [{"target": t, "met": bool(ok), "measured": m, "bound_by": b}
+                         for t, ok, m, b in targets]
+    lines += ["What bounds each figure: the busiest process's CPU per step against the wall "
+              "time of a step (a process at ~100 % of a core is the bound), all processes' CPU "
+              "against the cores, and the CPU per DDS message (writes and takes of the step, "
+              "`cf_harness.reporting.scaling.messages_per_step`), all over the episode, "
+              "start-up excluded; for training, where a step's time goes.", "",
+              "| target | measured | met | bound by |", "|---|---|---|---|"]
+    lines += [f"| {t} | {m} | {'yes' if ok else 'no'} | {b} |" for t, ok, m, b in targets]
     lines.append("")
     replace_generated(Path(args.out), "\n".join(lines[2:]), "Performance")
     Path(args.json).parent.mkdir(parents=True, exist_ok=True)

@@ -133,11 +133,18 @@ def test_quality_check_gives_a_verdict_per_training_seed(tmp_path):
 
 def test_scaling_figures_by_hand(tmp_path):
     """The scaling curve's message count and linear fit against values worked by hand."""
-    from cf_harness.reporting.scaling import linear_cost, messages_per_step, scaling_figure
-    # 5 controlled: 5 states + 5 commands + snapshot + clock written, 5 + 5 + 1 taken
-    assert messages_per_step("container", 5) == 23
-    assert messages_per_step("processes", 100) == 403
+    from cf_harness.reporting.scaling import (graph_bound, linear_cost, messages_per_step,
+                                              scaling_figure)
+    # 5 controlled: 5 states + 5 commands + snapshot written, 5 + 5 + 1 taken (no /clock)
+    assert messages_per_step("container", 5) == 22
+    assert messages_per_step("processes", 100) == 402
     assert messages_per_step("direct", 100) == 0
+    # 2 s of bridge CPU over 1000 steps at 400 steps/s: 2 of each 2.5 ms; 4.4 ms of CPU in
+    # all over 22 messages: 200 µs each
+    assert graph_bound({"bridge": 2.0, "controller_container": 1.6, "recorder": 0.8}, 1000,
+                       400.0, "container", 5, 2) == (
+        "bridge: 2.00 CPU ms per 2.50 ms step (80% of a core); all 3 processes: 4.40 CPU ms "
+        "per step (1.8 of 2 cores); 22 DDS messages per step, 200 µs of CPU each")
     fixed, per_vehicle = linear_cost([10, 20, 40], [3.0, 5.0, 9.0])  # 1 + 0.2 n exactly
     assert fixed == pytest.approx(1.0) and per_vehicle == pytest.approx(0.2)
     assert all(math.isnan(v) for v in linear_cost([10], [3.0]))

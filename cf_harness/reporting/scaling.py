@@ -22,15 +22,32 @@ LOOP_LABELS = {"direct": "in-process loop (libsumo)",
 def messages_per_step(loop: str, controlled: int) -> int:
     """DDS writes plus takes on one lockstep step of a graph without a bag (0 in-process).
 
-    The bridge writes one state per controlled vehicle, the snapshot and /clock; each
-    controller takes its state and writes its command; the bridge takes every command and
-    the recorder the snapshot. /clock has no reader (no node reads sim time).
+    The bridge writes one state per controlled vehicle and the snapshot; each controller
+    takes its state and writes its command; the bridge takes every command and the
+    recorder the snapshot. /clock is written only while something subscribes to it, and
+    no node of the graph does (none reads sim time).
     """
     if loop == "direct":
         return 0
-    writes = controlled + controlled + 2
+    writes = controlled + controlled + 1
     takes = controlled + controlled + 1
     return writes + takes
+
+
+def graph_bound(cpu_s: Mapping[str, float], steps: int, steps_per_s: float, loop: str,
+                controlled: int, cores: int) -> str:
+    """What bounds a lockstep graph's rate, from its own figures: the busiest process's CPU
+    per step against the wall time of a step, all processes' CPU against the machine's
+    cores, and the CPU per DDS message. ``cpu_s``: each process's CPU over the episode."""
+    wall_ms = 1e3 / steps_per_s
+    per_process = {label: 1e3 * cpu / steps for label, cpu in cpu_s.items()}
+    busiest = max(per_process, key=per_process.get)
+    total = sum(per_process.values())
+    messages = messages_per_step(loop, controlled)
+    return (f"{busiest}: {per_process[busiest]:.2f} CPU ms per {wall_ms:.2f} ms step "
+            f"({per_process[busiest] / wall_ms:.0%} of a core); all {len(per_process)} "
+            f"processes: {total:.2f} CPU ms per step ({total / wall_ms:.1f} of {cores} cores); "
+            f"{messages} DDS messages per step, {1e3 * total / messages:.0f} µs of CPU each")
 
 
 def linear_cost(vehicles: Sequence[float], cost_ms: Sequence[float]) -> tuple[float, float]:
