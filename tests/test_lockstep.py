@@ -159,6 +159,11 @@ def test_only_a_node_taking_the_states_and_publishing_the_commands_is_a_controll
     assert not one_node_controls([pub], [recorder])            # ros2 topic pub + the recorder
     assert not one_node_controls([("/a", "controller_av_0")], [("/b", "controller_av_0")])
     assert not one_node_controls([], [controller])
+    # a probe publishing commands and another taking states, both discovered before their
+    # nodes' names: the graph reports both as the unknown node, which is no controller
+    unknown = ("_NODE_NAMESPACE_UNKNOWN_", "_NODE_NAME_UNKNOWN_")
+    assert not one_node_controls([unknown], [unknown, recorder])
+    assert one_node_controls([unknown, controller], [unknown, controller])
 
 
 def test_the_bridge_starts_on_the_recorders_matched_subscription_only():

@@ -178,9 +178,16 @@ def test_a_running_graph_through_the_cli(tmp_path):
         info = ros2("topic", "info", "/clock").stdout
         assert "Publisher count: 1" in info and "Subscription count: 0" in info, info
         # without a bag the recorder takes only the snapshot: a state has one reader (its
-        # controller), a command one (the bridge)
+        # controller), a command one (the bridge). Asked until the graph shows that, for up
+        # to 60 s: the previous test's nodes on these topics exited cleanly, but under load
+        # the CLI's graph can still list one of their endpoints for a while (seen beside two
+        # CPU burners: 2 readers of a state); a recorder that subscribed never leaves
         for topic in ("/vehicles/av_0/state", "/vehicles/av_0/cmd_accel"):
+            deadline = time.monotonic() + 60.0
             info = ros2("topic", "info", topic).stdout
+            while "Subscription count: 1" not in info and time.monotonic() < deadline:
+                time.sleep(0.5)
+                info = ros2("topic", "info", topic).stdout
             assert "Publisher count: 1" in info and "Subscription count: 1" in info, info
         for topic, field in (("/vehicles/av_0/state", "episode_id:"),
                              ("/vehicles/av_0/cmd_accel", "controller: idm"),

@@ -251,6 +251,9 @@ class AttachTracker:
 
 
 Endpoint = tuple[str, str]  # a node seen in the ROS graph: (namespace, node name)
+# what the graph reports for an endpoint whose node it does not know yet (rmw_dds_common:
+# DDS discovered the endpoint before the node's entry on ros_discovery_info arrived)
+UNKNOWN_NODE: Endpoint = ("_NODE_NAMESPACE_UNKNOWN_", "_NODE_NAME_UNKNOWN_")
 
 
 def one_node_controls(command_publishers: Iterable[Endpoint],
@@ -260,9 +263,13 @@ def one_node_controls(command_publishers: Iterable[Endpoint],
     That is what a controller does (a node of its own, one in a container, a centralized
     group's node). A ``ros2 topic pub``, a probe or a replayed bag only publishes commands and
     the recorder only takes states, so neither alone makes the vehicle's controller
-    "attached": the bridge neither starts nor waits for it.
+    "attached": the bridge neither starts nor waits for it. Endpoints whose node the graph
+    does not know yet (``UNKNOWN_NODE``) prove nothing: every such endpoint reads as the
+    same node, so a probe publishing commands and another taking states, both discovered
+    before their nodes' names, once passed for a controller (under load, in CI: the bridge
+    started on them and all 40 steps fell back to SUMO).
     """
-    return bool(set(command_publishers) & set(state_subscribers))
+    return bool((set(command_publishers) - {UNKNOWN_NODE}) & set(state_subscribers))
 
 
 def every_discovered_matched(matched: int, discovered: int) -> bool:

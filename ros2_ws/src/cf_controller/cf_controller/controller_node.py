@@ -58,7 +58,12 @@ from cf_core.control_settings import ControlSettings
 from cf_core.parameters import ParameterError, from_values
 from cf_core.vehicle_state import VehicleState
 
-MATCH_WAIT_S = 2.0  # first command: wait this long for the bridge to match our publisher
+# First command: wait up to this long for our publisher to match the bridge's command
+# subscription (the wait ends as soon as it does). The bridge starts once *its* side has
+# matched us; DDS matches each side on its own, and under load ours can lag by seconds: with
+# 2 s, beside two CPU burners, a first command went out unmatched and was lost (step 0 fell
+# back). It waits the whole time only for states from a source that takes no commands.
+MATCH_WAIT_S = 30.0
 STEADY_CLOCK = Clock(clock_type=ClockType.STEADY_TIME)
 
 
