@@ -135,8 +135,9 @@ class ControllerNode(Node):
         controller needs has a matched publisher.
 
         The bridge counts a vehicle's controller as attached once it sees its command
-        publisher (of a node that also takes the vehicle's states), and then starts stepping: a centralized controller that announced itself
-        before its group members' states reached it would miss their first step.
+        publisher (of a node that also takes the vehicle's states), and then starts
+        stepping: a centralized controller that announced itself before its group members'
+        states reached it would miss their first step.
         """
         subscriptions = [self.subscription, *(s for v, s in self._group_subscriptions.items()
                                               if v not in self._departed)]

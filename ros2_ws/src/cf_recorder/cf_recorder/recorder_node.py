@@ -179,12 +179,14 @@ class RecorderNode(Node):
 
     def _recorder(self, topic: str, decode, owed: Owed):
         def write(data: bytes) -> None:
-            message = None if self.bag is None or self.finished else self._decodes(topic, data,
-                                                                                  decode)
-            if message is not None and self._ours(data):
-                self.bag.write(topic, stamp_ns_of(data), data)  # sim time, as the snapshot
-                owed.bagged(message.step)
-                self.last_recorded_at = time.monotonic()
+            if self.bag is None or self.finished:
+                return
+            message = self._decodes(topic, data, decode)
+            if message is None or not self._ours(data):
+                return
+            self.bag.write(topic, stamp_ns_of(data), data)  # sim time, as the snapshot
+            owed.bagged(message.step)
+            self.last_recorded_at = time.monotonic()
         return write
 
     def _finish_when_quiet(self) -> None:
