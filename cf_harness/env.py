@@ -4,8 +4,11 @@ Every controllable vehicle is an agent: the observation is an (agents x state) a
 action an (agents,) array of accelerations in m/s^2. ``step`` returns the team reward
 (the sum) as the Gymnasium reward and each agent's own reward in ``info["agent_rewards"]``.
 A collision ends the episode (``terminated``) with ``collision_penalty`` for the vehicles
-involved; the scenario's step budget truncates it. ``comfort`` shapes the reward's comfort
-term (default: the paper's unit weight).
+involved; ``info["agent_terminated"]`` says which those are (for the others the episode
+was cut short, not ended: a learner may bootstrap their values). The scenario's step
+budget truncates it. ``comfort`` shapes the reward's comfort term (default: the paper's
+unit weight), ``reward_form`` its efficiency terms (default: eq. 16/17 as written), and
+``neighbour_flags`` adds the sensed-neighbour flags to the observation.
 """
 from __future__ import annotations
 
@@ -16,7 +19,8 @@ import gymnasium
 import numpy as np
 
 from policies.inference.observation_vector import BILATERAL, ObservationSpec, vectorize
-from policies.learning.reward import PAPER_COMFORT, ComfortShaping, reward
+from policies.learning.reward import (PAPER_COMFORT, PAPER_FORM, ComfortShaping, RewardForm,
+                                     reward)
 from policies.observation import Observation
 from cf_harness.settings import run_settings
 from sumo_bridge.scenarios import build_scenario
@@ -30,7 +34,8 @@ class CarFollowingEnv(gymnasium.Env):
     def __init__(self, scenario: str = "ring_ramps", scenario_values: Mapping[str, Any] | None = None,
                  observation: str = BILATERAL, bilateral_reward: bool = True,
                  collision_penalty: float = -100.0,
-                 comfort: ComfortShaping = PAPER_COMFORT) -> None:
+                 comfort: ComfortShaping = PAPER_COMFORT,
+                 reward_form: RewardForm = PAPER_FORM, neighbour_flags: bool = False) -> None:
         from sumo_bridge.world import World
         self.settings = run_settings(scenario, scenario_values or {})
         self.parameters = self.settings.scenario
@@ -38,10 +43,12 @@ class CarFollowingEnv(gymnasium.Env):
         self.world = World(self.built, self.settings.runtime)
         self.ids = self.built.controllable_ids
         self.spec_ = ObservationSpec(kind=observation,
-                                     sensing_range=self.parameters.sensing_range)
+                                     sensing_range=self.parameters.sensing_range,
+                                     neighbour_flags=neighbour_flags)
         self.bilateral_reward = bilateral_reward
         self.collision_penalty = collision_penalty
         self.comfort = comfort
+        self.reward_form = reward_form
         self.target_headway = self.settings.control.target_headway
         self.dt = self.parameters.dt
         limit = max(-self.parameters.accel_min, self.parameters.accel_max)
@@ -84,15 +91,16 @@ class CarFollowingEnv(gymnasium.Env):
         self._states = self.world.states()
         rewards = np.array([
             reward(self._states[v], outcome.applied[v], previous[v], self.dt,
-                   self.target_headway, self.bilateral_reward, self.comfort)
+                   self.target_headway, self.bilateral_reward, self.comfort,
+                   self.reward_form)
             for v in self.ids])
         involved = {name for pair in outcome.collisions for name in pair}
-        for index, vehicle_id in enumerate(self.ids):
-            if vehicle_id in involved:
-                rewards[index] += self.collision_penalty
+        agent_terminated = np.array([v in involved for v in self.ids])
+        rewards[agent_terminated] += self.collision_penalty
         terminated = bool(outcome.collisions)
         truncated = self.world.done and not terminated
-        info = {"agent_rewards": rewards, "collisions": outcome.collisions,
+        info = {"agent_rewards": rewards, "agent_terminated": agent_terminated,
+                "collisions": outcome.collisions,
                 "step": self.world.step_index, "applied": outcome.applied}
         return self._observe(), float(rewards.sum()), terminated, truncated, info
 

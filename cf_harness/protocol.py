@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 TEST_SEEDS = (0, 1, 2, 3, 4)
-VALIDATION_SEEDS = (1001, 1002, 1003, 1004)
+VALIDATION_SEEDS = tuple(range(1001, 1065))  # the i-th validation case has seed 1001 + i
 TRAINING_SEED_BASE = 1_000_000   # training episode seeds are at or above this
 VALIDATION_STREAM = 20_231       # seed of the random stream that draws the validation cases
 
@@ -130,6 +130,9 @@ class TrainingDistribution:
                          steps: int = 1800) -> tuple[Case, ...]:
         """The fixed validation set: ``road`` ring_ramps and ``platoons`` sine platoon
         episodes, each ``steps`` long, drawn from a stream of their own."""
+        if road + platoons > len(VALIDATION_SEEDS):
+            raise ValueError(f"the validation set has at most {len(VALIDATION_SEEDS)} cases, "
+                             f"not {road + platoons}")
         rng = np.random.default_rng(VALIDATION_STREAM)
         road_only = dataclasses.replace(self, platoon_share=0.0, steps=steps)
         platoon_only = dataclasses.replace(self, platoon_share=1.0, steps=steps)

@@ -21,7 +21,7 @@ from cf_harness.env import CarFollowingEnv
 from cf_harness.experiment import new_metrics, split_values
 from cf_harness.protocol import Case
 from policies.inference.policy import LoadedPolicy
-from policies.learning.reward import PAPER_COMFORT, ComfortShaping
+from policies.learning.reward import PAPER_COMFORT, PAPER_FORM, ComfortShaping, RewardForm
 from policies.registry import make_controller
 
 # actions of every controllable vehicle of ``env`` from its observation array
@@ -37,6 +37,8 @@ class RewardSettings:
     bilateral_reward: bool = True
     comfort: ComfortShaping = PAPER_COMFORT
     collision_penalty: float = -100.0
+    reward_form: RewardForm = PAPER_FORM
+    neighbour_flags: bool = False
 
 
 def case_score(case: Case, actor: Actor, reward: RewardSettings) -> dict[str, Any]:
@@ -44,7 +46,9 @@ def case_score(case: Case, actor: Actor, reward: RewardSettings) -> dict[str, An
     scenario_values, _ = split_values(case.values)
     env = CarFollowingEnv(case.scenario, scenario_values, observation=reward.observation,
                           bilateral_reward=reward.bilateral_reward,
-                          collision_penalty=reward.collision_penalty, comfort=reward.comfort)
+                          collision_penalty=reward.collision_penalty, comfort=reward.comfort,
+                          reward_form=reward.reward_form,
+                          neighbour_flags=reward.neighbour_flags)
     metrics = new_metrics(env.built)
     try:
         observation, _ = env.reset(seed=env.parameters.seed)
@@ -83,14 +87,45 @@ def eligible(candidate: dict[str, Any], reference: dict[str, Any]) -> bool:
             and (candidate["unsafe_ttc_share"] or 0.0) <= (reference["unsafe_ttc_share"] or 0.0))
 
 
-def selection_key(candidate: dict[str, Any], reference: dict[str, Any] | None
+# the "sane" rule's absolute thresholds: no single vehicle-step can decide them
+SANE_UNSAFE_TTC_SHARE = 0.005   # at most 0.5 % of the vehicle-steps at TTC < 4 s
+SANE_HEADWAY_TOLERANCE = 0.5    # mean headway within 50 % of the target
+SANE_SPEED_SHARE = 0.9          # mean speed at least 90 % of the reference model's
+
+REFERENCE_RULE = "reference"
+SANE_RULE = "sane"
+
+
+def sane(candidate: dict[str, Any], reference: dict[str, Any] | None,
+         target_headway: float) -> bool:
+    """The "sane" rule's eligibility: no collision, a TTC < 4 s share at most
+    ``SANE_UNSAFE_TTC_SHARE``, a mean headway within ``SANE_HEADWAY_TOLERANCE`` of the
+    target (neither timid nor tailgating) and a mean speed at least ``SANE_SPEED_SHARE`` of
+    the reference model's on the same cases (no reference: no speed check)."""
+    headway = candidate["headway_mean_s"]
+    speed_ok = reference is None or reference.get("speed_mean") is None or (
+        (candidate["speed_mean"] or 0.0) >= SANE_SPEED_SHARE * reference["speed_mean"])
+    return (candidate["collisions"] == 0
+            and (candidate["unsafe_ttc_share"] or 0.0) <= SANE_UNSAFE_TTC_SHARE
+            and headway is not None
+            and abs(headway - target_headway) <= SANE_HEADWAY_TOLERANCE * target_headway
+            and speed_ok)
+
+
+def selection_key(candidate: dict[str, Any], reference: dict[str, Any] | None,
+                  rule: str = REFERENCE_RULE, target_headway: float | None = None
                   ) -> tuple[int, float]:
     """What selection maximises: first the tier (2 eligible, 1 collision-free, 0 neither;
     without a reference collision-free counts as eligible), then the score. So the best
     eligible candidate wins, and when none is eligible the best collision-free one (its
-    record says which tier it reached)."""
+    record says which tier it reached). ``rule`` "sane" makes eligibility ``sane`` (absolute
+    thresholds at ``target_headway``) instead of ``eligible`` against the reference."""
     if candidate["collisions"] > 0:
         tier = 0
+    elif rule == SANE_RULE:
+        if target_headway is None:
+            raise ValueError("the sane selection rule needs the target headway")
+        tier = 2 if sane(candidate, reference, target_headway) else 1
     else:
         tier = 2 if reference is None or eligible(candidate, reference) else 1
     return tier, candidate["score"]

@@ -55,6 +55,12 @@ def lognormal_mu(target_headway: float) -> float:
     return PAPER_LOGNORMAL_MU + math.log(target_headway / PAPER_TARGET_HEADWAY_S)
 
 
+def efficiency_mode(target_headway: float = PAPER_TARGET_HEADWAY_S,
+                    sigma: float = PAPER_LOGNORMAL_SIGMA) -> float:
+    """Where eq. 14's log-normal peaks: exp(mu - sigma^2) (1.261 s at the paper's mu)."""
+    return math.exp(lognormal_mu(target_headway) - sigma ** 2)
+
+
 def efficiency_term(headway: float | None, target_headway: float = PAPER_TARGET_HEADWAY_S,
                     sigma: float = PAPER_LOGNORMAL_SIGMA) -> float:
     """f_eff = log-normal pdf of the headway (eq. 14); 0 where the headway is undefined."""

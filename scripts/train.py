@@ -109,6 +109,19 @@ def configure(args: argparse.Namespace) -> TrainConfig:
                                  f"{config.selection_reference}")
     if config.episodes < 1:
         raise ParameterError("--episodes must be at least 1")
+    if config.validation_road < 0 or config.validation_platoons < 0 or (
+            config.validation_road + config.validation_platoons < 1):
+        raise ParameterError("--validation-road and --validation-platoons must be "
+                             "non-negative and hold at least one case together")
+    if config.selection_rule == "sane" and not config.protocol:
+        raise ParameterError("--selection-rule sane needs --protocol (its validation set)")
+    if config.per_vehicle_termination and AGENTS[config.agent].centralized:
+        raise ParameterError("--per-vehicle-termination is for a decentralized agent: a "
+                             "centralized one's joint transition has one end")
+    if not (0.0 <= learner.policy_noise <= 1.0 and 0.0 <= learner.noise_clip <= 1.0):
+        raise ParameterError("--target-noise and --target-noise-clip must be in [0, 1]")
+    if not 0.0 <= config.follower_weight <= 10.0:
+        raise ParameterError("--follower-weight must be in [0, 10]")
     if min(learner.temporal_smoothness, learner.spatial_smoothness,
            learner.jacobian_smoothness) < 0:
         raise ParameterError("smoothness weights must be non-negative")

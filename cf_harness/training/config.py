@@ -12,7 +12,7 @@ from dataclasses import asdict, dataclass, field
 from cf_harness.config_cli import option
 from policies.learning.algorithms import LearnerConfig
 from policies.learning.imitation import ImitationConfig
-from policies.learning.reward import ComfortShaping
+from policies.learning.reward import FOLLOWER_FORMS, FRONT_FORMS, ComfortShaping, RewardForm
 
 
 @dataclass(frozen=True)
@@ -37,7 +37,7 @@ class TrainConfig:
     exploration_sigma: float = option(0.1, "noise scale, fraction of the action bound")
     collision_penalty: float = -100.0
     eval_every: int = option(10, "episodes between deterministic evaluations")
-    validation_steps: int = 1800    # length of each validation episode (--protocol)
+    validation_steps: int = option(1800, "length of each validation episode (--protocol)")
     save_every: int = 10            # episodes between resumable checkpoints
     scenario_values: dict = option({}, "scenario parameter", flag="-p")
     protocol: bool = option(
@@ -62,6 +62,31 @@ class TrainConfig:
         0.0, "beyond the paper: also subtract this times |jerk| (m/s^3) from each step's "
         "reward (0: off). With --init-replay the source's stored rewards are reshaped to "
         "this run's comfort terms")
+    neighbour_flags: bool = option(
+        False, "beyond the paper: the observation ends with has_leader (and has_follower) "
+        "entries and a missing neighbour's entries are 0, instead of a neighbour at the "
+        "sensing edge")
+    per_vehicle_termination: bool = option(
+        False, "beyond the paper: a collision is terminal for the vehicles involved only; "
+        "the others' transitions bootstrap (a decentralized agent; the paper's form ends "
+        "every vehicle's return)")
+    follower_reward: str = option(
+        "paper", "eq. 17's follower efficiency term: paper (the log-normal, bistable) or "
+        "one_sided (its peak whenever the follower is at or beyond the target)",
+        choices=FOLLOWER_FORMS)
+    follower_weight: float = option(1.0, "weight of eq. 17's follower efficiency term")
+    front_reward: str = option(
+        "paper", "the front efficiency term: paper (eq. 14) or tail (keeps paying, as "
+        "peak x mode / headway, for closing a large gap)", choices=FRONT_FORMS)
+    validation_road: int = option(2, "ring_ramps episodes in the validation set (--protocol)")
+    validation_platoons: int = option(2, "sine-platoon episodes in the validation set "
+                                      "(--protocol)")
+    selection_rule: str = option(
+        "reference", "how --protocol selects: reference (tiers against the "
+        "--select-safer-than model) or sane (absolute thresholds: no collision, a TTC < 4 s "
+        "share at most 0.5 %, mean headway within 50 % of the target, mean speed at least "
+        "90 % of the reference's; cf_harness/validation.py)",
+        choices=("reference", "sane"))
     imitation: ImitationConfig = field(default_factory=ImitationConfig)  # warm start (off)
     selection_reference: str = option(
         "", "select (best_policy.pt) only evaluations with no collision and a TTC < 4 s "
@@ -72,6 +97,10 @@ class TrainConfig:
     @property
     def comfort(self) -> ComfortShaping:
         return ComfortShaping(self.comfort_weight, self.jerk_penalty)
+
+    @property
+    def reward_form(self) -> RewardForm:
+        return RewardForm(self.follower_reward, self.follower_weight, self.front_reward)
 
     def to_dict(self) -> dict:
         out = asdict(self)

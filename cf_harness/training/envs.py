@@ -27,7 +27,9 @@ PLATOON_SHARES = ("dt", "accel_min", "accel_max", "sensing_range", "emergency_de
 def _env(config: TrainConfig, kind: AgentKind, scenario: str, values: dict) -> CarFollowingEnv:
     return CarFollowingEnv(scenario, values, observation=kind.observation,
                            bilateral_reward=kind.bilateral_reward,
-                           collision_penalty=config.collision_penalty, comfort=config.comfort)
+                           collision_penalty=config.collision_penalty, comfort=config.comfort,
+                           reward_form=config.reward_form,
+                           neighbour_flags=config.neighbour_flags)
 
 
 def episode_env(config: TrainConfig, kind: AgentKind, case: Case) -> CarFollowingEnv:

@@ -52,7 +52,8 @@ def validation_reward(trainer: Trainer) -> RewardSettings:
     """The reward the run trains on, in which its validation score is measured."""
     config = trainer.config
     return RewardSettings(trainer.kind.observation, trainer.kind.bilateral_reward,
-                          config.comfort, config.collision_penalty)
+                          config.comfort, config.collision_penalty, config.reward_form,
+                          config.neighbour_flags)
 
 
 def evaluate_on_validation(trainer: Trainer, policy: LoadedPolicy) -> dict[str, Any]:
@@ -61,7 +62,7 @@ def evaluate_on_validation(trainer: Trainer, policy: LoadedPolicy) -> dict[str, 
     config = trainer.config
     if trainer.validation_cases is None:
         trainer.validation_cases = trainer.distribution.validation_cases(
-            steps=config.validation_steps)
+            config.validation_road, config.validation_platoons, steps=config.validation_steps)
     result = validation_score(trainer.validation_cases, policy_actor(policy),
                               validation_reward(trainer))
     row = {"eval_return": result["score"], "eval_collisions": result["collisions"],
@@ -72,7 +73,8 @@ def evaluate_on_validation(trainer: Trainer, policy: LoadedPolicy) -> dict[str, 
                 trainer.validation_cases, classical_actor(config.selection_reference),
                 validation_reward(trainer))}
         row["eval_eligible"] = eligible(result, trainer.reference)
-    row["eval_tier"] = selection_key(result, trainer.reference)[0]
+    row["eval_tier"] = selection_key(result, trainer.reference, config.selection_rule,
+                                     config.target_headway)[0]
     return row
 
 

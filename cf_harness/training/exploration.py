@@ -25,7 +25,9 @@ def action_head(learner: LearnerConfig, env: CarFollowingEnv) -> ActionHead:
                       free_road_gain=learner.free_road_gain, speed_scale=spec.speed_scale,
                       no_leader_gap=spec.sensing_range / spec.gap_scale,
                       leader_gap_column=spec.names.index("leader_gap"),
-                      target_speed_column=spec.names.index("target_speed"))
+                      target_speed_column=spec.names.index("target_speed"),
+                      leader_flag_column=(spec.names.index("has_leader")
+                                          if spec.neighbour_flags else -1))
 
 
 class Exploration:

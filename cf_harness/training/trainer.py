@@ -113,16 +113,25 @@ class Trainer:
         return np.clip(action, -bound, bound)
 
     def store(self, observation: np.ndarray, action: np.ndarray, rewards: np.ndarray,
-              next_observation: np.ndarray, done: bool) -> None:
-        """One step's transitions: a CL agent's one joint row, a DL agent's one per vehicle."""
+              next_observation: np.ndarray, done: bool,
+              agent_terminated: np.ndarray | None = None) -> None:
+        """One step's transitions: a CL agent's one joint row, a DL agent's one per vehicle.
+
+        ``done``: the episode terminated. With ``per_vehicle_termination`` a DL agent's
+        row is terminal only for the vehicles ``agent_terminated`` names (those in the
+        collision); the others bootstrap from their next observation."""
         if self.kind.centralized:
             self.buffer.add_batch(observation.reshape(1, -1), action.reshape(1, -1),
                                   np.array([[rewards.mean()]]), next_observation.reshape(1, -1),
                                   np.array([[float(done)]]))
         else:
             n = len(observation)
+            if self.config.per_vehicle_termination and agent_terminated is not None:
+                dones = np.asarray(agent_terminated, dtype=np.float64).reshape(n, 1)
+            else:
+                dones = np.full((n, 1), float(done))
             self.buffer.add_batch(observation, action.reshape(n, 1), rewards.reshape(n, 1),
-                                  next_observation, np.full((n, 1), float(done)))
+                                  next_observation, dones)
 
     def run_episode(self) -> dict[str, Any]:
         config = self.config
@@ -140,7 +149,8 @@ class Trainer:
             action = self.act(observation, explore=True)
             next_observation, _, terminated, truncated, info = env.step(action)
             rewards = info["agent_rewards"]
-            self.store(observation, action, rewards, next_observation, terminated)
+            self.store(observation, action, rewards, next_observation, terminated,
+                       info["agent_terminated"])
             episode_return += float(rewards.mean())
             collisions += len(info["collisions"])
             self.env_steps += 1

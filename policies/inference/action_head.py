@@ -8,7 +8,8 @@ fresh policy absorbs a leader's swings rather than tracking them; it stays a fun
 the observation alone, so controllers and the direct path need no extra state.
 
 Free road (``free_road_gain`` k > 0, beyond the paper): a vehicle that senses no leader
-(its leader-gap entry at the sensing edge) is commanded the free-road law k (v_t - v) of
+(its leader-gap entry at the sensing edge, or its
+``has_leader`` entry 0 when the observation flags its neighbours) is commanded the free-road law k (v_t - v) of
 the classical models (``policies/models/linear.py``) instead of the actor's output. The
 actor is a car-following policy; with no leader the paper's reward pays it only through
 the follower's terms (eq. 17), which reward braking towards the follower, and policies
@@ -41,6 +42,7 @@ class ActionHead:
     no_leader_gap: float = 2.5     # the leader-gap entry of "no leader sensed"
     leader_gap_column: int = 1
     target_speed_column: int = 5
+    leader_flag_column: int = -1   # >= 0: the has_leader entry says "no leader" (0)
 
     def __post_init__(self) -> None:
         if self.kind not in (ACCELERATION, JERK):
@@ -70,7 +72,11 @@ class ActionHead:
         rows = observation.reshape(observation.shape[0], -1, self.block_size)
         speed_error = (rows[:, :, self.target_speed_column] - rows[:, :, 0]) * self.speed_scale
         free = clip(self.free_road_gain * speed_error, -self.max_action, self.max_action)
-        return where(rows[:, :, self.leader_gap_column] >= self.no_leader_gap - 1e-9, free, out)
+        if self.leader_flag_column >= 0:
+            no_leader = rows[:, :, self.leader_flag_column] < 0.5
+        else:
+            no_leader = rows[:, :, self.leader_gap_column] >= self.no_leader_gap - 1e-9
+        return where(no_leader, free, out)
 
     def previous_accels(self, observation: Any) -> Any:
         """Each vehicle's previous acceleration (rows x vehicles) from observation rows."""

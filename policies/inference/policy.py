@@ -34,10 +34,7 @@ class LoadedPolicy:
         self.layers = layers
         self.action_scale = action_scale
         self.metadata = metadata
-        spec = metadata["observation"]
-        self.spec = ObservationSpec(**{k: spec[k] for k in (
-            "kind", "sensing_range", "speed_scale", "gap_scale", "relative_speed_scale",
-            "accel_scale")})
+        self.spec = ObservationSpec.from_dict(metadata["observation"])
         self.agents = int(metadata["agents"])          # joint size (1 for DL)
         self.centralized = bool(metadata["agent"]["centralized"])
         self.head = ActionHead.from_dict(metadata.get("action"), action_scale)

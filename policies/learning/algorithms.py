@@ -32,8 +32,11 @@ class LearnerConfig:
     gamma: float = 0.99
     tau: float = 0.005
     max_action: float = 3.0
-    policy_noise: float = 0.2      # TD3: target smoothing noise, fraction of max_action
-    noise_clip: float = 0.5        # TD3: its clip, fraction of max_action
+    policy_noise: float = field(default=0.2, metadata={  # fraction of max_action
+        "flag": "--target-noise", "help": "TD3's target smoothing noise, fraction of the "
+        "action bound (0.2: 0.6 m/s^2, TD3's published value for its action range)"})
+    noise_clip: float = field(default=0.5, metadata={
+        "flag": "--target-noise-clip", "help": "its clip, fraction of the action bound"})
     policy_delay: int = 2          # TD3: critic updates per actor update
     temporal_smoothness: float = field(default=0.0, metadata={  # CAPS λ_T: |π(s) − π(s')|
         "help": "CAPS weight of the action change between consecutive states in the actor "
@@ -41,6 +44,10 @@ class LearnerConfig:
     spatial_smoothness: float = field(default=0.0, metadata={  # CAPS λ_S: |π(s) − π(s + ε)|
         "help": "CAPS weight of the action change under a small state perturbation (0: off)"})
     smoothness_sigma: float = 0.05    # CAPS σ (ε ~ N(0, σ)), in normalised observation units
+    normalise_q: bool = field(default=False, metadata={"help": (
+        "beyond the paper: divide the actor's Q term by the batch's mean |Q| (not "
+        "differentiated, TD3+BC's normalisation), so the smoothness and imitation weights "
+        "act against a unit-scale value whatever the reward's scale")})
     jacobian_smoothness: float = field(default=0.0, metadata={  # λ_J: ‖∂π/∂s‖²
         "help": "weight of the squared gradient of the action with respect to the "
         "normalised state (the policy's feedback gains; 0: off)"})
@@ -123,6 +130,19 @@ def smoothness_penalty(actor: nn.Module, observation: torch.Tensor,
     return actor_and_smoothness(actor, observation, next_observation, config)[1]
 
 
+def actor_objective(q_values: torch.Tensor, smoothness: torch.Tensor, actor: nn.Module,
+                    anchor: Sequence[np.ndarray] | None, config: LearnerConfig) -> torch.Tensor:
+    """The actor's loss: -Q (with ``normalise_q``: -Q / mean |Q|), the smoothness penalty
+    and the imitation term. Normalised, the penalties' weights are relative to a
+    unit-scale value, so eq. 17 (about twice eq. 16's values) is not restrained half as
+    much by the same weights."""
+    if config.normalise_q:
+        scale = q_values.abs().mean().detach().clamp_min(1e-6)
+        return -q_values.mean() / scale + smoothness + imitation_penalty(
+            actor, torch.ones_like(q_values), anchor, config)
+    return -q_values.mean() + smoothness + imitation_penalty(actor, q_values, anchor, config)
+
+
 def imitation_penalty(actor: nn.Module, q_values: torch.Tensor,
                       anchor: Sequence[np.ndarray] | None, config: LearnerConfig) -> torch.Tensor:
     """Behaviour-cloning term of TD3+BC (Fujimoto and Gu 2021): the squared distance, in units
@@ -174,8 +194,7 @@ class DDPG:
         action, smoothness = actor_and_smoothness(self.actor, observation, next_observation,
                                                   self.config)
         q_values = self.critic(observation, action)
-        actor_loss = (-q_values.mean() + smoothness
-                      + imitation_penalty(self.actor, q_values, anchor, self.config))
+        actor_loss = actor_objective(q_values, smoothness, self.actor, anchor, self.config)
         self.actor_optimizer.zero_grad()
         actor_loss.backward()
         self.actor_optimizer.step()
@@ -210,6 +229,7 @@ class TD3:
             [*self.critic_1.parameters(), *self.critic_2.parameters()], lr=config.critic_lr)
         self.updates = 0
         self._last_actor_loss = 0.0
+        self._last_q_abs = 0.0
 
     def update(self, batch: Sequence[np.ndarray], train_actor: bool = True,
                anchor: Sequence[np.ndarray] | None = None) -> dict[str, float]:
@@ -239,8 +259,9 @@ class TD3:
             action, smoothness = actor_and_smoothness(self.actor, observation,
                                                       next_observation, self.config)
             q_values = self.critic_1(observation, action)
-            actor_loss = (-q_values.mean() + smoothness
-                          + imitation_penalty(self.actor, q_values, anchor, self.config))
+            actor_loss = actor_objective(q_values, smoothness, self.actor, anchor,
+                                         self.config)
+            self._last_q_abs = q_values.abs().mean().item()
             self.actor_optimizer.zero_grad()
             actor_loss.backward()
             self.actor_optimizer.step()
@@ -248,7 +269,8 @@ class TD3:
             soft_update(self.actor_target, self.actor, self.config.tau)
             soft_update(self.critic_1_target, self.critic_1, self.config.tau)
             soft_update(self.critic_2_target, self.critic_2, self.config.tau)
-        return {"critic_loss": critic_loss.item(), "actor_loss": self._last_actor_loss}
+        return {"critic_loss": critic_loss.item(), "actor_loss": self._last_actor_loss,
+                "q_abs_mean": self._last_q_abs}
 
     def modules(self) -> dict[str, nn.Module | torch.optim.Optimizer]:
         return {"actor": self.actor, "critic_1": self.critic_1, "critic_2": self.critic_2,

@@ -4,11 +4,22 @@ Built from ``policies.metrics`` so training optimises exactly what the recorder 
 A ``ComfortShaping`` (beyond the paper; the default is the paper's unit weight) reweighs the
 comfort term and can add a penalty linear in |jerk|: the measured jerk is unchanged, the
 policy is only told to care more about it.
+
+A ``RewardForm`` (beyond the paper; the default ``PAPER_FORM`` is eq. 16/17 as written)
+changes the efficiency terms. Eq. 17's follower term is the same log-normal as the front
+term, so it peaks when the *follower* is at the target headway behind: with a follower
+far back, "the target behind the leader" and "the target ahead of the follower" pay the
+same, a bistable task. ``follower="one_sided"`` pays the follower term's peak whenever
+the follower is at or beyond the target (it only penalises a follower closer than that),
+``follower_weight`` scales it. The log-normal front term is ~0 beyond ~5 s, so a vehicle
+far behind its leader is not paid for closing in; ``front="tail"`` keeps the log-normal
+up to where it falls below peak x mode / headway and that hyperbola beyond, a term that
+decreases with the headway everywhere past the mode.
 """
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 
 import numpy as np
 
@@ -35,32 +46,83 @@ class ComfortShaping:
 
 PAPER_COMFORT = ComfortShaping()
 
+PAPER = "paper"
+ONE_SIDED = "one_sided"
+TAIL = "tail"
+FOLLOWER_FORMS = (PAPER, ONE_SIDED)
+FRONT_FORMS = (PAPER, TAIL)
 
-def front_terms(state: VehicleState, target_headway: float) -> tuple[float, float]:
+
+@dataclass(frozen=True)
+class RewardForm:
+    """Which efficiency terms: the paper's (eq. 14 front and back), or the variants above."""
+
+    follower: str = PAPER
+    follower_weight: float = 1.0
+    front: str = PAPER
+
+    def __post_init__(self) -> None:
+        if self.follower not in FOLLOWER_FORMS:
+            raise ValueError(f"follower reward must be one of {FOLLOWER_FORMS}, "
+                             f"not {self.follower!r}")
+        if self.front not in FRONT_FORMS:
+            raise ValueError(f"front reward must be one of {FRONT_FORMS}, not {self.front!r}")
+        if not (math.isfinite(self.follower_weight) and self.follower_weight >= 0.0):
+            raise ValueError(f"follower weight must be >= 0, not {self.follower_weight}")
+
+    def front_efficiency(self, headway: float | None, target_headway: float) -> float:
+        """The front efficiency term of a headway (eq. 14, or with its hyperbolic tail)."""
+        value = metrics.efficiency_term(headway, target_headway)
+        if self.front == PAPER or headway is None:
+            return value
+        mode = metrics.efficiency_mode(target_headway)
+        if headway <= mode:
+            return value
+        peak = metrics.efficiency_term(mode, target_headway)
+        return max(value, peak * mode / headway)
+
+    def follower_efficiency(self, headway: float | None, target_headway: float) -> float:
+        """The follower's efficiency term (eq. 17's, or one-sided), times its weight."""
+        if self.follower == ONE_SIDED and headway is not None:
+            mode = metrics.efficiency_mode(target_headway)
+            headway = min(headway, mode)
+        return self.follower_weight * metrics.efficiency_term(headway, target_headway)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+PAPER_FORM = RewardForm()
+
+
+def front_terms(state: VehicleState, target_headway: float,
+                form: RewardForm = PAPER_FORM) -> tuple[float, float]:
     """(f_safety, f_eff) of the vehicle with respect to its leader."""
     if not state.has_leader:
         return 0.0, 0.0
     ttc = metrics.time_to_collision(state.leader_gap, state.speed, state.leader_speed)
     headway = metrics.time_headway(state.leader_gap, state.leader_length, state.speed)
-    return metrics.safety_term(ttc), metrics.efficiency_term(headway, target_headway)
+    return metrics.safety_term(ttc), form.front_efficiency(headway, target_headway)
 
 
-def back_terms(state: VehicleState, target_headway: float) -> tuple[float, float]:
+def back_terms(state: VehicleState, target_headway: float,
+               form: RewardForm = PAPER_FORM) -> tuple[float, float]:
     """(f_safety-f, f_eff-f): the follower's TTC to and headway behind this vehicle."""
     if not state.has_follower:
         return 0.0, 0.0
     ttc = metrics.time_to_collision(state.follower_gap, state.follower_speed, state.speed)
     headway = metrics.time_headway(state.follower_gap, state.length, state.follower_speed)
-    return metrics.safety_term(ttc), metrics.efficiency_term(headway, target_headway)
+    return metrics.safety_term(ttc), form.follower_efficiency(headway, target_headway)
 
 
 def reward(state: VehicleState, applied_accel: float, previous_accel: float, dt: float,
            target_headway: float, bilateral: bool,
-           comfort: ComfortShaping = PAPER_COMFORT) -> float:
-    """Eq. 16 (``bilateral`` False) or eq. 17, on the state reached after the action."""
-    safety, efficiency = front_terms(state, target_headway)
+           comfort: ComfortShaping = PAPER_COMFORT, form: RewardForm = PAPER_FORM) -> float:
+    """Eq. 16 (``bilateral`` False) or eq. 17, on the state reached after the action
+    (``form``: the paper's efficiency terms or a variant)."""
+    safety, efficiency = front_terms(state, target_headway, form)
     if bilateral:
-        back_safety, back_efficiency = back_terms(state, target_headway)
+        back_safety, back_efficiency = back_terms(state, target_headway, form)
         safety += back_safety
         efficiency += back_efficiency
     total = safety + efficiency + comfort.term(metrics.jerk(applied_accel, previous_accel, dt))
