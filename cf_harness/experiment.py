@@ -12,7 +12,8 @@ from typing import Any, Callable, Mapping
 
 from policies.episode_metrics import EpisodeMetrics
 from policies.observation import Observation
-from policies.registry import Controller, compute_commands, get_model, make_controller
+from policies.registry import (Controller, compute_commands, make_controller,
+                               model_parameter)
 from policies.safety import shield, shield_parameters
 from policies.trajectory import Trajectory, vehicles_of_interest
 from cf_core.parameters import ParameterError, as_dict
@@ -48,14 +49,14 @@ class Experiment:
 
 
 def split_values(values: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, dict[str, Any]]]:
-    """Separate the run's settings (``name``) from model parameters (``model.name``)."""
+    """Separate the run's settings (``name``) from model parameters (``model.name``), the
+    latter in their declared types (``policies.registry.model_parameter``)."""
     scenario_values: dict[str, Any] = {}
     model_values: dict[str, dict[str, Any]] = {}
     for key, value in values.items():
         if "." in key:
             model, name = key.split(".", 1)
-            get_model(model)
-            model_values.setdefault(model, {})[name] = value
+            model_values.setdefault(model, {})[name] = model_parameter(model, name, value)
         else:
             scenario_values[key] = value
     return scenario_values, model_values

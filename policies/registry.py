@@ -11,7 +11,7 @@ from policies.models.linear import LinearParameters, bcm_accel, cfm_accel
 from policies.models.rl import (RLParameters, centralized_accels, decentralized_accel,
                                 group_members, resolve_policy)
 from policies.observation import Observation
-from cf_core.parameters import ParameterError, from_values, specs
+from cf_core.parameters import ParameterError, coerce, from_values, specs
 from cf_core.vehicle_state import VehicleState
 
 SUMO_MODEL = "sumo"
@@ -56,6 +56,22 @@ def get_model(name: str) -> ModelSpec:
     if name not in MODELS:
         raise ParameterError(f"unknown model '{name}' (known: {', '.join(MODELS)})")
     return MODELS[name]
+
+
+def model_parameter(model: str, name: str, value: Any) -> Any:
+    """``value`` (text from ``-p``, or a YAML value) as model ``model``'s parameter ``name``
+    in its declared type: "3" for a float parameter is 3.0; "0.5" for an integer one, an
+    unknown name or a value out of range is a ParameterError with the reason. Every path
+    (in-process, graph, launch, swap) sends the nodes the same typed value."""
+    spec = get_model(model)
+    if spec.parameters is None:
+        raise ParameterError(f"model '{model}' has no parameters (got '{model}.{name}')")
+    declared = specs(spec.parameters)
+    if name not in declared:
+        raise ParameterError(f"unknown parameter '{model}.{name}' "
+                             f"(known: {', '.join(sorted(declared))})")
+    kind, _, parameter_spec = declared[name]
+    return coerce(f"{model}.{name}", value, kind, parameter_spec)
 
 
 @dataclass(frozen=True)

@@ -22,6 +22,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from cf_harness.overlay import ensure_overlay  # noqa: E402
+
 import numpy as np
 
 from cf_harness.experiment import make_experiment, run_direct
@@ -132,6 +134,7 @@ def main() -> int:
     parser.add_argument("--out", default="docs/PERFORMANCE.md")
     parser.add_argument("--json", default="results/bench.json")
     args = parser.parse_args()
+    ensure_overlay("bench.py")
     from cf_common.graph_runner import GraphOptions, run_graph
     record: dict = {"machine": {"python": platform.python_version(), "cpus": __import__("os").cpu_count()},
                     "steps": args.steps}

@@ -16,6 +16,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from cf_harness.overlay import ensure_overlay  # noqa: E402
+
 from cf_harness.experiment import make_experiment, run_direct, split_values
 from cf_harness.parallel import run_all
 from policies.models.rl import shipped_models
@@ -58,6 +60,8 @@ def main() -> int:
     parser.add_argument("--jobs", type=int, default=1, help="runs side by side, each in its "
                         "own process (and ROS domain); the figures do not depend on it")
     args = parser.parse_args()
+    if not args.direct:
+        ensure_overlay("compare.py")
     try:
         if args.jobs < 1:
             raise ParameterError("--jobs must be at least 1")

@@ -25,6 +25,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from cf_harness.overlay import ensure_overlay  # noqa: E402
+
 import numpy as np
 
 from cf_harness.experiment import make_experiment, new_trajectory, run_direct, split_values
@@ -234,6 +236,8 @@ def main() -> int:
                         help="runs side by side, each in its own process (and ROS domain); "
                         "the tables do not depend on it")
     args = parser.parse_args()
+    if not args.direct:
+        ensure_overlay("evaluate.py")
     try:
         args.values = parse_assignments(args.params)
         args.models = args.models.split(",") if args.models else None

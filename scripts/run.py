@@ -19,6 +19,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from cf_harness.overlay import ensure_overlay  # noqa: E402
+
 from cf_harness.experiment import (format_table, make_experiment, parse_controller_assignment,
                                  run_direct, split_values)
 from cf_harness.run_options import OneLineParser, load_params_file, parse_assignments
@@ -104,6 +106,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"run.py: error: {error}", file=sys.stderr)
         return 2
     if not args.direct:
+        ensure_overlay("run.py")
         from cf_common.graph_runner import GraphOptions, run_graph
         options = GraphOptions(container=args.container, swaps=args.swaps, bag=args.bag,
                                command_timeout_s=args.command_timeout,

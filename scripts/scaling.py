@@ -27,6 +27,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from cf_harness.overlay import ensure_overlay  # noqa: E402
+
 from cf_core.parameters import ParameterError
 from cf_harness.experiment import make_experiment, run_direct
 from cf_harness.reporting.documents import replace_generated
@@ -165,6 +167,7 @@ def main() -> int:
     parser.add_argument("--json", default="results/scaling.json")
     parser.add_argument("--figure", default="docs/figures/scaling.png")
     args = parser.parse_args()
+    ensure_overlay("scaling.py")
     sizes = vehicle_counts(args.vehicles)
     loops = args.loops.split(",")
     if any(loop not in LOOPS for loop in loops):

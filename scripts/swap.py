@@ -5,7 +5,11 @@
   scripts/swap.py --model idm --vehicle av_1 -p idm.time_headway:=1.0
 
 What ``ros2 param set /controller_av_1 model bcm`` does, for one or every controller node.
-A rejected change prints the node's reason; the old model keeps driving.
+``--all`` swaps a controller for every vehicle the bridge controls (its read-only
+``controllable_ids`` parameter; without a bridge in the graph, every controller node
+discovered). It waits up to ``--timeout`` for each node and its parameter service, and
+exits 1 naming every vehicle it could not swap (not found, unreachable, or rejected with
+the node's reason: the old model keeps driving there).
 """
 from __future__ import annotations
 
@@ -17,93 +21,151 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from cf_harness.run_options import parse_assignments
-from cf_core.parameters import ParameterError, parse_text
+from cf_harness.overlay import ensure_overlay  # noqa: E402
+from cf_harness.run_options import parse_assignments  # noqa: E402
+from cf_core.parameters import ParameterError  # noqa: E402
+from policies.registry import model_parameter  # noqa: E402
 
-PREFIX = "controller_"
-HOST_NODE = "controller_container_host"  # the container process itself, not a controller
+DISCOVERY_SETTLE_S = 3.0  # without a bridge: --all stops listening this long after a new node
 
 
-def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__,
+def typed_changes(changes: dict[str, str]) -> dict[str, object]:
+    """``MODEL.NAME`` values in the parameter's declared type (a range or type error is
+    refused here, with its reason)."""
+    typed: dict[str, object] = {}
+    for name, text in changes.items():
+        model, dot, parameter = name.partition(".")
+        if not dot:
+            raise ParameterError(f"'{name}' is not a model parameter (MODEL.NAME); "
+                                 "the model itself is --model")
+        typed[name] = model_parameter(model, parameter, text)
+    return typed
+
+
+def arguments(argv: list[str] | None = None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(prog="swap.py", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--model", default=None, help="model to switch to")
     target = parser.add_mutually_exclusive_group(required=True)
     target.add_argument("--vehicle", action="append", default=[], help="vehicle id (repeatable)")
-    target.add_argument("--all", action="store_true", help="every controller node found")
+    target.add_argument("--all", action="store_true",
+                        help="every vehicle the bridge controls")
     parser.add_argument("-p", dest="params", action="append", default=[],
                         metavar="NAME:=VALUE", help="also set a model parameter")
-    parser.add_argument("--timeout", type=float, default=10.0, help="discovery/service wait (s)")
-    args = parser.parse_args()
+    parser.add_argument("--timeout", type=float, default=None,
+                        help="wait for the nodes and their services (s; default 30, enough "
+                        "for a loaded 2-core machine)")
+    return parser.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = arguments(argv)
     try:
-        changes = parse_assignments(args.params)
+        parameters_given = typed_changes(parse_assignments(args.params))
     except ParameterError as error:
         print(f"swap.py: error: {error}", file=sys.stderr)
         return 2
-    if args.model is None and not changes:
+    if args.model is None and not parameters_given:
         print("swap.py: error: nothing to change (give --model or -p)", file=sys.stderr)
         return 2
-
+    ensure_overlay("swap.py")
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     import rclpy
     from rclpy.parameter import Parameter
     from rclpy.parameter_client import AsyncParameterClient
 
+    from cf_common.node_plan import (BRIDGE_NODE, CONTROLLABLE_IDS_PARAMETER,
+                                     CONTROLLER_HOST_NODE, CONTROLLER_PREFIX,
+                                     controller_node_name)
+    from cf_common.process import SWAP_TIMEOUT_S
+
+    timeout = args.timeout if args.timeout is not None else SWAP_TIMEOUT_S
     rclpy.init()
     try:
         node = rclpy.create_node("swap_client")
-        deadline = time.monotonic() + args.timeout
-        wanted = [f"{PREFIX}{v}" for v in args.vehicle]
-        names: list[str] = []
-        settle = None  # with --all: keep listening 1 s after the first controller appears
-        while time.monotonic() < deadline:
+        deadline = time.monotonic() + timeout
+
+        def remaining() -> float:
+            return max(0.1, deadline - time.monotonic())
+
+        def controllers() -> set[str]:
+            return {n for n in node.get_node_names()
+                    if n.startswith(CONTROLLER_PREFIX) and n != CONTROLLER_HOST_NODE}
+
+        vehicles: list[str] = list(args.vehicle)
+        if args.all:
+            vehicles = controlled_by_bridge(node, AsyncParameterClient, BRIDGE_NODE,
+                                            CONTROLLABLE_IDS_PARAMETER, deadline)
+            if not vehicles:
+                vehicles = discovered(node, controllers, deadline, CONTROLLER_PREFIX)
+                if vehicles:
+                    print(f"swap.py: no {BRIDGE_NODE} in the graph: swapping the "
+                          f"{len(vehicles)} controllers discovered", file=sys.stderr)
+        wanted = {v: controller_node_name(v) for v in vehicles}
+        while time.monotonic() < deadline and not set(wanted.values()) <= controllers():
             rclpy.spin_once(node, timeout_sec=0.1)
-            names = sorted(n for n in node.get_node_names()
-                           if n.startswith(PREFIX) and n != HOST_NODE)
-            if wanted and set(wanted) <= set(names):
-                break
-            if args.all and names:
-                settle = settle or time.monotonic() + 1.0
-                if time.monotonic() >= settle:
-                    break
-        targets = wanted or names
-        missing = [t for t in targets if t not in names]
-        if not targets or missing:
-            print(f"swap.py: error: no controller node {', '.join(missing) or 'found'}",
-                  file=sys.stderr)
-            return 1
         parameters = [Parameter("model", value=args.model)] if args.model else []
-        for name, text in changes.items():
-            value = text
-            for kind in (bool, int, float):
-                try:
-                    value = parse_text(text, kind)
-                    break
-                except ParameterError:
-                    continue
-            parameters.append(Parameter(name, value=value))
-        failures = 0
-        for target_name in targets:
+        parameters += [Parameter(name, value=value) for name, value in parameters_given.items()]
+        failures: dict[str, str] = {}
+        if not wanted:
+            failures["(any)"] = "no controller node found"
+        for vehicle, target_name in wanted.items():
             client = AsyncParameterClient(node, target_name)
-            if not client.wait_for_services(timeout_sec=args.timeout):
-                print(f"{target_name}: parameter service not reachable")
-                failures += 1
+            if not client.wait_for_services(timeout_sec=remaining()):
+                failures[vehicle] = ("no controller node" if target_name not in controllers()
+                                     else "parameter service not reachable")
                 continue
             future = client.set_parameters_atomically(parameters)
-            rclpy.spin_until_future_complete(node, future, timeout_sec=args.timeout)
+            rclpy.spin_until_future_complete(node, future, timeout_sec=remaining())
             result = future.result()
             if result is None:
-                print(f"{target_name}: no answer")
-                failures += 1
+                failures[vehicle] = "no answer"
             elif result.result.successful:
                 print(f"{target_name}: set {', '.join(p.name for p in parameters)}")
             else:
-                print(f"{target_name}: rejected: {result.result.reason}")
-                failures += 1
+                failures[vehicle] = f"rejected: {result.result.reason}"
         node.destroy_node()
-        return 1 if failures else 0
+        if failures:
+            print(f"swap.py: error: not swapped ({len(failures)} of {len(wanted) or 1}): "
+                  + "; ".join(f"{v}: {why}" for v, why in failures.items()), file=sys.stderr)
+            return 1
+        return 0
     finally:
         rclpy.try_shutdown()
+
+
+def controlled_by_bridge(node, client_type, bridge: str, parameter: str,
+                         deadline: float) -> list[str]:
+    """The bridge's controllable vehicles (empty: no bridge answered before ``deadline``;
+    a bridge that is not there is given at most a third of the wait)."""
+    import rclpy
+    client = client_type(node, bridge)
+    wait = max(0.1, (deadline - time.monotonic()) / 3)
+    if not client.wait_for_services(timeout_sec=wait):
+        return []
+    future = client.get_parameters([parameter])
+    rclpy.spin_until_future_complete(node, future, timeout_sec=max(0.1, deadline - time.monotonic()))
+    result = future.result()
+    if result is None or not result.values:
+        return []
+    return [v for v in result.values[0].string_array_value if v]
+
+
+def discovered(node, controllers, deadline: float, prefix: str) -> list[str]:
+    """Vehicles of the controller nodes discovered until none is new for
+    ``DISCOVERY_SETTLE_S`` (or ``deadline``)."""
+    import rclpy
+    seen: set[str] = set()
+    settle = None
+    while time.monotonic() < deadline:
+        rclpy.spin_once(node, timeout_sec=0.1)
+        now = controllers()
+        if now - seen:
+            seen |= now
+            settle = time.monotonic() + DISCOVERY_SETTLE_S
+        if settle is not None and time.monotonic() >= settle:
+            break
+    return sorted(name[len(prefix):] for name in seen)
 
 
 if __name__ == "__main__":

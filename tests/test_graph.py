@@ -314,7 +314,7 @@ def test_swap_script_changes_a_running_graph(tmp_path):
         rejected = subprocess.run([sys.executable, "scripts/swap.py", "--all", "--model", "pid",
                                    "--timeout", "30"],
                                   capture_output=True, text=True, timeout=60)
-        assert rejected.returncode == 1 and "unknown model 'pid'" in rejected.stdout
+        assert rejected.returncode == 1 and "unknown model 'pid'" in rejected.stderr
         swapped = subprocess.run([sys.executable, "scripts/swap.py", "--all", "--model", "bcm",
                                   "--timeout", "30"],
                                  capture_output=True, text=True, timeout=60)

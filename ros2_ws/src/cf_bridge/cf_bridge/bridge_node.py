@@ -45,17 +45,19 @@ from std_msgs.msg import UInt64
 from cf_common.cdr import DecodeError, decode_command, encode_snapshot, encode_vehicle_state
 from cf_common.conversions import sim_time
 from cf_common.input_checks import MALFORMED, DroppedInputs
-from cf_common.node_plan import RECORDER_NODE
+from cf_common.node_plan import (CONTROLLABLE_IDS_PARAMETER, RECORDER_NODE,
+                                 controller_node_name)
 from cf_common.publishing import publish, wait_until_acknowledged
-from cf_common.parameters import declare_plain
-from cf_common.process import interrupt_on_signals, limit_teardown, run_node
+from cf_common.parameters import declare_plain, descriptor
+from cf_common.process import (SWAP_TIMEOUT_S, NodeFailure, interrupt_on_signals,
+                               limit_teardown, run_node)
 from cf_common.qos import (CLOCK_QOS, CONTROL_QOS, CONTROL_WRITE_QOS, DEPARTURE_QOS,
                            SNAPSHOT_QOS, SNAPSHOT_TOPIC, command_topic, departure_topic,
                            state_topic)
 from cf_common.run_settings import declare_run_settings
 from cf_harness.settings import shield_assumption_warning
 from cf_msgs.msg import AccelCommand, TrafficSnapshot, VehicleState
-from cf_core.parameters import ParameterError
+from cf_core.parameters import ParameterError, Spec
 from sumo_bridge.scenarios import build_scenario
 from policies.swaps import parse_swap
 from sumo_bridge.world import World
@@ -128,12 +130,19 @@ class BridgeNode(Node):
                               "or 'T:MODEL' (all vehicles)", read_only=True)
         self.swaps = sorted((parse_swap(s, self.scenario.dt) for s in swaps if s),
                             key=lambda s: s.step)
+        self.swap_failures: list[str] = []  # the bridge exits 1 naming them after the episode
         self.built = build_scenario(self.scenario_name, self.scenario, self.settings.control)
         self.world = World(self.built, self.settings.runtime)
         caution = shield_assumption_warning(self.built, self.settings.control)
         if caution is not None:
             self.get_logger().warning(caution)
         self.ids = self.built.controllable_ids
+        # what scripts/swap.py --all waits for: a controller per controllable vehicle
+        self.declare_parameter(
+            CONTROLLABLE_IDS_PARAMETER, list(self.ids) or [""],
+            descriptor(list, Spec(help="the scenario's controllable vehicles (set by the "
+                                  "bridge; a controller node per vehicle drives them)"),
+                       read_only=True), ignore_override=True)
         self.clock_publisher = self.create_publisher(Clock, "/clock", CLOCK_QOS)
         self.snapshot_publisher = self.create_publisher(TrafficSnapshot, SNAPSHOT_TOPIC,
                                                         SNAPSHOT_QOS)
@@ -264,19 +273,24 @@ class BridgeNode(Node):
         while self.swaps and self.swaps[0].step <= step:
             swap = self.swaps.pop(0)
             for vehicle_id in ([swap.vehicle] if swap.vehicle else self.ids):
-                node_name = f"controller_{vehicle_id}"
+                node_name = controller_node_name(vehicle_id)
                 client = self.clients_.get(node_name)
                 if client is None:
                     client = self.clients_[node_name] = AsyncParameterClient(self, node_name)
-                if not client.wait_for_services(timeout_sec=5.0):
+                if not client.wait_for_services(timeout_sec=SWAP_TIMEOUT_S):
                     self.get_logger().error(f"swap at step {step}: {node_name} not reachable")
+                    self.swap_failures.append(f"{vehicle_id} at step {step}: not reachable")
                     continue
                 future = client.set_parameters([Parameter("model", value=swap.model)])
-                self.executor_.spin_until_future_complete(future, timeout_sec=5.0)
+                self.executor_.spin_until_future_complete(future, timeout_sec=SWAP_TIMEOUT_S)
                 result = future.result()
                 ok = result is not None and all(r.successful for r in result.results)
                 self.get_logger().info(f"step {step}: {vehicle_id} -> {swap.model}"
                                        + ("" if ok else " (rejected)"))
+                if not ok:
+                    reason = ("no answer" if result is None else
+                              "; ".join(r.reason for r in result.results if not r.successful))
+                    self.swap_failures.append(f"{vehicle_id} at step {step}: {reason}")
 
     # -------------------------------------------------------------------- loop
     def _publish_step(self, states: dict) -> None:
@@ -378,6 +392,8 @@ class BridgeNode(Node):
                 f"errors, {self.inbox.controller_dropped_total} inputs dropped by controllers")
             if self.stats_path:
                 write_step_stats(self.stats_path, step_times, wait_times)
+            if self.swap_failures:  # the episode is whole; the run did not do what it was told
+                raise NodeFailure("scheduled swaps failed: " + "; ".join(self.swap_failures))
         finally:
             self.world.close()
 

@@ -15,6 +15,9 @@ from typing import Mapping
 
 BRIDGE_NODE = "sumo_bridge"
 RECORDER_NODE = "recorder"
+CONTROLLER_PREFIX = "controller_"  # controller_<vehicle id>
+CONTROLLER_HOST_NODE = "controller_container_host"  # a container process, not a controller
+CONTROLLABLE_IDS_PARAMETER = "controllable_ids"  # the bridge's read-only list of vehicles
 
 
 @dataclass(frozen=True)
@@ -40,7 +43,7 @@ class PlannedNode:
 
 def controller_node_name(vehicle_id: str) -> str:
     """The controller node of a vehicle (``ros2 param set /controller_av_1 model bcm``)."""
-    return f"controller_{vehicle_id}"
+    return f"{CONTROLLER_PREFIX}{vehicle_id}"
 
 
 def new_episode_id() -> int:

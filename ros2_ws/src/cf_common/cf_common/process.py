@@ -19,6 +19,15 @@ from cf_core.parameters import ParameterError
 TEARDOWN_LIMIT_S = 15.0
 
 
+# the wait for a controller's parameter service in a swap (bridge, scripts/swap.py): long
+# enough for a loaded 2-core machine, where discovery of a node's services can lag seconds
+SWAP_TIMEOUT_S = 30.0
+
+
+class NodeFailure(RuntimeError):
+    """A node finished its work but not as asked: one line, exit status 1."""
+
+
 def default_discovery() -> None:
     """Localhost-only discovery unless the user chose otherwise."""
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
@@ -62,6 +71,9 @@ def run_node(make_and_spin: Callable[[], None], name: str, own_signals: bool = F
     except ParameterException as error:  # rclpy's own checks: type, range (descriptor)
         print(f"{name}: error: {error}", file=sys.stderr)
         return 2
+    except NodeFailure as error:
+        print(f"{name}: error: {error}", file=sys.stderr)
+        return 1
     except (KeyboardInterrupt, ExternalShutdownException):
         return 0
     finally:

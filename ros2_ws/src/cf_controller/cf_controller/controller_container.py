@@ -10,6 +10,7 @@ import sys
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from cf_common.node_plan import CONTROLLER_HOST_NODE
 from cf_common.parameters import declare_plain
 from cf_common.process import limit_teardown, run_node, spin_events
 from cf_controller.controller_node import ControllerNode
@@ -18,7 +19,7 @@ from cf_core.parameters import ParameterError
 
 def main() -> int:
     def spin() -> None:
-        holder = Node("controller_container_host")
+        holder = Node(CONTROLLER_HOST_NODE)
         ids = declare_plain(holder, "vehicle_ids", [""], "vehicles to drive, one node each",
                             read_only=True)
         models = declare_plain(holder, "models", [""], "model per vehicle, parallel to "
