@@ -52,6 +52,7 @@ from cf_common.parameters import declare_plain, descriptor
 from cf_common.process import (SWAP_TIMEOUT_S, NodeFailure, interrupt_on_signals,
                                limit_teardown, run_node)
 from cf_common.qos import (CLOCK_QOS, CONTROL_QOS, CONTROL_WRITE_QOS, DEPARTURE_QOS,
+                           EPISODE_END_QOS, EPISODE_END_TOPIC,
                            SNAPSHOT_QOS, SNAPSHOT_TOPIC, command_topic, departure_topic,
                            state_topic)
 from cf_common.run_settings import declare_run_settings
@@ -144,6 +145,7 @@ class BridgeNode(Node):
                                   "bridge; a controller node per vehicle drives them)"),
                        read_only=True), ignore_override=True)
         self.clock_publisher = self.create_publisher(Clock, "/clock", CLOCK_QOS)
+        self.end_publisher = self.create_publisher(UInt64, EPISODE_END_TOPIC, EPISODE_END_QOS)
         self.snapshot_publisher = self.create_publisher(TrafficSnapshot, SNAPSHOT_TOPIC,
                                                         SNAPSHOT_QOS)
         self.state_publishers = {v: self.create_publisher(
@@ -376,8 +378,11 @@ class BridgeNode(Node):
                     snapshot_states, outcome, controllable=controllable, names=given.names,
                     shielded=given.shielded, counts=counts, episode_id=self.episode_id,
                     dt=self.built.dt)), self.get_logger())
+            # the episode is over: controllers started by hand end with it
+            publish(self.end_publisher, UInt64(data=self.episode_id), self.get_logger())
             late = wait_until_acknowledged(
-                [self.snapshot_publisher, *self.state_publishers.values()], ACKNOWLEDGE_WAIT_S)
+                [self.snapshot_publisher, *self.state_publishers.values(), self.end_publisher],
+                ACKNOWLEDGE_WAIT_S)
             if late:
                 self.get_logger().warning(
                     f"{len(late)} topics not acknowledged by every subscriber within "

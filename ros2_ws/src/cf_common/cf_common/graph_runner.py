@@ -196,12 +196,13 @@ def _run_graph(experiment: Experiment, model_values: dict[str, dict[str, Any]],
         def note_failures() -> None:
             """Report a node that exited while the episode runs (once each).
 
-            The bridge ends the episode and the recorder exits 0 once it has recorded it.
+            The bridge ends the episode, the recorder exits 0 once it has recorded it and
+            the controllers exit 0 once the bridge has ended it: exit status 0 is never one.
             """
             for label, process in processes:
                 code = process.poll()
-                if (code is None or label == "bridge" or any(f["node"] == label for f in failures)
-                        or (label == "recorder" and code == 0)):
+                if (code is None or code == 0 or label == "bridge"
+                        or any(f["node"] == label for f in failures)):
                     continue
                 failures.append({"node": label, "exit_code": code,
                                  "after_s": round(time.time() - started_unix, 3)})

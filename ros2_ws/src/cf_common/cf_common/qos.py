@@ -34,6 +34,12 @@ CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
 DEPARTURE_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                            history=HistoryPolicy.KEEP_LAST,
                            durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# std_msgs/UInt64 on EPISODE_END_TOPIC: the id of the episode the bridge has finished, kept
+# for a late subscriber (transient local); controllers end with it (stay_after_episode)
+EPISODE_END_TOPIC = "/episode/end"
+EPISODE_END_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             history=HistoryPolicy.KEEP_LAST,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
 DEPARTURE_READ_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                                 history=HistoryPolicy.KEEP_LAST,
                                 durability=DurabilityPolicy.TRANSIENT_LOCAL)

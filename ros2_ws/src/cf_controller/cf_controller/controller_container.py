@@ -12,7 +12,7 @@ from rclpy.parameter import Parameter
 
 from cf_common.node_plan import CONTROLLER_HOST_NODE
 from cf_common.parameters import declare_plain
-from cf_common.process import limit_teardown, run_node, spin_events
+from cf_common.process import limit_teardown, run_node, spin_events, stop_on_signals
 from cf_controller.controller_node import ControllerNode
 from cf_core.parameters import ParameterError
 
@@ -35,7 +35,9 @@ def main() -> int:
             [Parameter("model", value=models[i])] if models else []))
             for i, v in enumerate(ids)]
         try:
-            spin_events(*nodes, holder)
+            stopped = stop_on_signals()
+            spin_events(*nodes, holder,
+                        until=lambda: stopped() or all(n.episode_over for n in nodes))
         finally:
             limit_teardown()
             for node in nodes:

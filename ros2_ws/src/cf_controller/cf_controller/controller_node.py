@@ -44,10 +44,11 @@ from cf_common.cdr import (Command, DecodeError, decode_uint64, decode_vehicle_s
                            encode_command, episode_of, time_parts)
 from cf_common.input_checks import LOG_EVERY_S, MALFORMED, NON_FINITE, DroppedInputs, state_problem
 from cf_common.parameters import declare_from_specs, declare_plain
-from cf_common.process import limit_teardown, run_node, spin_events
+from cf_common.process import limit_teardown, run_node, spin_events, stop_on_signals
 from cf_common.publishing import publish
-from cf_common.qos import (CONTROL_QOS, CONTROL_WRITE_QOS, DEPARTURE_READ_QOS, command_topic,
-                           departure_topic, state_topic)
+from cf_common.qos import (CONTROL_QOS, CONTROL_WRITE_QOS, DEPARTURE_READ_QOS,
+                           EPISODE_END_QOS, EPISODE_END_TOPIC, command_topic, departure_topic,
+                           state_topic)
 from cf_msgs.msg import AccelCommand
 from cf_msgs.msg import VehicleState as VehicleStateMsg
 from policies.models.rl import group_members
@@ -104,6 +105,14 @@ class ControllerNode(Node):
         self.model_errors = 0
         self._model_error_logged_at = -math.inf
         self._episode = self.episode_id  # the episode of the states being answered
+        self.stay_after_episode = declare_plain(
+            self, "stay_after_episode", False, "keep running once the bridge has ended the "
+            "episode (for the next one); default: end with it, exit status 0", read_only=True)
+        self.episode_over = False  # the bridge ended the episode this node drove in
+        if not self.stay_after_episode:
+            self._end_subscription = self.create_subscription(
+                UInt64, EPISODE_END_TOPIC, self._on_episode_end_data, EPISODE_END_QOS,
+                raw=True)
         model = declare_plain(self, "model", "idm", "car-following model: "
                               + ", ".join(MODELS))
         for name, spec in MODELS.items():
@@ -248,6 +257,19 @@ class ControllerNode(Node):
             return
         self._on_departed(vehicle_id, step)
 
+    def _on_episode_end_data(self, data: bytes) -> None:
+        """The bridge ended an episode: ours (this node's ``episode_id``, or without one the
+        episode of the states it has taken), so the node's work is done; another graph's
+        is ignored (a node that has taken no state yet has episode 0, which none is)."""
+        try:
+            episode = decode_uint64(data)
+        except DecodeError as error:
+            self.dropped.drop(EPISODE_END_TOPIC, MALFORMED, str(error))
+            return
+        if episode == self._episode:
+            self.episode_over = True
+            self.get_logger().info(f"{self.vehicle_id}: episode {episode} ended by the bridge")
+
     def report_dropped(self) -> None:
         """At exit: what this node dropped and how often its model failed, if anything."""
         if self.dropped.total or self.model_errors:
@@ -376,8 +398,9 @@ class ControllerNode(Node):
 def main() -> int:
     def spin() -> None:
         node = ControllerNode()
+        stopped = stop_on_signals()
         try:
-            spin_events(node)
+            spin_events(node, until=lambda: stopped() or node.episode_over)
         finally:
             limit_teardown()
             node.report_dropped()
