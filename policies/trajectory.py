@@ -18,6 +18,12 @@ from cf_core.vehicle_state import VehicleState
 FIELDS = ("position", "speed", "applied_accel", "headway", "ttc")
 
 
+def trace_beside(summary_path: str | Path) -> Path:
+    """Where a run's trace is kept next to its summary: ``out/run.json`` -> ``out/run.trace.npz``
+    (the summary names it as ``trace``; ``scripts/plot.py`` draws from it)."""
+    return Path(summary_path).with_suffix(".trace.npz")
+
+
 @dataclass
 class Trajectory:
     """time x vehicle arrays for the vehicles of interest (NaN where absent/undefined)."""

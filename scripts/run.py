@@ -21,8 +21,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from cf_harness.overlay import ensure_overlay  # noqa: E402
 
-from cf_harness.experiment import (format_table, make_experiment, parse_controller_assignment,
-                                 run_direct, split_values)
+from cf_harness.experiment import (format_table, make_experiment, new_trajectory,
+                                   parse_controller_assignment, run_direct, split_values)
+from policies.trajectory import trace_beside
 from cf_harness.run_options import OneLineParser, load_params_file, parse_assignments
 from cf_core.parameters import ParameterError
 from policies.swaps import parse_swap
@@ -109,6 +110,7 @@ def main(argv: list[str] | None = None) -> int:
         ensure_overlay("run.py")
         from cf_common.graph_runner import GraphOptions, run_graph
         options = GraphOptions(container=args.container, swaps=args.swaps, bag=args.bag,
+                               trace=str(trace_beside(args.summary)) if args.summary else None,
                                command_timeout_s=args.command_timeout,
                                real_time_factor=args.real_time_factor,
                                domain_id=args.domain_id, announce=True)
@@ -126,7 +128,11 @@ def main(argv: list[str] | None = None) -> int:
         from tqdm import tqdm
         progress = tqdm(total=experiment.scenario.steps, unit="step", file=sys.stderr,
                         leave=False, mininterval=0.5)
-    summary = run_direct(experiment, on_step=(lambda _: progress.update(1)) if progress else None)
+    trace = new_trajectory(experiment.build()) if args.summary else None
+    summary = run_direct(experiment, on_step=(lambda _: progress.update(1)) if progress else None,
+                         trajectory=trace)
+    if trace is not None and trace.steps:
+        summary["trace"] = str(trace.save(trace_beside(args.summary)).resolve())
     if progress is not None:
         progress.close()
     return report(summary, args.summary)

@@ -22,14 +22,17 @@ from policies import metrics  # noqa: E402
 from policies.trajectory import Trajectory  # noqa: E402
 
 TTC_PLOT_MAX_S = 60.0
+FIGURE_DPI = 100
+MIN_WIDTH_IN = 12.5   # at FIGURE_DPI: every figure is at least 1250 px wide
 
 
 def _panels(count: int, title: str):
     columns = min(count, 4)
     rows = math.ceil(count / columns)
-    figure, axes = plt.subplots(rows, columns, figsize=(4.2 * columns, 3.2 * rows),
+    figure, axes = plt.subplots(rows, columns, figsize=(max(MIN_WIDTH_IN, 4.2 * columns),
+                                                        3.6 * rows + 0.6),
                                 squeeze=False, sharex=True)
-    figure.suptitle(title)
+    figure.suptitle(title, wrap=True)
     flat = axes.ravel()
     for unused in flat[count:]:
         unused.set_visible(False)
@@ -39,7 +42,7 @@ def _panels(count: int, title: str):
 def save_figure(figure, path: Path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     figure.tight_layout()
-    figure.savefig(path, dpi=90)
+    figure.savefig(path, dpi=FIGURE_DPI)
     plt.close(figure)
     return path
 
@@ -75,6 +78,7 @@ def _over_time(traces: Mapping[str, Trajectory], field: str, title: str, unit: s
         axis.set_title(label)
         axis.set_xlabel("time (s)")
     axes[0].set_ylabel(unit)
+    axes[0].legend(fontsize=7, ncol=2, loc="best")  # the same vehicles in every panel
     return save_figure(figure, path)
 
 
@@ -105,7 +109,7 @@ def space_time(traces: Mapping[str, Trajectory], path: Path) -> Path:
 
 
 def string_stability(summaries: Mapping[str, dict], path: Path) -> Path:
-    figure, axis = plt.subplots(figsize=(6.5, 4.0))
+    figure, axis = plt.subplots(figsize=(MIN_WIDTH_IN, 5.0))
     for label, summary in summaries.items():
         amplification = (summary.get("string_stability") or {}).get("amplification") or []
         if amplification:
@@ -119,7 +123,7 @@ def string_stability(summaries: Mapping[str, dict], path: Path) -> Path:
 
 
 def speed_spread(traces: Mapping[str, Trajectory], path: Path) -> Path:
-    figure, axis = plt.subplots(figsize=(6.5, 4.0))
+    figure, axis = plt.subplots(figsize=(MIN_WIDTH_IN, 5.0))
     for label, trace in traces.items():
         speeds = trace.array("speed")[:, _followers(trace)]
         axis.plot(trace.time_s, np.nanstd(speeds, axis=1) if speeds.shape[1] > 1

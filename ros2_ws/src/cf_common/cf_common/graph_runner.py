@@ -54,6 +54,7 @@ class GraphOptions:
     container: bool = False
     swaps: list[str] = field(default_factory=list)
     bag: str | None = None
+    trace: str | None = None  # keep the episode's trace here (the summary names it)
     command_timeout_s: float = 1.0
     # the bridge's wait at start for every controller and the recorder (None: its default);
     # a large graph on few cores needs longer for discovery (the recorder waits half of it)
@@ -214,7 +215,9 @@ def _run_graph(experiment: Experiment, model_values: dict[str, dict[str, Any]],
             container=options.container,
             bridge={"stats_path": str(stats_path)} if options.profile else {},
             recorder={"summary_path": str(summary_path),
-                      **({"bag_path": options.bag} if options.bag else {})})
+                      **({"bag_path": options.bag} if options.bag else {}),
+                      **({"trace_path": str(Path(options.trace).resolve())}
+                         if options.trace else {"write_trace": "false"})})
         try:
             started = {node.role: start(node) for node in plan}  # one bridge, one recorder
             recorder, bridge = started["recorder"], started["bridge"]

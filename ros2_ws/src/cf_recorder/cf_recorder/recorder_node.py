@@ -55,7 +55,9 @@ from cf_common.qos import (FIGURES_TOPIC, RECORD_QOS, SNAPSHOT_QOS, SNAPSHOT_TOP
                            command_topic, state_topic)
 from cf_common.run_settings import declare_run_settings
 from cf_msgs.msg import AccelCommand, TrafficSnapshot, VehicleState
-from cf_harness.experiment import build_summary, make_experiment, mapping_label, new_metrics
+from cf_harness.experiment import (build_summary, make_experiment, mapping_label, new_metrics,
+                                   new_trajectory)
+from policies.trajectory import trace_beside
 from policies.registry import MODELS, SUMO_MODEL
 from sumo_bridge.scenarios import build_scenario
 
@@ -87,12 +89,20 @@ class RecorderNode(Node):
                                           "('' for none)", read_only=True)
         self.bag_path = declare_plain(self, "bag_path", "", "bag folder to record into "
                                       "('' for none)", read_only=True)
+        self.write_trace = declare_plain(
+            self, "write_trace", True, "with a summary_path: also keep the episode's trace "
+            "(the figures' data) beside it, <summary>.trace.npz, named in the summary",
+            read_only=True)
+        self.trace_path = declare_plain(
+            self, "trace_path", "", "where to keep that trace ('': beside the summary)",
+            read_only=True)
         self.attach_timeout_s = declare_plain(
             self, "attach_timeout_s", 10.0, "once the bridge appears, wait this long for every "
             "recorded topic's publisher before taking snapshots (s); keep it below the "
             "bridge's own attach_timeout_s", read_only=True, minimum=0.0, maximum=600.0)
         built = build_scenario(self.scenario_name, self.scenario, self.settings.control)
         self.metrics = new_metrics(built)
+        self.trace = new_trajectory(built) if self.summary_path and self.write_trace else None
         self.ids = built.controllable_ids
         self.counts = {"collisions": 0, "fallback_steps": 0, "clipped": 0, "rejected": 0,
                        "late": 0, "foreign": 0, "shield": 0, "malformed_commands": 0,
@@ -255,6 +265,10 @@ class RecorderNode(Node):
         self.counts["model_errors"] += message.model_errors
         self.counts["controller_dropped"] += message.controller_dropped_inputs
         self.metrics.add_step(message.step, states, applied)
+        if self.trace is not None:
+            self.trace.add(message.step, states, applied, {
+                vehicle.vehicle_id: message.controller[index]
+                for index, vehicle in enumerate(message.vehicles) if message.controllable[index]})
         self.last_step = message.step
         if message.step % max(1, round(1.0 / message.dt)) == 0:
             figures = self.metrics.summary()["controlled"]
@@ -321,6 +335,11 @@ class RecorderNode(Node):
         summary["episode_id"] = self.episode_id
         summary["controller_timeline"] = self.timeline
         summary["first_snapshot_unix"] = self.first_unix
+        if self.bag is not None:
+            summary["bag"] = str(Path(self.bag_path).resolve())
+        if self.trace is not None and self.trace.steps:
+            where = self.trace_path or trace_beside(self.summary_path)
+            summary["trace"] = str(self.trace.save(where).resolve())
         path = Path(self.summary_path)
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(json.dumps(summary, indent=2) + "\n")
