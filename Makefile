@@ -67,14 +67,14 @@ run: setup
 # every test suite over its 5 test seeds in-process (every controller, every training seed);
 # the first test seed of GRAPH_MODELS on GRAPH_SUITES again through the ROS graph, each
 # checked against its in-process twin; then the docs' generated parts (RESULTS, QUALITY,
-# CHECKPOINTS, the README's results block)
+# CHECKPOINTS, the results block of docs/STATUS.md)
 reproduce: setup
 	rm -rf results/evaluation results/evaluation-graph
 	$(SOURCE) $(PY) scripts/evaluate.py --suite all --direct --jobs $(JOBS) --out results/evaluation
 	$(SOURCE) $(PY) scripts/evaluate.py --suite $(GRAPH_SUITES) --seeds 1 --models $(GRAPH_MODELS) \
 	    --jobs $(JOBS) --out results/evaluation-graph
 	$(SOURCE) $(PY) scripts/results_report.py --results results/evaluation \
-	    --graph results/evaluation-graph --doc docs/RESULTS.md --readme README.md
+	    --graph results/evaluation-graph --doc docs/RESULTS.md --readme docs/STATUS.md
 	$(SOURCE) $(PY) scripts/quality_check.py --results results/evaluation --out docs/QUALITY.md
 	$(SOURCE) $(PY) scripts/follower_sensitivity.py --target-headway 1.26 --doc docs/RESULTS.md
 	$(SOURCE) $(PY) scripts/follower_sensitivity.py --target-headway 0.8 --doc docs/RESULTS.md

@@ -68,7 +68,7 @@ def model_parameter(model: str, name: str, value: Any) -> Any:
         raise ParameterError(f"model '{model}' has no parameters (got '{model}.{name}')")
     declared = specs(spec.parameters)
     if name not in declared:
-        raise ParameterError(f"unknown parameter '{model}.{name}' "
+        raise ParameterError(f"unknown parameter '{name}' of model '{model}' "
                              f"(known: {', '.join(sorted(declared))})")
     kind, _, parameter_spec = declared[name]
     return coerce(f"{model}.{name}", value, kind, parameter_spec)

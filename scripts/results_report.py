@@ -109,7 +109,8 @@ def main() -> int:
     parser.add_argument("--doc", default="docs/RESULTS.md")
     parser.add_argument("--graph", default=None, help="graph runs to check against --results")
     parser.add_argument("--readme", default=None,
-                        help="also write the summary tables into this README's 'results' block")
+                        help="also write the summary tables into this document's 'results' "
+                        "block (make reproduce: docs/STATUS.md)")
     args = parser.parse_args()
     results, doc = Path(args.results), Path(args.doc)
     parts = []

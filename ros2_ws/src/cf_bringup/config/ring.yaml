@@ -20,8 +20,6 @@
       max_accel: 3.0
       comfortable_decel: 2.0
       min_gap: 2.0
-sumo_bridge:
-  ros__parameters:
-    mode: lockstep
-    command_timeout_s: 1.0
-    attach_timeout_s: 20.0
+# No node-specific section: in ROS 2 a node's own entries in a params file win over
+# -p NAME:=VALUE (given as '/**'), so the bridge's mode, command_timeout_s, real_time_factor
+# and attach_timeout_s keep their declared defaults here and -p or a launch argument sets them.
