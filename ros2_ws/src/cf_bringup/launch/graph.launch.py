@@ -8,8 +8,9 @@ Starts the recorder, one controller node per vehicle (av_0 ... av_{n-1}; with
 from cf_bringup/config (or ``params_file:=``). Every other ``NAME:=VALUE`` on the command
 line (``num_controlled``, ``seed``, ``target_headway``, ``idm.max_accel``, ``mode``,
 ``command_timeout_s``, ...) is given to every node as ``-p NAME:=VALUE`` and so wins over
-the params file. The launch ends by itself once the recorder has written the episode
-(status 0), or with status 1 as soon as the bridge fails.
+the params file; model parameters in their declared types (``bcm.speed_gain:=1`` is 1.0).
+The launch ends by itself once the recorder has written the episode (status 0), or with
+status 1 as soon as the bridge or the recorder fails.
 """
 import os
 
@@ -20,7 +21,7 @@ from launch.event_handlers import OnProcessExit
 from launch.events import Shutdown
 from launch_ros.actions import Node
 
-from cf_common.node_plan import graph_plan, new_episode_id
+from cf_common.node_plan import graph_plan, new_episode_id, typed_overrides
 from cf_harness.run_options import load_params_file
 
 # Arguments of the launch itself; every other one is a node parameter.
@@ -39,8 +40,8 @@ class EpisodeEnd:
 
     def __call__(self, role, event, context):
         self.exited.add(role)
-        if role == "bridge" and event.returncode != 0:
-            raise RuntimeError(f"the bridge failed (exit status {event.returncode})")
+        if role in ("bridge", "recorder") and event.returncode != 0:
+            raise RuntimeError(f"the {role} failed (exit status {event.returncode})")
         if {"bridge", "recorder"} <= self.exited:
             return [EmitEvent(event=Shutdown(reason="the episode is recorded"))]
         return None
@@ -60,7 +61,8 @@ def nodes(context):
     else:
         from sumo_bridge.scenarios import scenario_parameters
         count = scenario_parameters(scenario).num_controlled
-    shared = {name: value for name, value in given.items() if name not in LAUNCH_ONLY}
+    shared = typed_overrides({name: value for name, value in given.items()
+                              if name not in LAUNCH_ONLY})
     model = shared.pop("model", None)
     episode = int(shared.pop("episode_id", 0)) or new_episode_id()
     recorder = {name: given[name] for name in ("bag_path", "summary_path") if name in given}

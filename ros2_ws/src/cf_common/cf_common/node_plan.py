@@ -41,6 +41,20 @@ class PlannedNode:
         return arguments
 
 
+def typed_overrides(values: Mapping[str, str]) -> dict[str, str]:
+    """Launch-argument text with every ``MODEL.NAME`` in its parameter's declared type, as
+    the YAML text a ``-p`` needs (``bcm.speed_gain:=1`` is the float 1.0, which a node
+    declaring a double accepts; an integer literal would be refused). A bad name or value
+    raises ``ParameterError`` with the reason; other names pass through as given."""
+    from policies.registry import model_parameter
+    out = dict(values)
+    for name, text in values.items():
+        model, dot, parameter = name.partition(".")
+        if dot:
+            out[name] = json.dumps(model_parameter(model, parameter, text))
+    return out
+
+
 def controller_node_name(vehicle_id: str) -> str:
     """The controller node of a vehicle (``ros2 param set /controller_av_1 model bcm``)."""
     return f"{CONTROLLER_PREFIX}{vehicle_id}"
