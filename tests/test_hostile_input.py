@@ -603,7 +603,8 @@ def run_graph_under_fire(folder, items, bad):
     bridge = start([executable("cf_bridge", "bridge_node"), *common], log)
     try:
         peer.spin_until(bridge)
-        alive_at_end = [p.poll() is None for p in controllers]
+        # running, or ended with the episode (status 0): none died of the hostile input
+        alive_at_end = [p.poll() in (None, 0) for p in controllers]
         recorder.wait(timeout=30)
         codes = {"bridge": bridge.wait(timeout=10), "recorder": recorder.returncode}
         codes["controllers"] = exit_codes_after_sigint(controllers)

@@ -25,7 +25,7 @@ def make_and_spin():
         process.limit_teardown()
         ctypes.PyDLL(None).sleep({sleep_s})   # the teardown
 
-code = process.run_node(make_and_spin, "hanging_node", own_signals=True)
+code = process.run_node(make_and_spin, "hanging_node", own_signals=True, exit_process=False)
 print("run_node returned", code, flush=True)
 """
 

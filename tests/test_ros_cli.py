@@ -6,6 +6,7 @@ with ``CF_REQUIRE_ROS2_CLI=1`` (set by ``.ci/run`` when it installed the tools) 
 command is a failure, so CI can never skip them silently.
 """
 import json
+import re
 import os
 import shutil
 import signal
@@ -119,7 +120,8 @@ def test_launch_fails_with_status_1_when_the_bridge_fails(tmp_path):
                                   "leader_profile:=zigzag", log=tmp_path / "launch.log",
                                   timeout=120.0)
     assert code == 1, log[-3000:]
-    assert "the bridge failed (exit status 2)" in log
+    # the recorder refuses the same setting: whichever fails first ends the launch
+    assert re.search(r"the (bridge|recorder) failed \(exit status 2\)", log), log[-3000:]
 
 
 @pytest.mark.parametrize("package, executable, arguments, node", [

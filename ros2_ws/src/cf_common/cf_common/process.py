@@ -3,11 +3,13 @@ from __future__ import annotations
 
 import faulthandler
 import os
+import re
 import signal
 import sys
 from typing import Callable
 
 import rclpy
+import rclpy.parameter
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 
@@ -33,8 +35,64 @@ def default_discovery() -> None:
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
 
-def run_node(make_and_spin: Callable[[], None], name: str, own_signals: bool = False) -> int:
+def participant_keeper() -> object:
+    """A hidden node with no endpoints that holds this process's DDS participant open.
+
+    rmw_fastrtps destroys the participant with the process's last node, and there Fast DDS
+    2.14 can hang for ever: ``destroy_participant`` waits in
+    ``DomainParticipant::set_listener(nullptr)`` (no timeout, busy on steady_clock) for a
+    discovery callback to finish, while that callback (``onWriterDiscovery``, another
+    participant's endpoints being removed) waits for a mutex the destroying side holds.
+    Captured with gdb after a bridge exited and ten controllers stopped at once (3 of 60
+    rounds, docs/RELIABILITY.md). With the keeper, destroying the node's own node still
+    removes its endpoints and its entry in the ROS graph at once, and the participant is
+    left to the process's end (``run_node`` exits without a DDS teardown): peers drop it
+    when its lease expires.
+    """
+    return rclpy.create_node(f"_cf_participant_keeper_{os.getpid()}", enable_rosout=False,
+                             start_parameter_services=False, parameter_overrides=[
+                                 rclpy.parameter.Parameter("start_type_description_service",
+                                                           value=False)])
+
+
+SHM_SEGMENT = re.compile(r"/dev/shm/(fastrtps_[0-9a-f]{16})_el")
+
+
+def remove_own_shm_segments() -> int:
+    """Unlink this process's own Fast DDS shared-memory segment (the one whose lock file
+    it holds open), as the participant's destructor would: a process that ends without
+    destroying its participant (``participant_keeper``) would otherwise leave ~0.5 MB in
+    /dev/shm. Peers that mapped it keep their mapping; shared port files are left alone.
+    Returns how many files were removed (0 where /proc is not there)."""
+    removed = 0
+    try:
+        descriptors = os.listdir("/proc/self/fd")
+    except OSError:
+        return 0
+    for descriptor in descriptors:
+        try:
+            target = os.readlink(f"/proc/self/fd/{descriptor}")
+        except OSError:
+            continue
+        match = SHM_SEGMENT.fullmatch(target)
+        if match is None:
+            continue
+        for path in (f"/dev/shm/{match[1]}", target):
+            try:
+                os.unlink(path)
+                removed += 1
+            except FileNotFoundError:
+                pass
+    return removed
+
+
+def run_node(make_and_spin: Callable[[], None], name: str, own_signals: bool = False,
+             exit_process: bool = True) -> int:
     """init, run, and always shut down; a configuration error is one line and exit 2.
+
+    ``exit_process`` (the executables): end the process with the exit status once the
+    node's work and its own teardown are done, without destroying the DDS participant
+    (``participant_keeper`` says why); False returns the status instead.
 
     ``own_signals``: rclpy installs no signal handlers; SIGINT/SIGTERM raise
     KeyboardInterrupt from before the node is made (``interrupt_on_signals``), and a node
@@ -51,6 +109,7 @@ def run_node(make_and_spin: Callable[[], None], name: str, own_signals: bool = F
         rclpy.init(args=sys.argv, signal_handler_options=SignalHandlerOptions.NO)
     else:
         rclpy.init(args=sys.argv)
+    keeper = participant_keeper() if exit_process else None
     profile_dir = os.environ.get("CF_PROFILE_DIR")
     profiler = None
     if profile_dir:
@@ -64,26 +123,33 @@ def run_node(make_and_spin: Callable[[], None], name: str, own_signals: bool = F
             # the graph and before it spins (seen under load: a controller never stopped)
             interrupt_on_signals()
         make_and_spin()
-        return 0
+        code = 0
     except ParameterError as error:
         print(f"{name}: error: {error}", file=sys.stderr)
-        return 2
+        code = 2
     except ParameterException as error:  # rclpy's own checks: type, range (descriptor)
         print(f"{name}: error: {error}", file=sys.stderr)
-        return 2
+        code = 2
     except NodeFailure as error:
         print(f"{name}: error: {error}", file=sys.stderr)
-        return 1
+        code = 1
     except (KeyboardInterrupt, ExternalShutdownException):
-        return 0
+        code = 0
     finally:
         limit_teardown()
-        rclpy.try_shutdown()
+        if keeper is None:
+            rclpy.try_shutdown()
         faulthandler.cancel_dump_traceback_later()
         if profiler is not None:
             profiler.disable()
             os.makedirs(profile_dir, exist_ok=True)
             profiler.dump_stats(os.path.join(profile_dir, f"{name}-{os.getpid()}.prof"))
+    if keeper is not None:
+        remove_own_shm_segments()
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)  # the participant goes with the process (participant_keeper)
+    return code
 
 
 
