@@ -108,7 +108,10 @@ def main(argv: list[str] | None = None) -> int:
         parameters += [Parameter(name, value=value) for name, value in parameters_given.items()]
         failures: dict[str, str] = {}
         if not wanted:
-            failures["(any)"] = "no controller node found"
+            print("swap.py: error: no controller node found on ROS_DOMAIN_ID="
+                  f"{os.environ.get('ROS_DOMAIN_ID', '0')} within {timeout:g} s",
+                  file=sys.stderr)
+            return 1
         for vehicle, target_name in wanted.items():
             client = AsyncParameterClient(node, target_name)
             if not client.wait_for_services(timeout_sec=remaining()):
