@@ -40,14 +40,24 @@ def earlier_default(agent: str, headway: float) -> Path | None:
     return None if training.get("protocol") else path
 
 
-def seed_checkpoint(agent: str, headway: float, seed: int) -> Path:
-    return SEED_DIR / f"{agent}_h{headway:.2f}_s{seed}.pt"
+PAPER_RECIPE = "paper"  # scripts/train_protocol.py's recipes: paper, learnable
 
 
-def seed_checkpoints(agent: str, headway: float) -> dict[int, Path]:
+def seed_dir(recipe: str = PAPER_RECIPE) -> Path:
+    """Where a recipe's seed checkpoints live: ``seeds/`` for the paper recipe (the shipped
+    ones), ``seeds/<recipe>/`` for another."""
+    return SEED_DIR if recipe == PAPER_RECIPE else SEED_DIR / recipe
+
+
+def seed_checkpoint(agent: str, headway: float, seed: int, recipe: str = PAPER_RECIPE) -> Path:
+    return seed_dir(recipe) / f"{agent}_h{headway:.2f}_s{seed}.pt"
+
+
+def seed_checkpoints(agent: str, headway: float,
+                     recipe: str = PAPER_RECIPE) -> dict[int, Path]:
     """Training seed -> its checkpoint, for every seed trained for ``headway``."""
     out = {}
-    for path in SEED_DIR.glob(f"{agent}_h{headway:.2f}_s*.pt"):
+    for path in seed_dir(recipe).glob(f"{agent}_h{headway:.2f}_s*.pt"):
         seed = path.stem.rsplit("_s", 1)[1]
         if seed.isdigit():
             out[int(seed)] = path

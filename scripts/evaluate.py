@@ -36,7 +36,8 @@ from policies.models.rl import LEARNED_MODELS, shipped_models
 from cf_harness.reporting import figures
 from cf_harness.protocol import TEST_SEEDS, TEST_SUITES, Case, Suite, evaluation_seeds
 from cf_harness.reporting.tables import aggregate_over_training, markdown
-from cf_harness.tuned import TUNED_CFM, earlier_default, seed_checkpoints, tuned_cfm_values
+from cf_harness.tuned import (PAPER_RECIPE, TUNED_CFM, earlier_default, seed_checkpoints,
+                              tuned_cfm_values)
 from cf_harness.run_options import parse_assignments
 from policies.trajectory import Trajectory
 from cf_core.parameters import ParameterError
@@ -60,7 +61,8 @@ class Entry:
     training_seed: int | None = None
 
 
-def entries_for(headway: float, wanted: list[str] | None) -> list[Entry]:
+def entries_for(headway: float, wanted: list[str] | None,
+                recipe: str = PAPER_RECIPE) -> list[Entry]:
     """The rows of a suite: the wanted models (default all); the tuned CFM where
     ``scripts/tune_cfm.py`` has written its gains; a learned agent once per training seed
     where seed checkpoints exist, else its shipped checkpoint, else skipped. A shipped
@@ -78,9 +80,10 @@ def entries_for(headway: float, wanted: list[str] | None) -> list[Entry]:
         if name not in LEARNED_MODELS:
             out.append(Entry(name, name))
             continue
-        seeds = seed_checkpoints(name, headway)
+        seeds = seed_checkpoints(name, headway, recipe)
+        label = name if recipe == PAPER_RECIPE else f"{name} ({recipe})"
         if seeds:
-            out += [Entry(name, name, {f"{name}.checkpoint": str(path)}, seed)
+            out += [Entry(label, name, {f"{name}.checkpoint": str(path)}, seed)
                     for seed, path in seeds.items()]
             if earlier_default(name, headway) is not None:
                 out.append(Entry(f"{name} {EARLIER}", name))
@@ -168,7 +171,7 @@ def evaluate_suite(name: str, args) -> Path:
     suite = SUITES[name]
     folder = Path(args.out) / name
     folder.mkdir(parents=True, exist_ok=True)
-    entries = entries_for(suite.target_headway, args.models)
+    entries = entries_for(suite.target_headway, args.models, args.recipe)
     seeds = evaluation_seeds(args.seeds)
     # label -> training seed (None: not learned) -> that controller's summaries over seeds
     runs: dict[str, dict[int | None, list[dict]]] = {}
@@ -232,6 +235,9 @@ def main() -> int:
     parser.add_argument("-p", dest="params", action="append", default=[],
                         metavar="NAME:=VALUE", help="extra scenario parameter for every run")
     parser.add_argument("--out", default="results")
+    parser.add_argument("--recipe", default=PAPER_RECIPE,
+                        help="the learned agents' seed checkpoints of this training recipe "
+                        "(scripts/train_protocol.py --recipe; paper: the shipped ones)")
     parser.add_argument("--jobs", type=int, default=1,
                         help="runs side by side, each in its own process (and ROS domain); "
                         "the tables do not depend on it")

@@ -49,8 +49,9 @@ RECIPE = ("--protocol", "--algo", "td3", "--episodes", "75", "--steps", "3600",
 # flags, per-vehicle termination, a one-sided follower term and a front term with a tail,
 # smoothness weights against a unit-scale Q, TD3 target noise for the +-1 m/s^2 the
 # policies use, the paper's 432k updates (one per environment step), a larger validation
-# set and the absolute selection rule. Its runs stay in their folders (--runs); nothing is
-# copied over the paper recipe's seed checkpoints.
+# set and the absolute selection rule. Its seed checkpoints go to
+# policies/checkpoints/seeds/learnable/ (evaluate.py --recipe learnable), never over the
+# paper recipe's.
 LEARNABLE = ("--protocol", "--algo", "td3", "--episodes", "120", "--steps", "3600",
              "--train-every", "1", "--eval-every", "10", "--temporal-smoothness", "0.02",
              "--spatial-smoothness", "0.01", "--normalise-q", "--target-noise", "0.1",
@@ -122,8 +123,8 @@ def main() -> int:
                         "learnable runs/learnable)")
     parser.add_argument("--recipe", choices=sorted(RECIPES), default="paper",
                         help="paper: the recipe of the shipped seed checkpoints; learnable: "
-                        "the task made learnable (its runs are not copied into "
-                        "policies/checkpoints)")
+                        "the task made learnable (its seeds go to "
+                        "policies/checkpoints/seeds/learnable/)")
     parser.add_argument("--ship", action="store_true",
                         help="make each headway's best bcm_dlrl seed the default checkpoint")
     parser.add_argument("--ship-only", action="store_true",
@@ -155,8 +156,7 @@ def main() -> int:
                 print(f"{name}: failed (exit {code}; see its train.log)", file=sys.stderr)
                 failed += 1
                 continue
-            if args.recipe == "paper":
-                copy_policy(best, seed_checkpoint(agent, headway, seed))
+            copy_policy(best, seed_checkpoint(agent, headway, seed, args.recipe))
             tier, score = selection(best)
             print(f"{name}: {wall / 60:.1f} min, validation tier {tier}, score {score:.4f}",
                   flush=True)

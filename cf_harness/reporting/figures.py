@@ -133,3 +133,37 @@ def speed_spread(traces: Mapping[str, Trajectory], path: Path) -> Path:
     axis.set_title("Stop-and-go waves: spread of speeds")
     axis.legend(fontsize=8)
     return save_figure(figure, path)
+
+
+LEARNING_PANELS = (("eval_return", "validation score (reward per vehicle-step)"),
+                   ("eval_headway_mean_s", "validation headway (s)"),
+                   ("eval_jerk_abs_mean", "validation mean |jerk| (m/s³)"),
+                   ("eval_collisions", "validation collisions"))
+
+
+def learning_curves(runs: Mapping[str, list[dict]], path: Path,
+                    target_headway: float | None = None) -> Path:
+    """Each run's validation figures over environment steps (its log.csv rows that hold an
+    evaluation), one panel per figure; the selected evaluation marked with a circle."""
+    figure, axes = plt.subplots(2, 2, figsize=(MIN_WIDTH_IN, 8.0), sharex=True)
+    for (key, title), axis in zip(LEARNING_PANELS, axes.ravel()):
+        for label, rows in runs.items():
+            points = [(float(r["env_steps"]), float(r[key])) for r in rows
+                      if r.get(key) not in (None, "")]
+            if not points:
+                continue
+            steps, values = zip(*points)
+            line, = axis.plot(steps, values, linewidth=1.0, marker=".", label=label)
+            selected = [(float(r["env_steps"]), float(r[key])) for r in rows
+                        if r.get("selected") and r.get(key) not in (None, "")]
+            if selected:
+                axis.plot(*zip(*selected), "o", color=line.get_color(), markersize=8,
+                          fillstyle="none")
+        if key == "eval_headway_mean_s" and target_headway is not None:
+            axis.axhline(target_headway, color="black", linestyle=":", linewidth=0.8)
+        axis.set_title(title)
+        axis.set_xlabel("environment steps")
+    axes[0, 0].legend(fontsize=8)
+    figure.suptitle("Learning curves on the validation set (circle: the selected checkpoint)",
+                    wrap=True)
+    return save_figure(figure, path)

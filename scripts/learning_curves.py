@@ -1,0 +1,80 @@
+#!/usr/bin/env python3
+"""Draw the validation learning curves of training runs, and say whether each flattened.
+
+  scripts/learning_curves.py runs/learnable/bcm_dlrl_h1.26_s0 runs/learnable/cfm_dlrl_h1.26_s0 \
+      [--out docs/figures/learning/curves.png] [--target-headway 1.26]
+
+Reads each run folder's log.csv (the rows with a validation evaluation) and its
+best_policy.json (the selected episode), writes the figure (also
+``<run>/learning_curve.png`` for each run alone) and prints, per run: evaluations, gradient
+updates, the selected evaluation, and the change of the validation score over the last
+third of the run against its spread there (``flat`` when the mean of the last third's
+scores is within one standard deviation of the middle third's).
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import statistics
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from cf_harness.reporting import figures  # noqa: E402
+
+
+def evaluations(run: Path) -> list[dict]:
+    """The run's evaluated rows, the selected one flagged ``selected``."""
+    rows = [r for r in csv.DictReader(open(run / "log.csv")) if r.get("eval_return")]
+    best = run / "best_policy.json"
+    selected = json.loads(best.read_text())["selected_at_episode"] if best.exists() else None
+    for row in rows:
+        row["selected"] = selected is not None and int(row["episode"]) == selected
+    return rows
+
+
+def flattened(rows: list[dict]) -> tuple[bool, float, float]:
+    """(flat, last third's mean score minus the middle third's, the middle third's spread)."""
+    scores = [float(r["eval_return"]) for r in rows]
+    third = max(1, len(scores) // 3)
+    middle, last = scores[-2 * third:-third] or scores[:third], scores[-third:]
+    spread = statistics.pstdev(middle) if len(middle) > 1 else 0.0
+    change = statistics.fmean(last) - statistics.fmean(middle)
+    return abs(change) <= spread, change, spread
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(prog="learning_curves.py", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("runs", nargs="+", help="run folders (with log.csv)")
+    parser.add_argument("--out", default=None, help="the figure of all runs")
+    parser.add_argument("--target-headway", type=float, default=None)
+    args = parser.parse_args()
+    runs = {}
+    for folder in map(Path, args.runs):
+        if not (folder / "log.csv").is_file():
+            print(f"learning_curves.py: error: {folder} has no log.csv", file=sys.stderr)
+            return 2
+        runs[folder.name] = evaluations(folder)
+        figures.learning_curves({folder.name: runs[folder.name]},
+                                folder / "learning_curve.png", args.target_headway)
+    for name, rows in runs.items():
+        if not rows:
+            print(f"{name}: no evaluation yet")
+            continue
+        flat, change, spread = flattened(rows)
+        chosen = next((r for r in rows if r["selected"]), None)
+        print(f"{name}: {len(rows)} evaluations, {rows[-1]['updates']} updates, "
+              f"{rows[-1]['env_steps']} env steps; selected "
+              f"{'episode ' + chosen['episode'] + ' at ' + chosen['env_steps'] + ' steps' if chosen else 'none'}; "
+              f"last third {change:+.3f} against spread {spread:.3f}: "
+              f"{'flat' if flat else 'not flat'}")
+    if args.out:
+        print(figures.learning_curves(runs, Path(args.out), args.target_headway))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
