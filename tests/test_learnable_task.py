@@ -24,6 +24,7 @@ from policies.learning.reward import RewardForm, back_terms, front_terms
 from policies.observation import Observation
 from policies.registry import make_controller
 from cf_core.vehicle_state import VehicleState
+from test_learning import make_state  # noqa: E402 (tests/ is on the path)
 
 
 def observation(**kw) -> Observation:
@@ -123,12 +124,9 @@ def test_a_collision_is_terminal_for_the_vehicles_involved_only_when_asked(tmp_p
 
 
 def state(**kw) -> VehicleState:
-    base = dict(vehicle_id="a", step=1, time_s=0.1, position=0.0, speed=20.0, accel=0.0,
-                length=5.0, speed_limit=28.0, has_leader=True, leader_id="l", leader_gap=20.0,
-                leader_speed=20.0, leader_length=5.0, has_follower=True, follower_id="f",
-                follower_gap=45.0, follower_speed=20.0)
-    base.update(kw)
-    return VehicleState(**base)
+    """Steady following at 20 m/s, 1.25 s behind the leader, the follower 2.5 s behind."""
+    return make_state(**{"accel": 0.0, "leader_gap": 20.0, "leader_speed": 20.0,
+                         "follower_gap": 45.0, "follower_speed": 20.0, **kw})
 
 
 def test_the_follower_and_front_forms_by_hand():
