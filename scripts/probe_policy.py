@@ -53,7 +53,9 @@ def main() -> int:
     parser.add_argument("--target-headway", type=float, default=1.26)
     args = parser.parse_args()
     cases = probes(args.speed, args.target_headway)
-    print("probe".ljust(18) + "".join(Path(c).parent.name[:22].rjust(24) for c in args.checkpoint))
+    names = [Path(c).parent.name if Path(c).stem in ("best_policy", "policy") else Path(c).stem
+             for c in args.checkpoint]
+    print("probe".ljust(18) + "".join(n[-22:].rjust(24) for n in names))
     try:
         policies = [load_policy(c) for c in args.checkpoint]
     except ParameterError as error:
