@@ -118,6 +118,22 @@ def test_the_readme_commands_work_as_written(tmp_path):
             pytest.fail("CF_REQUIRE_ROS2_CLI=1 but there is no ros2 command")
         pytest.skip("the README's ROS blocks need the ros2 command line")
     cwd = scratch_checkout(tmp_path)
+    started: list[subprocess.Popen] = []
+    try:
+        run_blocks(blocks, cwd, tmp_path, started)
+    finally:  # a failed block leaves nothing running into the next test
+        for process in started:
+            if process.poll() is None:
+                os.killpg(process.pid, signal.SIGKILL)
+                process.wait()
+    assert (tmp_path / "out" / "quick.json").exists() and (tmp_path / "plots").is_dir()
+    assert (tmp_path / "out" / "s.json").exists() and (tmp_path / "out" / "platoon.json").exists()
+
+
+def run_blocks(blocks: list[Block], cwd: Path, tmp_path: Path,
+               started: list[subprocess.Popen]) -> None:
+    """Run the README's blocks in order (the module docstring's rules); every process
+    started goes to ``started``."""
     previous_output = ""
     background: tuple[subprocess.Popen, Path] | None = None
     ran = 0
@@ -135,10 +151,12 @@ def test_the_readme_commands_work_as_written(tmp_path):
             process = subprocess.Popen(script(block), cwd=cwd, env=environment(), text=True,
                                        stdout=open(log, "w"), stderr=subprocess.STDOUT,
                                        start_new_session=True, preexec_fn=default_sigint)
+            started.append(process)
             background = (process, log)
             wait_for_graph(log)
             continue
         process = start(block, cwd)
+        started.append(process)
         output = finish(process, BLOCK_TIMEOUT_S)
         assert process.returncode == 0 and "Traceback" not in output, \
             f"README block {index} failed ({process.returncode}):\n{block.body}\n{output[-3000:]}"
@@ -155,5 +173,3 @@ def test_the_readme_commands_work_as_written(tmp_path):
             background = None
         previous_output = output
     assert ran >= 5 and background is None
-    assert (tmp_path / "out" / "quick.json").exists() and (tmp_path / "plots").is_dir()
-    assert (tmp_path / "out" / "s.json").exists() and (tmp_path / "out" / "platoon.json").exists()
