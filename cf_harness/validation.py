@@ -94,6 +94,7 @@ SANE_SPEED_SHARE = 0.9          # mean speed at least 90 % of the reference mode
 
 REFERENCE_RULE = "reference"
 SANE_RULE = "sane"
+SELECTION_RULES = (REFERENCE_RULE, SANE_RULE)
 
 
 def sane(candidate: dict[str, Any], reference: dict[str, Any] | None,

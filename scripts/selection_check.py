@@ -24,10 +24,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from cf_harness.protocol import TEST_SUITES, evaluation_seeds  # noqa: E402
-from cf_harness.validation import RewardSettings, policy_actor, validation_score  # noqa: E402
+from cf_harness.training.evaluation import checkpoint_reward  # noqa: E402
+from cf_harness.validation import policy_actor, validation_score  # noqa: E402
 from policies.inference.policy import load_policy  # noqa: E402
-from policies.learning.reward import RewardForm  # noqa: E402
-from policies.learning.reward import ComfortShaping  # noqa: E402
 
 
 def ranks(values: list[float]) -> np.ndarray:
@@ -46,19 +45,6 @@ def spearman(a: list[float], b: list[float]) -> float:
     """Spearman's rank correlation (Pearson's on the ranks)."""
     ra, rb = ranks(a), ranks(b)
     return float(np.corrcoef(ra, rb)[0, 1])
-
-
-def reward_of(metadata: dict) -> RewardSettings:
-    """The reward the checkpoint's run trained and validated in."""
-    training = metadata["training"]
-    return RewardSettings(metadata["observation"]["kind"], metadata["agent"]["bilateral_reward"],
-                          ComfortShaping(training.get("comfort_weight", 1.0),
-                                         training.get("jerk_penalty", 0.0)),
-                          training.get("collision_penalty", -100.0),
-                          RewardForm(training.get("follower_reward", "paper"),
-                                     training.get("follower_weight", 1.0),
-                                     training.get("front_reward", "paper")),
-                          metadata["observation"].get("neighbour_flags", False))
 
 
 def test_cases(headway: float, seeds: int) -> list:
@@ -89,7 +75,7 @@ def main() -> int:
         policy = load_policy(path)
         metadata = policy.metadata
         cases = test_cases(metadata["target_headway"], args.seeds)
-        result = validation_score(cases, policy_actor(policy), reward_of(metadata))
+        result = validation_score(cases, policy_actor(policy), checkpoint_reward(metadata))
         episode = int(path.stem.split("_")[1])
         row = {"episode": episode, "env_steps": metadata["env_steps"],
                "validation": metadata["evaluation"]["eval_return"],

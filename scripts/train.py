@@ -33,6 +33,7 @@ from policies.learning.imitation import ImitationConfig, make_demonstrator
 from policies.models.rl import CHECKPOINT_DIR
 from policies.registry import make_controller
 from cf_harness.settings import run_settings
+from cf_harness.validation import SANE_RULE
 from sumo_bridge.scenarios import SCENARIOS
 
 # where the command line differs from TrainConfig's fields: registries' choices, defaults
@@ -113,7 +114,7 @@ def configure(args: argparse.Namespace) -> TrainConfig:
             config.validation_road + config.validation_platoons < 1):
         raise ParameterError("--validation-road and --validation-platoons must be "
                              "non-negative and hold at least one case together")
-    if config.selection_rule == "sane" and not config.protocol:
+    if config.selection_rule == SANE_RULE and not config.protocol:
         raise ParameterError("--selection-rule sane needs --protocol (its validation set)")
     if config.per_vehicle_termination and AGENTS[config.agent].centralized:
         raise ParameterError("--per-vehicle-termination is for a decentralized agent: a "

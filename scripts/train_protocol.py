@@ -36,7 +36,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from cf_harness.tuned import seed_checkpoint, seed_checkpoints
+from cf_harness.tuned import PAPER_RECIPE, seed_checkpoint, seed_checkpoints
 from policies.learning.agents import AGENTS
 from policies.models.rl import default_checkpoint_path
 
@@ -60,9 +60,9 @@ LEARNABLE = ("--protocol", "--algo", "td3", "--episodes", "120", "--steps", "360
              "one_sided", "--front-reward", "tail", "--validation-road", "4",
              "--validation-platoons", "4", "--selection-rule", "sane",
              "--select-safer-than", "idm", "--quiet")
-RECIPES = {"paper": RECIPE, "learnable": LEARNABLE}
-# options of LEARNABLE that only a decentralized agent takes
-DECENTRALIZED_ONLY = ("--per-vehicle-termination",)
+RECIPES = {PAPER_RECIPE: RECIPE, "learnable": LEARNABLE}
+# options of a recipe that only a decentralized agent takes
+DECENTRALIZED_ONLY = {"learnable": ("--per-vehicle-termination",)}
 PLANS = {
     "main": (("bcm_dlrl", 1.26), ("bcm_dlrl", 0.8)),
     "unilateral": (("cfm_dlrl", 1.26),),
@@ -80,10 +80,9 @@ def run_folder(runs: Path, agent: str, headway: float, seed: int) -> Path:
 
 def recipe_options(recipe: str, agent: str) -> tuple[str, ...]:
     """The train.py options of ``recipe`` for ``agent``."""
-    options = RECIPES[recipe]
-    if recipe == "learnable" and not AGENTS[agent].centralized:
-        options += DECENTRALIZED_ONLY
-    return options
+    if AGENTS[agent].centralized:
+        return RECIPES[recipe]
+    return RECIPES[recipe] + DECENTRALIZED_ONLY.get(recipe, ())
 
 
 def train(job: tuple[str, float, int, Path, str]) -> tuple[str, int, float]:
@@ -121,7 +120,7 @@ def main() -> int:
     parser.add_argument("--runs", default=None,
                         help="run folders' parent (default runs/protocol, for --recipe "
                         "learnable runs/learnable)")
-    parser.add_argument("--recipe", choices=sorted(RECIPES), default="paper",
+    parser.add_argument("--recipe", choices=sorted(RECIPES), default=PAPER_RECIPE,
                         help="paper: the recipe of the shipped seed checkpoints; learnable: "
                         "the task made learnable (its seeds go to "
                         "policies/checkpoints/seeds/learnable/)")
@@ -139,11 +138,11 @@ def main() -> int:
     if args.jobs < 1:
         print("train_protocol.py: error: --jobs must be at least 1", file=sys.stderr)
         return 2
-    if args.recipe != "paper" and (args.ship or args.ship_only):
+    if args.recipe != PAPER_RECIPE and (args.ship or args.ship_only):
         print("train_protocol.py: error: --ship ships the paper recipe's seeds only",
               file=sys.stderr)
         return 2
-    runs = Path(args.runs or ("runs/protocol" if args.recipe == "paper"
+    runs = Path(args.runs or ("runs/protocol" if args.recipe == PAPER_RECIPE
                               else f"runs/{args.recipe}"))
     jobs = [] if args.ship_only else [
         (agent, headway, seed, runs, args.recipe)

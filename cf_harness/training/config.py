@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 
 from cf_harness.config_cli import option
+from cf_harness.validation import REFERENCE_RULE, SELECTION_RULES
 from policies.learning.algorithms import LearnerConfig
 from policies.learning.imitation import ImitationConfig
 from policies.learning.reward import FOLLOWER_FORMS, FRONT_FORMS, ComfortShaping, RewardForm
@@ -82,11 +83,11 @@ class TrainConfig:
     validation_platoons: int = option(2, "sine-platoon episodes in the validation set "
                                       "(--protocol)")
     selection_rule: str = option(
-        "reference", "how --protocol selects: reference (tiers against the "
+        REFERENCE_RULE, "how --protocol selects: reference (tiers against the "
         "--select-safer-than model) or sane (absolute thresholds: no collision, a TTC < 4 s "
         "share at most 0.5 %, mean headway within 50 % of the target, mean speed at least "
         "90 % of the reference's; cf_harness/validation.py)",
-        choices=("reference", "sane"))
+        choices=SELECTION_RULES)
     imitation: ImitationConfig = field(default_factory=ImitationConfig)  # warm start (off)
     selection_reference: str = option(
         "", "select (best_policy.pt) only evaluations with no collision and a TTC < 4 s "

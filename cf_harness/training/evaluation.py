@@ -22,7 +22,9 @@ from cf_harness.training.checkpoints import current_policy, save_policy
 from cf_harness.training.envs import evaluation_sine_leader
 from cf_harness.validation import (FIGURES, RewardSettings, classical_actor, eligible,
                                    policy_actor, selection_key, validation_score)
+from cf_harness.training.config import TrainConfig
 from policies.inference.policy import LoadedPolicy
+from policies.learning.agents import AgentKind
 
 if TYPE_CHECKING:
     from cf_harness.training.trainer import Trainer
@@ -50,10 +52,22 @@ def evaluation_return(trainer: Trainer, policy: LoadedPolicy, env: CarFollowingE
 
 def validation_reward(trainer: Trainer) -> RewardSettings:
     """The reward the run trains on, in which its validation score is measured."""
-    config = trainer.config
-    return RewardSettings(trainer.kind.observation, trainer.kind.bilateral_reward,
-                          config.comfort, config.collision_penalty, config.reward_form,
-                          config.neighbour_flags)
+    return training_reward(trainer.kind, trainer.config)
+
+
+def training_reward(kind: AgentKind, config: TrainConfig) -> RewardSettings:
+    """The reward a run of ``kind`` with ``config`` trains and is validated in."""
+    return RewardSettings(kind.observation, kind.bilateral_reward, config.comfort,
+                          config.collision_penalty, config.reward_form, config.neighbour_flags)
+
+
+def checkpoint_reward(metadata: dict) -> RewardSettings:
+    """The reward the run that made a checkpoint trained in, from its metadata (``agent``,
+    ``training``); options a record predates take their defaults."""
+    fields = set(TrainConfig.__dataclass_fields__)
+    recorded = {k: v for k, v in metadata["training"].items()
+                if k in fields and k not in ("learner", "imitation")}
+    return training_reward(AgentKind(**metadata["agent"]), TrainConfig(**recorded))
 
 
 def evaluate_on_validation(trainer: Trainer, policy: LoadedPolicy) -> dict[str, Any]:

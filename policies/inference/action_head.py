@@ -8,8 +8,8 @@ fresh policy absorbs a leader's swings rather than tracking them; it stays a fun
 the observation alone, so controllers and the direct path need no extra state.
 
 Free road (``free_road_gain`` k > 0, beyond the paper): a vehicle that senses no leader
-(its leader-gap entry at the sensing edge, or its
-``has_leader`` entry 0 when the observation flags its neighbours) is commanded the free-road law k (v_t - v) of
+(its leader-gap entry at the sensing edge, or its ``has_leader`` entry 0 when the
+observation flags its neighbours) is commanded the free-road law k (v_t - v) of
 the classical models (``policies/models/linear.py``) instead of the actor's output. The
 actor is a car-following policy; with no leader the paper's reward pays it only through
 the follower's terms (eq. 17), which reward braking towards the follower, and policies
