@@ -24,7 +24,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from cf_harness.overlay import ensure_overlay  # noqa: E402
 from cf_harness.run_options import parse_assignments  # noqa: E402
 from cf_core.parameters import ParameterError  # noqa: E402
-from policies.registry import model_parameter  # noqa: E402
+from cf_harness.experiment import split_values  # noqa: E402
 
 DISCOVERY_SETTLE_S = 3.0  # without a bridge: --all stops listening this long after a new node
 
@@ -32,14 +32,12 @@ DISCOVERY_SETTLE_S = 3.0  # without a bridge: --all stops listening this long af
 def typed_changes(changes: dict[str, str]) -> dict[str, object]:
     """``MODEL.NAME`` values in the parameter's declared type (a range or type error is
     refused here, with its reason)."""
-    typed: dict[str, object] = {}
-    for name, text in changes.items():
-        model, dot, parameter = name.partition(".")
-        if not dot:
-            raise ParameterError(f"'{name}' is not a model parameter (MODEL.NAME); "
-                                 "the model itself is --model")
-        typed[name] = model_parameter(model, parameter, text)
-    return typed
+    settings, models = split_values(changes)
+    if settings:
+        raise ParameterError(f"'{next(iter(settings))}' is not a model parameter "
+                             "(MODEL.NAME); the model itself is --model")
+    return {f"{model}.{name}": value for model, typed in models.items()
+            for name, value in typed.items()}
 
 
 def arguments(argv: list[str] | None = None) -> argparse.Namespace:

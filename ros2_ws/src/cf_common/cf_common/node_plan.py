@@ -46,13 +46,10 @@ def typed_overrides(values: Mapping[str, str]) -> dict[str, str]:
     the YAML text a ``-p`` needs (``bcm.speed_gain:=1`` is the float 1.0, which a node
     declaring a double accepts; an integer literal would be refused). A bad name or value
     raises ``ParameterError`` with the reason; other names pass through as given."""
-    from policies.registry import model_parameter
-    out = dict(values)
-    for name, text in values.items():
-        model, dot, parameter = name.partition(".")
-        if dot:
-            out[name] = json.dumps(model_parameter(model, parameter, text))
-    return out
+    from cf_harness.experiment import split_values
+    settings, models = split_values(values)
+    return {**settings, **{f"{model}.{name}": json.dumps(value)
+                           for model, typed in models.items() for name, value in typed.items()}}
 
 
 def controller_node_name(vehicle_id: str) -> str:
