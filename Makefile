@@ -24,7 +24,7 @@ JOBS         ?= 2
 GRAPH_SUITES ?= closed_loop,perturbation
 GRAPH_MODELS ?= idm,gipps,bcm,cfm,bcm_dlrl
 
-.PHONY: setup ros2-tools test run reproduce bench clean
+.PHONY: setup ros2-tools lint test run reproduce bench scene clean
 
 setup: $(OVERLAY)
 
@@ -54,15 +54,40 @@ ros2-tools: setup
 	if [ -f $(ROS2_TOOLS)/install ]; then bash $(ROS2_TOOLS)/install $(VENV); \
 	else echo "no $(ROS2_TOOLS)/install: the ros2 command line is not installed"; fi
 
+# ruff's lint and mypy over the tree, as pyproject.toml sets them ([tool.ruff], [tool.mypy]:
+# its files, strict on cf_core and policies); .pre-commit-config.yaml runs the same
+lint: setup
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+	$(VENV)/bin/mypy
+
+# the whole suite, with the in-process coverage (pyproject.toml [tool.coverage]; the table
+# in the log, runs/coverage.xml for tools)
 test: setup
-	$(SOURCE) $(PY) -m pytest -q
+	$(SOURCE) $(PY) -m pytest -q --cov --cov-report=term:skip-covered \
+		--cov-report=xml:runs/coverage.xml
+
+# the tiers that start no graph and no other interpreter (pyproject.toml markers)
+test-fast: setup
+	$(SOURCE) $(PY) -m pytest -q -m "not graph and not cli"
 
 bench: setup
 	$(SOURCE) $(PY) scripts/bench.py
+	$(SOURCE) $(PY) scripts/bench_markers.py
 
 run: setup
 	rm -rf results/make-run
 	$(SOURCE) $(PY) scripts/compare.py --scenario ring_ramps --out results/make-run
+
+# the README's picture of the markers: a platoon of bcm with av_3 swapped to idm at 10 s,
+# bagged with its markers and drawn as a 3D view (scripts/plot_scene.py)
+SCENE_BAG := results/scene/platoon-swap
+scene: setup
+	rm -rf $(SCENE_BAG)
+	$(SOURCE) $(PY) scripts/run.py --controller bcm -p scenario:=platoon --steps 300 \
+	    --swap-at 10:av_3=idm --bag $(SCENE_BAG) --quiet
+	$(SOURCE) $(PY) scripts/plot_scene.py $(SCENE_BAG) --step 250 --around av_3 --radius 60 \
+	    --out docs/figures/scene/platoon_swap.png
 
 # every test suite over its 5 test seeds in-process (every controller, every training seed);
 # the first test seed of GRAPH_MODELS on GRAPH_SUITES again through the ROS graph, each
@@ -75,9 +100,11 @@ reproduce: setup
 	    --jobs $(JOBS) --out results/evaluation-graph
 	$(SOURCE) $(PY) scripts/results_report.py --results results/evaluation \
 	    --graph results/evaluation-graph --doc docs/RESULTS.md --readme docs/STATUS.md
-	$(SOURCE) $(PY) scripts/quality_check.py --results results/evaluation --out docs/QUALITY.md
-	$(SOURCE) $(PY) scripts/follower_sensitivity.py --target-headway 1.26 --doc docs/RESULTS.md
-	$(SOURCE) $(PY) scripts/follower_sensitivity.py --target-headway 0.8 --doc docs/RESULTS.md
+	$(SOURCE) $(PY) scripts/quality_check.py --results results/evaluation --recipe paper \
+	    --out docs/QUALITY.md
+	for headway in $$($(PY) -c "from cf_core.vehicle_types import PROTOCOL_HEADWAYS_S as h; print(*h)"); do \
+	    $(SOURCE) $(PY) scripts/follower_sensitivity.py --target-headway $$headway \
+	        --doc docs/RESULTS.md || exit 1; done
 	$(SOURCE) $(PY) scripts/checkpoint_report.py --out docs/CHECKPOINTS.md
 
 clean:

@@ -7,6 +7,7 @@ controlled vehicle is guaranteed to brake when the shield overrides it (the Worl
 a command go below the actuator limit ``accel_min``, down to ``emergency_decel``) and how
 hard the shield assumes any leader may brake (``leader_max_decel``).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -25,14 +26,30 @@ class ControlSettings:
     """
 
     target_headway: float = parameter(
-        HUMAN_TIME_HEADWAY_S, "desired time headway T of the controllers and of the "
-        "controlled vehicles' SUMO IDM (s)", minimum=0.1, maximum=5.0, read_only=True)
-    safety_shield: bool = parameter(False, "filter every command through the safe-distance "
-                                    "shield (off: the models are measured raw, as in the paper)")
-    emergency_decel: float = parameter(6.0, "braking a controlled vehicle is guaranteed when "
-                                       "the safety shield overrides its command (m/s^2)",
-                                       minimum=0.5, maximum=15.0, read_only=True)
+        HUMAN_TIME_HEADWAY_S,
+        "desired time headway T of the controllers and of the controlled vehicles' SUMO IDM (s)",
+        minimum=0.1,
+        maximum=5.0,
+        read_only=True,
+    )
+    safety_shield: bool = parameter(
+        False,
+        "filter every command through the safe-distance "
+        "shield (off: the models are measured raw, as in the paper)",
+    )
+    emergency_decel: float = parameter(
+        6.0,
+        "braking a controlled vehicle is guaranteed when "
+        "the safety shield overrides its command (m/s^2)",
+        minimum=0.5,
+        maximum=15.0,
+        read_only=True,
+    )
     leader_max_decel: float = parameter(
-        PHYSICAL_EMERGENCY_DECEL, "hardest braking the safety shield assumes of any leader "
+        PHYSICAL_EMERGENCY_DECEL,
+        "hardest braking the safety shield assumes of any leader "
         "(m/s^2); the default is the simulated vehicles' physical emergency deceleration",
-        minimum=0.5, maximum=30.0, read_only=True)
+        minimum=0.5,
+        maximum=30.0,
+        read_only=True,
+    )

@@ -3,6 +3,7 @@
 The leader drives exactly ``speed(t)``; its acceleration is the finite difference between
 steps. ``bangbang`` is the authors' test: +-a between v0 - A and v0 + A (a triangle wave).
 """
+
 from __future__ import annotations
 
 import math

@@ -9,6 +9,7 @@ followed by ``[]``, ``[<=N]`` (sequences) or ``[N]`` (arrays); comments; default
 primitive fields (``uint32 count 0``: not serialized, kept as ``Field.default`` for the
 Python types generated from the lists) and constants ``TYPE NAME=VALUE`` (skipped).
 """
+
 from __future__ import annotations
 
 import os
@@ -22,13 +23,24 @@ PACKAGE = "cf_msgs"
 
 # ROS primitive -> (struct format character, Python type name)
 PRIMITIVES = {
-    "bool": ("?", "bool"), "byte": ("B", "int"), "char": ("B", "int"),
-    "int8": ("b", "int"), "uint8": ("B", "int"), "int16": ("h", "int"), "uint16": ("H", "int"),
-    "int32": ("i", "int"), "uint32": ("I", "int"), "int64": ("q", "int"), "uint64": ("Q", "int"),
-    "float32": ("f", "float"), "float64": ("d", "float"),
+    "bool": ("?", "bool"),
+    "byte": ("B", "int"),
+    "char": ("B", "int"),
+    "int8": ("b", "int"),
+    "uint8": ("B", "int"),
+    "int16": ("h", "int"),
+    "uint16": ("H", "int"),
+    "int32": ("i", "int"),
+    "uint32": ("I", "int"),
+    "int64": ("q", "int"),
+    "uint64": ("Q", "int"),
+    "float32": ("f", "float"),
+    "float64": ("d", "float"),
 }
-_LINE = re.compile(r"(?P<type>[A-Za-z][\w/]*)(?P<bound><=\d+)?(?P<array>\[(?:<=)?\d*\])?"
-                   r"\s+(?P<name>[A-Za-z]\w*)\s*(?P<rest>.*)$")
+_LINE = re.compile(
+    r"(?P<type>[A-Za-z][\w/]*)(?P<bound><=\d+)?(?P<array>\[(?:<=)?\d*\])?"
+    r"\s+(?P<name>[A-Za-z]\w*)\s*(?P<rest>.*)$"
+)
 
 
 class DefinitionError(ValueError):
@@ -117,14 +129,19 @@ def message_folder(package: str = PACKAGE, installed_first: bool = False) -> Pat
     """The folder of a package's .msg files: this source tree's (cf_msgs only) or an
     installed package's ``share/<package>/msg`` on AMENT_PREFIX_PATH (first when
     ``installed_first``: the definitions the built rclpy types were generated from)."""
-    installed = [Path(prefix) / "share" / package / "msg"
-                 for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if prefix]
+    installed = [
+        Path(prefix) / "share" / package / "msg"
+        for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep)
+        if prefix
+    ]
     source = [SOURCE] if package == PACKAGE else []
     for candidate in (installed + source) if installed_first else (source + installed):
         if candidate.is_dir():
             return candidate
-    raise FileNotFoundError(f"no {package} message definitions: neither msgs_schema/msg nor "
-                            f"share/{package}/msg under AMENT_PREFIX_PATH")
+    raise FileNotFoundError(
+        f"no {package} message definitions: neither msgs_schema/msg nor "
+        f"share/{package}/msg under AMENT_PREFIX_PATH"
+    )
 
 
 def load(type_name: str, installed_first: bool = False) -> tuple[Field, ...]:

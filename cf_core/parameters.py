@@ -4,14 +4,19 @@ A parameter set is a frozen dataclass whose fields carry a ``Spec`` (help text, 
 choices) in their metadata. ``from_values`` builds one from user overrides with one-line
 errors; the ROS nodes turn the same specs into parameter descriptors.
 """
+
 from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, Mapping, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
-T = TypeVar("T")
+if TYPE_CHECKING:
+    from _typeshed import DataclassInstance
+
+T = TypeVar("T", bound="DataclassInstance")
 
 
 class ParameterError(ValueError):
@@ -29,8 +34,14 @@ class Spec:
     read_only: bool = False
 
 
-def parameter(default: Any, help: str, minimum: float | None = None, maximum: float | None = None,
-              choices: tuple[str, ...] | None = None, read_only: bool = False) -> Any:
+def parameter(
+    default: Any,
+    help: str,
+    minimum: float | None = None,
+    maximum: float | None = None,
+    choices: tuple[str, ...] | None = None,
+    read_only: bool = False,
+) -> Any:
     """A dataclass field carrying its ``Spec``."""
     spec = Spec(help=help, minimum=minimum, maximum=maximum, choices=choices, read_only=read_only)
     return field(default=default, metadata={"spec": spec})
@@ -95,7 +106,8 @@ def coerce(name: str, value: Any, kind: type, spec: Spec) -> Any:
             raise ParameterError(f"parameter '{name}': {value} is above the maximum {spec.maximum}")
     if spec.choices is not None and value not in spec.choices:
         raise ParameterError(
-            f"parameter '{name}': {value!r} is not one of {', '.join(spec.choices)}")
+            f"parameter '{name}': {value!r} is not one of {', '.join(spec.choices)}"
+        )
     return value
 
 
@@ -105,9 +117,12 @@ def from_values(cls: type[T], values: Mapping[str, Any], base: T | None = None) 
     for name in values:
         if name not in declared:
             raise ParameterError(
-                f"unknown parameter '{name}' (known: {', '.join(sorted(declared))})")
-    changes = {name: coerce(name, value, declared[name][0], declared[name][2])
-               for name, value in values.items()}
+                f"unknown parameter '{name}' (known: {', '.join(sorted(declared))})"
+            )
+    changes = {
+        name: coerce(name, value, declared[name][0], declared[name][2])
+        for name, value in values.items()
+    }
     instance = dataclasses.replace(base, **changes) if base is not None else cls(**changes)
     check = getattr(instance, "validate", None)
     if check is not None:

@@ -5,10 +5,12 @@ ROS-free dataclass cannot be generated from it, so ``check_against`` compares th
 by field (names and types) whenever the ROS side loads its codec (``cf_common.cdr``, i.e.
 when a node starts) and in ``tests/test_cdr.py``.
 """
+
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, fields
-from typing import Sequence
+from typing import Any
 
 from cf_core.message_definitions import Field
 
@@ -53,24 +55,36 @@ def check_against(definition: Sequence[Field], where: str = "cf_msgs/VehicleStat
     theirs = {f.name: f for f in definition}
     stamp = theirs.get(STAMP)
     if stamp is None or stamp.type != "builtin_interfaces/Time" or EPISODE not in theirs:
-        raise MessageMismatch(f"{where} needs builtin_interfaces/Time {STAMP} (VehicleState.time_s) "
-                              f"and {EPISODE} (passed to the codec separately)")
+        raise MessageMismatch(
+            f"{where} needs builtin_interfaces/Time {STAMP} "
+            f"(VehicleState.time_s) and {EPISODE} (passed to the codec "
+            "separately)"
+        )
     for name, field in theirs.items():
         if name in (STAMP, EPISODE):
             continue
         if name not in ours:
-            raise MessageMismatch(f"{where} field {field} has no counterpart in "
-                                  f"cf_core.vehicle_state.VehicleState: add it there")
+            raise MessageMismatch(
+                f"{where} field {field} has no counterpart in "
+                f"cf_core.vehicle_state.VehicleState: add it there"
+            )
         if field.array is not None or ours[name] != field.python_type:
-            raise MessageMismatch(f"cf_core.vehicle_state.VehicleState.{name} is {ours[name]} "
-                                  f"but {where} has {field} ({field.python_type})")
+            raise MessageMismatch(
+                f"cf_core.vehicle_state.VehicleState.{name} is {ours[name]} "
+                f"but {where} has {field} ({field.python_type})"
+            )
     for name in sorted(set(ours) - set(theirs) - {"time_s"}):
-        raise MessageMismatch(f"cf_core.vehicle_state.VehicleState.{name} is not a field of "
-                              f"{where}: add it to the .msg or remove it")
+        raise MessageMismatch(
+            f"cf_core.vehicle_state.VehicleState.{name} is not a field of "
+            f"{where}: add it to the .msg or remove it"
+        )
 
 
-def state_from_message(message) -> VehicleState:
+def state_from_message(message: Any) -> VehicleState:
     """A VehicleState from any cf_msgs/VehicleState object (rclpy's or a bag reader's)."""
     stamp = message.stamp
-    return VehicleState(step=int(message.step), time_s=stamp.sec + stamp.nanosec * 1e-9,
-                        **{name: getattr(message, name) for name in MESSAGE_FIELDS})
+    return VehicleState(
+        step=int(message.step),
+        time_s=stamp.sec + stamp.nanosec * 1e-9,
+        **{name: getattr(message, name) for name in MESSAGE_FIELDS},
+    )

@@ -4,21 +4,27 @@ Rule: a field whose metadata has a ``help`` is an option, spelled ``--field-name
 metadata's ``flag``; its ``metavar`` and ``choices`` too), with the field's default and a
 type read from its annotation: int, float, str; bool is a switch (``store_true``);
 ``tuple[int, ...]`` a comma list (``128,128``); ``dict`` a repeated ``NAME:=VALUE``. A
-field holding a dataclass adds that dataclass's options (``dest`` ``learner.actor_lr``). ``overrides`` (by dotted field name) change the argparse
-keywords where the command line differs from the config: a registry's choices, a required
-option, a default the script computes from other options. ``from_options`` builds the
-config back from the parsed namespace; fields that are not options keep their defaults.
+field holding a dataclass adds that dataclass's options (``dest`` ``learner.actor_lr``).
+``overrides`` (by dotted field name) change the argparse keywords where the command line
+differs from the config: a registry's choices, a required option, a default the script
+computes from other options. ``from_options`` builds the config back from the parsed
+namespace; fields that are not options keep their defaults.
 """
+
 from __future__ import annotations
 
 import argparse
 import dataclasses
 import typing
-from typing import Any, Mapping, TypeVar
+from collections.abc import Mapping
+from typing import TYPE_CHECKING, Any, TypeVar
 
 from cf_harness.run_options import parse_assignments
 
-T = TypeVar("T")
+if TYPE_CHECKING:
+    from _typeshed import DataclassInstance
+
+T = TypeVar("T", bound="DataclassInstance")
 
 
 def option(default: Any, help: str, **metadata: Any) -> Any:  # noqa: A002 (argparse's word)
@@ -33,8 +39,9 @@ def _int_list(text: str) -> tuple[int, ...]:
     try:
         return tuple(int(x) for x in text.split(","))
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated integers, got '{text}'") \
-            from None
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated integers, got '{text}'"
+        ) from None
 
 
 def _assignment(text: str) -> tuple[str, str]:
@@ -52,8 +59,7 @@ def _keywords(kind: Any, default: Any) -> dict[str, Any]:
     if typing.get_origin(kind) is tuple:
         return {"type": _int_list, "default": default}
     if kind is dict or typing.get_origin(kind) is dict:
-        return {"type": _assignment, "action": "append", "default": [],
-                "metavar": "NAME:=VALUE"}
+        return {"type": _assignment, "action": "append", "default": [], "metavar": "NAME:=VALUE"}
     return {"type": kind, "default": default}
 
 
@@ -63,23 +69,31 @@ def _default(field: dataclasses.Field) -> Any:
     return field.default
 
 
-def add_options(parser: argparse.ArgumentParser, cls: type,
-                overrides: Mapping[str, Mapping[str, Any]] | None = None,
-                prefix: str = "") -> None:
+def add_options(
+    parser: argparse.ArgumentParser,
+    cls: type,
+    overrides: Mapping[str, Mapping[str, Any]] | None = None,
+    prefix: str = "",
+) -> None:
     """Add an option to ``parser`` for every documented field of ``cls`` (and nested ones)."""
     overrides = overrides or {}
     hints = typing.get_type_hints(cls)
     for field in dataclasses.fields(cls):
         dest, kind = prefix + field.name, hints[field.name]
-        if dataclasses.is_dataclass(kind):
+        if isinstance(kind, type) and dataclasses.is_dataclass(kind):
             add_options(parser, kind, overrides, prefix=f"{dest}.")
             continue
         if "help" not in field.metadata:
             continue
-        keywords = {**_keywords(kind, _default(field)), "dest": dest,
-                    "help": field.metadata["help"]}
-        keywords.update({k: field.metadata[k] for k in ("metavar", "choices")
-                         if k in field.metadata})
+        # argparse formats help with %: a literal one ("0.5 %") is escaped
+        keywords = {
+            **_keywords(kind, _default(field)),
+            "dest": dest,
+            "help": field.metadata["help"].replace("%", "%%"),
+        }
+        keywords.update(
+            {k: field.metadata[k] for k in ("metavar", "choices") if k in field.metadata}
+        )
         flag = field.metadata.get("flag", "--" + field.name.replace("_", "-"))
         if kind is not bool:  # argparse's own metavar for the flag, not for the dest
             keywords.setdefault("metavar", flag.lstrip("-").replace("-", "_").upper())
@@ -87,15 +101,14 @@ def add_options(parser: argparse.ArgumentParser, cls: type,
         parser.add_argument(flag, **keywords)
 
 
-def from_options(cls: type[T], namespace: argparse.Namespace, prefix: str = "",
-                 **values: Any) -> T:
+def from_options(cls: type[T], namespace: argparse.Namespace, prefix: str = "", **values: Any) -> T:
     """An instance of ``cls`` from the options ``add_options`` added; ``values`` win."""
     hints, options = typing.get_type_hints(cls), vars(namespace)
     for field in dataclasses.fields(cls):
         dest, kind = prefix + field.name, hints[field.name]
         if field.name in values or not field.init:
             continue
-        if dataclasses.is_dataclass(kind):
+        if isinstance(kind, type) and dataclasses.is_dataclass(kind):
             values[field.name] = from_options(kind, namespace, prefix=f"{dest}.")
         elif dest in options:
             value = options[dest]

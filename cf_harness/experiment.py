@@ -3,22 +3,24 @@
 This is the ``--direct`` path of ``scripts/run.py``; the ROS graph computes the same summary
 from the same pure parts (World, models, EpisodeMetrics).
 """
+
 from __future__ import annotations
 
 import time
 import warnings
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Any, Callable, Mapping
+from typing import Any
 
+from cf_core.control_settings import ControlSettings
+from cf_core.parameters import ParameterError, as_dict
+from cf_harness.settings import RunSettings, run_settings, shield_assumption_warning
 from policies.episode_metrics import EpisodeMetrics
+from policies.figures import figures
 from policies.observation import Observation
-from policies.registry import (Controller, compute_commands, make_controller,
-                               model_parameter)
+from policies.registry import Controller, compute_commands, make_controller, model_parameter
 from policies.safety import shield, shield_parameters
 from policies.trajectory import Trajectory, vehicles_of_interest
-from cf_core.parameters import ParameterError, as_dict
-from cf_core.control_settings import ControlSettings
-from cf_harness.settings import RunSettings, run_settings, shield_assumption_warning
 from sumo_bridge.runtime import RuntimeSettings
 from sumo_bridge.scenarios import build_scenario
 from sumo_bridge.scenarios.common import BuiltScenario, ScenarioParameters
@@ -70,8 +72,9 @@ def parse_controller_assignment(text: str) -> str | dict[str, str]:
     for part in text.split(","):
         vehicle, sep, model = part.partition("=")
         if not sep or not vehicle.strip() or not model.strip():
-            raise ParameterError(f"malformed controller mapping entry '{part}' "
-                                 "(expected VEHICLE=MODEL)")
+            raise ParameterError(
+                f"malformed controller mapping entry '{part}' (expected VEHICLE=MODEL)"
+            )
         mapping[vehicle.strip()] = model.strip()
     return mapping
 
@@ -81,8 +84,9 @@ def mapping_label(assignment: Mapping[str, str]) -> str:
     return ",".join(f"{v}={m}" for v, m in assignment.items())
 
 
-def make_experiment(scenario_name: str, controller: str | Mapping[str, str],
-                    values: Mapping[str, Any]) -> Experiment:
+def make_experiment(
+    scenario_name: str, controller: str | Mapping[str, str], values: Mapping[str, Any]
+) -> Experiment:
     """Validate everything up front; ParameterError (one line) on any problem."""
     scenario_values, model_values = split_values(values)
     settings = run_settings(scenario_name, scenario_values)
@@ -94,8 +98,10 @@ def make_experiment(scenario_name: str, controller: str | Mapping[str, str],
     else:
         unknown = sorted(set(controller) - set(ids))
         if unknown:
-            raise ParameterError(f"no controllable vehicle {', '.join(unknown)} in "
-                                 f"{scenario_name} (have {', '.join(ids)})")
+            raise ParameterError(
+                f"no controllable vehicle {', '.join(unknown)} in "
+                f"{scenario_name} (have {', '.join(ids)})"
+            )
         default = controller.get("*", "sumo")
         assignment = {v: controller.get(v, default) for v in ids}
         label = mapping_label(assignment)
@@ -104,10 +110,17 @@ def make_experiment(scenario_name: str, controller: str | Mapping[str, str],
             raise ParameterError(f"parameters given for model '{model}' which drives no vehicle")
     built = {}
     for model in sorted(set(assignment.values())):
-        built[model] = make_controller(model, model_values.get(model),
-                                       target_headway=control.target_headway)
-    return Experiment(scenario_name, scenario, control, settings.runtime,
-                      {v: built[m] for v, m in assignment.items()}, label)
+        built[model] = make_controller(
+            model, model_values.get(model), target_headway=control.target_headway
+        )
+    return Experiment(
+        scenario_name,
+        scenario,
+        control,
+        settings.runtime,
+        {v: built[m] for v, m in assignment.items()},
+        label,
+    )
 
 
 def effective_parameters(experiment: Experiment) -> dict[str, Any]:
@@ -116,8 +129,12 @@ def effective_parameters(experiment: Experiment) -> dict[str, Any]:
     for controller in experiment.controllers.values():
         if controller.parameters is not None:
             controllers[controller.name] = as_dict(controller.parameters)
-    return {"scenario": as_dict(experiment.scenario), "control": as_dict(experiment.control),
-            "runtime": as_dict(experiment.runtime), "controllers": controllers}
+    return {
+        "scenario": as_dict(experiment.scenario),
+        "control": as_dict(experiment.control),
+        "runtime": as_dict(experiment.runtime),
+        "controllers": controllers,
+    }
 
 
 def new_trajectory(built: BuiltScenario) -> Trajectory:
@@ -127,12 +144,14 @@ def new_trajectory(built: BuiltScenario) -> Trajectory:
 
 def new_metrics(built: BuiltScenario) -> EpisodeMetrics:
     """The metrics accumulator for a built scenario."""
-    return EpisodeMetrics(built.dt, built.controllable_ids, built.platoon_order,
-                          built.warmup_steps)
+    return EpisodeMetrics(built.dt, built.controllable_ids, built.platoon_order, built.warmup_steps)
 
 
-def run_direct(experiment: Experiment, on_step: Callable[[int], None] | None = None,
-               trajectory: Trajectory | None = None) -> dict[str, Any]:
+def run_direct(
+    experiment: Experiment,
+    on_step: Callable[[int], object] | None = None,
+    trajectory: Trajectory | None = None,
+) -> dict[str, Any]:
     """Run the experiment in-process over libsumo and return its summary.
 
     ``trajectory`` (see ``new_trajectory``) is filled step by step when given.
@@ -154,17 +173,22 @@ def run_direct(experiment: Experiment, on_step: Callable[[int], None] | None = N
         states = world.reset()
         while not world.done:
             commands = compute_commands(experiment.controllers, states, dt)
-            shielded = shield_commands(commands, states, experiment.scenario,
-                                       experiment.control) \
-                if experiment.control.safety_shield else set()
+            shielded = (
+                shield_commands(commands, states, experiment.scenario, experiment.control)
+                if experiment.control.safety_shield
+                else set()
+            )
             interventions += len(shielded)
             step = world.step_index
             outcome = world.step(commands, sumo_driven, shielded)
             metrics.add_step(step, states, outcome.applied)
             if trajectory is not None:
-                trajectory.add(step, states, outcome.applied,
-                               {v: ("sumo" if v in outcome.fallback else n)
-                                for v, n in names.items()})
+                trajectory.add(
+                    step,
+                    states,
+                    outcome.applied,
+                    {v: ("sumo" if v in outcome.fallback else n) for v, n in names.items()},
+                )
             states = world.states()
             if on_step is not None:
                 on_step(step)
@@ -172,13 +196,25 @@ def run_direct(experiment: Experiment, on_step: Callable[[int], None] | None = N
         counters = world.counters
     finally:
         world.close()
-    return build_summary(experiment, "direct", wall, counters.fallback_steps,
-                         counters.clipped_commands, counters.rejected_commands,
-                         counters.collisions, metrics, interventions)
+    return build_summary(
+        experiment,
+        "direct",
+        wall,
+        counters.fallback_steps,
+        counters.clipped_commands,
+        counters.rejected_commands,
+        counters.collisions,
+        metrics,
+        interventions,
+    )
 
 
-def shield_commands(commands: dict[str, float], states: Mapping[str, Any],
-                    scenario: ScenarioParameters, control: ControlSettings) -> set[str]:
+def shield_commands(
+    commands: dict[str, float],
+    states: Mapping[str, Any],
+    scenario: ScenarioParameters,
+    control: ControlSettings,
+) -> set[str]:
     """Filter ``commands`` in place through the shield; return the vehicles it overrode."""
     p = shield_parameters(control, scenario.accel_min)
     overridden = set()
@@ -191,9 +227,17 @@ def shield_commands(commands: dict[str, float], states: Mapping[str, Any],
     return overridden
 
 
-def build_summary(experiment: Experiment, mode: str, wall_s: float, fallback_steps: int,
-                  clipped: int, rejected: int, collisions: int,
-                  metrics: EpisodeMetrics, shield_interventions: int = 0) -> dict[str, Any]:
+def build_summary(
+    experiment: Experiment,
+    mode: str,
+    wall_s: float,
+    fallback_steps: int,
+    clipped: int,
+    rejected: int,
+    collisions: int,
+    metrics: EpisodeMetrics,
+    shield_interventions: int = 0,
+) -> dict[str, Any]:
     """The summary record shared by the direct and the ROS path."""
     scenario = experiment.scenario
     summary: dict[str, Any] = {
@@ -217,10 +261,17 @@ def build_summary(experiment: Experiment, mode: str, wall_s: float, fallback_ste
     return summary
 
 
-TABLE_COLUMNS = (("headway_mean_s", "headway s"), ("jerk_abs_mean", "|jerk|"),
-                 ("ttc_min_s", "TTC min s"), ("ttc_p5_s", "TTC p5 s"),
-                 ("ttc_median_s", "TTC med s"), ("unsafe_ttc_share", "TTC<4 share"),
-                 ("safety_mean", "safety"), ("speed_mean", "speed m/s"))
+# the per-vehicle table's figures (policies.figures)
+TABLE_FIGURES = figures(
+    "headway_mean_s",
+    "jerk_abs_mean",
+    "ttc_min_s",
+    "ttc_p5_s",
+    "ttc_median_s",
+    "unsafe_ttc_share",
+    "safety_mean",
+    "speed_mean",
+)
 
 
 def _cell(value: Any) -> str:
@@ -229,30 +280,43 @@ def _cell(value: Any) -> str:
 
 def format_table(summary: Mapping[str, Any]) -> str:
     """A readable table of one summary: every controlled vehicle and the pooled figures."""
-    names = [label for _, label in TABLE_COLUMNS]
+    names = [f.short for f in TABLE_FIGURES]
     rows = [(vehicle, figures) for vehicle, figures in summary["vehicles"].items()]
     rows.append(("all controlled", summary["controlled"]))
     width = max(len(r[0]) for r in rows)
-    lines = [f"{summary['scenario']} | controller {summary['controller']} | mode "
-             f"{summary['mode']} | {summary['steps']} steps x {summary['dt']} s | seed "
-             f"{summary['seed']}",
-             f"{'vehicle':<{width}}  " + "  ".join(f"{n:>11}" for n in names)]
-    for vehicle, figures in rows:
-        lines.append(f"{vehicle:<{width}}  " + "  ".join(
-            f"{_cell(figures[key]):>11}" for key, _ in TABLE_COLUMNS))
-    lines.append(f"collisions {summary['collisions']}  fallback steps "
-                 f"{summary['fallback_steps']}  clipped {summary['clipped_commands']}  "
-                 f"rejected {summary['rejected_commands']}  wall {summary['wall_s']:.2f} s  "
-                 f"({_cell(summary['steps_per_s'])} steps/s)"
-                 + (f"  shield interventions {summary['shield_interventions']}"
-                    if summary.get("shield_interventions") else ""))
+    lines = [
+        f"{summary['scenario']} | controller {summary['controller']} | mode "
+        f"{summary['mode']} | {summary['steps']} steps x {summary['dt']} s | seed "
+        f"{summary['seed']}",
+        f"{'vehicle':<{width}}  " + "  ".join(f"{n:>11}" for n in names),
+    ]
+    for vehicle, values in rows:
+        lines.append(
+            f"{vehicle:<{width}}  "
+            + "  ".join(f"{_cell(values[f.key]):>11}" for f in TABLE_FIGURES)
+        )
+    lines.append(
+        f"collisions {summary['collisions']}  fallback steps "
+        f"{summary['fallback_steps']}  clipped {summary['clipped_commands']}  "
+        f"rejected {summary['rejected_commands']}  wall {summary['wall_s']:.2f} s  "
+        f"({_cell(summary['steps_per_s'])} steps/s)"
+        + (
+            f"  shield interventions {summary['shield_interventions']}"
+            if summary.get("shield_interventions")
+            else ""
+        )
+    )
     dropped = summary.get("malformed_messages") or {}
     if any(dropped.values()) or summary.get("model_errors"):
-        lines.append("malformed messages dropped: " + ", ".join(
-            f"{role} {count}" for role, count in dropped.items())
-            + f"  model errors {summary.get('model_errors', 0)}")
+        lines.append(
+            "malformed messages dropped: "
+            + ", ".join(f"{role} {count}" for role, count in dropped.items())
+            + f"  model errors {summary.get('model_errors', 0)}"
+        )
     stability = summary.get("string_stability")
     if stability and stability.get("head_to_tail") is not None:
-        lines.append(f"string stability: head-to-tail {stability['head_to_tail']:.3f}, "
-                     f"worst pairwise {stability['worst_pairwise']:.3f} (<1 is stable)")
+        lines.append(
+            f"string stability: head-to-tail {stability['head_to_tail']:.3f}, "
+            f"worst pairwise {stability['worst_pairwise']:.3f} (<1 is stable)"
+        )
     return "\n".join(lines)

@@ -7,11 +7,13 @@ a script that finds the overlay unsourced re-executes itself once with the envir
 ``setup.sh`` makes. A checkout whose overlay is not built gets one line naming the
 command to run and a non-zero exit, never a traceback.
 """
+
 from __future__ import annotations
 
 import os
 import subprocess
 import sys
+from collections.abc import Mapping
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -23,7 +25,7 @@ class OverlayError(RuntimeError):
     """The overlay is missing or cannot be sourced (the message says what to do)."""
 
 
-def overlay_sourced(environment: dict[str, str] | None = None) -> bool:
+def overlay_sourced(environment: Mapping[str, str] | None = None) -> bool:
     """Whether ``environment`` (default: this process's) has the overlay on its paths."""
     environment = os.environ if environment is None else environment
     prefixes = environment.get("AMENT_PREFIX_PATH", "").split(os.pathsep)
@@ -34,14 +36,21 @@ def overlay_environment() -> dict[str, str]:
     """This process's environment with ``ros2_ws/install/setup.sh`` sourced."""
     setup = OVERLAY / "setup.sh"
     if not setup.is_file():
-        raise OverlayError(f"the ROS 2 overlay is not built ({setup} is missing): run "
-                           "`make setup` first")
-    done = subprocess.run(["sh", "-c", '. "$0" >/dev/null && env -0', str(setup)],
-                          capture_output=True, cwd=ROOT, env=dict(os.environ))
+        raise OverlayError(
+            f"the ROS 2 overlay is not built ({setup} is missing): run `make setup` first"
+        )
+    done = subprocess.run(
+        ["sh", "-c", '. "$0" >/dev/null && env -0', str(setup)],
+        capture_output=True,
+        cwd=ROOT,
+        env=dict(os.environ),
+    )
     if done.returncode != 0:
         reason = done.stderr.decode(errors="replace").strip().splitlines()
-        raise OverlayError(f"sourcing {setup} failed: {reason[-1] if reason else done.returncode}"
-                           "; rebuild it with `make setup`")
+        raise OverlayError(
+            f"sourcing {setup} failed: {reason[-1] if reason else done.returncode}"
+            "; rebuild it with `make setup`"
+        )
     pairs = (entry.partition("=") for entry in done.stdout.decode().split("\0") if entry)
     return {name: value for name, _, value in pairs}
 

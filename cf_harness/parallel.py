@@ -6,15 +6,16 @@ started with ``spawn`` so no simulator state is inherited. Results come back in 
 the runs were given, whatever order they finish in, so a table does not depend on ``N``;
 ``jobs=1`` runs them one after the other in this process, as before.
 """
+
 from __future__ import annotations
 
 import multiprocessing
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
-from typing import Any, Callable, Iterator, Sequence
+from typing import Any
 
 
-def run_all(function: Callable[..., Any], calls: Sequence[tuple], jobs: int = 1
-            ) -> Iterator[Any]:
+def run_all(function: Callable[..., Any], calls: Sequence[tuple], jobs: int = 1) -> Iterator[Any]:
     """``function(*call)`` for every call, yielded in the calls' order, ``jobs`` at a time.
 
     ``function`` must be importable by name (a module-level function) and its arguments

@@ -12,6 +12,7 @@
   which no training or validation episode drives. Nothing is selected or tuned on them;
   ``tests/test_protocol.py`` checks that no validation seed or setting is a test one.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -20,10 +21,12 @@ from typing import Any
 
 import numpy as np
 
+from cf_core.vehicle_types import PROTOCOL_HEADWAYS_S
+
 TEST_SEEDS = (0, 1, 2, 3, 4)
 VALIDATION_SEEDS = tuple(range(1001, 1065))  # the i-th validation case has seed 1001 + i
-TRAINING_SEED_BASE = 1_000_000   # training episode seeds are at or above this
-VALIDATION_STREAM = 20_231       # seed of the random stream that draws the validation cases
+TRAINING_SEED_BASE = 1_000_000  # training episode seeds are at or above this
+VALIDATION_STREAM = 20_231  # seed of the random stream that draws the validation cases
 
 # the stochastic traffic of the test suites' ring_ramps (the paper's setup otherwise)
 STOCHASTIC_RING_RAMPS = {"inflow_random": True, "human_speed_deviation": 0.1}
@@ -57,23 +60,47 @@ def _closed_loop(headway: float) -> tuple[Case, ...]:
 
 
 def _perturbation(headway: float) -> tuple[Case, ...]:
-    return (Case("platoon", {"target_headway": headway, "leader_profile": "bangbang",
-                             "leader_start_time": PLATOON_SETTLE_S,
-                             "steps": 3600 + round(PLATOON_SETTLE_S * 10)}),)
+    return (
+        Case(
+            "platoon",
+            {
+                "target_headway": headway,
+                "leader_profile": "bangbang",
+                "leader_start_time": PLATOON_SETTLE_S,
+                "steps": 3600 + round(PLATOON_SETTLE_S * 10),
+            },
+        ),
+    )
 
 
+_LONG, _SHORT = PROTOCOL_HEADWAYS_S
 TEST_SUITES: dict[str, Suite] = {
-    "closed_loop": Suite("ring_ramps closed loop, target headway 1.26 s (paper Table II, "
-                             "Figs. 3-5)", _closed_loop(1.26), 1.26),
-    "closed_loop_080": Suite("ring_ramps closed loop, target headway 0.8 s",
-                                 _closed_loop(0.8), 0.8),
-    "perturbation": Suite("bang-bang platoon, target headway 1.26 s (Table III, Fig. 6)",
-                              _perturbation(1.26), 1.26, platoon=True),
-    "perturbation_080": Suite("bang-bang platoon, target headway 0.8 s (Table IV)",
-                                  _perturbation(0.8), 0.8, platoon=True),
-    "ring_waves": Suite("ring stop-and-go benchmark with 1 and 4 controlled vehicles",
-                            (Case("ring", {"num_controlled": 1}, "1 AV"),
-                             Case("ring", {"num_controlled": 4}, "4 AVs")), 1.26, waves=True),
+    "closed_loop": Suite(
+        f"ring_ramps closed loop, target headway {_LONG:g} s (paper Table II, Figs. 3-5)",
+        _closed_loop(_LONG),
+        _LONG,
+    ),
+    "closed_loop_080": Suite(
+        f"ring_ramps closed loop, target headway {_SHORT:g} s", _closed_loop(_SHORT), _SHORT
+    ),
+    "perturbation": Suite(
+        f"bang-bang platoon, target headway {_LONG:g} s (Table III, Fig. 6)",
+        _perturbation(_LONG),
+        _LONG,
+        platoon=True,
+    ),
+    "perturbation_080": Suite(
+        f"bang-bang platoon, target headway {_SHORT:g} s (Table IV)",
+        _perturbation(_SHORT),
+        _SHORT,
+        platoon=True,
+    ),
+    "ring_waves": Suite(
+        "ring stop-and-go benchmark with 1 and 4 controlled vehicles",
+        (Case("ring", {"num_controlled": 1}, "1 AV"), Case("ring", {"num_controlled": 4}, "4 AVs")),
+        _LONG,
+        waves=True,
+    ),
 }
 
 
@@ -96,43 +123,58 @@ class TrainingDistribution:
 
     def sample(self, rng: np.random.Generator, seed: int) -> Case:
         """One episode's case, drawn with ``rng``, with SUMO seed ``seed``."""
-        common = {"target_headway": self.target_headway, "steps": self.steps, "seed": seed,
-                  "human_headway": round(float(rng.uniform(1.0, 2.0)), 3),
-                  "human_max_accel": round(float(rng.uniform(0.7, 1.5)), 3),
-                  "human_comfortable_decel": round(float(rng.uniform(1.0, 2.5)), 3),
-                  **self.extra}
+        common = {
+            "target_headway": self.target_headway,
+            "steps": self.steps,
+            "seed": seed,
+            "human_headway": round(float(rng.uniform(1.0, 2.0)), 3),
+            "human_max_accel": round(float(rng.uniform(0.7, 1.5)), 3),
+            "human_comfortable_decel": round(float(rng.uniform(1.0, 2.5)), 3),
+            **self.extra,
+        }
         if rng.random() < self.platoon_share:
             vehicles = self.fixed_vehicles or int(rng.integers(5, 11))
             speed = round(float(rng.uniform(10.0, 25.0)), 2)
             period = round(float(rng.uniform(5.0, 30.0)), 2)
             amplitude = round(float(rng.uniform(1.0, min(5.0, speed - 1.0))), 2)
-            values = {**common, "num_controlled": vehicles, "initial_speed": speed,
-                      "initial_gap": round(float(rng.uniform(10.0, 40.0)), 2),
-                      "leader_profile": "sine", "leader_period": period,
-                      "leader_amplitude": amplitude,
-                      "leader_start_time": round(float(rng.uniform(5.0, 30.0)), 2)}
+            values = {
+                **common,
+                "num_controlled": vehicles,
+                "initial_speed": speed,
+                "initial_gap": round(float(rng.uniform(10.0, 40.0)), 2),
+                "leader_profile": "sine",
+                "leader_period": period,
+                "leader_amplitude": amplitude,
+                "leader_start_time": round(float(rng.uniform(5.0, 30.0)), 2),
+            }
             return Case("platoon", values, "sine platoon")
         vehicles = self.fixed_vehicles or int(rng.integers(3, 8))
-        values = {**common, "num_controlled": vehicles,
-                  "inflow_vph": round(float(rng.uniform(60.0, 400.0)), 1),
-                  "inflow_random": True,
-                  "human_speed_deviation": round(float(rng.uniform(0.0, 0.2)), 3),
-                  "initial_gap": round(float(rng.uniform(5.0, 25.0)), 2),
-                  "initial_speed": round(float(rng.uniform(5.0, 15.0)), 2),
-                  "extra_humans": int(rng.integers(0, 6))}
+        values = {
+            **common,
+            "num_controlled": vehicles,
+            "inflow_vph": round(float(rng.uniform(60.0, 400.0)), 1),
+            "inflow_random": True,
+            "human_speed_deviation": round(float(rng.uniform(0.0, 0.2)), 3),
+            "initial_gap": round(float(rng.uniform(5.0, 25.0)), 2),
+            "initial_speed": round(float(rng.uniform(5.0, 15.0)), 2),
+            "extra_humans": int(rng.integers(0, 6)),
+        }
         return Case("ring_ramps", values, "ring_ramps")
 
     def training_case(self, run_seed: int, episode: int, rng: np.random.Generator) -> Case:
         """The case of training episode ``episode`` of the run seeded ``run_seed``."""
         return self.sample(rng, TRAINING_SEED_BASE + run_seed * 100_003 + episode)
 
-    def validation_cases(self, road: int = 2, platoons: int = 2,
-                         steps: int = 1800) -> tuple[Case, ...]:
+    def validation_cases(
+        self, road: int = 2, platoons: int = 2, steps: int = 1800
+    ) -> tuple[Case, ...]:
         """The fixed validation set: ``road`` ring_ramps and ``platoons`` sine platoon
         episodes, each ``steps`` long, drawn from a stream of their own."""
         if road + platoons > len(VALIDATION_SEEDS):
-            raise ValueError(f"the validation set has at most {len(VALIDATION_SEEDS)} cases, "
-                             f"not {road + platoons}")
+            raise ValueError(
+                f"the validation set has at most {len(VALIDATION_SEEDS)} cases, "
+                f"not {road + platoons}"
+            )
         rng = np.random.default_rng(VALIDATION_STREAM)
         road_only = dataclasses.replace(self, platoon_share=0.0, steps=steps)
         platoon_only = dataclasses.replace(self, platoon_share=1.0, steps=steps)

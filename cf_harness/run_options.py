@@ -1,4 +1,5 @@
 """Parsing of run options shared by the scripts: ``-p name:=value`` and params YAML files."""
+
 from __future__ import annotations
 
 import argparse
@@ -65,11 +66,14 @@ def load_params_file(path: str | Path) -> dict[str, Any]:
     if not isinstance(document, dict):
         raise ParameterError(f"params file {path} must hold a mapping of names to values")
     values: dict[str, Any] = {}
-    is_ros = any(isinstance(node, dict) and ROS_PARAMETERS_KEY in node
-                 for node in document.values())
-    ros_sections = [node[ROS_PARAMETERS_KEY] for name, node in document.items()
-                    if name == SHARED_SECTION and isinstance(node, dict)
-                    and ROS_PARAMETERS_KEY in node]
+    is_ros = any(
+        isinstance(node, dict) and ROS_PARAMETERS_KEY in node for node in document.values()
+    )
+    ros_sections = [
+        node[ROS_PARAMETERS_KEY]
+        for name, node in document.items()
+        if name == SHARED_SECTION and isinstance(node, dict) and ROS_PARAMETERS_KEY in node
+    ]
     if is_ros:
         for section in ros_sections:
             if not isinstance(section, dict):

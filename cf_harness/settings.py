@@ -7,17 +7,23 @@ traffic (``ScenarioParameters`` of that scenario), the controllers' target and s
 (``model.name``) are not settings of the run; ``cf_harness.experiment.split_values`` takes
 them apart first.
 """
+
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any
 
 from cf_core.control_settings import ControlSettings
 from cf_core.parameters import ParameterError, as_dict, from_values, specs
 from sumo_bridge.runtime import RuntimeSettings
 from sumo_bridge.scenarios import SCENARIOS, scenario_parameters
-from sumo_bridge.scenarios.common import (BuiltScenario, ScenarioParameters, check_settings,
-                                          hardest_leader_braking)
+from sumo_bridge.scenarios.common import (
+    BuiltScenario,
+    ScenarioParameters,
+    check_settings,
+    hardest_leader_braking,
+)
 
 
 @dataclass(frozen=True)
@@ -38,8 +44,11 @@ def setting_groups(scenario_name: str) -> dict[str, type]:
     """Group name -> the dataclass declaring that group's settings for ``scenario_name``."""
     if scenario_name not in SCENARIOS:
         scenario_parameters(scenario_name)  # the one-line "unknown scenario" error
-    return {"scenario": SCENARIOS[scenario_name][0], "control": ControlSettings,
-            "runtime": RuntimeSettings}
+    return {
+        "scenario": SCENARIOS[scenario_name][0],
+        "control": ControlSettings,
+        "runtime": RuntimeSettings,
+    }
 
 
 def run_settings(scenario_name: str, values: Mapping[str, Any] | None = None) -> RunSettings:
@@ -49,8 +58,7 @@ def run_settings(scenario_name: str, values: Mapping[str, Any] | None = None) ->
     split: dict[str, dict[str, Any]] = {group: {} for group in groups}
     for name, value in (values or {}).items():
         if name not in owner:
-            raise ParameterError(
-                f"unknown parameter '{name}' (known: {', '.join(sorted(owner))})")
+            raise ParameterError(f"unknown parameter '{name}' (known: {', '.join(sorted(owner))})")
         split[owner[name]][name] = value
     scenario = scenario_parameters(scenario_name, split["scenario"])
     control = from_values(ControlSettings, split["control"])
@@ -65,6 +73,8 @@ def shield_assumption_warning(built: BuiltScenario, control: ControlSettings) ->
     hardest = hardest_leader_braking(built)
     if not control.safety_shield or hardest <= control.leader_max_decel:
         return None
-    return (f"safety shield: a leader in {built.name} can brake at {hardest:g} m/s^2, harder "
-            f"than the shield assumes (leader_max_decel {control.leader_max_decel:g} m/s^2); "
-            f"its no-collision guarantee does not hold")
+    return (
+        f"safety shield: a leader in {built.name} can brake at {hardest:g} m/s^2, harder "
+        f"than the shield assumes (leader_max_decel {control.leader_max_decel:g} m/s^2); "
+        f"its no-collision guarantee does not hold"
+    )

@@ -1,30 +1,46 @@
 """What the protocol's tuning and training leave for the evaluation to read.
 
-- The tuned CFM baseline: ``scripts/tune_cfm.py`` writes the linear CFM's gains chosen on
-  the validation set to ``policies/tuned/cfm_h<T>.json``; the test suites drive it as the
-  row ``cfm (tuned)``.
+- The tuned classical baselines: ``scripts/tune.py`` writes a model's parameters chosen on
+  the validation set to ``policies/tuned/[<recipe>/]<model>_h<T>.json``; the test suites
+  drive it as the row ``<model> (tuned)``.
 - One checkpoint per training seed: ``policies/checkpoints/seeds/<agent>_h<T>_s<k>.pt``
   (``scripts/train_protocol.py``); the test tables show their mean and spread.
 """
+
 from __future__ import annotations
 
 import json
 from pathlib import Path
 
+from cf_harness.recipes import PAPER_RECIPE, run_recipe, validation_recipe
+from policies.learning.agents import AGENTS
 from policies.models.rl import CHECKPOINT_DIR, default_checkpoint_path
 
-TUNED_CFM = "cfm (tuned)"
 TUNED_DIR = CHECKPOINT_DIR.parent / "tuned"
 SEED_DIR = CHECKPOINT_DIR / "seeds"
+TUNED = "(tuned)"
 
 
-def tuned_cfm_path(headway: float) -> Path:
-    return TUNED_DIR / f"cfm_h{headway:.2f}.json"
+def tuned_label(model: str) -> str:
+    """A tuned classical model's row label: 'cfm (tuned)'."""
+    return f"{model} {TUNED}"
 
 
-def tuned_cfm_values(headway: float) -> dict | None:
-    """The tuned CFM's parameters for ``headway`` (None: not tuned yet)."""
-    path = tuned_cfm_path(headway)
+TUNED_CFM = tuned_label("cfm")
+
+
+def tuned_path(model: str, headway: float, recipe: str = PAPER_RECIPE) -> Path:
+    """Where ``scripts/tune.py`` writes a model's parameters tuned for ``headway`` by
+    ``recipe``'s rule: ``policies/tuned/`` for the paper recipe, ``tuned/<recipe>/``
+    otherwise (a recipe that only trains differently reads its validation recipe's)."""
+    recipe = validation_recipe(recipe)
+    folder = TUNED_DIR if recipe == PAPER_RECIPE else TUNED_DIR / recipe
+    return folder / f"{model}_h{headway:.2f}.json"
+
+
+def tuned_values(model: str, headway: float, recipe: str = PAPER_RECIPE) -> dict | None:
+    """The tuned model's parameters for ``headway`` (None: not tuned yet)."""
+    path = tuned_path(model, headway, recipe)
     if not path.exists():
         return None
     return json.loads(path.read_text())["parameters"]
@@ -40,7 +56,12 @@ def earlier_default(agent: str, headway: float) -> Path | None:
     return None if training.get("protocol") else path
 
 
-PAPER_RECIPE = "paper"  # scripts/train_protocol.py's recipes: paper, learnable
+def recipe_label(agent: str, recipe: str = PAPER_RECIPE) -> str:
+    """A learned agent's row label under ``recipe``: 'bcm_dlrl (learnable)' (the paper
+    recipe's rows carry the agent's name alone; a run another recipe shares is labelled
+    with that one's name, ``cf_harness.recipes.run_recipe``)."""
+    recipe = run_recipe(recipe, AGENTS[agent]) if agent in AGENTS else recipe
+    return agent if recipe == PAPER_RECIPE else f"{agent} ({recipe})"
 
 
 def seed_dir(recipe: str = PAPER_RECIPE) -> Path:
@@ -50,14 +71,16 @@ def seed_dir(recipe: str = PAPER_RECIPE) -> Path:
 
 
 def seed_checkpoint(agent: str, headway: float, seed: int, recipe: str = PAPER_RECIPE) -> Path:
-    return seed_dir(recipe) / f"{agent}_h{headway:.2f}_s{seed}.pt"
+    """Where training seed ``seed`` of ``agent`` under ``recipe`` is stored (a run another
+    recipe shares, ``cf_harness.recipes.run_recipe``, under that one's folder)."""
+    return seed_dir(run_recipe(recipe, AGENTS[agent])) / f"{agent}_h{headway:.2f}_s{seed}.pt"
 
 
-def seed_checkpoints(agent: str, headway: float,
-                     recipe: str = PAPER_RECIPE) -> dict[int, Path]:
+def seed_checkpoints(agent: str, headway: float, recipe: str = PAPER_RECIPE) -> dict[int, Path]:
     """Training seed -> its checkpoint, for every seed trained for ``headway``."""
     out = {}
-    for path in seed_dir(recipe).glob(f"{agent}_h{headway:.2f}_s*.pt"):
+    folder = seed_dir(run_recipe(recipe, AGENTS[agent]))
+    for path in folder.glob(f"{agent}_h{headway:.2f}_s*.pt"):
         seed = path.stem.rsplit("_s", 1)[1]
         if seed.isdigit():
             out[int(seed)] = path

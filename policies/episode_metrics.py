@@ -3,16 +3,19 @@
 Used identically by the direct runner and the recorder node, so both paths produce the
 same figures from the same states and applied accelerations.
 """
+
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
-from typing import Iterable, Mapping
+from typing import Any
 
 import numpy as np
 
-from policies import metrics
 from cf_core.vehicle_state import VehicleState
+from policies import metrics
+from policies.figures import PooledFigures
 
 
 @dataclass
@@ -33,7 +36,7 @@ def _mean(values: list[float]) -> float | None:
     return float(np.mean(values)) if values else None
 
 
-def _figures(series: Iterable[VehicleSeries]) -> dict[str, float | int | None]:
+def _figures(series: Iterable[VehicleSeries]) -> PooledFigures:
     """Pooled figures over one or several vehicles' samples."""
     pooled = list(series)
     steps = sum(s.steps for s in pooled)
@@ -58,8 +61,13 @@ class EpisodeMetrics:
     finite); ``unsafe_ttc_share`` and ``safety_mean`` are over all of its steps.
     """
 
-    def __init__(self, dt: float, controllable_ids: Iterable[str],
-                 platoon_order: Iterable[str] | None = None, warmup_steps: int = 0) -> None:
+    def __init__(
+        self,
+        dt: float,
+        controllable_ids: Iterable[str],
+        platoon_order: Iterable[str] | None = None,
+        warmup_steps: int = 0,
+    ) -> None:
         self.dt = dt
         self.controllable_ids = tuple(controllable_ids)
         self.platoon_order = tuple(platoon_order) if platoon_order else ()
@@ -67,8 +75,9 @@ class EpisodeMetrics:
         self.series: dict[str, VehicleSeries] = {v: VehicleSeries() for v in self.controllable_ids}
         self.platoon_speeds: dict[str, list[float]] = {v: [] for v in self.platoon_order}
 
-    def add_step(self, step: int, states: Mapping[str, VehicleState],
-                 applied: Mapping[str, float]) -> None:
+    def add_step(
+        self, step: int, states: Mapping[str, VehicleState], applied: Mapping[str, float]
+    ) -> None:
         """Record step ``step``: states at the step, accelerations applied over it."""
         for vehicle_id, series in self.series.items():
             state = states.get(vehicle_id)
@@ -77,10 +86,8 @@ class EpisodeMetrics:
             series.steps += 1
             series.speeds.append(state.speed)
             if state.has_leader:
-                ttc = metrics.time_to_collision(state.leader_gap, state.speed,
-                                                state.leader_speed)
-                headway = metrics.time_headway(state.leader_gap, state.leader_length,
-                                               state.speed)
+                ttc = metrics.time_to_collision(state.leader_gap, state.speed, state.leader_speed)
+                headway = metrics.time_headway(state.leader_gap, state.leader_length, state.speed)
                 if headway is not None:
                     series.headways.append(headway)
             else:
@@ -94,7 +101,8 @@ class EpisodeMetrics:
             if accel is not None:
                 if series.previous_applied is not None:
                     series.abs_jerks.append(
-                        abs(metrics.jerk(accel, series.previous_applied, self.dt)))
+                        abs(metrics.jerk(accel, series.previous_applied, self.dt))
+                    )
                 series.previous_applied = accel
         if step >= self.warmup_steps:
             for vehicle_id, speeds in self.platoon_speeds.items():
@@ -102,13 +110,14 @@ class EpisodeMetrics:
                 if state is not None:
                     speeds.append(state.speed)
 
-    def summary(self) -> dict:
+    def summary(self) -> dict[str, Any]:
         """``controlled`` (pooled), ``vehicles`` (per id) and, for a platoon, string stability."""
-        out: dict = {
+        out: dict[str, Any] = {
             "controlled": _figures(self.series.values()),
             "vehicles": {v: _figures([s]) for v, s in self.series.items()},
         }
         if self.platoon_order:
             out["string_stability"] = metrics.string_stability(
-                [self.platoon_speeds[v] for v in self.platoon_order])
+                [self.platoon_speeds[v] for v in self.platoon_order]
+            )
         return out

@@ -3,20 +3,26 @@
 One definition of each: the recorder node, the direct runner, the evaluation and the
 reward all call these.
 """
+
 from __future__ import annotations
 
 import math
-from typing import Sequence
+import sys
+from collections.abc import Sequence
+from typing import overload
 
 import numpy as np
+import numpy.typing as npt
 
-TTC_SAFETY_THRESHOLD_S = 4.0   # eq. 13: TTC at or below this is penalised
-HEADWAY_MIN_SPEED = 1.0        # headway is defined only from this speed (m/s)
-PAPER_LOGNORMAL_MU = 0.4226    # eq. 14, mode about 1.26 s
+from cf_core.vehicle_types import HUMAN_TIME_HEADWAY_S
+
+TTC_SAFETY_THRESHOLD_S = 4.0  # eq. 13: TTC at or below this is penalised
+HEADWAY_MIN_SPEED = 1.0  # headway is defined only from this speed (m/s)
+PAPER_LOGNORMAL_MU = 0.4226  # eq. 14, mode about 1.26 s
 PAPER_LOGNORMAL_SIGMA = 0.4365
-PAPER_TARGET_HEADWAY_S = 1.26
-JERK_COMFORT_SCALE = 3600.0    # eq. 15
-CLOSING_SPEED_EPSILON = 1e-6   # m/s; below, equal speeds up to rounding are not "closing"
+PAPER_TARGET_HEADWAY_S = HUMAN_TIME_HEADWAY_S
+JERK_COMFORT_SCALE = 3600.0  # eq. 15
+CLOSING_SPEED_EPSILON = 1e-6  # m/s; below, equal speeds up to rounding are not "closing"
 
 
 def time_to_collision(gap: float, speed: float, leader_speed: float) -> float:
@@ -38,15 +44,26 @@ def time_headway(gap: float, leader_length: float, speed: float) -> float | None
     return (gap + leader_length) / speed
 
 
-def jerk(accel: float, previous_accel: float, dt: float) -> float:
+@overload
+def jerk(accel: float, previous_accel: float, dt: float) -> float: ...
+@overload
+def jerk(
+    accel: npt.NDArray[np.float64], previous_accel: npt.NDArray[np.float64], dt: float
+) -> npt.NDArray[np.float64]: ...
+def jerk(
+    accel: float | npt.NDArray[np.float64],
+    previous_accel: float | npt.NDArray[np.float64],
+    dt: float,
+) -> float | npt.NDArray[np.float64]:
     """(a_t - a_{t-1}) / dt (eq. 6)."""
     return (accel - previous_accel) / dt
 
 
 def safety_term(ttc: float) -> float:
-    """f_safety = ln(TTC / 4) for 0 < TTC <= 4, else 0 (eq. 13)."""
+    """f_safety = ln(TTC / 4) for 0 < TTC <= 4, else 0 (eq. 13). A TTC so small that TTC / 4
+    underflows to 0 (a subnormal gap) takes the logarithm of the smallest normal float."""
     if 0.0 < ttc <= TTC_SAFETY_THRESHOLD_S:
-        return math.log(ttc / TTC_SAFETY_THRESHOLD_S)
+        return math.log(max(ttc / TTC_SAFETY_THRESHOLD_S, sys.float_info.min))
     return 0.0
 
 
@@ -55,25 +72,34 @@ def lognormal_mu(target_headway: float) -> float:
     return PAPER_LOGNORMAL_MU + math.log(target_headway / PAPER_TARGET_HEADWAY_S)
 
 
-def efficiency_mode(target_headway: float = PAPER_TARGET_HEADWAY_S,
-                    sigma: float = PAPER_LOGNORMAL_SIGMA) -> float:
+def efficiency_mode(
+    target_headway: float = PAPER_TARGET_HEADWAY_S, sigma: float = PAPER_LOGNORMAL_SIGMA
+) -> float:
     """Where eq. 14's log-normal peaks: exp(mu - sigma^2) (1.261 s at the paper's mu)."""
-    return math.exp(lognormal_mu(target_headway) - sigma ** 2)
+    return math.exp(lognormal_mu(target_headway) - sigma**2)
 
 
-def efficiency_term(headway: float | None, target_headway: float = PAPER_TARGET_HEADWAY_S,
-                    sigma: float = PAPER_LOGNORMAL_SIGMA) -> float:
+def efficiency_term(
+    headway: float | None,
+    target_headway: float = PAPER_TARGET_HEADWAY_S,
+    sigma: float = PAPER_LOGNORMAL_SIGMA,
+) -> float:
     """f_eff = log-normal pdf of the headway (eq. 14); 0 where the headway is undefined."""
     if headway is None or headway <= 0.0:
         return 0.0
     mu = lognormal_mu(target_headway)
-    return math.exp(-(math.log(headway) - mu) ** 2 / (2.0 * sigma ** 2)) / (
-        math.sqrt(2.0 * math.pi) * headway * sigma)
+    return math.exp(-((math.log(headway) - mu) ** 2) / (2.0 * sigma**2)) / (
+        math.sqrt(2.0 * math.pi) * headway * sigma
+    )
 
 
-def comfort_term(jerk_value: float) -> float:
+@overload
+def comfort_term(jerk_value: float) -> float: ...
+@overload
+def comfort_term(jerk_value: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]: ...
+def comfort_term(jerk_value: float | npt.NDArray[np.float64]) -> float | npt.NDArray[np.float64]:
     """f_comfort = -jerk^2 / 3600 (eq. 15)."""
-    return -jerk_value ** 2 / JERK_COMFORT_SCALE
+    return -(jerk_value**2) / JERK_COMFORT_SCALE
 
 
 def perturbation_amplitude(speeds: Sequence[float]) -> float:
@@ -84,7 +110,9 @@ def perturbation_amplitude(speeds: Sequence[float]) -> float:
     return float(np.linalg.norm(values - values.mean()))
 
 
-def string_stability(platoon_speeds: Sequence[Sequence[float]]) -> dict[str, float | list]:
+def string_stability(
+    platoon_speeds: Sequence[Sequence[float]],
+) -> dict[str, float | list[float] | None]:
     """Amplification of the speed perturbation along a platoon (leader first).
 
     ``amplification[i]`` = ||v_i - mean||_2 / ||v_leader - mean||_2; ``head_to_tail`` is the
@@ -94,8 +122,13 @@ def string_stability(platoon_speeds: Sequence[Sequence[float]]) -> dict[str, flo
     amplitudes = [perturbation_amplitude(s) for s in platoon_speeds]
     if len(amplitudes) < 2 or amplitudes[0] <= 0.0:
         return {"head_to_tail": None, "worst_pairwise": None, "amplification": []}
-    ratios = [amplitudes[i] / amplitudes[i - 1] if amplitudes[i - 1] > 0.0 else math.inf
-              for i in range(1, len(amplitudes))]
+    ratios = [
+        amplitudes[i] / amplitudes[i - 1] if amplitudes[i - 1] > 0.0 else math.inf
+        for i in range(1, len(amplitudes))
+    ]
     amplification = [a / amplitudes[0] for a in amplitudes[1:]]
-    return {"head_to_tail": amplification[-1], "worst_pairwise": max(ratios),
-            "amplification": amplification}
+    return {
+        "head_to_tail": amplification[-1],
+        "worst_pairwise": max(ratios),
+        "amplification": amplification,
+    }

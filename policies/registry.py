@@ -1,18 +1,25 @@
 """Name -> model registry: what the ``--controller`` option and the node's ``model`` select."""
+
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Any, Callable, Mapping
+from typing import Any
 
+from cf_core.parameters import ParameterError, coerce, from_values, specs
+from cf_core.vehicle_state import VehicleState
 from policies.models.gipps import GippsParameters, gipps_accel
 from policies.models.idm import IDMParameters, idm_accel
 from policies.models.linear import LinearParameters, bcm_accel, cfm_accel
-from policies.models.rl import (RLParameters, centralized_accels, decentralized_accel,
-                                group_members, resolve_policy)
+from policies.models.rl import (
+    RLParameters,
+    centralized_accels,
+    decentralized_accel,
+    group_members,
+    resolve_policy,
+)
 from policies.observation import Observation
-from cf_core.parameters import ParameterError, coerce, from_values, specs
-from cf_core.vehicle_state import VehicleState
 
 SUMO_MODEL = "sumo"
 # the paper's classical car-following models (the learned ones: policies.models.rl.LEARNED_MODELS)
@@ -27,27 +34,51 @@ class ModelSpec:
     description: str
     parameters: type | None
     accel: Callable[[Observation, Any], float] | None
-    learned: bool = False   # a trained policy, loaded from a checkpoint
+    learned: bool = False  # a trained policy, loaded from a checkpoint
 
 
 MODELS: dict[str, ModelSpec] = {
     "idm": ModelSpec("idm", "Intelligent Driver Model (eqs. 8-9)", IDMParameters, idm_accel),
     "gipps": ModelSpec("gipps", "Gipps safe-speed model (eq. 7)", GippsParameters, gipps_accel),
-    "bcm": ModelSpec("bcm", "Bilateral Control Model (eq. 10; eq. 11 without follower)",
-                     LinearParameters, bcm_accel),
-    "cfm": ModelSpec("cfm", "linear unilateral car-following model (eq. 11)",
-                     LinearParameters, cfm_accel),
-    SUMO_MODEL: ModelSpec(SUMO_MODEL, "no external command: SUMO's own model drives",
-                          None, None),
-    "cfm_clrl": ModelSpec("cfm_clrl", "unilateral deep-RL, centralized training (eq. 16)",
-                          RLParameters, None, learned=True),
-    "bcm_clrl": ModelSpec("bcm_clrl", "bilateral deep-RL, centralized training (eq. 17)",
-                          RLParameters, None, learned=True),
-    "bcm_dlrl": ModelSpec("bcm_dlrl", "bilateral deep-RL, decentralized shared policy "
-                          "(eq. 17; the paper's method)", RLParameters, None, learned=True),
-    "cfm_dlrl": ModelSpec("cfm_dlrl", "unilateral deep-RL, decentralized shared policy "
-                          "(eq. 16; bcm_dlrl's ablation without the follower)", RLParameters,
-                          None, learned=True),
+    "bcm": ModelSpec(
+        "bcm",
+        "Bilateral Control Model (eq. 10; eq. 11 without follower)",
+        LinearParameters,
+        bcm_accel,
+    ),
+    "cfm": ModelSpec(
+        "cfm", "linear unilateral car-following model (eq. 11)", LinearParameters, cfm_accel
+    ),
+    SUMO_MODEL: ModelSpec(SUMO_MODEL, "no external command: SUMO's own model drives", None, None),
+    "cfm_clrl": ModelSpec(
+        "cfm_clrl",
+        "unilateral deep-RL, centralized training (eq. 16)",
+        RLParameters,
+        None,
+        learned=True,
+    ),
+    "bcm_clrl": ModelSpec(
+        "bcm_clrl",
+        "bilateral deep-RL, centralized training (eq. 17)",
+        RLParameters,
+        None,
+        learned=True,
+    ),
+    "bcm_dlrl": ModelSpec(
+        "bcm_dlrl",
+        "bilateral deep-RL, decentralized shared policy (eq. 17; the paper's method)",
+        RLParameters,
+        None,
+        learned=True,
+    ),
+    "cfm_dlrl": ModelSpec(
+        "cfm_dlrl",
+        "unilateral deep-RL, decentralized shared policy "
+        "(eq. 16; bcm_dlrl's ablation without the follower)",
+        RLParameters,
+        None,
+        learned=True,
+    ),
 }
 
 
@@ -68,8 +99,9 @@ def model_parameter(model: str, name: str, value: Any) -> Any:
         raise ParameterError(f"model '{model}' has no parameters (got '{model}.{name}')")
     declared = specs(spec.parameters)
     if name not in declared:
-        raise ParameterError(f"unknown parameter '{name}' of model '{model}' "
-                             f"(known: {', '.join(sorted(declared))})")
+        raise ParameterError(
+            f"unknown parameter '{name}' of model '{model}' (known: {', '.join(sorted(declared))})"
+        )
     kind, _, parameter_spec = declared[name]
     return coerce(f"{model}.{name}", value, kind, parameter_spec)
 
@@ -106,14 +138,16 @@ class Controller:
             raise RuntimeError("the sumo model sends no commands")
         return self.spec.accel(obs, self.parameters)
 
-    def command_group(self, members: list[str], states: Mapping[str, VehicleState],
-                      dt: float) -> dict[str, float]:
+    def command_group(
+        self, members: list[str], states: Mapping[str, VehicleState], dt: float
+    ) -> dict[str, float]:
         """Accelerations of a centralized policy's vehicles from all their states."""
         return centralized_accels(self.policy, members, states, dt)
 
 
-def compute_commands(controllers: Mapping[str, Controller], states: Mapping[str, VehicleState],
-                     dt: float) -> dict[str, float]:
+def compute_commands(
+    controllers: Mapping[str, Controller], states: Mapping[str, VehicleState], dt: float
+) -> dict[str, float]:
     """Every externally driven vehicle's command from the states of this step.
 
     A centralized policy answers for each index block of vehicles (``group_members``) at
@@ -126,11 +160,11 @@ def compute_commands(controllers: Mapping[str, Controller], states: Mapping[str,
         if controller.joint:
             members = group_members(vehicle_id, controller.policy.agents, len(controllers))
             accels = controller.command_group(members, states, dt)
-            commands.update({v: a for v, a in accels.items()
-                             if controllers.get(v) is controller})
+            commands.update({v: a for v, a in accels.items() if controllers.get(v) is controller})
         else:
             commands[vehicle_id] = controller.command(
-                Observation.from_state(states[vehicle_id], dt))
+                Observation.from_state(states[vehicle_id], dt)
+            )
     return commands
 
 
@@ -139,8 +173,9 @@ def rl_controller(name: str, policy: Any) -> Controller:
     return Controller(get_model(name), RLParameters(), policy)
 
 
-def make_controller(name: str, values: Mapping[str, Any] | None = None,
-                    target_headway: float | None = None) -> Controller:
+def make_controller(
+    name: str, values: Mapping[str, Any] | None = None, target_headway: float | None = None
+) -> Controller:
     """Bind model ``name`` to its defaults, the scenario's target headway, then ``values``."""
     spec = get_model(name)
     values = dict(values or {})

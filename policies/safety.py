@@ -19,6 +19,7 @@ simulated vehicles' physical emergency deceleration, so the guarantee covers eve
 SUMO produces; a run whose leader can brake harder says so with a warning
 (``cf_harness.settings.shield_assumption_warning``).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -36,17 +37,20 @@ class ShieldParameters:
 
     emergency_decel: float = 6.0  # what this vehicle can brake (m/s^2)
     leader_decel: float = PHYSICAL_EMERGENCY_DECEL  # the hardest braking assumed of the leader
-                                                    # (m/s^2)
-    margin: float = 2.0           # standstill gap kept (m)
-    accel_min: float = -3.0       # the actuator's normal braking limit: what an unshielded
-                                  # command is clipped to
+    # (m/s^2)
+    margin: float = 2.0  # standstill gap kept (m)
+    accel_min: float = -3.0  # the actuator's normal braking limit: what an unshielded
+    # command is clipped to
 
 
 def shield_parameters(control: ControlSettings, accel_min: float) -> ShieldParameters:
     """The shield's assumptions for the controlled vehicles of a run (``accel_min``: the
     scenario's actuator limit)."""
-    return ShieldParameters(emergency_decel=control.emergency_decel,
-                            leader_decel=control.leader_max_decel, accel_min=accel_min)
+    return ShieldParameters(
+        emergency_decel=control.emergency_decel,
+        leader_decel=control.leader_max_decel,
+        accel_min=accel_min,
+    )
 
 
 def stopping_slack(obs: Observation, accel: float, p: ShieldParameters) -> float:
@@ -57,8 +61,8 @@ def stopping_slack(obs: Observation, accel: float, p: ShieldParameters) -> float
         travel = v * v / (2.0 * -accel) if accel < 0.0 else 0.0
     else:
         travel = 0.5 * (v + v_next) * dt
-    leader_stop = obs.leader_speed ** 2 / (2.0 * p.leader_decel)
-    own_stop = v_next ** 2 / (2.0 * p.emergency_decel)
+    leader_stop = obs.leader_speed**2 / (2.0 * p.leader_decel)
+    own_stop = v_next**2 / (2.0 * p.emergency_decel)
     return obs.leader_gap + leader_stop - travel - own_stop - p.margin
 
 

@@ -14,10 +14,12 @@ Each is the median over the operating points, with the median absolute value bes
 A controller is a function from an ``Observation`` (or, for a centralized policy, a list
 of them, one per group member) to commands.
 """
+
 from __future__ import annotations
 
 import dataclasses
-from typing import Callable, Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -35,37 +37,58 @@ def operating_points(target_headway: float, dt: float = 0.1) -> list[Observation
     points = []
     for speed in SPEEDS:
         gap = speed * target_headway - VEHICLE_LENGTH
-        points.append(Observation(speed=speed, leader_gap=gap, leader_relative_speed=0.0,
-                                  follower_gap=gap, follower_relative_speed=0.0,
-                                  target_speed=TARGET_SPEED, previous_accel=0.0, dt=dt,
-                                  leader_length=VEHICLE_LENGTH))
+        points.append(
+            Observation(
+                speed=speed,
+                leader_gap=gap,
+                leader_relative_speed=0.0,
+                follower_gap=gap,
+                follower_relative_speed=0.0,
+                target_speed=TARGET_SPEED,
+                previous_accel=0.0,
+                dt=dt,
+                leader_length=VEHICLE_LENGTH,
+            )
+        )
     return points
 
 
-def follower_sensitivity(command: Callable[[Observation], float],
-                         points: Sequence[Observation]) -> dict[str, float]:
+def follower_sensitivity(
+    command: Callable[[Observation], float], points: Sequence[Observation]
+) -> dict[str, float]:
     """The median (and median absolute) ``gap_effect`` and ``closing_effect`` of
     ``command`` over ``points``."""
-    def changed(point: Observation, **fields: float) -> float:
+
+    def changed(point: Observation, **fields: Any) -> float:
         return command(dataclasses.replace(point, **fields))
-    gap = [changed(p, follower_gap=FAR_FOLLOWER_M) - changed(p, follower_gap=NEAR_FOLLOWER_M)
-           for p in points]
-    closing = [changed(p, follower_relative_speed=-CLOSING_SPEED)
-               - changed(p, follower_relative_speed=CLOSING_SPEED) for p in points]
-    return {"gap_effect": float(np.median(gap)),
-            "gap_effect_abs": float(np.median(np.abs(gap))),
-            "closing_effect": float(np.median(closing)),
-            "closing_effect_abs": float(np.median(np.abs(closing)))}
+
+    gap = [
+        changed(p, follower_gap=FAR_FOLLOWER_M) - changed(p, follower_gap=NEAR_FOLLOWER_M)
+        for p in points
+    ]
+    closing = [
+        changed(p, follower_relative_speed=-CLOSING_SPEED)
+        - changed(p, follower_relative_speed=CLOSING_SPEED)
+        for p in points
+    ]
+    return {
+        "gap_effect": float(np.median(gap)),
+        "gap_effect_abs": float(np.median(np.abs(gap))),
+        "closing_effect": float(np.median(closing)),
+        "closing_effect_abs": float(np.median(np.abs(closing))),
+    }
 
 
-def member_command(joint: Callable[[list[Observation]], Sequence[float]], members: int,
-                   member: int) -> Callable[[Observation], float]:
+def member_command(
+    joint: Callable[[list[Observation]], Sequence[float]], members: int, member: int
+) -> Callable[[Observation], float]:
     """A centralized controller seen from one group member: every member at the same
     operating point, only ``member``'s own observation changed, its own command read."""
+
     def command(obs: Observation) -> float:
-        steady = dataclasses.replace(obs, follower_gap=obs.leader_gap,
-                                     follower_relative_speed=0.0)
+        steady = dataclasses.replace(obs, follower_gap=obs.leader_gap, follower_relative_speed=0.0)
         group = [steady] * members
         group[member] = obs
         return float(joint(group)[member])
+
     return command

@@ -1,11 +1,12 @@
 """Scheduled controller changes: ``T:MODEL`` or ``T:VEHICLE=MODEL`` at simulation time T."""
+
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
 
-from policies.registry import get_model
 from cf_core.parameters import ParameterError
+from policies.registry import get_model
 
 
 @dataclass(frozen=True)

@@ -3,17 +3,18 @@
 The direct runner fills one as it goes; ``scripts/plot.py`` fills one from a bag's
 ``/traffic/snapshot`` messages. Stored as a compressed ``.npz`` of named arrays.
 """
+
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable, Mapping
 
 import numpy as np
 
-from policies import metrics
 from cf_core.vehicle_state import VehicleState
+from policies import metrics
 
 FIELDS = ("position", "speed", "applied_accel", "headway", "ttc")
 
@@ -49,13 +50,22 @@ class Trajectory:
                     continue
                 leader = states.get(state.leader_id)
                 if state.leader_id in placed and leader is not None:
-                    placed[vehicle_id] = (placed[state.leader_id] + leader.position
-                                          - state.leader_length - state.leader_gap
-                                          - state.position)
+                    placed[vehicle_id] = (
+                        placed[state.leader_id]
+                        + leader.position
+                        - state.leader_length
+                        - state.leader_gap
+                        - state.position
+                    )
         self.start_offsets = {v: placed.get(v, 0.0) for v in self.vehicles}
 
-    def add(self, step: int, states: Mapping[str, VehicleState], applied: Mapping[str, float],
-            controllers: Mapping[str, str] | None = None) -> None:
+    def add(
+        self,
+        step: int,
+        states: Mapping[str, VehicleState],
+        applied: Mapping[str, float],
+        controllers: Mapping[str, str] | None = None,
+    ) -> None:
         """Record one step (states at the step, accelerations applied over it).
 
         An empty ``vehicles`` means every vehicle present at the first recorded step.
@@ -65,7 +75,7 @@ class Trajectory:
         if not self.steps:
             self._place(states)
         self.steps.append(step)
-        values = {f: [] for f in FIELDS}
+        values: dict[str, list[float]] = {f: [] for f in FIELDS}
         for vehicle_id in self.vehicles:
             state = states.get(vehicle_id)
             if state is None:
@@ -88,8 +98,7 @@ class Trajectory:
             self.controller.setdefault(vehicle_id, []).append(name)
 
     def array(self, name: str) -> np.ndarray:
-        return np.asarray(self.rows[name], dtype=float).reshape(len(self.steps),
-                                                                len(self.vehicles))
+        return np.asarray(self.rows[name], dtype=float).reshape(len(self.steps), len(self.vehicles))
 
     @property
     def time_s(self) -> np.ndarray:
@@ -98,13 +107,18 @@ class Trajectory:
     def save(self, path: str | Path) -> Path:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        np.savez_compressed(path, vehicles=np.asarray(self.vehicles), dt=self.dt,
-                            steps=np.asarray(self.steps),
-                            **{f: self.array(f) for f in FIELDS})
+        np.savez_compressed(
+            path,
+            vehicles=np.asarray(self.vehicles),
+            dt=self.dt,
+            steps=np.asarray(self.steps),
+            # numpy's stub lets mypy match the **fields to allow_pickle
+            **{f: self.array(f) for f in FIELDS},  # type: ignore[arg-type]
+        )
         return path
 
     @classmethod
-    def load(cls, path: str | Path) -> "Trajectory":
+    def load(cls, path: str | Path) -> Trajectory:
         with np.load(path) as data:
             out = cls(tuple(str(v) for v in data["vehicles"]), float(data["dt"]))
             out.steps = [int(s) for s in data["steps"]]

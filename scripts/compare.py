@@ -7,6 +7,7 @@
 Through the ROS graph by default (bridge, a controller process per vehicle, recorder);
 ``--direct`` runs in-process. ``--out`` keeps each summary JSON (and, for the graph, the bag).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -16,14 +17,14 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from cf_harness.overlay import ensure_overlay  # noqa: E402
-
+from cf_core.parameters import ParameterError
 from cf_harness.experiment import make_experiment, run_direct, split_values
+from cf_harness.overlay import ensure_overlay
 from cf_harness.parallel import run_all
+from cf_harness.run_options import parse_assignments
+from policies.figures import figures
 from policies.models.rl import shipped_models
 from policies.registry import CLASSICAL_MODELS, SUMO_MODEL
-from cf_harness.run_options import parse_assignments
-from cf_core.parameters import ParameterError
 
 CLASSICAL = (*CLASSICAL_MODELS, SUMO_MODEL)
 
@@ -31,34 +32,48 @@ CLASSICAL = (*CLASSICAL_MODELS, SUMO_MODEL)
 def available_models(target_headway: float) -> list[str]:
     """Every classical model, and each learned one with a shipped checkpoint for T."""
     return [*CLASSICAL, *shipped_models(target_headway)]
-COLUMNS = (("headway_mean_s", "headway s"), ("jerk_abs_mean", "|jerk|"),
-           ("ttc_median_s", "TTC med s"), ("ttc_min_s", "TTC min s"),
-           ("unsafe_ttc_share", "TTC<4 share"), ("speed_mean", "speed m/s"))
 
 
-def run_model(scenario: str, model: str, values: dict, direct: bool, container: bool,
-              bag: Path | None) -> dict:
+COLUMNS = figures(
+    "headway_mean_s", "jerk_abs_mean", "ttc_median_s", "ttc_min_s", "unsafe_ttc_share", "speed_mean"
+)
+
+
+def run_model(
+    scenario: str, model: str, values: dict, direct: bool, container: bool, bag: Path | None
+) -> dict:
     """One model's run, in-process or through the ROS graph; its summary."""
     experiment = make_experiment(scenario, model, values)
     if direct:
         return run_direct(experiment)
     from cf_common.graph_runner import GraphOptions, run_graph
-    return run_graph(experiment, split_values(values)[1],
-                     GraphOptions(container=container, bag=str(bag) if bag else None))
+
+    return run_graph(
+        experiment,
+        split_values(values)[1],
+        GraphOptions(container=container, bag=str(bag) if bag else None),
+    )
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--direct", action="store_true", help="in-process over libsumo")
-    parser.add_argument("--container", action="store_true",
-                        help="ROS graph: all controller nodes in one process")
+    parser.add_argument(
+        "--container", action="store_true", help="ROS graph: all controller nodes in one process"
+    )
     parser.add_argument("--scenario", default="ring_ramps")
-    parser.add_argument("--models", default=None,
-                        help="comma-separated models (default: every available one)")
+    parser.add_argument(
+        "--models", default=None, help="comma-separated models (default: every available one)"
+    )
     parser.add_argument("-p", dest="params", action="append", default=[])
     parser.add_argument("--out", default=None, help="folder for one summary JSON per model")
-    parser.add_argument("--jobs", type=int, default=1, help="runs side by side, each in its "
-                        "own process (and ROS domain); the figures do not depend on it")
+    parser.add_argument(
+        "--jobs",
+        type=int,
+        default=1,
+        help="runs side by side, each in its "
+        "own process (and ROS domain); the figures do not depend on it",
+    )
     args = parser.parse_args()
     if not args.direct:
         ensure_overlay("compare.py")
@@ -67,35 +82,48 @@ def main() -> int:
             raise ParameterError("--jobs must be at least 1")
         values = parse_assignments(args.params)
         base = make_experiment(args.scenario, "idm", values)
-        models = args.models.split(",") if args.models else available_models(
-            base.control.target_headway)
+        models = (
+            args.models.split(",") if args.models else available_models(base.control.target_headway)
+        )
         experiments = [make_experiment(args.scenario, m, values) for m in models]
     except ParameterError as error:
         print(f"compare.py: error: {error}", file=sys.stderr)
         return 2
-    header = f"{'controller':<10}" + "".join(f"{label:>13}" for _, label in COLUMNS) + \
-        f"{'collisions':>12}"
+    header = (
+        f"{'controller':<10}" + "".join(f"{f.short:>13}" for f in COLUMNS) + f"{'collisions':>12}"
+    )
     mode = "in-process" if args.direct else "ROS graph"
-    print(f"{args.scenario} ({mode}): pooled over the controllable vehicles "
-          f"(command: scripts/compare.py {' '.join(sys.argv[1:])})")
+    print(
+        f"{args.scenario} ({mode}): pooled over the controllable vehicles "
+        f"(command: scripts/compare.py {' '.join(sys.argv[1:])})"
+    )
     print(header)
-    bags = [Path(args.out) / f"{args.scenario}-{e.controller_label}-bag"
-            if args.out and not args.direct else None for e in experiments]
+    bags = [
+        Path(args.out) / f"{args.scenario}-{e.controller_label}-bag"
+        if args.out and not args.direct
+        else None
+        for e in experiments
+    ]
     for bag in bags:
         if bag is not None and bag.exists():
             print(f"compare.py: error: {bag} already exists", file=sys.stderr)
             return 2
-    calls = [(args.scenario, model, values, args.direct, args.container, bag)
-             for model, bag in zip(models, bags)]
-    for experiment, summary in zip(experiments, run_all(run_model, calls, args.jobs)):
+    calls = [
+        (args.scenario, model, values, args.direct, args.container, bag)
+        for model, bag in zip(models, bags, strict=True)
+    ]
+    for experiment, summary in zip(experiments, run_all(run_model, calls, args.jobs), strict=True):
         figures = summary["controlled"]
-        cells = "".join("{:>13}".format("-" if figures[k] is None else f"{figures[k]:.3f}")
-                        for k, _ in COLUMNS)
+        cells = "".join(
+            "{:>13}".format("-" if figures[f.key] is None else f"{figures[f.key]:.3f}")
+            for f in COLUMNS
+        )
         print(f"{experiment.controller_label:<10}{cells}{summary['collisions']:>12}", flush=True)
         if args.out:
             Path(args.out).mkdir(parents=True, exist_ok=True)
             (Path(args.out) / f"{args.scenario}-{experiment.controller_label}.json").write_text(
-                json.dumps(summary, indent=2) + "\n")
+                json.dumps(summary, indent=2) + "\n"
+            )
     return 0
 
 

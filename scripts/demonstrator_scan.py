@@ -12,6 +12,7 @@ The rule, fixed before any test figure is looked at: among the gains with no col
 a TTC < 4 s share no worse than idm's on ring_ramps, the smoothest (mean of the two
 scenarios' mean |jerk|). The bang-bang test platoon is never driven here.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -21,21 +22,30 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from cf_core.parameters import ParameterError
+from cf_core.vehicle_types import HUMAN_TIME_HEADWAY_S
 from cf_harness.experiment import make_experiment, run_direct
 from cf_harness.run_options import OneLineParser
-from cf_core.parameters import ParameterError
 
 GAP_GAINS = "0.05,0.08,0.1,0.15,0.2"
 SPEED_GAINS = "0.3,0.4,0.5,0.6,0.8"
-SINE = {"leader_profile": "sine", "leader_period": 12.0, "leader_amplitude": 3.0,
-        "leader_start_time": 10.0}
+SINE = {
+    "leader_profile": "sine",
+    "leader_period": 12.0,
+    "leader_amplitude": 3.0,
+    "leader_start_time": 10.0,
+}
 
 
 def figures(scenario: str, model: str, values: dict) -> dict:
     summary = run_direct(make_experiment(scenario, model, values))
     controlled = summary["controlled"]
-    return {"collisions": summary["collisions"], "jerk": controlled["jerk_abs_mean"],
-            "unsafe": controlled["unsafe_ttc_share"], "headway": controlled["headway_mean_s"]}
+    return {
+        "collisions": summary["collisions"],
+        "jerk": controlled["jerk_abs_mean"],
+        "unsafe": controlled["unsafe_ttc_share"],
+        "headway": controlled["headway_mean_s"],
+    }
 
 
 def number_list(text: str) -> list[float]:
@@ -43,7 +53,9 @@ def number_list(text: str) -> list[float]:
     try:
         values = [float(item) for item in text.split(",")]
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got '{text}'")
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated numbers, got '{text}'"
+        ) from None
     if any(value < 0.0 for value in values):
         raise argparse.ArgumentTypeError(f"gains must be >= 0, got '{text}'")
     return values
@@ -54,24 +66,37 @@ def guard_setting(text: str) -> tuple[float, float]:
     try:
         tau, gain = (float(item) for item in text.split(":"))
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected TAU:GAIN such as 10:6, got '{text}'")
+        raise argparse.ArgumentTypeError(f"expected TAU:GAIN such as 10:6, got '{text}'") from None
     if tau < 0.0 or gain < 0.0:
         raise argparse.ArgumentTypeError(f"TAU and GAIN must be >= 0, got '{text}'")
     return tau, gain
 
 
 def main() -> int:
-    parser = OneLineParser(prog="demonstrator_scan.py", description=__doc__,
-                           formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--target-headway", type=float, default=1.26)
+    parser = OneLineParser(
+        prog="demonstrator_scan.py",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--target-headway", type=float, default=HUMAN_TIME_HEADWAY_S)
     parser.add_argument("--steps", type=int, default=3600)
-    parser.add_argument("--gap-gains", type=number_list, default=GAP_GAINS,
-                        help=f"k_d values (default {GAP_GAINS})")
-    parser.add_argument("--speed-gains", type=number_list, default=SPEED_GAINS,
-                        help=f"k_v values (default {SPEED_GAINS})")
-    parser.add_argument("--guard", type=guard_setting, action="append", default=None,
-                        metavar="TAU:GAIN", help="a TTC guard setting; repeat for several "
-                        "(default 0:0, off)")
+    parser.add_argument(
+        "--gap-gains", type=number_list, default=GAP_GAINS, help=f"k_d values (default {GAP_GAINS})"
+    )
+    parser.add_argument(
+        "--speed-gains",
+        type=number_list,
+        default=SPEED_GAINS,
+        help=f"k_v values (default {SPEED_GAINS})",
+    )
+    parser.add_argument(
+        "--guard",
+        type=guard_setting,
+        action="append",
+        default=None,
+        metavar="TAU:GAIN",
+        help="a TTC guard setting; repeat for several (default 0:0, off)",
+    )
     parser.add_argument("--out", default=None, help="also write the Markdown here")
     args = parser.parse_args()
     guards = args.guard or [(0.0, 0.0)]
@@ -81,11 +106,17 @@ def main() -> int:
     except ParameterError as error:
         print(f"demonstrator_scan.py: error: {error}", file=sys.stderr)
         return 2
+    eligible: list[tuple[float, int, dict[str, float]]]
     rows, eligible = [], []
     for gap_gain, speed_gain, (tau, guard_gain) in itertools.product(
-            args.gap_gains, args.speed_gains, guards):
-        gains = {"cfm.gap_gain": gap_gain, "cfm.speed_gain": speed_gain,
-                 "cfm.ttc_guard": tau, "cfm.guard_gain": guard_gain}
+        args.gap_gains, args.speed_gains, guards
+    ):
+        gains = {
+            "cfm.gap_gain": gap_gain,
+            "cfm.speed_gain": speed_gain,
+            "cfm.ttc_guard": tau,
+            "cfm.guard_gain": guard_gain,
+        }
         road = figures("ring_ramps", "cfm", {**base, **gains})
         sine = figures("platoon", "cfm", {**base, **SINE, **gains})
         smoothness = (road["jerk"] + sine["jerk"]) / 2.0
@@ -93,25 +124,31 @@ def main() -> int:
         rows.append((gains, road, sine, smoothness, ok))
         if ok:
             eligible.append((smoothness, len(eligible), gains))
-    command = (f"scripts/demonstrator_scan.py --target-headway {args.target_headway} "
-               f"--steps {args.steps}")
+    command = (
+        f"scripts/demonstrator_scan.py --target-headway {args.target_headway} --steps {args.steps}"
+    )
     if args.gap_gains != number_list(GAP_GAINS):
         command += " --gap-gains " + ",".join(str(value) for value in args.gap_gains)
     if args.speed_gains != number_list(SPEED_GAINS):
         command += " --speed-gains " + ",".join(str(value) for value in args.speed_gains)
     command += "".join(f" --guard {tau:g}:{gain:g}" for tau, gain in args.guard or [])
-    lines = [f"Produced by `{command}` (in-process, seed 0). idm on ring_ramps: TTC<4 share "
-             f"{idm['unsafe']:.4f}.", "",
-             "| k_d | k_v | guard tau s | guard k_g | ring_ramps collisions | "
-             "ring_ramps TTC<4 share | ring_ramps jerk | ring_ramps headway s | "
-             "sine platoon jerk | mean jerk | eligible |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        f"Produced by `{command}` (in-process, seed 0). idm on ring_ramps: TTC<4 share "
+        f"{idm['unsafe']:.4f}.",
+        "",
+        "| k_d | k_v | guard tau s | guard k_g | ring_ramps collisions | "
+        "ring_ramps TTC<4 share | ring_ramps jerk | ring_ramps headway s | "
+        "sine platoon jerk | mean jerk | eligible |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for gains, road, sine, smoothness, ok in rows:
-        lines.append(f"| {gains['cfm.gap_gain']} | {gains['cfm.speed_gain']} | "
-                     f"{gains['cfm.ttc_guard']} | {gains['cfm.guard_gain']} | "
-                     f"{road['collisions']} | "
-                     f"{road['unsafe']:.4f} | {road['jerk']:.3f} | {road['headway']:.3f} | "
-                     f"{sine['jerk']:.3f} | {smoothness:.3f} | {'yes' if ok else 'no'} |")
+        lines.append(
+            f"| {gains['cfm.gap_gain']} | {gains['cfm.speed_gain']} | "
+            f"{gains['cfm.ttc_guard']} | {gains['cfm.guard_gain']} | "
+            f"{road['collisions']} | "
+            f"{road['unsafe']:.4f} | {road['jerk']:.3f} | {road['headway']:.3f} | "
+            f"{sine['jerk']:.3f} | {smoothness:.3f} | {'yes' if ok else 'no'} |"
+        )
     if eligible:
         _, _, gains = min(eligible)
         chosen = {name.split(".", 1)[1]: value for name, value in gains.items()}

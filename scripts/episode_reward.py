@@ -10,6 +10,7 @@ decentralized learned policy and sums the reward it trains on: eq. 17 with unit 
 reward itself prefers one way of driving over another, e.g. whether a learned policy or a
 smooth linear model earns more of it. Seed and scenario values as in scripts/run.py.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -18,42 +19,61 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from policies.learning.reward import ComfortShaping
+from cf_core.parameters import ParameterError
 from cf_harness.rollout import episode_rewards
 from cf_harness.run_options import OneLineParser, parse_assignments
-from cf_core.parameters import ParameterError
+from policies.learning.reward import ComfortShaping
 from sumo_bridge.scenarios import SCENARIOS
 
 
-
 def main() -> int:
-    parser = OneLineParser(prog="episode_reward.py", description=__doc__,
-                           formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = OneLineParser(
+        prog="episode_reward.py",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     parser.add_argument("--scenario", default="ring_ramps", choices=sorted(SCENARIOS))
     parser.add_argument("--controller", required=True, help="a registry model name")
-    parser.add_argument("-p", dest="params", action="append", default=[],
-                        metavar="NAME:=VALUE", help="scenario or MODEL.NAME parameter")
-    parser.add_argument("--jerk-penalty", type=float, default=0.0,
-                        help="also subtract this times |jerk| per step (0: the paper's)")
-    parser.add_argument("--unilateral", action="store_true",
-                        help="eq. 16 (front view only) instead of eq. 17")
+    parser.add_argument(
+        "-p",
+        dest="params",
+        action="append",
+        default=[],
+        metavar="NAME:=VALUE",
+        help="scenario or MODEL.NAME parameter",
+    )
+    parser.add_argument(
+        "--jerk-penalty",
+        type=float,
+        default=0.0,
+        help="also subtract this times |jerk| per step (0: the paper's)",
+    )
+    parser.add_argument(
+        "--unilateral", action="store_true", help="eq. 16 (front view only) instead of eq. 17"
+    )
     args = parser.parse_args()
     try:
         if not 0.0 <= args.jerk_penalty <= 10.0:
             raise ParameterError("--jerk-penalty must be in [0, 10]")
         values = parse_assignments(args.params)
         ids, totals, steps, collisions = episode_rewards(
-            args.scenario, args.controller, values, not args.unilateral,
-            ComfortShaping(1.0, args.jerk_penalty))
+            args.scenario,
+            args.controller,
+            values,
+            not args.unilateral,
+            ComfortShaping(1.0, args.jerk_penalty),
+        )
     except ParameterError as error:
         print(f"episode_reward.py: error: {error}", file=sys.stderr)
         return 2
     per_step = totals / steps
-    print(f"{args.scenario} | {args.controller} | {steps} steps | collisions {collisions} | "
-          f"reward {'eq. 16' if args.unilateral else 'eq. 17'}, jerk penalty "
-          f"{args.jerk_penalty}")
+    print(
+        f"{args.scenario} | {args.controller} | {steps} steps | collisions {collisions} | "
+        f"reward {'eq. 16' if args.unilateral else 'eq. 17'}, jerk penalty "
+        f"{args.jerk_penalty}"
+    )
     print(f"mean reward per vehicle per step: {per_step.mean():.4f}")
-    print("  ".join(f"{v} {r:.4f}" for v, r in zip(ids, per_step)))
+    print("  ".join(f"{v} {r:.4f}" for v, r in zip(ids, per_step, strict=True)))
     return 0
 
 

@@ -6,13 +6,14 @@
 
 The suites are the learning protocol's test suites (cf_harness/protocol.py: closed_loop,
 closed_loop_080, perturbation, perturbation_080, ring_waves), each over the first N of its
-test seeds (default all 5). Every classical model, the CFM tuned on the validation set
-(``cfm (tuned)``, scripts/tune_cfm.py) and every learned agent drive it, a learned agent
+test seeds (default all 5). Every classical model, each one tuned on the validation set
+(``<model> (tuned)``, scripts/tune.py) and every learned agent drive it, a learned agent
 once per training seed (policies/checkpoints/seeds/) where those exist. Through the ROS
 graph by default (bags recorded), ``--direct`` in-process. Per suite, in OUT/SUITE/:
 table.md and table.json (mean and spread over training and test seeds), summaries/ (one
 JSON per run), bags/ (graph) or traces/ (direct), and the figures (*.png).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -25,22 +26,27 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from cf_harness.overlay import ensure_overlay  # noqa: E402
-
 import numpy as np
 
-from cf_harness.experiment import make_experiment, new_trajectory, run_direct, split_values
-from cf_harness.parallel import run_all
-from policies.registry import CLASSICAL_MODELS
-from policies.models.rl import LEARNED_MODELS, shipped_models
-from cf_harness.reporting import figures
-from cf_harness.protocol import TEST_SEEDS, TEST_SUITES, Case, Suite, evaluation_seeds
-from cf_harness.reporting.tables import aggregate_over_training, markdown
-from cf_harness.tuned import (PAPER_RECIPE, TUNED_CFM, earlier_default, seed_checkpoints,
-                              tuned_cfm_values)
-from cf_harness.run_options import parse_assignments
-from policies.trajectory import Trajectory
 from cf_core.parameters import ParameterError
+from cf_harness.experiment import make_experiment, new_trajectory, run_direct, split_values
+from cf_harness.overlay import ensure_overlay
+from cf_harness.parallel import run_all
+from cf_harness.protocol import TEST_SEEDS, TEST_SUITES, Case, Suite, evaluation_seeds
+from cf_harness.reporting import figures
+from cf_harness.reporting.tables import aggregate_over_training, markdown
+from cf_harness.run_options import parse_assignments
+from cf_harness.tuned import (
+    PAPER_RECIPE,
+    earlier_default,
+    recipe_label,
+    seed_checkpoints,
+    tuned_label,
+    tuned_values,
+)
+from policies.models.rl import LEARNED_MODELS, shipped_models
+from policies.registry import CLASSICAL_MODELS
+from policies.trajectory import Trajectory
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -61,45 +67,53 @@ class Entry:
     training_seed: int | None = None
 
 
-def entries_for(headway: float, wanted: list[str] | None,
-                recipe: str = PAPER_RECIPE) -> list[Entry]:
-    """The rows of a suite: the wanted models (default all); the tuned CFM where
-    ``scripts/tune_cfm.py`` has written its gains; a learned agent once per training seed
-    where seed checkpoints exist, else its shipped checkpoint, else skipped. A shipped
-    checkpoint from before the protocol is labelled so, with or without seeds beside it."""
+def entries_for(
+    headway: float, wanted: list[str] | None, recipe: str = PAPER_RECIPE
+) -> list[Entry]:
+    """The rows of a suite: the wanted models (default all); each classical model tuned by
+    ``recipe``'s rule where ``scripts/tune.py`` has written its parameters; a learned agent
+    once per training seed where seed checkpoints exist, else its shipped checkpoint, else
+    skipped. A shipped checkpoint from before the protocol is labelled so, with or without
+    seeds beside it."""
     available = shipped_models(headway)
+    tuned = {tuned_label(model): model for model in CLASSICAL_MODELS}
     out = []
-    for name in wanted or [*CLASSICAL_MODELS, TUNED_CFM, *LEARNED_MODELS]:
-        if name == TUNED_CFM:
-            gains = tuned_cfm_values(headway)
-            if gains is not None:
-                out.append(Entry(TUNED_CFM, "cfm", {f"cfm.{k}": v for k, v in gains.items()}))
+    for name in wanted or [*CLASSICAL_MODELS, *tuned, *LEARNED_MODELS]:
+        if name in tuned:
+            values = tuned_values(tuned[name], headway, recipe)
+            if values is not None:
+                out.append(
+                    Entry(name, tuned[name], {f"{tuned[name]}.{k}": v for k, v in values.items()})
+                )
             elif wanted:
-                raise ParameterError(f"no tuned CFM for {headway} s: run scripts/tune_cfm.py")
+                raise ParameterError(
+                    f"no {name} for {headway} s: run scripts/tune.py "
+                    f"--model {tuned[name]} --target-headway {headway}"
+                )
             continue
         if name not in LEARNED_MODELS:
             out.append(Entry(name, name))
             continue
         seeds = seed_checkpoints(name, headway, recipe)
-        label = name if recipe == PAPER_RECIPE else f"{name} ({recipe})"
+        label = recipe_label(name, recipe)
         if seeds:
-            out += [Entry(label, name, {f"{name}.checkpoint": str(path)}, seed)
-                    for seed, path in seeds.items()]
+            out += [
+                Entry(label, name, {f"{name}.checkpoint": str(path)}, seed)
+                for seed, path in seeds.items()
+            ]
             if earlier_default(name, headway) is not None:
                 out.append(Entry(f"{name} {EARLIER}", name))
         elif name in available:  # its shipped checkpoint, named for what it is
-            out.append(Entry(f"{name} {EARLIER}" if earlier_default(name, headway) else name,
-                             name))
+            out.append(Entry(f"{name} {EARLIER}" if earlier_default(name, headway) else name, name))
         else:
-            print(f"evaluate.py: skipping {name}: no checkpoint for {headway} s",
-                  file=sys.stderr)
+            print(f"evaluate.py: skipping {name}: no checkpoint for {headway} s", file=sys.stderr)
     return out
 
 
 def speed_spread_mean(trace: Trajectory) -> float:
     """Mean over the second half of the run of the speed std across all vehicles."""
     speeds = trace.array("speed")
-    half = speeds[len(speeds) // 2:]
+    half = speeds[len(speeds) // 2 :]
     return float(np.nanmean(np.nanstd(half, axis=1)))
 
 
@@ -110,8 +124,10 @@ def run_one(suite: Suite, case: Case, entry: Entry, seed: int, args, folder: Pat
     experiment = make_experiment(case.scenario, entry.model, values)
     label = entry.label + (f" ({case.label})" if case.label else "")
     trained = "" if entry.training_seed is None else f"-train{entry.training_seed}"
-    stem = (f"{file_name(entry.label)}{trained}"
-            f"{('-' + case.label.replace(' ', '')) if case.label else ''}-seed{seed}")
+    stem = (
+        f"{file_name(entry.label)}{trained}"
+        f"{('-' + case.label.replace(' ', '')) if case.label else ''}-seed{seed}"
+    )
     if args.direct:
         built = experiment.build()
         trace = new_trajectory(built)
@@ -122,14 +138,18 @@ def run_one(suite: Suite, case: Case, entry: Entry, seed: int, args, folder: Pat
     else:
         from cf_common.graph_runner import GraphOptions, run_graph
         from cf_harness.reporting.bags import trajectory_from_bag
+
         bag = folder / "bags" / stem
         if bag.exists():
             raise ParameterError(f"{bag} exists: use a fresh --out folder")
         bag.parent.mkdir(parents=True, exist_ok=True)
         # a reproduction of the in-process run: the command timeout is there for a dead
         # controller, not for a machine busy with the other jobs (1 s made a step fall back)
-        summary = run_graph(experiment, split_values(values)[1],
-                            GraphOptions(bag=str(bag), command_timeout_s=GRAPH_COMMAND_TIMEOUT_S))
+        summary = run_graph(
+            experiment,
+            split_values(values)[1],
+            GraphOptions(bag=str(bag), command_timeout_s=GRAPH_COMMAND_TIMEOUT_S),
+        )
         summary["bag"] = str(bag)
         trace = trajectory_from_bag(bag, all_vehicles=suite.waves)
     if suite.waves:
@@ -151,8 +171,9 @@ def suite_list(text: str) -> list[str]:
     names = [*SUITES] if text == "all" else text.split(",")
     unknown = [name for name in names if name not in SUITES]
     if unknown:
-        raise argparse.ArgumentTypeError(f"unknown suite {', '.join(unknown)} (known: "
-                                         f"{', '.join(SUITES)}, all)")
+        raise argparse.ArgumentTypeError(
+            f"unknown suite {', '.join(unknown)} (known: {', '.join(SUITES)}, all)"
+        )
     return names
 
 
@@ -162,9 +183,28 @@ def first_run(groups: dict[int | None, list[dict]]) -> dict:
 
 
 def commit() -> str:
-    result = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT,
-                            capture_output=True, text=True)
+    result = subprocess.run(
+        ["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True
+    )
     return result.stdout.strip() or "unknown"
+
+
+def write_statistics(folder: Path, runs: dict, target: float, recipe: str, provenance: str) -> None:
+    """statistics.json and .md beside the table: IQM with 95 % bootstrap intervals per row
+    and figure, and the bilateral agent's probability of improvement over its unilateral
+    ablation and over every tuned classical model."""
+    from cf_harness.reporting import statistics
+
+    focus = recipe_label("bcm_dlrl", recipe)
+    rivals = [recipe_label("cfm_dlrl", recipe), *(tuned_label(m) for m in CLASSICAL_MODELS)]
+    result = statistics.suite_statistics(runs, target, focus, rivals)
+    (folder / "statistics.json").write_text(json.dumps(result, indent=2) + "\n")
+    (folder / "statistics.md").write_text(
+        provenance + ". Interquartile mean [95 % stratified bootstrap "
+        f"CI, {statistics.REPS} replications] over runs (training seeds) × tasks (test "
+        "seeds); lower is better for every figure (cf_harness/reporting/statistics.py)."
+        "\n\n" + statistics.markdown(result, focus)
+    )
 
 
 def evaluate_suite(name: str, args) -> Path:
@@ -176,71 +216,123 @@ def evaluate_suite(name: str, args) -> Path:
     # label -> training seed (None: not learned) -> that controller's summaries over seeds
     runs: dict[str, dict[int | None, list[dict]]] = {}
     traces: dict[str, Trajectory] = {}
-    calls = [(suite, case, entry, seed, args, folder)
-             for case in suite.cases for entry in entries for seed in seeds]
+    calls = [
+        (suite, case, entry, seed, args, folder)
+        for case in suite.cases
+        for entry in entries
+        for seed in seeds
+    ]
     for done, ((_, _, entry, seed, _, _), (label, summary, trace)) in enumerate(
-            zip(calls, run_all(run_one, calls, args.jobs)), start=1):
+        zip(calls, run_all(run_one, calls, args.jobs), strict=True), start=1
+    ):
         runs.setdefault(label, {}).setdefault(entry.training_seed, []).append(summary)
         if seed == seeds[0] and entry.training_seed in (None, 0):
             traces[label] = trace
-        trained = "" if entry.training_seed is None else f" (trained with seed {entry.training_seed})"
-        print(f"{name} [{done}/{len(calls)}]: {label}{trained} seed {seed}: collisions "
-              f"{summary['collisions']}, headway {summary['controlled']['headway_mean_s']}",
-              file=sys.stderr, flush=True)
-    table = {label: aggregate_over_training(list(groups.values()))
-             for label, groups in runs.items()}
+        trained = (
+            "" if entry.training_seed is None else f" (trained with seed {entry.training_seed})"
+        )
+        print(
+            f"{name} [{done}/{len(calls)}]: {label}{trained} seed {seed}: collisions "
+            f"{summary['collisions']}, headway {summary['controlled']['headway_mean_s']}",
+            file=sys.stderr,
+            flush=True,
+        )
+    table = {
+        label: aggregate_over_training(list(groups.values())) for label, groups in runs.items()
+    }
     command = "scripts/evaluate.py " + " ".join(shlex.quote(a) for a in sys.argv[1:])
-    header = (f"## {name}: {suite.description}\n\nProduced by `{command}` at commit "
-              f"{commit()}; {'in-process' if args.direct else 'through the ROS graph'}, "
-              f"test seeds {', '.join(map(str, seeds))}; pooled over the controlled "
-              "vehicles. A cell is the mean, ± the std over training seeds (learned agents, "
-              "one checkpoint per training seed) and in brackets the std over the test "
-              "seeds (averaged over training seeds). TTC statistics over the steps where a "
-              "vehicle closes in; string stability measured from the leader's first "
-              "perturbation.")
-    single = sorted({e.label for e in entries if e.model in LEARNED_MODELS
-                     and e.training_seed is None})
+    provenance = (
+        f"## {name}: {suite.description}\n\nProduced by `{command}` at commit "
+        f"{commit()}; {'in-process' if args.direct else 'through the ROS graph'}, "
+        f"test seeds {', '.join(map(str, seeds))}"
+    )
+    header = (
+        provenance + "; pooled over the controlled vehicles. A cell is the mean, ± "
+        "the std over training seeds (learned agents, "
+        "one checkpoint per training seed) and in brackets the std over the test "
+        "seeds (averaged over training seeds). TTC statistics over the steps where a "
+        "vehicle closes in; string stability measured from the leader's first "
+        "perturbation."
+    )
+    single = sorted(
+        {e.label for e in entries if e.model in LEARNED_MODELS and e.training_seed is None}
+    )
     if single:
-        header += (f" {', '.join(single)}: one shipped checkpoint each, trained before the "
-                   "learning protocol (no training seeds; its selection saw the old "
-                   "deterministic ring_ramps episode), shown for context.")
+        header += (
+            f" {', '.join(single)}: one shipped checkpoint each, trained before the "
+            "learning protocol (no training seeds; its selection saw the old "
+            "deterministic ring_ramps episode), shown for context."
+        )
     (folder / "table.md").write_text(markdown(name, table, header))
-    (folder / "table.json").write_text(json.dumps(
-        {"suite": name, "command": command, "commit": commit(), "mode":
-         "direct" if args.direct else "ros", "seeds": list(seeds), "table": table}, indent=2))
+    write_statistics(folder, runs, suite.target_headway, args.recipe, provenance)
+    (folder / "table.json").write_text(
+        json.dumps(
+            {
+                "suite": name,
+                "command": command,
+                "commit": commit(),
+                "mode": "direct" if args.direct else "ros",
+                "seeds": list(seeds),
+                "table": table,
+            },
+            indent=2,
+        )
+    )
     if suite.waves:
         figures.speed_spread(traces, folder / "speed_spread.png")
     else:
         figures.ttc_distribution(traces, folder / "ttc_distribution.png")
-        figures.headway_over_time(traces, folder / "headway_over_time.png",
-                                  suite.target_headway)
+        figures.headway_over_time(traces, folder / "headway_over_time.png", suite.target_headway)
         figures.accel_over_time(traces, folder / "accel_over_time.png")
     if suite.platoon:
         figures.space_time(traces, folder / "space_time.png")
-        figures.string_stability({label: first_run(runs[label]) for label in runs},
-                                 folder / "string_stability.png")
+        figures.string_stability(
+            {label: first_run(runs[label]) for label in runs}, folder / "string_stability.png"
+        )
     return folder
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--suite", required=True, type=suite_list,
-                        help=f"comma-separated, of {', '.join(SUITES)}; or all")
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument(
+        "--suite",
+        required=True,
+        type=suite_list,
+        help=f"comma-separated, of {', '.join(SUITES)}; or all",
+    )
     parser.add_argument("--direct", action="store_true")
-    parser.add_argument("--seeds", type=int, default=len(TEST_SEEDS),
-                        help=f"how many of the test seeds {TEST_SEEDS} (default all)")
+    parser.add_argument(
+        "--seeds",
+        type=int,
+        default=len(TEST_SEEDS),
+        help=f"how many of the test seeds {TEST_SEEDS} (default all)",
+    )
     parser.add_argument("--steps", type=int, default=None, help="override episode length")
     parser.add_argument("--models", default=None, help="comma-separated (default: all)")
-    parser.add_argument("-p", dest="params", action="append", default=[],
-                        metavar="NAME:=VALUE", help="extra scenario parameter for every run")
+    parser.add_argument(
+        "-p",
+        dest="params",
+        action="append",
+        default=[],
+        metavar="NAME:=VALUE",
+        help="extra scenario parameter for every run",
+    )
     parser.add_argument("--out", default="results")
-    parser.add_argument("--recipe", default=PAPER_RECIPE,
-                        help="the learned agents' seed checkpoints of this training recipe "
-                        "(scripts/train_protocol.py --recipe; paper: the shipped ones)")
-    parser.add_argument("--jobs", type=int, default=1,
-                        help="runs side by side, each in its own process (and ROS domain); "
-                        "the tables do not depend on it")
+    parser.add_argument(
+        "--recipe",
+        default=PAPER_RECIPE,
+        help="the learned agents' seed checkpoints of this training recipe "
+        "(scripts/train_protocol.py --recipe; paper: the shipped ones)",
+    )
+    parser.add_argument(
+        "--jobs",
+        type=int,
+        default=1,
+        help="runs side by side, each in its own process (and ROS domain); "
+        "the tables do not depend on it",
+    )
     args = parser.parse_args()
     if not args.direct:
         ensure_overlay("evaluate.py")

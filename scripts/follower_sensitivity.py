@@ -11,6 +11,7 @@ the median change of the command when the follower is 50 m instead of 15 m behin
 when it closes in at 2 m/s instead of falling back at 2 m/s, at steady following at the
 target headway (10-25 m/s); the median absolute change in brackets.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -22,6 +23,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 import numpy as np
 
 from cf_core.parameters import ParameterError
+from cf_core.vehicle_types import HUMAN_TIME_HEADWAY_S
 from cf_harness.reporting.documents import replace_generated
 from cf_harness.tuned import earlier_default, seed_checkpoints
 from policies.inference.observation_vector import vectorize
@@ -42,6 +44,7 @@ def policy_command(policy: LoadedPolicy):
     def joint(group):
         rows = np.concatenate([vectorize(obs, policy.spec) for obs in group])[None, :]
         return policy.act(rows)[0]
+
     return member_command(joint, policy.agents, policy.agents // 2)
 
 
@@ -57,12 +60,16 @@ def checkpoints(headway: float, extra: list[str]) -> list[tuple[str, Path]]:
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--target-headway", type=float, default=1.26)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--target-headway", type=float, default=HUMAN_TIME_HEADWAY_S)
     parser.add_argument("--checkpoint", action="append", default=[])
-    parser.add_argument("--doc", default=None, help="also write the table into this "
-                        "document's generated block sensitivity_h<T>")
+    parser.add_argument(
+        "--doc",
+        default=None,
+        help="also write the table into this document's generated block sensitivity_h<T>",
+    )
     args = parser.parse_args()
     points = operating_points(args.target_headway)
     rows = []
@@ -75,21 +82,28 @@ def main() -> int:
     except (ParameterError, ValueError) as error:
         print(f"follower_sensitivity.py: error: {error}", file=sys.stderr)
         return 2
-    lines = [f"Follower sensitivity at target headway {args.target_headway} s (produced by "
-             f"`scripts/follower_sensitivity.py --target-headway {args.target_headway}`): "
-             "median change of the command (m/s², before the actuator limits), median "
-             "absolute change in brackets.", "",
-             "| controller | follower 50 m instead of 15 m | follower closing at 2 m/s "
-             "instead of falling back |", "|---|---|---|"]
+    lines = [
+        f"Follower sensitivity at target headway {args.target_headway} s (produced by "
+        f"`scripts/follower_sensitivity.py --target-headway {args.target_headway}`): "
+        "median change of the command (m/s², before the actuator limits), median "
+        "absolute change in brackets.",
+        "",
+        "| controller | follower 50 m instead of 15 m | follower closing at 2 m/s "
+        "instead of falling back |",
+        "|---|---|---|",
+    ]
     for label, figures in rows:
-        lines.append(f"| {label} | {figures['gap_effect']:+.3f} "
-                     f"[{figures['gap_effect_abs']:.3f}] | {figures['closing_effect']:+.3f} "
-                     f"[{figures['closing_effect_abs']:.3f}] |")
+        lines.append(
+            f"| {label} | {figures['gap_effect']:+.3f} "
+            f"[{figures['gap_effect_abs']:.3f}] | {figures['closing_effect']:+.3f} "
+            f"[{figures['closing_effect_abs']:.3f}] |"
+        )
     text = "\n".join(lines) + "\n"
     print(text)
     if args.doc:
-        replace_generated(Path(args.doc), text, "Results",
-                          f"sensitivity_h{args.target_headway:.2f}")
+        replace_generated(
+            Path(args.doc), text, "Results", f"sensitivity_h{args.target_headway:.2f}"
+        )
     return 0
 
 

@@ -11,6 +11,7 @@ updates, the selected evaluation, and the change of the validation score over th
 third of the run against its spread there (``flat`` when the mean of the last third's
 scores is within one standard deviation of the middle third's).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -22,7 +23,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from cf_harness.reporting import figures  # noqa: E402
+from cf_harness.reporting import figures
 
 
 def evaluations(run: Path) -> list[dict]:
@@ -39,15 +40,18 @@ def flattened(rows: list[dict]) -> tuple[bool, float, float]:
     """(flat, last third's mean score minus the middle third's, the middle third's spread)."""
     scores = [float(r["eval_return"]) for r in rows]
     third = max(1, len(scores) // 3)
-    middle, last = scores[-2 * third:-third] or scores[:third], scores[-third:]
+    middle, last = scores[-2 * third : -third] or scores[:third], scores[-third:]
     spread = statistics.pstdev(middle) if len(middle) > 1 else 0.0
     change = statistics.fmean(last) - statistics.fmean(middle)
     return abs(change) <= spread, change, spread
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(prog="learning_curves.py", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        prog="learning_curves.py",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     parser.add_argument("runs", nargs="+", help="run folders (with log.csv)")
     parser.add_argument("--out", default=None, help="the figure of all runs")
     parser.add_argument("--target-headway", type=float, default=None)
@@ -58,19 +62,24 @@ def main() -> int:
             print(f"learning_curves.py: error: {folder} has no log.csv", file=sys.stderr)
             return 2
         runs[folder.name] = evaluations(folder)
-        figures.learning_curves({folder.name: runs[folder.name]},
-                                folder / "learning_curve.png", args.target_headway)
+        figures.learning_curves(
+            {folder.name: runs[folder.name]}, folder / "learning_curve.png", args.target_headway
+        )
     for name, rows in runs.items():
         if not rows:
             print(f"{name}: no evaluation yet")
             continue
         flat, change, spread = flattened(rows)
         chosen = next((r for r in rows if r["selected"]), None)
-        print(f"{name}: {len(rows)} evaluations, {rows[-1]['updates']} updates, "
-              f"{rows[-1]['env_steps']} env steps; selected "
-              f"{'episode ' + chosen['episode'] + ' at ' + chosen['env_steps'] + ' steps' if chosen else 'none'}; "
-              f"last third {change:+.3f} against spread {spread:.3f}: "
-              f"{'flat' if flat else 'not flat'}")
+        selected = (
+            f"episode {chosen['episode']} at {chosen['env_steps']} steps" if chosen else "none"
+        )
+        print(
+            f"{name}: {len(rows)} evaluations, {rows[-1]['updates']} updates, "
+            f"{rows[-1]['env_steps']} env steps; selected {selected}; "
+            f"last third {change:+.3f} against spread {spread:.3f}: "
+            f"{'flat' if flat else 'not flat'}"
+        )
     if args.out:
         print(figures.learning_curves(runs, Path(args.out), args.target_headway))
     return 0

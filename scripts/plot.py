@@ -7,6 +7,7 @@ A summary is drawn from the bag (``bag``) or trace (``trace``) it names. Writes
 ttc_distribution.png, headway_over_time.png, accel_over_time.png, and, when a run has a
 scripted leader, space_time.png (and string_stability.png from summaries that have it).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -16,6 +17,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from cf_core.vehicle_types import HUMAN_TIME_HEADWAY_S
 from cf_harness.reporting import figures
 from cf_harness.reporting.bags import trajectory_from_bag
 from policies.trajectory import Trajectory
@@ -34,11 +36,12 @@ def load(source: Path) -> tuple[str, Trajectory, dict | None]:
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("sources", nargs="+", help="bag folders or summary JSON files")
     parser.add_argument("--out", default="plots")
-    parser.add_argument("--target-headway", type=float, default=1.26)
+    parser.add_argument("--target-headway", type=float, default=HUMAN_TIME_HEADWAY_S)
     args = parser.parse_args()
     traces, summaries = {}, {}
     try:
@@ -55,10 +58,11 @@ def main() -> int:
         print(f"plot.py: error: {error}", file=sys.stderr)
         return 2
     out = Path(args.out)
-    written = [figures.ttc_distribution(traces, out / "ttc_distribution.png"),
-               figures.headway_over_time(traces, out / "headway_over_time.png",
-                                         args.target_headway),
-               figures.accel_over_time(traces, out / "accel_over_time.png")]
+    written = [
+        figures.ttc_distribution(traces, out / "ttc_distribution.png"),
+        figures.headway_over_time(traces, out / "headway_over_time.png", args.target_headway),
+        figures.accel_over_time(traces, out / "accel_over_time.png"),
+    ]
     if any("leader" in t.vehicles for t in traces.values()):
         written.append(figures.space_time(traces, out / "space_time.png"))
     if any((s.get("string_stability") or {}).get("amplification") for s in summaries.values()):

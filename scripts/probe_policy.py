@@ -11,6 +11,7 @@ follower sensed; then with the leader's gap at 0.5x, 2x and 4x the target gap, t
 2 m/s faster and slower, and no leader. A command that moves with a placeholder distance,
 or saturates on one input alone, shows here before it shows in a table.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -20,41 +21,57 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from cf_core.parameters import ParameterError  # noqa: E402
-from policies.inference.observation_vector import vectorize  # noqa: E402
-from policies.inference.policy import load_policy  # noqa: E402
-from policies.observation import Observation  # noqa: E402
+from cf_core.parameters import ParameterError
+from cf_core.vehicle_types import HUMAN_TIME_HEADWAY_S
+from policies.inference.observation_vector import vectorize
+from policies.inference.policy import load_policy
+from policies.observation import Observation
 
 FOLLOWER_GAPS_M = (25.0, 75.0, 150.0)
 
 
 def probes(speed: float, headway: float) -> dict[str, Observation]:
     gap = headway * speed - 5.0  # headway is front to front: the leader is 5 m long
-    base = Observation(speed=speed, leader_gap=gap, leader_relative_speed=0.0,
-                       follower_gap=gap, follower_relative_speed=0.0, target_speed=28.0,
-                       previous_accel=0.0, dt=0.1, leader_length=5.0)
-    out = {f"follower {g:.0f} m": dataclasses.replace(base, follower_gap=g)
-           for g in FOLLOWER_GAPS_M}
+    base = Observation(
+        speed=speed,
+        leader_gap=gap,
+        leader_relative_speed=0.0,
+        follower_gap=gap,
+        follower_relative_speed=0.0,
+        target_speed=28.0,
+        previous_accel=0.0,
+        dt=0.1,
+        leader_length=5.0,
+    )
+    out = {
+        f"follower {g:.0f} m": dataclasses.replace(base, follower_gap=g) for g in FOLLOWER_GAPS_M
+    }
     out["no follower"] = dataclasses.replace(base, has_follower=False, follower_gap=0.0)
     for factor in (0.5, 2.0, 4.0):
         out[f"leader gap x{factor:g}"] = dataclasses.replace(base, leader_gap=gap * factor)
     out["leader +2 m/s"] = dataclasses.replace(base, leader_relative_speed=2.0)
     out["leader -2 m/s"] = dataclasses.replace(base, leader_relative_speed=-2.0)
-    out["no leader"] = dataclasses.replace(base, has_leader=False, leader_gap=0.0,
-                                           leader_length=0.0)
+    out["no leader"] = dataclasses.replace(
+        base, has_leader=False, leader_gap=0.0, leader_length=0.0
+    )
     return out
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(prog="probe_policy.py", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        prog="probe_policy.py",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     parser.add_argument("--checkpoint", action="append", required=True)
     parser.add_argument("--speed", type=float, default=20.0)
-    parser.add_argument("--target-headway", type=float, default=1.26)
+    parser.add_argument("--target-headway", type=float, default=HUMAN_TIME_HEADWAY_S)
     args = parser.parse_args()
     cases = probes(args.speed, args.target_headway)
-    names = [Path(c).parent.name if Path(c).stem in ("best_policy", "policy") else Path(c).stem
-             for c in args.checkpoint]
+    names = [
+        Path(c).parent.name if Path(c).stem in ("best_policy", "policy") else Path(c).stem
+        for c in args.checkpoint
+    ]
     print("probe".ljust(18) + "".join(n[-22:].rjust(24) for n in names))
     try:
         policies = [load_policy(c) for c in args.checkpoint]

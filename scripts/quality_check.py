@@ -2,7 +2,7 @@
 """Check the learned policy against the paper's goals, on the test tables, per training seed.
 
   scripts/quality_check.py [--results results/evaluation] [--agents bcm_dlrl,cfm_dlrl,bcm_clrl]
-      [--out docs/QUALITY.md]
+      [--recipe paper|learnable] [--out docs/QUALITY.md]
 
 Reads the tables that ``scripts/evaluate.py`` wrote (``make reproduce``: every test suite
 over its test seeds) and checks, for every training seed of each agent on its own (its mean
@@ -11,12 +11,17 @@ held to the same):
 
 - zero collisions on every test seed;
 - time headway (eq. 5, front to front) within 10 % of the target (closed loop and platoon);
-- mean abs jerk below every classical model's, the tuned CFM's included;
+- mean abs jerk below every classical model's, the tuned ones included;
 - worst pairwise string amplification below 1 (platoons), head-to-tail beside it;
-- share of steps at TTC < 4 s no larger than idm's.
+- share of steps at TTC < 4 s no larger than tuned idm's (idm's where it is not tuned);
+- on ``ring_waves`` (each case): zero collisions and a speed spread no larger than idm's.
+
+``--recipe``: the recipe whose seed checkpoints and rows (``bcm_dlrl (learnable)``) are
+judged. Each recipe's verdicts are one generated block of ``--out``.
 
 Nothing is run or tuned here; a goal missed is written as MISS with the figures.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -26,11 +31,14 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from cf_harness.protocol import TEST_SUITES
+from cf_harness.recipes import PAPER_RECIPE, RECIPES
+from cf_harness.reporting.documents import replace_generated
 from cf_harness.reporting.tables import suite_records
-from cf_harness.tuned import TUNED_CFM, seed_checkpoints
+from cf_harness.tuned import recipe_label, seed_checkpoints, tuned_label
 from policies.registry import CLASSICAL_MODELS
 
-SUITES = ("closed_loop", "closed_loop_080", "perturbation", "perturbation_080")
+SUITES = ("closed_loop", "closed_loop_080", "perturbation", "perturbation_080", "ring_waves")
+WAVE_CASES = ("1 AV", "4 AVs")  # ring_waves' cases, its rows' suffixes
 HEADWAY_TOLERANCE = 0.10
 
 
@@ -45,82 +53,166 @@ def fmt(value: float | None) -> str:
     return "-" if value is None else f"{value:.3f}"
 
 
+def wave_checks(table: dict, agent: str) -> list[tuple[str, list[bool], str]]:
+    """ring_waves' goals per case: no collision, a speed spread no larger than idm's."""
+    checks = []
+    for case in WAVE_CASES:
+        row, idm = table.get(f"{agent} ({case})"), table.get(f"idm ({case})")
+        if row is None or idm is None:
+            continue
+        collisions = per_seed(row["collisions"])
+        checks.append(
+            (
+                f"{case}: zero collisions",
+                [c == 0 for c in collisions],
+                "mean collisions per test seed " + ", ".join(fmt(c) for c in collisions),
+            )
+        )
+        spreads = per_seed(row["speed_spread_mean"])
+        reference = idm["speed_spread_mean"]["mean"]
+        checks.append(
+            (
+                f"{case}: speed spread no larger than idm's ({reference:.3f} m/s)",
+                [s <= reference for s in spreads],
+                "speed spread " + ", ".join(fmt(s) for s in spreads),
+            )
+        )
+    return checks
+
+
 def suite_checks(suite: str, table: dict, agent: str) -> list[tuple[str, list[bool], str]]:
     """(goal, pass per training seed, figures) for one suite's table."""
+    if TEST_SUITES[suite].waves:
+        return wave_checks(table, agent)
     target = TEST_SUITES[suite].target_headway
     row = table[agent]
-    baselines = [m for m in (*CLASSICAL_MODELS, TUNED_CFM) if m in table]
+    baselines = [m for m in (*CLASSICAL_MODELS, *map(tuned_label, CLASSICAL_MODELS)) if m in table]
     checks = []
     collisions = per_seed(row["collisions"])
-    checks.append(("zero collisions", [c == 0 for c in collisions],
-                   "mean collisions per test seed " + ", ".join(fmt(c) for c in collisions)))
+    checks.append(
+        (
+            "zero collisions",
+            [c == 0 for c in collisions],
+            "mean collisions per test seed " + ", ".join(fmt(c) for c in collisions),
+        )
+    )
     headways = per_seed(row["headway_mean_s"])
     low, high = target * (1 - HEADWAY_TOLERANCE), target * (1 + HEADWAY_TOLERANCE)
-    checks.append((f"headway within 10 % of {target} s ({low:.3f}-{high:.3f})",
-                   [low <= h <= high for h in headways],
-                   "headway " + ", ".join(fmt(h) for h in headways)))
+    checks.append(
+        (
+            f"headway within 10 % of {target} s ({low:.3f}-{high:.3f})",
+            [low <= h <= high for h in headways],
+            "headway " + ", ".join(fmt(h) for h in headways),
+        )
+    )
     jerks = per_seed(row["jerk_abs_mean"])
     best = min(baselines, key=lambda m: table[m]["jerk_abs_mean"]["mean"])
     best_jerk = table[best]["jerk_abs_mean"]["mean"]
-    checks.append((f"mean abs jerk below every classical model's (best: {best} {best_jerk:.3f})",
-                   [j < best_jerk for j in jerks], "jerk " + ", ".join(fmt(j) for j in jerks)))
+    checks.append(
+        (
+            f"mean abs jerk below every classical model's (best: {best} {best_jerk:.3f})",
+            [j < best_jerk for j in jerks],
+            "jerk " + ", ".join(fmt(j) for j in jerks),
+        )
+    )
     if TEST_SUITES[suite].platoon:
         pairwise = per_seed(row["worst_pairwise"])
         tail = per_seed(row["head_to_tail"])
-        checks.append(("worst pairwise amplification below 1", [p < 1.0 for p in pairwise],
-                       "worst pairwise " + ", ".join(fmt(p) for p in pairwise)
-                       + "; head-to-tail " + ", ".join(fmt(t) for t in tail)))
+        checks.append(
+            (
+                "worst pairwise amplification below 1",
+                [p < 1.0 for p in pairwise],
+                "worst pairwise "
+                + ", ".join(fmt(p) for p in pairwise)
+                + "; head-to-tail "
+                + ", ".join(fmt(t) for t in tail),
+            )
+        )
     unsafe = per_seed(row["unsafe_ttc_share"])
-    idm = table["idm"]["unsafe_ttc_share"]["mean"]
-    checks.append((f"TTC < 4 s share no larger than idm's ({idm:.4f})",
-                   [u <= idm for u in unsafe], "share " + ", ".join(f"{u:.4f}" for u in unsafe)))
+    reference = tuned_label("idm") if tuned_label("idm") in table else "idm"
+    idm = table[reference]["unsafe_ttc_share"]["mean"]
+    checks.append(
+        (
+            f"TTC < 4 s share no larger than {reference}'s ({idm:.4f})",
+            [u <= idm for u in unsafe],
+            "share " + ", ".join(f"{u:.4f}" for u in unsafe),
+        )
+    )
     return checks
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--results", default="results/evaluation")
-    parser.add_argument("--agents", default="bcm_dlrl,cfm_dlrl,bcm_clrl",
-                        help="comma-separated learned agents")
+    parser.add_argument(
+        "--agents", default="bcm_dlrl,cfm_dlrl,bcm_clrl", help="comma-separated learned agents"
+    )
+    parser.add_argument(
+        "--recipe",
+        choices=sorted(RECIPES),
+        default=PAPER_RECIPE,
+        help="whose seed checkpoints and rows to judge (default paper)",
+    )
     parser.add_argument("--out", default=None, help="also write the Markdown here")
     args = parser.parse_args()
     results = Path(args.results)
     agents = args.agents.split(",")
-    lines = [f"Produced by `scripts/quality_check.py --results {args.results} --agents "
-             f"{args.agents}` from the test tables of `scripts/evaluate.py`. One verdict per "
-             "training seed of the agent (its mean over the test seeds); PASS only when "
-             "every training seed meets the goal. An agent is judged on the suites where it "
-             "has training seeds of the learning protocol (a single checkpoint from before it "
-             "is not).", ""]
+    lines = [
+        f"Produced by `scripts/quality_check.py --results {args.results} --agents "
+        f"{args.agents} --recipe {args.recipe}` from the test tables of "
+        "`scripts/evaluate.py`. One verdict per "
+        "training seed of the agent (its mean over the test seeds); PASS only when "
+        "every training seed meets the goal. An agent is judged on the suites where it "
+        "has training seeds of the learning protocol (a single checkpoint from before it "
+        "is not).",
+        "",
+    ]
     found = False
     records = list(suite_records(results, SUITES))
     for agent in agents:
+        label = recipe_label(agent, args.recipe)
         for suite, record in records:
             table = record["table"]
-            if agent not in table or not seed_checkpoints(agent,
-                                                          TEST_SUITES[suite].target_headway):
+            rows = (
+                [label]
+                if not TEST_SUITES[suite].waves
+                else [f"{label} ({case})" for case in WAVE_CASES]
+            )
+            if not any(row in table for row in rows) or not seed_checkpoints(
+                agent, TEST_SUITES[suite].target_headway, args.recipe
+            ):
                 continue  # judged only where it has training seeds of the protocol
             found = True
-            lines += [f"### {agent}, {suite}: {TEST_SUITES[suite].description}", "",
-                      f"Test seeds {record['seeds']}, {record['mode']}, commit "
-                      f"{record['commit']}.", "",
-                      "| goal | verdict | per training seed | figures |", "|---|---|---|---|"]
-            for goal, passed, figures in suite_checks(suite, table, agent):
+            lines += [
+                f"### {label}, {suite}: {TEST_SUITES[suite].description}",
+                "",
+                f"Test seeds {record['seeds']}, {record['mode']}, commit {record['commit']}.",
+                "",
+                "| goal | verdict | per training seed | figures |",
+                "|---|---|---|---|",
+            ]
+            for goal, passed, figures in suite_checks(suite, table, label):
                 verdict = "PASS" if passed and all(passed) else "MISS"
                 seeds = " ".join("✓" if ok else "✗" for ok in passed)
                 lines.append(f"| {goal} | {verdict} | {seeds} | {figures} |")
             lines.append("")
     if not found:
-        print(f"quality_check.py: error: no test table under {results} has "
-              f"{' or '.join(agents)}", file=sys.stderr)
+        print(
+            f"quality_check.py: error: no test table under {results} has {' or '.join(agents)}",
+            file=sys.stderr,
+        )
         return 2
     text = "\n".join(lines) + "\n"
     print(text)
     if args.out:
-        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.out).write_text("# The learned policies against the paper's goals\n\n"
-                                  + text)
+        replace_generated(
+            Path(args.out),
+            text,
+            "The learned policies against the paper's goals",
+            name=f"quality-{args.recipe}",
+        )
     return 0
 
 

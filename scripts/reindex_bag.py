@@ -8,6 +8,7 @@ loss) leaves an MCAP file with no footer and no metadata.yaml; everything up to 
 complete chunk (about 1 MiB of messages) is recovered, the chunk still in memory is lost.
 The original folder is left untouched.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -20,22 +21,26 @@ from cf_harness.reporting.bag_recovery import BagRecoveryError, recover_bag
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("bag", help="bag folder (or .mcap file) to recover")
     parser.add_argument("--out", help="folder of the recovered bag (default: BAG_recovered)")
     args = parser.parse_args()
     bag = Path(args.bag)
-    out = Path(args.out) if args.out else bag.with_name(bag.name.removesuffix(".mcap")
-                                                        + "_recovered")
+    out = (
+        Path(args.out) if args.out else bag.with_name(bag.name.removesuffix(".mcap") + "_recovered")
+    )
     try:
         content = recover_bag(bag, out)
     except (BagRecoveryError, OSError) as error:
         print(f"reindex_bag.py: error: {error}", file=sys.stderr)
         return 2
-    print(f"recovered {len(content.messages)} messages on {len(content.channels)} topics "
-          f"from {content.complete_chunks} complete chunks into {out} "
-          f"({content.bytes_dropped} bytes of an unfinished chunk dropped)")
+    print(
+        f"recovered {len(content.messages)} messages on {len(content.channels)} topics "
+        f"from {content.complete_chunks} complete chunks into {out} "
+        f"({content.bytes_dropped} bytes of an unfinished chunk dropped)"
+    )
     return 0
 
 

@@ -9,6 +9,7 @@ fails to configure or compile. This points them at the running interpreter's inc
 directories instead. Run it with the virtualenv's Python (the ament prefix, ``sys.prefix``)
 before ``colcon build``; a second run changes nothing.
 """
+
 from __future__ import annotations
 
 import sys
@@ -21,15 +22,19 @@ WHEEL_BUILDER = "/opt/python/"
 def repair(prefix: Path) -> int:
     """Rewrite every exported include list that names the wheel builder; return the count."""
     import numpy
-    includes = f'{sysconfig.get_paths()["include"]};{numpy.get_include()}'
+
+    includes = f"{sysconfig.get_paths()['include']};{numpy.get_include()}"
     fixed = 0
     for path in sorted((prefix / "share").glob("*/cmake/*rosidl_generator_py*.cmake")):
         text = path.read_text()
         if WHEEL_BUILDER not in text:
             continue
-        lines = [f'  INTERFACE_INCLUDE_DIRECTORIES "{includes}"\n'
-                 if "INTERFACE_INCLUDE_DIRECTORIES" in line and WHEEL_BUILDER in line else line
-                 for line in text.splitlines(keepends=True)]
+        lines = [
+            f'  INTERFACE_INCLUDE_DIRECTORIES "{includes}"\n'
+            if "INTERFACE_INCLUDE_DIRECTORIES" in line and WHEEL_BUILDER in line
+            else line
+            for line in text.splitlines(keepends=True)
+        ]
         path.write_text("".join(lines))
         fixed += 1
     return fixed
@@ -38,8 +43,12 @@ def repair(prefix: Path) -> int:
 def main() -> int:
     prefix = Path(sys.prefix)
     fixed = repair(prefix)
-    print(f"repair_wheel_cmake: repointed the Python include paths of {fixed} exported CMake "
-          f"files in {prefix}" if fixed else "repair_wheel_cmake: nothing to repair")
+    print(
+        f"repair_wheel_cmake: repointed the Python include paths of {fixed} exported CMake "
+        f"files in {prefix}"
+        if fixed
+        else "repair_wheel_cmake: nothing to repair"
+    )
     return 0
 
 

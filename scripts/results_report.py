@@ -9,6 +9,7 @@ reading around them is kept as it is. ``--graph``: an evaluate.py folder of runs
 the ROS graph that repeat runs of ``--results`` (in-process); each is compared with its
 in-process twin and the comparison is written too (``graph_check``).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -19,31 +20,43 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from cf_harness.protocol import TEST_SUITES
 from cf_harness.reporting.documents import replace_generated
 from cf_harness.reporting.tables import suite_records
-
-from cf_harness.protocol import TEST_SUITES
+from policies.figures import figures
 
 SUITES = tuple(TEST_SUITES)
 # the figures a graph run must repeat exactly (to 1e-9) from its in-process twin
-COMPARED = ("headway_mean_s", "jerk_abs_mean", "ttc_min_s", "unsafe_ttc_share", "speed_mean")
-FIGURES = {"ttc_distribution": "TTC distribution (paper Fig. 3)",
-           "headway_over_time": "Headway over time (Fig. 4)",
-           "accel_over_time": "Acceleration over time (Fig. 5)",
-           "space_time": "Space-time diagram (Fig. 6)",
-           "string_stability": "String stability along the platoon",
-           "speed_spread": "Speed spread across the ring (stop-and-go waves)"}
+COMPARED = tuple(
+    f.key
+    for f in figures(
+        "headway_mean_s", "jerk_abs_mean", "ttc_min_s", "unsafe_ttc_share", "speed_mean"
+    )
+)
+FIGURES = {
+    "ttc_distribution": "TTC distribution (paper Fig. 3)",
+    "headway_over_time": "Headway over time (Fig. 4)",
+    "accel_over_time": "Acceleration over time (Fig. 5)",
+    "space_time": "Space-time diagram (Fig. 6)",
+    "string_stability": "String stability along the platoon",
+    "speed_spread": "Speed spread across the ring (stop-and-go waves)",
+}
 
 
 def graph_check(graph: Path, direct: Path) -> tuple[str, int]:
     """A table of every graph run against the in-process run of the same name, and how
     many differ."""
-    lines = ["### Runs repeated through the ROS graph", "",
-             f"Every run under `{graph}` (through the ROS graph: bridge, one controller node "
-             "per vehicle, recorder, bag) against the in-process run of the same suite, "
-             f"controller and seeds under `{direct}`; equal means every figure of "
-             f"{', '.join(COMPARED)} and the collision count agree to 1e-9.", "",
-             "| suite | run | collisions | headway s | equal to in-process |", "|---|---|---|---|---|"]
+    lines = [
+        "### Runs repeated through the ROS graph",
+        "",
+        f"Every run under `{graph}` (through the ROS graph: bridge, one controller node "
+        "per vehicle, recorder, bag) against the in-process run of the same suite, "
+        f"controller and seeds under `{direct}`; equal means every figure of "
+        f"{', '.join(COMPARED)} and the collision count agree to 1e-9.",
+        "",
+        "| suite | run | collisions | headway s | equal to in-process |",
+        "|---|---|---|---|---|",
+    ]
     differ = 0
     for path in sorted(graph.glob("*/summaries/*.json")):
         suite = path.parent.parent.name
@@ -56,21 +69,27 @@ def graph_check(graph: Path, direct: Path) -> tuple[str, int]:
         other = json.loads(twin.read_text())
         same = ran["collisions"] == other["collisions"] and all(
             (ran["controlled"][k] is None and other["controlled"][k] is None)
-            or (ran["controlled"][k] is not None and other["controlled"][k] is not None
-                and abs(ran["controlled"][k] - other["controlled"][k]) <= 1e-9)
-            for k in COMPARED)
+            or (
+                ran["controlled"][k] is not None
+                and other["controlled"][k] is not None
+                and abs(ran["controlled"][k] - other["controlled"][k]) <= 1e-9
+            )
+            for k in COMPARED
+        )
         differ += not same
         headway = ran["controlled"]["headway_mean_s"]
-        lines.append(f"| {suite} | {path.stem} | {ran['collisions']} | "
-                     f"{headway:.3f} | {'yes' if same else 'NO'} |")
+        lines.append(
+            f"| {suite} | {path.stem} | {ran['collisions']} | "
+            f"{headway:.3f} | {'yes' if same else 'NO'} |"
+        )
     return "\n".join(lines) + "\n", differ
 
 
 # the README's summary: these suites, these figures
 README_SUITES = ("closed_loop", "perturbation", "closed_loop_080", "perturbation_080")
-README_FIGURES = (("headway_mean_s", "headway s"), ("jerk_abs_mean", "mean abs jerk m/s³"),
-                  ("unsafe_ttc_share", "share TTC<4 s"), ("collisions", "collisions"),
-                  ("worst_pairwise", "worst pairwise"))
+README_FIGURES = figures(
+    "headway_mean_s", "jerk_abs_mean", "unsafe_ttc_share", "collisions", "worst_pairwise"
+)
 
 
 def readme_summary(results: Path) -> str:
@@ -78,24 +97,27 @@ def readme_summary(results: Path) -> str:
     parts = []
     for suite, record in suite_records(results, README_SUITES):
         table = record["table"]
-        used = [(k, label) for k, label in README_FIGURES
-                if any(table[m][k]["mean"] is not None for m in table)]
-        parts += [f"**{TEST_SUITES[suite].description}** (test seeds "
-                  f"{', '.join(map(str, record['seeds']))}; `{record['command']}` at "
-                  f"{record['commit']}):", "",
-                  "| controller | " + " | ".join(label for _, label in used) + " |",
-                  "|---" * (len(used) + 1) + "|"]
-        for model, figures in table.items():
+        used = [
+            f for f in README_FIGURES if any(table[m][f.key]["mean"] is not None for m in table)
+        ]
+        parts += [
+            f"**{TEST_SUITES[suite].description}** (test seeds "
+            f"{', '.join(map(str, record['seeds']))}; `{record['command']}` at "
+            f"{record['commit']}):",
+            "",
+            "| controller | " + " | ".join(f.label for f in used) + " |",
+            "|---" * (len(used) + 1) + "|",
+        ]
+        for model, values in table.items():
             cells = []
-            for key, _ in used:
-                cell = figures[key]
+            for column in used:
+                cell = values[column.key]
                 if cell["mean"] is None:
                     cells.append("-")
                     continue
-                digits = 4 if key == "unsafe_ttc_share" else 3
-                text = f"{cell['mean']:.{digits}f}"
+                text = column.cell(cell["mean"])
                 if cell.get("training_std") is not None:
-                    text += f" ± {cell['training_std']:.{digits}f}"
+                    text += f" ± {column.cell(cell['training_std'])}"
                 cells.append(text)
             parts.append(f"| {model} | " + " | ".join(cells) + " |")
         parts.append("")
@@ -103,14 +125,18 @@ def readme_summary(results: Path) -> str:
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--results", default="results")
     parser.add_argument("--doc", default="docs/RESULTS.md")
     parser.add_argument("--graph", default=None, help="graph runs to check against --results")
-    parser.add_argument("--readme", default=None,
-                        help="also write the summary tables into this document's 'results' "
-                        "block (make reproduce: docs/STATUS.md)")
+    parser.add_argument(
+        "--readme",
+        default=None,
+        help="also write the summary tables into this document's 'results' "
+        "block (make reproduce: docs/STATUS.md)",
+    )
     args = parser.parse_args()
     results, doc = Path(args.results), Path(args.doc)
     parts = []
@@ -139,8 +165,10 @@ def main() -> int:
         replace_generated(Path(args.readme), readme_summary(results), "README", "results")
         print(f"wrote the results block of {args.readme}")
     if differ:
-        print(f"results_report.py: {differ} graph run(s) differ from their in-process run",
-              file=sys.stderr)
+        print(
+            f"results_report.py: {differ} graph run(s) differ from their in-process run",
+            file=sys.stderr,
+        )
         return 1
     return 0
 

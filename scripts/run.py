@@ -9,6 +9,7 @@ runs the same experiment in-process over libsumo; both give the same summary.
 Parameters: scenario ones by name (``-p inflow_vph:=120``), model ones as
 ``MODEL.NAME`` (``-p idm.max_accel:=2.0``); a params file gives the same names.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -19,46 +20,121 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from cf_harness.overlay import ensure_overlay  # noqa: E402
-
-from cf_harness.experiment import (format_table, make_experiment, new_trajectory,
-                                   parse_controller_assignment, run_direct, split_values)
-from policies.trajectory import trace_beside
-from cf_harness.run_options import OneLineParser, load_params_file, parse_assignments
+from cf_core.network import host_port
 from cf_core.parameters import ParameterError
+from cf_core.ros_names import run_namespace
+from cf_harness.experiment import (
+    format_table,
+    make_experiment,
+    new_trajectory,
+    parse_controller_assignment,
+    run_direct,
+    split_values,
+)
+from cf_harness.overlay import ensure_overlay  # noqa: E402
+from cf_harness.run_options import OneLineParser, load_params_file, parse_assignments
 from policies.swaps import parse_swap
-
+from policies.trajectory import trace_beside
 
 
 def arguments(argv: list[str] | None = None) -> argparse.Namespace:
-    parser = OneLineParser(prog="run.py", description=__doc__,
-                           formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--direct", action="store_true",
-                        help="run in-process over libsumo instead of the ROS graph")
+    parser = OneLineParser(
+        prog="run.py", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument(
+        "--direct", action="store_true", help="run in-process over libsumo instead of the ROS graph"
+    )
     parser.add_argument("--scenario", default=None, help="ring_ramps, ring or platoon")
-    parser.add_argument("--controller", default=None,
-                        help="model for every vehicle (idm, gipps, bcm, cfm, sumo) or a "
-                             "per-vehicle mapping av_0=bcm,av_1=idm")
-    parser.add_argument("-p", dest="params", action="append", default=[],
-                        metavar="NAME:=VALUE", help="scenario or MODEL.NAME parameter")
+    parser.add_argument(
+        "--controller",
+        default=None,
+        help="model for every vehicle (idm, gipps, bcm, cfm, sumo) or a "
+        "per-vehicle mapping av_0=bcm,av_1=idm",
+    )
+    parser.add_argument(
+        "-p",
+        dest="params",
+        action="append",
+        default=[],
+        metavar="NAME:=VALUE",
+        help="scenario or MODEL.NAME parameter",
+    )
     parser.add_argument("--params-file", default=None, help="YAML of parameters")
     parser.add_argument("--steps", type=int, default=None, help="episode length in steps")
     parser.add_argument("--seed", type=int, default=None, help="random seed")
     parser.add_argument("--summary", default=None, help="write the summary JSON here")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
-    parser.add_argument("--container", action="store_true",
-                        help="ROS graph: all controller nodes in one process")
-    parser.add_argument("--swap-at", dest="swaps", action="append", default=[],
-                        metavar="T:[VEHICLE=]MODEL", help="ROS graph: change model at sim time T")
+    parser.add_argument(
+        "--container", action="store_true", help="ROS graph: all controller nodes in one process"
+    )
+    parser.add_argument(
+        "--swap-at",
+        dest="swaps",
+        action="append",
+        default=[],
+        metavar="T:[VEHICLE=]MODEL",
+        help="ROS graph: change model at sim time T",
+    )
     parser.add_argument("--bag", default=None, help="ROS graph: record a rosbag2 (MCAP) here")
-    parser.add_argument("--command-timeout", type=float, default=1.0,
-                        help="ROS graph: wall-clock wait for each command (s)")
-    parser.add_argument("--domain-id", type=int, default=None, metavar="N",
-                        help="ROS graph: run on ROS_DOMAIN_ID N (to watch it with ros2 "
-                        "topic/param); default: a domain allocated for this run alone")
-    parser.add_argument("--real-time-factor", type=float, default=None, metavar="X",
-                        help="ROS graph: step at X simulated seconds per wall second "
-                        "(the bridge's realtime mode) instead of lockstep")
+    parser.add_argument(
+        "--markers",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="ROS graph: publish the road and every vehicle as visualization_msgs markers "
+        "(/traffic/road, /traffic/markers), bagged with --bag (default: on with --bag)",
+    )
+    parser.add_argument(
+        "--foxglove",
+        default=None,
+        metavar="[HOST:]PORT",
+        help="ROS graph: serve the scene live to Foxglove over WebSocket on PORT "
+        "(127.0.0.1 unless HOST is given); turns --markers on",
+    )
+    parser.add_argument(
+        "--marker-period",
+        type=int,
+        default=1,
+        metavar="STEPS",
+        help="ROS graph: with markers, publish the vehicles every STEPS steps",
+    )
+    parser.add_argument(
+        "--command-timeout",
+        type=float,
+        default=1.0,
+        help="ROS graph: wall-clock wait for each command (s)",
+    )
+    parser.add_argument(
+        "--domain-id",
+        type=int,
+        default=None,
+        metavar="N",
+        help="ROS graph: run on ROS_DOMAIN_ID N (to watch it with ros2 "
+        "topic/param); default: a domain allocated for this run alone",
+    )
+    parser.add_argument(
+        "--real-time-factor",
+        type=float,
+        default=None,
+        metavar="X",
+        help="ROS graph: step at X simulated seconds per wall second "
+        "(the bridge's realtime mode) instead of lockstep",
+    )
+    parser.add_argument(
+        "--namespace",
+        default=None,
+        metavar="NAME",
+        help="ROS graph: every node, topic and service of the run under "
+        "/NAME (runs that share a domain never see each other's)",
+    )
+    parser.add_argument(
+        "--discovery-server",
+        nargs="?",
+        const="start",
+        default=None,
+        metavar="HOST:PORT",
+        help="ROS graph: discovery through a Fast DDS discovery server, one "
+        "started for the run (no value) or the one at HOST:PORT",
+    )
     return parser.parse_args(argv)
 
 
@@ -90,17 +166,45 @@ def main(argv: list[str] | None = None) -> int:
     try:
         scenario, controller, values = collect_values(args)
         experiment = make_experiment(scenario, parse_controller_assignment(controller), values)
-        if args.direct and (args.swaps or args.container or args.bag
-                            or args.real_time_factor is not None):
-            raise ParameterError("--swap-at, --container, --bag and --real-time-factor need "
-                                 "the ROS graph (drop --direct)")
+        if args.direct and (
+            args.swaps
+            or args.container
+            or args.bag
+            or args.markers
+            or args.foxglove
+            or args.real_time_factor is not None
+        ):
+            raise ParameterError(
+                "--swap-at, --container, --bag, --markers, --foxglove and --real-time-factor "
+                "need the ROS graph (drop --direct)"
+            )
+        if args.foxglove is not None:
+            try:
+                host_port(args.foxglove, default_host="127.0.0.1")
+            except ValueError as error:
+                raise ParameterError(f"--foxglove: {error}") from None
+        if not 1 <= args.marker_period <= 100_000:
+            raise ParameterError(f"--marker-period {args.marker_period} is outside 1…100000")
         if args.domain_id is not None and not 0 <= args.domain_id <= 232:
             raise ParameterError(f"--domain-id {args.domain_id} is outside 0…232")
         if args.real_time_factor is not None and not 0.01 <= args.real_time_factor <= 1000.0:
-            raise ParameterError(f"--real-time-factor {args.real_time_factor} is outside "
-                                 "0.01…1000")
+            raise ParameterError(f"--real-time-factor {args.real_time_factor} is outside 0.01…1000")
         for swap in args.swaps:
             parse_swap(swap, experiment.scenario.dt)
+        if args.direct and (args.discovery_server or args.namespace):
+            raise ParameterError(
+                "--discovery-server and --namespace need the ROS graph (drop --direct)"
+            )
+        if args.namespace is not None:
+            try:
+                args.namespace = run_namespace(args.namespace)
+            except ValueError as error:
+                raise ParameterError(f"--namespace: {error}") from None
+        if args.discovery_server not in (None, "start"):
+            try:
+                host_port(args.discovery_server)
+            except ValueError as error:
+                raise ParameterError(f"--discovery-server: {error}") from None
         if args.bag and Path(args.bag).exists():
             raise ParameterError(f"bag folder {args.bag} already exists")
     except ParameterError as error:
@@ -109,14 +213,25 @@ def main(argv: list[str] | None = None) -> int:
     if not args.direct:
         ensure_overlay("run.py")
         from cf_common.graph_runner import GraphOptions, run_graph
-        options = GraphOptions(container=args.container, swaps=args.swaps, bag=args.bag,
-                               trace=str(trace_beside(args.summary)) if args.summary else None,
-                               command_timeout_s=args.command_timeout,
-                               real_time_factor=args.real_time_factor,
-                               domain_id=args.domain_id, announce=True)
+
+        options = GraphOptions(
+            container=args.container,
+            swaps=args.swaps,
+            bag=args.bag,
+            trace=str(trace_beside(args.summary)) if args.summary else None,
+            command_timeout_s=args.command_timeout,
+            real_time_factor=args.real_time_factor,
+            domain_id=args.domain_id,
+            announce=True,
+            discovery_server=args.discovery_server,
+            namespace=args.namespace,
+            markers=args.markers,
+            marker_period_steps=args.marker_period,
+            foxglove=args.foxglove,
+        )
         try:
             summary = run_graph(experiment, split_values(values)[1], options)
-        except (RuntimeError, FileNotFoundError) as error:
+        except (RuntimeError, FileNotFoundError) as error:  # DiscoveryServerError too
             print(f"run.py: error: {error}", file=sys.stderr)
             return 1
         except KeyboardInterrupt:
@@ -126,11 +241,18 @@ def main(argv: list[str] | None = None) -> int:
     progress = None
     if not args.quiet and experiment.scenario.steps >= 1000:
         from tqdm import tqdm
-        progress = tqdm(total=experiment.scenario.steps, unit="step", file=sys.stderr,
-                        leave=False, mininterval=0.5)
+
+        progress = tqdm(
+            total=experiment.scenario.steps,
+            unit="step",
+            file=sys.stderr,
+            leave=False,
+            mininterval=0.5,
+        )
     trace = new_trajectory(experiment.build()) if args.summary else None
-    summary = run_direct(experiment, on_step=(lambda _: progress.update(1)) if progress else None,
-                         trajectory=trace)
+    summary = run_direct(
+        experiment, on_step=(lambda _: progress.update(1)) if progress else None, trajectory=trace
+    )
     if trace is not None and trace.steps:
         summary["trace"] = str(trace.save(trace_beside(args.summary)).resolve())
     if progress is not None:

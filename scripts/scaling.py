@@ -16,6 +16,7 @@ excluded); the in-process loop is one thread, so its CPU per step is its wall ti
 Writes the ``scaling`` block of docs/PERFORMANCE.md, a JSON record and the plot; one
 progress line per point on stderr.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -27,13 +28,18 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from cf_harness.overlay import ensure_overlay  # noqa: E402
-
 from cf_core.parameters import ParameterError
 from cf_harness.experiment import make_experiment, run_direct
+from cf_harness.overlay import ensure_overlay
 from cf_harness.reporting.documents import replace_generated
-from cf_harness.reporting.scaling import (LOOP_LABELS, LOOPS, linear_cost, messages_per_step,
-                                          scaling_figure)
+from cf_harness.reporting.scaling import (
+    LOOP_LABELS,
+    LOOPS,
+    PROCESS_LOOPS,
+    linear_cost,
+    messages_per_step,
+    scaling_figure,
+)
 
 METRES_PER_VEHICLE = 12.0
 # what a graph needs besides its controllers (bridge, recorder, the runner), MB
@@ -70,9 +76,16 @@ def vehicle_counts(text: str) -> list[int]:
 
 
 def experiment_for(vehicles: int, steps: int):
-    return make_experiment("ring", "idm", {
-        "steps": steps, "num_vehicles": vehicles, "num_controlled": vehicles // 2,
-        "ring_length": max(METRES_PER_VEHICLE * vehicles, 50.0)})
+    return make_experiment(
+        "ring",
+        "idm",
+        {
+            "steps": steps,
+            "num_vehicles": vehicles,
+            "num_controlled": vehicles // 2,
+            "ring_length": max(METRES_PER_VEHICLE * vehicles, 50.0),
+        },
+    )
 
 
 def measure_direct(vehicles: int, steps: int) -> dict:
@@ -81,91 +94,180 @@ def measure_direct(vehicles: int, steps: int) -> dict:
     return {"steps_per_s": rate, "cpu_ms_per_step": 1e3 / rate}
 
 
-def measure_graph(vehicles: int, steps: int, container: bool) -> dict:
-    from cf_common.graph_runner import GraphOptions, run_graph
+def measure_graph(
+    vehicles: int, steps: int, container: bool, discovery_server: bool = False
+) -> dict:
+    from cf_common.graph_runner import START_SERVER, GraphOptions, run_graph
+    from cf_common.process import remove_stale_shm_files
+
+    remove_stale_shm_files()  # a killed run's leftovers can stall a participant's creation
     controlled = vehicles // 2
+    experiment = experiment_for(vehicles, steps)
     # discovery among many processes on two cores takes long: wait for it, then require it
-    summary = run_graph(experiment_for(vehicles, steps), {}, GraphOptions(
-        container=container, profile=True, timeout_s=1800.0,
-        attach_timeout_s=min(600.0, 20.0 + 2.0 * controlled), log_dir=LOG_DIR))
+    summary = run_graph(
+        experiment,
+        {},
+        GraphOptions(
+            container=container,
+            profile=True,
+            timeout_s=1800.0,
+            attach_timeout_s=min(600.0, 20.0 + 2.0 * controlled),
+            log_dir=LOG_DIR,
+            discovery_server=START_SERVER if discovery_server else None,
+        ),
+    )
     vehicle_steps = steps * controlled
     if not summary["steps_per_s"]:
-        raise RuntimeError(f"no step was recorded ({summary.get('steps_recorded', 0)} of "
-                           f"{steps}): the graph did not come up in time")
+        raise RuntimeError(
+            f"no step was recorded ({summary.get('steps_recorded', 0)} of "
+            f"{steps}): the graph did not come up in time"
+        )
     if summary["fallback_steps"] > FALLBACK_TOLERATED * vehicle_steps:
-        raise RuntimeError(f"the controllers did not drive ({summary['fallback_steps']} "
-                           f"fallback steps of {vehicle_steps}: not attached in time)")
+        raise RuntimeError(
+            f"the controllers did not drive ({summary['fallback_steps']} "
+            f"fallback steps of {vehicle_steps}: not attached in time)"
+        )
+    twin = run_direct(experiment)["controlled"]  # the same episode in process
+    equal = all(
+        summary["controlled"][key] == twin[key]
+        for key in ("headway_mean_s", "jerk_abs_mean", "speed_mean")
+    )
+    if not equal:
+        raise RuntimeError("the graph's figures differ from its in-process twin's")
     stats = summary["graph_stats"]
     running = stats["cpu_s_running"]
     peak = stats["peak_rss_mb"]
     controllers = [v for k, v in peak.items() if k.startswith("controller")]
-    return {"steps_per_s": summary["steps_per_s"],
-            "cpu_ms_per_step": 1e3 * sum(running.values()) / steps,
-            "cpu_ms_per_step_by_role": {
-                role: 1e3 * sum(v for k, v in running.items() if k.startswith(role)) / steps
-                for role in ("bridge", "controller", "recorder")},
-            "fallback_steps": summary["fallback_steps"],
-            "startup_s": stats["startup_s"], "memory_mb": sum(peak.values()),
-            "controller_process_mb": max(controllers) if controllers else 0.0,
-            "messages_per_step": messages_per_step(
-                "container" if container else "processes", vehicles // 2)}
+    return {
+        "steps_per_s": summary["steps_per_s"],
+        "cpu_ms_per_step": 1e3 * sum(running.values()) / steps,
+        "cpu_ms_per_step_by_role": {
+            role: 1e3 * sum(v for k, v in running.items() if k.startswith(role)) / steps
+            for role in ("bridge", "controller", "recorder")
+        },
+        "fallback_steps": summary["fallback_steps"],
+        "startup_s": stats["startup_s"],
+        "memory_mb": sum(peak.values()),
+        "controller_process_mb": max(controllers) if controllers else 0.0,
+        "equal_to_in_process": equal,
+        "rss_mb_per_controller": (sum(controllers) / len(controllers) if controllers else 0.0),
+        "messages_per_step": messages_per_step(
+            "container" if container else "processes", vehicles // 2
+        ),
+    }
 
 
 def row_text(loop: str, vehicles: int, row: dict) -> str:
     if "skipped" in row:
         return f"| {vehicles} | {loop} | - | - | - | - | - | - | not run: {row['skipped']} |"
     messages = row.get("messages_per_step", 0)
-    per_message = (f"{1e3 * row['cpu_ms_per_step'] / messages:.0f}" if messages else "-")
+    per_message = f"{1e3 * row['cpu_ms_per_step'] / messages:.0f}" if messages else "-"
     by_role = row.get("cpu_ms_per_step_by_role")
-    roles = (" / ".join(f"{by_role[r]:.1f}" for r in ("bridge", "controller", "recorder"))
-             if by_role else "-")
-    graph = (f"{row['startup_s']:.1f} s, {row['memory_mb']:.0f} MB, "
-             f"{row['fallback_steps']} fallback steps" if row.get("startup_s") is not None
-             else "-")
-    return (f"| {vehicles} | {loop} | {row['steps_per_s']:.1f} | {row['steps_per_s'] * 0.1:.1f} | "
-            f"{row['cpu_ms_per_step']:.2f} | {roles} | {messages or '-'} | {per_message} | "
-            f"{graph} |")
+    roles = (
+        " / ".join(f"{by_role[r]:.1f}" for r in ("bridge", "controller", "recorder"))
+        if by_role
+        else "-"
+    )
+    graph = (
+        f"{row['startup_s']:.1f} s, {row['memory_mb']:.0f} MB, "
+        f"{row['fallback_steps']} fallback steps"
+        if row.get("startup_s") is not None
+        else "-"
+    )
+    return (
+        f"| {vehicles} | {loop} | {row['steps_per_s']:.1f} | {row['steps_per_s'] * 0.1:.1f} | "
+        f"{row['cpu_ms_per_step']:.2f} | {roles} | {messages or '-'} | {per_message} | "
+        f"{graph} |"
+    )
 
 
-def document(rows: dict[str, list[dict]], command: str, figure: Path, out: Path) -> str:
-    lines = [f"Produced by `{command}` on this 2-core machine, all points from one run; "
-             "ring scenario, half the vehicles controlled by idm, 12 m of ring per vehicle, "
-             "lockstep graphs without a bag.", "",
-             f"![scaling curve]({os.path.relpath(figure, out.parent)})",
-             "",
-             "| vehicles | loop | steps/s | × real time | CPU ms/step | bridge / controllers / "
-             "recorder ms | DDS messages/step | CPU µs per message | start-up, memory, fallbacks |",
-             "|---|---|---|---|---|---|---|---|---|"]
+def document(
+    rows: dict[str, list[dict]],
+    command: str,
+    figure: Path,
+    out: Path,
+    kept: dict[str, str] | None = None,
+) -> str:
+    """The scaling block of docs/PERFORMANCE.md (``kept``: loop -> the command of an earlier
+    run whose rows it keeps)."""
+    origin = (
+        "all points from one run"
+        if not kept
+        else (
+            "the loops "
+            + ", ".join(sorted(set(rows) - set(kept)))
+            + " from this run, "
+            + "; ".join(f"{loop} from `{earlier}`" for loop, earlier in sorted(kept.items()))
+        )
+    )
+    lines = [
+        f"Produced by `{command}` on this 2-core machine, {origin}; "
+        "ring scenario, half the vehicles controlled by idm, 12 m of ring per vehicle, "
+        "lockstep graphs without a bag.",
+        "",
+        f"![scaling curve]({os.path.relpath(figure, out.parent)})",
+        "",
+        "| vehicles | loop | steps/s | × real time | CPU ms/step | bridge / controllers / "
+        "recorder ms | DDS messages/step | CPU µs per message | start-up, memory, fallbacks |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     for loop in LOOPS:
         for row in rows.get(loop, []):
             lines.append(row_text(loop, row["vehicles"], row))
-    lines += ["", "| loop | fixed CPU ms per step | CPU ms per added vehicle (fit over the points "
-              "run) |", "|---|---|---|"]
+    lines += [
+        "",
+        "| loop | fixed CPU ms per step | CPU ms per added vehicle (fit over the points run) |",
+        "|---|---|---|",
+    ]
     for loop in LOOPS:
         done = [r for r in rows.get(loop, []) if "steps_per_s" in r]
-        fixed, per_vehicle = linear_cost([r["vehicles"] for r in done],
-                                         [r["cpu_ms_per_step"] for r in done])
+        fixed, per_vehicle = linear_cost(
+            [r["vehicles"] for r in done], [r["cpu_ms_per_step"] for r in done]
+        )
         if done:
             lines.append(f"| {LOOP_LABELS[loop]} | {fixed:.2f} | {per_vehicle:.3f} |")
     return "\n".join(lines)
 
 
-def record(path: str, command: str, rows: dict) -> None:
+def record(path: str, command: str, rows: dict, kept: dict[str, str] | None = None) -> None:
     Path(path).parent.mkdir(parents=True, exist_ok=True)
-    Path(path).write_text(json.dumps({"command": command, "rows": rows}, indent=2))
+    Path(path).write_text(
+        json.dumps({"command": command, "rows": rows, "kept": kept or {}}, indent=2)
+    )
+
+
+def earlier_rows(path: str, loops: list[str]) -> tuple[dict[str, list[dict]], dict[str, str]]:
+    """--merge: the rows of the loops not run now, from the record at ``path``, and the
+    command that measured each."""
+    if not Path(path).exists():
+        return {}, {}
+    earlier = json.loads(Path(path).read_text())
+    commands = earlier.get("kept", {})
+    rows = {loop: r for loop, r in earlier["rows"].items() if loop not in loops and r}
+    return rows, {loop: commands.get(loop, earlier["command"]) for loop in rows}
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--vehicles", default="10,50,100,200,500,1000")
     parser.add_argument("--steps", type=int, default=500)
     parser.add_argument("--loops", default=",".join(LOOPS))
-    parser.add_argument("--processes-up-to", type=int, default=200,
-                        help="largest fleet run with one process per controller")
+    parser.add_argument(
+        "--processes-up-to",
+        type=int,
+        default=200,
+        help="largest fleet run with one process per controller",
+    )
     parser.add_argument("--out", default="docs/PERFORMANCE.md")
     parser.add_argument("--json", default="results/scaling.json")
     parser.add_argument("--figure", default="docs/figures/scaling.png")
+    parser.add_argument(
+        "--merge",
+        action="store_true",
+        help="keep the rows of the loops not run from --json's earlier record",
+    )
     args = parser.parse_args()
     ensure_overlay("scaling.py")
     sizes = vehicle_counts(args.vehicles)
@@ -174,10 +276,12 @@ def main() -> int:
         refuse(f"--loops takes {', '.join(LOOPS)}, got '{args.loops}'")
     if args.steps < 10:
         refuse(f"--steps must be at least 10, got {args.steps}")
-    command = "scripts/scaling.py " + " ".join(sys.argv[1:]) if sys.argv[1:] else \
-        "scripts/scaling.py"
+    command = (
+        "scripts/scaling.py " + " ".join(sys.argv[1:]) if sys.argv[1:] else "scripts/scaling.py"
+    )
     points = [(loop, n) for loop in loops for n in sizes]
-    rows: dict[str, list[dict]] = {loop: [] for loop in loops}
+    kept_rows, kept = earlier_rows(args.json, loops) if args.merge else ({}, {})
+    rows: dict[str, list[dict]] = {**kept_rows, **{loop: [] for loop in loops}}
     controller_mb = FIRST_CONTROLLER_MB
     started = time.perf_counter()
     for index, (loop, vehicles) in enumerate(points, 1):
@@ -186,31 +290,51 @@ def main() -> int:
                 row = measure_direct(vehicles, args.steps)
             elif loop == "container":
                 row = measure_graph(vehicles, args.steps, container=True)
-            else:
+            elif loop in PROCESS_LOOPS:
                 needed = GRAPH_BASE_MB + controller_mb * (vehicles // 2)
                 if vehicles > args.processes_up_to:
-                    row = {"skipped": f"{vehicles // 2} controller processes, ~{needed / 1024:.1f} GB "
-                           f"by the measured {controller_mb:.0f} MB each (beyond "
-                           f"--processes-up-to {args.processes_up_to})"}
+                    row = {
+                        "skipped": f"{vehicles // 2} controller processes, "
+                        f"~{needed / 1024:.1f} GB by the measured {controller_mb:.0f} MB "
+                        f"each (beyond --processes-up-to {args.processes_up_to})"
+                    }
                 elif needed > 0.8 * available_mb():
-                    row = {"skipped": f"needs ~{needed / 1024:.1f} GB, "
-                           f"{available_mb() / 1024:.1f} GB free"}
+                    row = {
+                        "skipped": f"needs ~{needed / 1024:.1f} GB, "
+                        f"{available_mb() / 1024:.1f} GB free"
+                    }
                 else:
-                    row = measure_graph(vehicles, args.steps, container=False)
+                    row = measure_graph(
+                        vehicles,
+                        args.steps,
+                        container=False,
+                        discovery_server=loop == "processes_ds",
+                    )
                     controller_mb = row["controller_process_mb"] or controller_mb
         except (ParameterError, RuntimeError) as error:
             row = {"skipped": f"failed: {str(error).splitlines()[0]}"}
         row["vehicles"] = vehicles
         rows[loop].append(row)
-        result = (f"{row['steps_per_s']:.1f} steps/s, {row['cpu_ms_per_step']:.2f} CPU ms/step"
-                  if "steps_per_s" in row else row["skipped"])
+        result = (
+            f"{row['steps_per_s']:.1f} steps/s, {row['cpu_ms_per_step']:.2f} CPU ms/step"
+            if "steps_per_s" in row
+            else row["skipped"]
+        )
         elapsed = time.perf_counter() - started
-        print(f"[{index}/{len(points)}] {loop}, {vehicles} vehicles: {result} "
-              f"({elapsed / 60:.1f} min so far)", file=sys.stderr, flush=True)
-        record(args.json, command, rows)  # what is measured survives a later failure
+        print(
+            f"[{index}/{len(points)}] {loop}, {vehicles} vehicles: {result} "
+            f"({elapsed / 60:.1f} min so far)",
+            file=sys.stderr,
+            flush=True,
+        )
+        record(args.json, command, rows, kept)  # measured rows survive a later failure
     figure = scaling_figure(rows, Path(args.figure))
-    replace_generated(Path(args.out), document(rows, command, figure, Path(args.out)),
-                      "Performance", name="scaling")
+    replace_generated(
+        Path(args.out),
+        document(rows, command, figure, Path(args.out), kept),
+        "Performance",
+        name="scaling",
+    )
     print(f"wrote {args.out}, {args.json}, {figure}")
     return 0
 

@@ -11,6 +11,7 @@ validation and test score and figures, the Spearman rank correlation between the
 every checkpoint, and where the selected checkpoint ranks on the test. This reads the test
 set only to report how well selection works; nothing is selected or tuned on it.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -23,10 +24,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from cf_harness.protocol import TEST_SUITES, evaluation_seeds  # noqa: E402
-from cf_harness.training.evaluation import checkpoint_reward  # noqa: E402
-from cf_harness.validation import policy_actor, validation_score  # noqa: E402
-from policies.inference.policy import load_policy  # noqa: E402
+from cf_harness.protocol import TEST_SUITES, evaluation_seeds
+from cf_harness.training.evaluation import checkpoint_reward
+from cf_harness.validation import policy_actor, validation_score
+from policies.inference.policy import load_policy
 
 
 def ranks(values: list[float]) -> np.ndarray:
@@ -48,26 +49,39 @@ def spearman(a: list[float], b: list[float]) -> float:
 
 
 def test_cases(headway: float, seeds: int) -> list:
-    closed = "closed_loop" if abs(headway - 1.26) < 1e-9 else "closed_loop_080"
+    closed = next(
+        name
+        for name, suite in TEST_SUITES.items()
+        if not (suite.platoon or suite.waves) and suite.target_headway == headway
+    )
     platoon = "perturbation" if closed == "closed_loop" else "perturbation_080"
-    cases = [replace(c, values={**c.values, "seed": s}) for c in TEST_SUITES[closed].cases
-             for s in evaluation_seeds(seeds)]
+    cases = [
+        replace(c, values={**c.values, "seed": s})
+        for c in TEST_SUITES[closed].cases
+        for s in evaluation_seeds(seeds)
+    ]
     return cases + list(TEST_SUITES[platoon].cases)
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(prog="selection_check.py", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        prog="selection_check.py",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     parser.add_argument("run", help="a run folder with evaluated/")
     parser.add_argument("--seeds", type=int, default=2, help="closed-loop test seeds")
     parser.add_argument("--out", default=None, help="also write the rows as JSON here")
     args = parser.parse_args()
     run = Path(args.run)
-    paths = sorted((run / "evaluated").glob("episode_*.pt"),
-                   key=lambda p: int(p.stem.split("_")[1]))
+    paths = sorted(
+        (run / "evaluated").glob("episode_*.pt"), key=lambda p: int(p.stem.split("_")[1])
+    )
     if len(paths) < 3:
-        print(f"selection_check.py: error: {run} has {len(paths)} evaluated checkpoints "
-              "(need 3)", file=sys.stderr)
+        print(
+            f"selection_check.py: error: {run} has {len(paths)} evaluated checkpoints (need 3)",
+            file=sys.stderr,
+        )
         return 2
     best = json.loads((run / "best_policy.json").read_text())["selected_at_episode"]
     rows = []
@@ -77,28 +91,40 @@ def main() -> int:
         cases = test_cases(metadata["target_headway"], args.seeds)
         result = validation_score(cases, policy_actor(policy), checkpoint_reward(metadata))
         episode = int(path.stem.split("_")[1])
-        row = {"episode": episode, "env_steps": metadata["env_steps"],
-               "validation": metadata["evaluation"]["eval_return"],
-               "validation_tier": metadata["evaluation"].get("eval_tier"),
-               "test": result["score"], "test_collisions": result["collisions"],
-               "test_headway_mean_s": result["headway_mean_s"],
-               "test_jerk_abs_mean": result["jerk_abs_mean"], "selected": episode == best}
+        row = {
+            "episode": episode,
+            "env_steps": metadata["env_steps"],
+            "validation": metadata["evaluation"]["eval_return"],
+            "validation_tier": metadata["evaluation"].get("eval_tier"),
+            "test": result["score"],
+            "test_collisions": result["collisions"],
+            "test_headway_mean_s": result["headway_mean_s"],
+            "test_jerk_abs_mean": result["jerk_abs_mean"],
+            "selected": episode == best,
+        }
         rows.append(row)
-        print(f"episode {episode:4d} ({row['env_steps']:7d} steps): validation "
-              f"{row['validation']:.3f} (tier {row['validation_tier']}), test {row['test']:.3f}, "
-              f"{row['test_collisions']} collisions, headway {row['test_headway_mean_s']:.2f} s, "
-              f"jerk {row['test_jerk_abs_mean']:.3f}" + ("  <- selected" if row["selected"] else ""),
-              flush=True)
+        print(
+            f"episode {episode:4d} ({row['env_steps']:7d} steps): validation "
+            f"{row['validation']:.3f} (tier {row['validation_tier']}), test {row['test']:.3f}, "
+            f"{row['test_collisions']} collisions, headway {row['test_headway_mean_s']:.2f} s, "
+            f"jerk {row['test_jerk_abs_mean']:.3f}" + ("  <- selected" if row["selected"] else ""),
+            flush=True,
+        )
     rho = spearman([r["validation"] for r in rows], [r["test"] for r in rows])
-    test_rank = {r["episode"]: rank for rank, r in enumerate(
-        sorted(rows, key=lambda r: -r["test"]), start=1)}
-    print(f"Spearman rank correlation, validation vs test score, over {len(rows)} "
-          f"checkpoints: {rho:+.2f}; the selected checkpoint (episode {best}) ranks "
-          f"{test_rank.get(best, '-')} of {len(rows)} on the test score")
+    test_rank = {
+        r["episode"]: rank for rank, r in enumerate(sorted(rows, key=lambda r: -r["test"]), start=1)
+    }
+    print(
+        f"Spearman rank correlation, validation vs test score, over {len(rows)} "
+        f"checkpoints: {rho:+.2f}; the selected checkpoint (episode {best}) ranks "
+        f"{test_rank.get(best, '-')} of {len(rows)} on the test score"
+    )
     if args.out:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.out).write_text(json.dumps({"run": str(run), "spearman": rho,
-                                              "selected": best, "rows": rows}, indent=2) + "\n")
+        Path(args.out).write_text(
+            json.dumps({"run": str(run), "spearman": rho, "selected": best, "rows": rows}, indent=2)
+            + "\n"
+        )
     return 0
 
 

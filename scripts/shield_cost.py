@@ -13,25 +13,39 @@ at emergency_decel 6 m/s^2, any leader is assumed to brake at up to leader_max_d
   shield assuming the leader brakes no harder than the ego's 6 m/s^2 (its old assumption).
 With ``--doc`` the tables replace the ``shield`` generated block of that document.
 """
+
 from __future__ import annotations
 
 import argparse
 import sys
 import warnings
 from pathlib import Path
+from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from cf_core.vehicle_types import HUMAN_TIME_HEADWAY_S, PROTOCOL_HEADWAYS_S
 from cf_harness.experiment import make_experiment, run_direct
 from cf_harness.reporting.documents import replace_generated
-from policies.registry import CLASSICAL_MODELS
 from policies.models.rl import shipped_models
+from policies.registry import CLASSICAL_MODELS
 
-NORMAL = (("ring_ramps closed loop", "ring_ramps", 1.26, {}),
-          ("bang-bang platoon", "platoon", 1.26, {"leader_profile": "bangbang"}),
-          ("bang-bang platoon", "platoon", 0.8, {"leader_profile": "bangbang"}))
-HARD_BRAKING = {"steps": 350, "num_controlled": 3, "initial_speed": 30.0,
-                "leader_profile": "brake", "leader_brake_time": 20.0, "leader_brake_decel": 9.0}
+NORMAL: tuple[tuple[str, str, float, dict[str, Any]], ...]
+NORMAL = (
+    ("ring_ramps closed loop", "ring_ramps", HUMAN_TIME_HEADWAY_S, {}),
+    *(
+        ("bang-bang platoon", "platoon", headway, {"leader_profile": "bangbang"})
+        for headway in PROTOCOL_HEADWAYS_S
+    ),
+)
+HARD_BRAKING = {
+    "steps": 350,
+    "num_controlled": 3,
+    "initial_speed": 30.0,
+    "leader_profile": "brake",
+    "leader_brake_time": 20.0,
+    "leader_brake_decel": 9.0,
+}
 
 
 def pair(scenario: str, model: str, values: dict) -> tuple[dict, dict]:
@@ -46,56 +60,75 @@ def fmt(value) -> str:
 
 
 def cost_table(steps: int) -> list[str]:
-    lines = ["| case | target s | model | headway s off → on | speed m/s off → on | "
-             "interventions (share of commands) | collisions off → on |",
-             "|---|---|---|---|---|---|---|"]
+    lines = [
+        "| case | target s | model | headway s off → on | speed m/s off → on | "
+        "interventions (share of commands) | collisions off → on |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for label, scenario, headway, extra in NORMAL:
         for model in (*CLASSICAL_MODELS, *shipped_models(headway)):
-            off, on = pair(scenario, model, {"steps": steps, "target_headway": headway,
-                                             **extra})
+            off, on = pair(scenario, model, {"steps": steps, "target_headway": headway, **extra})
             a, b = off["controlled"], on["controlled"]
             commands = sum(f["samples"] for v, f in on["vehicles"].items()) or 1
             lines.append(
                 f"| {label} | {headway} | {model} | {fmt(a['headway_mean_s'])} → "
                 f"{fmt(b['headway_mean_s'])} | {fmt(a['speed_mean'])} → {fmt(b['speed_mean'])} "
                 f"| {on['shield_interventions']} ({on['shield_interventions'] / commands:.3f}) "
-                f"| {off['collisions']} → {on['collisions']} |")
+                f"| {off['collisions']} → {on['collisions']} |"
+            )
     return lines
 
 
 def braking_table() -> list[str]:
-    lines = ["| target s | model | collisions off | collisions on | interventions | "
-             "headway s on | collisions on, leader assumed at 6 m/s² |",
-             "|---|---|---|---|---|---|---|"]
-    for headway in (1.26, 0.8):
+    lines = [
+        "| target s | model | collisions off | collisions on | interventions | "
+        "headway s on | collisions on, leader assumed at 6 m/s² |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for headway in PROTOCOL_HEADWAYS_S:
         for model in (*CLASSICAL_MODELS, *shipped_models(headway)):
             values = {**HARD_BRAKING, "target_headway": headway}
             off, on = pair("platoon", model, values)
-            optimistic = run_direct(make_experiment("platoon", model, {
-                **values, "safety_shield": True, "leader_max_decel": 6.0}))
-            lines.append(f"| {headway} | {model} | {off['collisions']} | {on['collisions']} | "
-                         f"{on['shield_interventions']} | "
-                         f"{fmt(on['controlled']['headway_mean_s'])} | "
-                         f"{optimistic['collisions']} |")
+            optimistic = run_direct(
+                make_experiment(
+                    "platoon", model, {**values, "safety_shield": True, "leader_max_decel": 6.0}
+                )
+            )
+            lines.append(
+                f"| {headway} | {model} | {off['collisions']} | {on['collisions']} | "
+                f"{on['shield_interventions']} | "
+                f"{fmt(on['controlled']['headway_mean_s'])} | "
+                f"{optimistic['collisions']} |"
+            )
     return lines
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--steps", type=int, default=3600, help="steps of the normal cases")
     parser.add_argument("--doc", default=None, help="document whose 'shield' block to replace")
     args = parser.parse_args()
     warnings.simplefilter("ignore", UserWarning)  # headway notes of named checkpoints
     command = f"scripts/shield_cost.py --steps {args.steps}" + (
-        f" --doc {args.doc}" if args.doc else "")
-    text = "\n".join([
-        f"Produced by `{command}` (in-process, seed 0).", "",
-        "**Cost in normal driving** (pooled over the controlled vehicles; an intervention is "
-        "one command the shield replaced):", "", *cost_table(args.steps), "",
-        "**What it buys**: the platoon leader brakes at 9 m/s² (the simulated vehicles' "
-        "physical limit) from 30 m/s after 20 s; three followers, 350 steps:", "",
-        *braking_table()])
+        f" --doc {args.doc}" if args.doc else ""
+    )
+    text = "\n".join(
+        [
+            f"Produced by `{command}` (in-process, seed 0).",
+            "",
+            "**Cost in normal driving** (pooled over the controlled vehicles; an intervention is "
+            "one command the shield replaced):",
+            "",
+            *cost_table(args.steps),
+            "",
+            "**What it buys**: the platoon leader brakes at 9 m/s² (the simulated vehicles' "
+            "physical limit) from 30 m/s after 20 s; three followers, 350 steps:",
+            "",
+            *braking_table(),
+        ]
+    )
     print(text)
     if args.doc:
         replace_generated(Path(args.doc), text, "Reliability", name="shield")

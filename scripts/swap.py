@@ -11,6 +11,7 @@ discovered). It waits up to ``--timeout`` for each node and its parameter servic
 exits 1 naming every vehicle it could not swap (not found, unreachable, or rejected with
 the node's reason: the old model keeps driving there).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -21,10 +22,11 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from cf_core.parameters import ParameterError  # noqa: E402
+from cf_core.ros_names import run_namespace  # noqa: E402
+from cf_harness.experiment import split_values  # noqa: E402
 from cf_harness.overlay import ensure_overlay  # noqa: E402
 from cf_harness.run_options import parse_assignments  # noqa: E402
-from cf_core.parameters import ParameterError  # noqa: E402
-from cf_harness.experiment import split_values  # noqa: E402
 
 DISCOVERY_SETTLE_S = 3.0  # without a bridge: --all stops listening this long after a new node
 
@@ -34,25 +36,44 @@ def typed_changes(changes: dict[str, str]) -> dict[str, object]:
     refused here, with its reason)."""
     settings, models = split_values(changes)
     if settings:
-        raise ParameterError(f"'{next(iter(settings))}' is not a model parameter "
-                             "(MODEL.NAME); the model itself is --model")
-    return {f"{model}.{name}": value for model, typed in models.items()
-            for name, value in typed.items()}
+        raise ParameterError(
+            f"'{next(iter(settings))}' is not a model parameter "
+            "(MODEL.NAME); the model itself is --model"
+        )
+    return {
+        f"{model}.{name}": value for model, typed in models.items() for name, value in typed.items()
+    }
 
 
 def arguments(argv: list[str] | None = None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(prog="swap.py", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        prog="swap.py", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--model", default=None, help="model to switch to")
     target = parser.add_mutually_exclusive_group(required=True)
     target.add_argument("--vehicle", action="append", default=[], help="vehicle id (repeatable)")
-    target.add_argument("--all", action="store_true",
-                        help="every vehicle the bridge controls")
-    parser.add_argument("-p", dest="params", action="append", default=[],
-                        metavar="NAME:=VALUE", help="also set a model parameter")
-    parser.add_argument("--timeout", type=float, default=None,
-                        help="wait for the nodes and their services (s; default 30, enough "
-                        "for a loaded 2-core machine)")
+    target.add_argument("--all", action="store_true", help="every vehicle the bridge controls")
+    parser.add_argument(
+        "-p",
+        dest="params",
+        action="append",
+        default=[],
+        metavar="NAME:=VALUE",
+        help="also set a model parameter",
+    )
+    parser.add_argument(
+        "--namespace",
+        default=None,
+        metavar="NAME",
+        help="the run's namespace (scripts/run.py --namespace NAME)",
+    )
+    parser.add_argument(
+        "--timeout",
+        type=float,
+        default=None,
+        help="wait for the nodes and their services (s; default 30, enough "
+        "for a loaded 2-core machine)",
+    )
     return parser.parse_args(argv)
 
 
@@ -63,6 +84,11 @@ def main(argv: list[str] | None = None) -> int:
     except ParameterError as error:
         print(f"swap.py: error: {error}", file=sys.stderr)
         return 2
+    try:
+        namespace = run_namespace(args.namespace) if args.namespace is not None else "/"
+    except ValueError as error:
+        print(f"swap.py: error: --namespace: {error}", file=sys.stderr)
+        return 2
     if args.model is None and not parameters_given:
         print("swap.py: error: nothing to change (give --model or -p)", file=sys.stderr)
         return 2
@@ -72,33 +98,45 @@ def main(argv: list[str] | None = None) -> int:
     from rclpy.parameter import Parameter
     from rclpy.parameter_client import AsyncParameterClient
 
-    from cf_common.node_plan import (BRIDGE_NODE, CONTROLLABLE_IDS_PARAMETER,
-                                     CONTROLLER_HOST_NODE, CONTROLLER_PREFIX,
-                                     controller_node_name)
+    from cf_common.node_plan import (
+        BRIDGE_NODE,
+        CONTROLLABLE_IDS_PARAMETER,
+        CONTROLLER_HOST_NODE,
+        CONTROLLER_PREFIX,
+        controller_node_name,
+    )
     from cf_common.process import SWAP_TIMEOUT_S
 
     timeout = args.timeout if args.timeout is not None else SWAP_TIMEOUT_S
     rclpy.init()
     try:
-        node = rclpy.create_node("swap_client")
+        # in the run's namespace: the nodes' relative names resolve under it
+        node = rclpy.create_node("swap_client", namespace=namespace)
         deadline = time.monotonic() + timeout
 
         def remaining() -> float:
             return max(0.1, deadline - time.monotonic())
 
         def controllers() -> set[str]:
-            return {n for n in node.get_node_names()
-                    if n.startswith(CONTROLLER_PREFIX) and n != CONTROLLER_HOST_NODE}
+            return {
+                n
+                for n, ns in node.get_node_names_and_namespaces()
+                if ns == namespace and n.startswith(CONTROLLER_PREFIX) and n != CONTROLLER_HOST_NODE
+            }
 
         vehicles: list[str] = list(args.vehicle)
         if args.all:
-            vehicles = controlled_by_bridge(node, AsyncParameterClient, BRIDGE_NODE,
-                                            CONTROLLABLE_IDS_PARAMETER, deadline)
+            vehicles = controlled_by_bridge(
+                node, AsyncParameterClient, BRIDGE_NODE, CONTROLLABLE_IDS_PARAMETER, deadline
+            )
             if not vehicles:
                 vehicles = discovered(node, controllers, deadline, CONTROLLER_PREFIX)
                 if vehicles:
-                    print(f"swap.py: no {BRIDGE_NODE} in the graph: swapping the "
-                          f"{len(vehicles)} controllers discovered", file=sys.stderr)
+                    print(
+                        f"swap.py: no {BRIDGE_NODE} in the graph: swapping the "
+                        f"{len(vehicles)} controllers discovered",
+                        file=sys.stderr,
+                    )
         wanted = {v: controller_node_name(v) for v in vehicles}
         while time.monotonic() < deadline and not set(wanted.values()) <= controllers():
             rclpy.spin_once(node, timeout_sec=0.1)
@@ -106,15 +144,20 @@ def main(argv: list[str] | None = None) -> int:
         parameters += [Parameter(name, value=value) for name, value in parameters_given.items()]
         failures: dict[str, str] = {}
         if not wanted:
-            print("swap.py: error: no controller node found on ROS_DOMAIN_ID="
-                  f"{os.environ.get('ROS_DOMAIN_ID', '0')} within {timeout:g} s",
-                  file=sys.stderr)
+            print(
+                "swap.py: error: no controller node found on ROS_DOMAIN_ID="
+                f"{os.environ.get('ROS_DOMAIN_ID', '0')} within {timeout:g} s",
+                file=sys.stderr,
+            )
             return 1
         for vehicle, target_name in wanted.items():
             client = AsyncParameterClient(node, target_name)
             if not client.wait_for_services(timeout_sec=remaining()):
-                failures[vehicle] = ("no controller node" if target_name not in controllers()
-                                     else "parameter service not reachable")
+                failures[vehicle] = (
+                    "no controller node"
+                    if target_name not in controllers()
+                    else "parameter service not reachable"
+                )
                 continue
             future = client.set_parameters_atomically(parameters)
             rclpy.spin_until_future_complete(node, future, timeout_sec=remaining())
@@ -127,25 +170,32 @@ def main(argv: list[str] | None = None) -> int:
                 failures[vehicle] = f"rejected: {result.result.reason}"
         node.destroy_node()
         if failures:
-            print(f"swap.py: error: not swapped ({len(failures)} of {len(wanted) or 1}): "
-                  + "; ".join(f"{v}: {why}" for v, why in failures.items()), file=sys.stderr)
+            print(
+                f"swap.py: error: not swapped ({len(failures)} of {len(wanted) or 1}): "
+                + "; ".join(f"{v}: {why}" for v, why in failures.items()),
+                file=sys.stderr,
+            )
             return 1
         return 0
     finally:
         rclpy.try_shutdown()
 
 
-def controlled_by_bridge(node, client_type, bridge: str, parameter: str,
-                         deadline: float) -> list[str]:
+def controlled_by_bridge(
+    node, client_type, bridge: str, parameter: str, deadline: float
+) -> list[str]:
     """The bridge's controllable vehicles (empty: no bridge answered before ``deadline``;
     a bridge that is not there is given at most a third of the wait)."""
     import rclpy
+
     client = client_type(node, bridge)
     wait = max(0.1, (deadline - time.monotonic()) / 3)
     if not client.wait_for_services(timeout_sec=wait):
         return []
     future = client.get_parameters([parameter])
-    rclpy.spin_until_future_complete(node, future, timeout_sec=max(0.1, deadline - time.monotonic()))
+    rclpy.spin_until_future_complete(
+        node, future, timeout_sec=max(0.1, deadline - time.monotonic())
+    )
     result = future.result()
     if result is None or not result.values:
         return []
@@ -156,6 +206,7 @@ def discovered(node, controllers, deadline: float, prefix: str) -> list[str]:
     """Vehicles of the controller nodes discovered until none is new for
     ``DISCOVERY_SETTLE_S`` (or ``deadline``)."""
     import rclpy
+
     seen: set[str] = set()
     settle = None
     while time.monotonic() < deadline:
@@ -166,7 +217,7 @@ def discovered(node, controllers, deadline: float, prefix: str) -> list[str]:
             settle = time.monotonic() + DISCOVERY_SETTLE_S
         if settle is not None and time.monotonic() >= settle:
             break
-    return sorted(name[len(prefix):] for name in seen)
+    return sorted(name[len(prefix) :] for name in seen)
 
 
 if __name__ == "__main__":

@@ -11,6 +11,7 @@ wheels' packages) and its ``bin`` on ``PATH`` (``python``, ``ros2``); the bash a
 variants source it. Run with the virtualenv's Python before ``colcon build``; an overlay
 built with the virtualenv on ``AMENT_PREFIX_PATH`` then sources it from its ``setup.*``.
 """
+
 from __future__ import annotations
 
 import shlex

@@ -7,23 +7,25 @@ non-finite commands, lets SUMO's own model drive any controllable vehicle withou
 command (the fallback), drives the scripted platoon leader and the noisy ring humans, and
 detects collisions on real overlap.
 """
+
 from __future__ import annotations
 
 import dataclasses
 import math
 import shutil
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable, Mapping
 
 import numpy as np
 
+from cf_core.scene import LaneShape, VehiclePose
+from cf_core.vehicle_state import VehicleState
 from sumo_bridge.runtime import RuntimeSettings
 from sumo_bridge.scenarios.common import BuiltScenario
-from cf_core.vehicle_state import VehicleState
 
-SPEED_MODE_EXTERNAL = 0   # no SUMO checks: the command is applied exactly
-SPEED_MODE_SUMO = 31      # SUMO's default: its own model with all safety checks
+SPEED_MODE_EXTERNAL = 0  # no SUMO checks: the command is applied exactly
+SPEED_MODE_SUMO = 31  # SUMO's default: its own model with all safety checks
 
 
 @dataclass
@@ -49,6 +51,7 @@ class Dimensions:
 
     length_m: float
     min_gap_m: float  # SUMO's minGap: the standstill gap its own model keeps
+    width_m: float
 
 
 @dataclass(slots=True)
@@ -63,11 +66,11 @@ class Neighbour:
 class Reading:
     """One step's read of a vehicle, before leaders and followers are paired up."""
 
-    position_m: float        # distance driven since insertion
+    position_m: float  # distance driven since insertion
     speed_mps: float
     accel_mps2: float
     length_m: float
-    speed_limit_mps: float   # of the lane it is on
+    speed_limit_mps: float  # of the lane it is on
     leader: Neighbour | None  # nearest vehicle ahead within sensing range, if any
 
 
@@ -90,13 +93,36 @@ class WorldCounters:
 
 def sumo_command_line(scenario: BuiltScenario, seed: int, binary: str = "sumo") -> list[str]:
     """The SUMO arguments every backend uses for ``scenario``."""
-    return [binary, "--net-file", str(scenario.net_file),
-            "--route-files", str(scenario.route_file),
-            "--step-length", repr(scenario.dt), "--step-method.ballistic", "true",
-            "--collision.mingap-factor", "0", "--collision.action", "warn",
-            "--collision.check-junctions", "true", "--seed", str(seed),
-            "--no-step-log", "true", "--no-warnings", "true", "--duration-log.disable", "true",
-            "--time-to-teleport", "-1", "--default.speeddev", "0", *scenario.extra_args]
+    return [
+        binary,
+        "--net-file",
+        str(scenario.net_file),
+        "--route-files",
+        str(scenario.route_file),
+        "--step-length",
+        repr(scenario.dt),
+        "--step-method.ballistic",
+        "true",
+        "--collision.mingap-factor",
+        "0",
+        "--collision.action",
+        "warn",
+        "--collision.check-junctions",
+        "true",
+        "--seed",
+        str(seed),
+        "--no-step-log",
+        "true",
+        "--no-warnings",
+        "true",
+        "--duration-log.disable",
+        "true",
+        "--time-to-teleport",
+        "-1",
+        "--default.speeddev",
+        "0",
+        *scenario.extra_args,
+    ]
 
 
 def sumo_binary(gui: bool) -> str:
@@ -104,6 +130,7 @@ def sumo_binary(gui: bool) -> str:
     name = "sumo-gui" if gui else "sumo"
     try:
         import sumo  # eclipse-sumo wheel
+
         candidate = Path(sumo.SUMO_HOME) / "bin" / name
         if candidate.exists():
             return str(candidate)
@@ -120,15 +147,18 @@ class World:
     do), and with ``gui`` that process is sumo-gui, to watch a run where a display exists.
     """
 
-    def __init__(self, scenario: BuiltScenario,
-                 runtime: RuntimeSettings = RuntimeSettings()) -> None:
+    def __init__(
+        self, scenario: BuiltScenario, runtime: RuntimeSettings = RuntimeSettings()
+    ) -> None:
         self.runtime = runtime
         self.backend = runtime.backend
         if self.backend == "traci":
             import traci
+
             self._sumo = traci
         else:
             import libsumo  # SUMO is imported here only, nowhere else in the project
+
             self._sumo = libsumo
         self.scenario = scenario
         self.controllable_ids: tuple[str, ...] = scenario.controllable_ids
@@ -186,9 +216,34 @@ class World:
         """Every vehicle's state at the current step."""
         return self._states
 
+    def poses(self) -> dict[str, VehiclePose]:
+        """Where every vehicle is on the plane at the current step, as SUMO reports it (its
+        front bumper's centre and heading) with its size; read only when asked (markers)."""
+        vehicle = self._sumo.vehicle
+        poses = {}
+        for vehicle_id in vehicle.getIDList():
+            x, y = vehicle.getPosition(vehicle_id)
+            dimensions = self._dimensions[vehicle_id]
+            poses[vehicle_id] = VehiclePose(
+                x, y, vehicle.getAngle(vehicle_id), dimensions.length_m, dimensions.width_m
+            )
+        return poses
+
+    def lane_shapes(self) -> list[LaneShape]:
+        """Every lane of the network (junction-internal ones too) as SUMO's centre line."""
+        lane = self._sumo.lane
+        return [
+            LaneShape(lane_id, tuple(lane.getShape(lane_id)), lane.getWidth(lane_id))
+            for lane_id in sorted(lane.getIDList())
+        ]
+
     # ---------------------------------------------------------------------- step
-    def step(self, commands: Mapping[str, float], sumo_driven: Iterable[str] = (),
-             shielded: Iterable[str] = ()) -> StepOutcome:
+    def step(
+        self,
+        commands: Mapping[str, float],
+        sumo_driven: Iterable[str] = (),
+        shielded: Iterable[str] = (),
+    ) -> StepOutcome:
         """Apply ``commands`` (m/s^2 per controllable vehicle) and advance one step.
 
         Vehicles in ``sumo_driven`` are driven by SUMO's model on purpose (controller
@@ -215,15 +270,15 @@ class World:
             state = self._states.get(vehicle_id)
             if state is None:
                 continue
-            accel = outcome.commanded.get(vehicle_id)
-            if accel is None or vehicle_id in outcome.rejected:
+            commanded = outcome.commanded.get(vehicle_id)
+            if commanded is None or vehicle_id in outcome.rejected:
                 if vehicle_id not in on_purpose:
                     outcome.fallback.add(vehicle_id)
                 self._hand_to_sumo(vehicle_id)
                 continue
             floor = -emergency_decel if vehicle_id in emergency else params.accel_min
-            limited = min(max(accel, floor), params.accel_max)
-            if limited != accel:
+            limited = min(max(commanded, floor), params.accel_max)
+            if limited != commanded:
                 outcome.clipped.add(vehicle_id)
             if vehicle_id not in self._external:
                 vehicle.setSpeedMode(vehicle_id, SPEED_MODE_EXTERNAL)
@@ -256,7 +311,9 @@ class World:
         dt = self.scenario.dt
         leader = self.scenario.leader_id
         if leader is not None and leader in self._states:
-            vehicle.setSpeed(leader, self.scenario.leader_profile.speed(self.time_s + dt))
+            profile = self.scenario.leader_profile
+            assert profile is not None, "a scripted leader without a profile"
+            vehicle.setSpeed(leader, profile.speed(self.time_s + dt))
         sigma = self.scenario.human_noise
         if sigma <= 0.0:
             return
@@ -264,9 +321,14 @@ class World:
             if vehicle_id in self._controllable or not state.has_leader:
                 continue
             gap_minus_min_gap = state.leader_gap - self._dimensions[vehicle_id].min_gap_m
-            follow = vehicle.getFollowSpeed(vehicle_id, state.speed, gap_minus_min_gap,
-                                            state.leader_speed,
-                                            vehicle.getDecel(state.leader_id), state.leader_id)
+            follow = vehicle.getFollowSpeed(
+                vehicle_id,
+                state.speed,
+                gap_minus_min_gap,
+                state.leader_speed,
+                vehicle.getDecel(state.leader_id),
+                state.leader_id,
+            )
             noise = sigma * math.sqrt(dt) * float(self._rng.standard_normal())
             if vehicle_id not in self._external:
                 vehicle.setSpeedMode(vehicle_id, SPEED_MODE_EXTERNAL)
@@ -278,8 +340,11 @@ class World:
         simulation, vehicle = self._sumo.simulation, self._sumo.vehicle
         for vehicle_id in simulation.getDepartedIDList():
             self.counters.departed.append(vehicle_id)
-            self._dimensions[vehicle_id] = Dimensions(vehicle.getLength(vehicle_id),
-                                                      vehicle.getMinGap(vehicle_id))
+            self._dimensions[vehicle_id] = Dimensions(
+                vehicle.getLength(vehicle_id),
+                vehicle.getMinGap(vehicle_id),
+                vehicle.getWidth(vehicle_id),
+            )
         for vehicle_id in simulation.getArrivedIDList():
             self.counters.arrived.append(vehicle_id)
             self._dimensions.pop(vehicle_id, None)
@@ -297,13 +362,15 @@ class World:
         vehicle, edge = self._sumo.vehicle, self._sumo.edge
         sensing = self.scenario.parameters.sensing_range
         for merge in self.scenario.merges:
-            majors = [v for v in edge.getLastStepVehicleIDs(merge.major_edge)
-                      if v in self._controllable]
+            majors = [
+                v for v in edge.getLastStepVehicleIDs(merge.major_edge) if v in self._controllable
+            ]
             minors = edge.getLastStepVehicleIDs(merge.minor_edge)
             if not majors or not minors:
                 continue
-            to_merge = {v: vehicle.getDrivingDistance(v, merge.out_edge, 0.0)
-                        for v in (*majors, *minors)}
+            to_merge = {
+                v: vehicle.getDrivingDistance(v, merge.out_edge, 0.0) for v in (*majors, *minors)
+            }
             for major in majors:
                 for minor in minors:
                     gap = to_merge[major] - to_merge[minor] - raw[minor].length_m
@@ -322,14 +389,19 @@ class World:
             dimensions = self._dimensions[vehicle_id]
             # SUMO's (id, gap beyond minGap), or None / ("", -1) when nothing is ahead
             found = vehicle.getLeader(vehicle_id, sensing)
-            leader = Neighbour(found[0], found[1] + dimensions.min_gap_m) \
-                if found and found[0] else None
+            leader = (
+                Neighbour(found[0], found[1] + dimensions.min_gap_m) if found and found[0] else None
+            )
             if leader is not None and leader.gap_m > sensing:
                 leader = None
             raw[vehicle_id] = Reading(
-                vehicle.getDistance(vehicle_id), vehicle.getSpeed(vehicle_id),
-                vehicle.getAcceleration(vehicle_id), dimensions.length_m,
-                lane.getMaxSpeed(vehicle.getLaneID(vehicle_id)), leader)
+                vehicle.getDistance(vehicle_id),
+                vehicle.getSpeed(vehicle_id),
+                vehicle.getAcceleration(vehicle_id),
+                dimensions.length_m,
+                lane.getMaxSpeed(vehicle.getLaneID(vehicle_id)),
+                leader,
+            )
         for follower_id, leader in self._merging_leaders(raw).items():
             current = raw[follower_id].leader
             if current is None or leader.gap_m < current.gap_m:
@@ -351,13 +423,22 @@ class World:
             ahead = raw.get(leader.vehicle_id, NO_READING)  # the leader's own reading
             follower = followers.get(vehicle_id, NOBODY)
             states[vehicle_id] = VehicleState(
-                vehicle_id=vehicle_id, step=step, time_s=time_s, position=reading.position_m,
-                speed=reading.speed_mps, accel=reading.accel_mps2, length=reading.length_m,
+                vehicle_id=vehicle_id,
+                step=step,
+                time_s=time_s,
+                position=reading.position_m,
+                speed=reading.speed_mps,
+                accel=reading.accel_mps2,
+                length=reading.length_m,
                 speed_limit=reading.speed_limit_mps,
-                has_leader=leader is not NOBODY, leader_id=leader.vehicle_id,
-                leader_gap=leader.gap_m, leader_speed=ahead.speed_mps,
+                has_leader=leader is not NOBODY,
+                leader_id=leader.vehicle_id,
+                leader_gap=leader.gap_m,
+                leader_speed=ahead.speed_mps,
                 leader_length=ahead.length_m,
-                has_follower=follower is not NOBODY, follower_id=follower.vehicle_id,
+                has_follower=follower is not NOBODY,
+                follower_id=follower.vehicle_id,
                 follower_gap=follower.gap_m,
-                follower_speed=raw.get(follower.vehicle_id, NO_READING).speed_mps)
+                follower_speed=raw.get(follower.vehicle_id, NO_READING).speed_mps,
+            )
         return states

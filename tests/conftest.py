@@ -1,10 +1,16 @@
 """Test-wide setup: localhost-only discovery and a private ROS domain for this process."""
+
 from __future__ import annotations
 
 import contextlib
 import os
+import shutil
+import subprocess
 import sys
+import uuid
 from pathlib import Path
+
+import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
@@ -32,14 +38,150 @@ def _reserve_domain() -> str:
 
 
 _RESERVATIONS: list[contextlib.ExitStack] = []
-if "ROS_DOMAIN_ID" not in os.environ:   # a domain chosen by whoever runs the tests wins
+if "ROS_DOMAIN_ID" not in os.environ:  # a domain chosen by whoever runs the tests wins
     os.environ["ROS_DOMAIN_ID"] = _reserve_domain()
 os.environ.setdefault("AMENT_PREFIX_PATH", sys.prefix)
+
+
+# each module's tier (pyproject.toml markers); a test marked itself keeps its own
+TIERS = ("sim", "cli", "graph")
+MODULE_TIERS = {
+    "test_models": None,
+    "test_metrics": None,
+    "test_statistics": None,
+    "test_lockstep": None,
+    "test_markers": None,  # its graph tests are marked graph
+    "test_message_definitions": None,
+    "test_cdr": None,
+    "test_group": None,
+    "test_training_parts": "sim",
+    "test_learnable_task": "sim",
+    "test_learning": "sim",
+    "test_protocol": "sim",
+    "test_ring_ramps": "sim",
+    "test_safety": "sim",
+    "test_world": "sim",
+    "test_run_cli": "cli",
+    "test_evaluate": "cli",
+    "test_tuning": "cli",
+    "test_layers": "cli",
+    "test_ray_grid": "cli",
+    "test_controller_node": "graph",
+    "test_discovery": "graph",
+    "test_faults": "graph",
+    "test_graph": "graph",
+    "test_hostile_input": None,
+    "test_isolation": "graph",
+    "test_messages": "graph",
+    "test_model_parameters": "graph",
+    "test_multihost": "graph",
+    "test_namespaces": "graph",
+    "test_node_process": "graph",
+    "test_readme": "graph",
+    "test_ros_cli": "graph",
+    "test_swap": "graph",
+    "test_teardown": "graph",
+}
+
+
+def pytest_collection_modifyitems(config, items):
+    """Give every test its module's tier unless it has one of its own; a module not in
+    MODULE_TIERS is an error, so a new test file says which tier it is in."""
+    for item in items:
+        module = item.module.__name__.rsplit(".", 1)[-1]
+        if module not in MODULE_TIERS:
+            raise pytest.UsageError(f"{module}: add it to MODULE_TIERS in tests/conftest.py")
+        if any(item.get_closest_marker(tier) for tier in TIERS):
+            continue
+        tier = MODULE_TIERS[module]
+        if tier is not None:
+            item.add_marker(getattr(pytest.mark, tier))
+
+
+@pytest.fixture(autouse=True)
+def no_stale_shared_memory(request):
+    """Before a graph test: remove the Fast DDS shared-memory files no live process holds
+    (what an earlier test's killed processes left, ``cf_common.process``). The session's
+    tests share one ROS domain, so a new participant would get the ports a killed one held
+    and could stall on them (seen at a participant's creation)."""
+    if request.node.get_closest_marker("graph"):
+        from cf_common.process import remove_stale_shm_files
+
+        remove_stale_shm_files()
+    yield
 
 
 def pytest_report_header(config):
     """Where the ROS packages come from: the colcon overlay, sourced by `make test`."""
     import importlib.util
+
     spec = importlib.util.find_spec("cf_common")
     where = spec.origin if spec else "not importable: `. ros2_ws/install/setup.sh` first"
     return f"cf_common: {where}"
+
+
+def ip(*arguments: str) -> None:
+    subprocess.run(["ip", *arguments], check=True, capture_output=True, timeout=30)
+
+
+def network_namespaces(multicast: bool):
+    """Two "hosts", namespaces cfA-* (10.231.7.1) and cfB-*, removed after.
+
+    ``multicast``: one veth link between them (cfB-* is 10.231.7.2), multicast routed over
+    it, as on a LAN. Without: cfB-* is 10.231.8.2, behind a router namespace cfR-* that
+    forwards unicast only (Linux routes no multicast without a multicast routing daemon),
+    as between subnets of a cloud VPC. A link's own multicast flag would not do: a socket
+    that names its interface sends multicast over a veth whatever the flag says.
+    """
+    if os.geteuid() != 0 or shutil.which("ip") is None:
+        pytest.skip("network namespaces need root and iproute2")
+    tag = uuid.uuid4().hex[:6]
+    hosts = (f"cfA-{tag}", f"cfB-{tag}")
+    router = f"cfR-{tag}"
+    created = []
+
+    def link(left: str, right: str, left_address: str, right_address: str, name: str) -> None:
+        ends = (f"{name}l{tag}", f"{name}r{tag}")
+        ip("link", "add", ends[0], "type", "veth", "peer", "name", ends[1])
+        for host, end, address in ((left, ends[0], left_address), (right, ends[1], right_address)):
+            ip("link", "set", end, "netns", host)
+            ip("-n", host, "addr", "add", address, "dev", end)
+            ip("-n", host, "link", "set", end, "up")
+            if multicast:
+                ip("-n", host, "link", "set", end, "multicast", "on")
+                ip("-n", host, "route", "add", "224.0.0.0/4", "dev", end)
+
+    try:
+        for host in (*hosts, *(() if multicast else (router,))):
+            ip("netns", "add", host)
+            created.append(host)
+            ip("-n", host, "link", "set", "lo", "up")
+        if multicast:
+            link(hosts[0], hosts[1], "10.231.7.1/24", "10.231.7.2/24", "cf")
+        else:
+            link(hosts[0], router, "10.231.7.1/24", "10.231.7.254/24", "ca")
+            link(router, hosts[1], "10.231.8.254/24", "10.231.8.2/24", "cb")
+            subprocess.run(
+                ["ip", "netns", "exec", router, "sysctl", "-qw", "net.ipv4.ip_forward=1"],
+                check=True,
+                capture_output=True,
+                timeout=30,
+            )
+            ip("-n", hosts[0], "route", "add", "default", "via", "10.231.7.254")
+            ip("-n", hosts[1], "route", "add", "default", "via", "10.231.8.254")
+        yield hosts
+    finally:
+        for host in created:  # deleting a namespace deletes its ends of the veth pairs
+            subprocess.run(["ip", "netns", "delete", host], capture_output=True, timeout=30)
+
+
+@pytest.fixture
+def two_hosts():
+    """Two "hosts" with multicast between them, as a LAN has."""
+    yield from network_namespaces(multicast=True)
+
+
+@pytest.fixture
+def two_hosts_unicast():
+    """Two "hosts" with no multicast between them, as a cloud VPC has."""
+    yield from network_namespaces(multicast=False)

@@ -1,4 +1,5 @@
 """The controller node in-process with rclpy: parameters, runtime swap, one command per state."""
+
 import math
 import time
 
@@ -17,8 +18,12 @@ from cf_msgs.msg import AccelCommand, VehicleState  # noqa: E402
 def graph():
     context = rclpy.Context()
     rclpy.init(context=context)
-    node = ControllerNode("controller_av_0", vehicle_id="av_0", context=context,
-                          parameter_overrides=[Parameter("target_headway", value=0.8)])
+    node = ControllerNode(
+        "controller_av_0",
+        vehicle_id="av_0",
+        context=context,
+        parameter_overrides=[Parameter("target_headway", value=0.8)],
+    )
     probe = rclpy.create_node("probe", context=context)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
@@ -38,11 +43,14 @@ def test_parameters_declared_with_descriptors(graph):
     assert node.describe_parameter("vehicle_id").read_only
 
 
-@pytest.mark.parametrize("parameter, reason", [
-    (Parameter("model", value="pid"), "unknown model 'pid'"),
-    (Parameter("idm.max_accel", value=-2.0), "out of range"),
-    (Parameter("bcm.gap_gain", value=99.0), "out of range"),
-])
+@pytest.mark.parametrize(
+    "parameter, reason",
+    [
+        (Parameter("model", value="pid"), "unknown model 'pid'"),
+        (Parameter("idm.max_accel", value=-2.0), "out of range"),
+        (Parameter("bcm.gap_gain", value=99.0), "out of range"),
+    ],
+)
 def test_invalid_changes_rejected_with_reason(graph, parameter, reason):
     node, _, _ = graph
     result = node.set_parameters([parameter])[0]
@@ -67,10 +75,23 @@ def test_swap_and_parameter_change_take_effect(graph):
 
 
 def state(step, speed=20.0):
-    return VehicleState(step=step, vehicle_id="av_0", speed=speed, accel=0.1, length=5.0,
-                        speed_limit=28.0, has_leader=True, leader_id="x", leader_gap=25.0,
-                        leader_speed=19.0, leader_length=5.0, has_follower=True,
-                        follower_id="y", follower_gap=30.0, follower_speed=20.5)
+    return VehicleState(
+        step=step,
+        vehicle_id="av_0",
+        speed=speed,
+        accel=0.1,
+        length=5.0,
+        speed_limit=28.0,
+        has_leader=True,
+        leader_id="x",
+        leader_gap=25.0,
+        leader_speed=19.0,
+        leader_length=5.0,
+        has_follower=True,
+        follower_id="y",
+        follower_gap=30.0,
+        follower_speed=20.5,
+    )
 
 
 def test_a_command_for_every_state_echoing_the_step(graph):
@@ -79,8 +100,11 @@ def test_a_command_for_every_state_echoing_the_step(graph):
     probe.create_subscription(AccelCommand, "/vehicles/av_0/cmd_accel", commands.append, 10)
     publisher = probe.create_publisher(VehicleState, "/vehicles/av_0/state", 10)
     deadline = time.monotonic() + 60.0
-    while (publisher.get_subscription_count() == 0 or node.publisher is None or node.publisher.get_subscription_count() == 0) \
-            and time.monotonic() < deadline:
+    while (
+        publisher.get_subscription_count() == 0
+        or node.publisher is None
+        or node.publisher.get_subscription_count() == 0
+    ) and time.monotonic() < deadline:
         executor.spin_once(timeout_sec=0.05)
     for step in range(5):
         if step == 3:
@@ -97,7 +121,8 @@ def test_a_command_for_every_state_echoing_the_step(graph):
     # s* = 2 + 21 * 0.8 + 21 * (21 - 19) / (2 sqrt(3 * 2)) = 18.8 + 42 / (2 sqrt 6)
     s_star = 18.8 + 42.0 / (2.0 * math.sqrt(6.0))
     assert commands[1].accel == pytest.approx(
-        3.0 * (1.0 - (21.0 / 28.0) ** 4 - (s_star / 25.0) ** 2), abs=1e-12)
+        3.0 * (1.0 - (21.0 / 28.0) ** 4 - (s_star / 25.0) ** 2), abs=1e-12
+    )
     # step 4, BCM (eq. 10; k_d = 0.2, k_v = 0.8): v = 24, leader 19 m/s at 25 m, follower
     # 20.5 m/s at 30 m: 0.2 (25 - 30) + 0.8 ((19 - 24) - (24 - 20.5)) = -1 - 6.8 = -7.8,
     # below the speed-limit cap 0.8 (28 - 24) = 3.2
@@ -112,29 +137,50 @@ def test_centralized_node_leaves_out_a_member_the_bridge_announced_departed(grap
 
     from cf_common.conversions import state_to_msg
     from cf_common.qos import DEPARTURE_QOS
+    from cf_core.vehicle_state import VehicleState as State
     from policies.inference.observation_vector import vectorize
     from policies.observation import Observation
-    from cf_core.vehicle_state import VehicleState as State
 
     node, probe, executor = graph
-    results = node.set_parameters([Parameter("model", value="bcm_clrl"),
-                                   Parameter("member_timeout_s", value=600.0)])
+    results = node.set_parameters(
+        [Parameter("model", value="bcm_clrl"), Parameter("member_timeout_s", value=600.0)]
+    )
     assert all(r.successful for r in results)
     assert node.group() == ["av_0", "av_1", "av_2", "av_3", "av_4"]
     commands = []
     probe.create_subscription(AccelCommand, "/vehicles/av_0/cmd_accel", commands.append, 10)
-    present = {f"av_{i}": State(vehicle_id=f"av_{i}", step=7, time_s=0.7,
-                                position=100.0 - 25.0 * i, speed=20.0 + 0.5 * i, accel=0.1 * i,
-                                length=5.0, speed_limit=28.0, has_leader=True,
-                                leader_id=f"av_{i - 1}", leader_gap=20.0 + i, leader_speed=20.0,
-                                leader_length=5.0) for i in range(4)}
-    publishers = {v: probe.create_publisher(VehicleState, f"/vehicles/{v}/state", 10)
-                  for v in present}
+    present = {
+        f"av_{i}": State(
+            vehicle_id=f"av_{i}",
+            step=7,
+            time_s=0.7,
+            position=100.0 - 25.0 * i,
+            speed=20.0 + 0.5 * i,
+            accel=0.1 * i,
+            length=5.0,
+            speed_limit=28.0,
+            has_leader=True,
+            leader_id=f"av_{i - 1}",
+            leader_gap=20.0 + i,
+            leader_speed=20.0,
+            leader_length=5.0,
+        )
+        for i in range(4)
+    }
+    publishers = {
+        v: probe.create_publisher(VehicleState, f"/vehicles/{v}/state", 10) for v in present
+    }
     departure = probe.create_publisher(UInt64, "/vehicles/av_4/departed", DEPARTURE_QOS)
-    everyone = [*publishers.values(), departure]
+    # av_4's state topic has a publisher that never sends: the node offers its commands
+    # once every member's state topic is matched (``_attach``), and av_4 sends no state
+    silent = probe.create_publisher(VehicleState, "/vehicles/av_4/state", 10)
+    everyone = [*publishers.values(), departure, silent]
     deadline = time.monotonic() + 60.0
-    while (any(p.get_subscription_count() == 0 for p in everyone)
-           or node.publisher is None or node.publisher.get_subscription_count() == 0) and time.monotonic() < deadline:
+    while (
+        any(p.get_subscription_count() == 0 for p in everyone)
+        or node.publisher is None
+        or node.publisher.get_subscription_count() == 0
+    ) and time.monotonic() < deadline:
         executor.spin_once(timeout_sec=0.05)
     for vehicle_id, publisher in publishers.items():
         publisher.publish(state_to_msg(present[vehicle_id]))
@@ -150,8 +196,9 @@ def test_centralized_node_leaves_out_a_member_the_bridge_announced_departed(grap
     # by hand: the four members' observation rows in id order, then a row of zeros for av_4
     # (the documented padding of an absent member), through the policy's joint actor
     policy = node.controller.policy
-    rows = [vectorize(Observation.from_state(present[f"av_{i}"], 0.1), policy.spec)
-            for i in range(4)] + [np.zeros(7)]
+    rows = [
+        vectorize(Observation.from_state(present[f"av_{i}"], 0.1), policy.spec) for i in range(4)
+    ] + [np.zeros(7)]
     expected = float(policy.act(np.concatenate(rows)[None, :])[0, 0])
     assert commands[0].accel == pytest.approx(expected, abs=1e-12)
     assert commands[0].controller == "bcm_clrl"

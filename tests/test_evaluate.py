@@ -1,4 +1,5 @@
 """evaluate.py on a shortened suite and plot.py on a bag recorded here."""
+
 import json
 import math
 import subprocess
@@ -11,16 +12,31 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def run(script, *args, timeout=600):
-    return subprocess.run([sys.executable, str(ROOT / "scripts" / script), *args],
-                          capture_output=True, text=True, timeout=timeout)
+    return subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / script), *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
 
 
 @pytest.mark.parametrize("direct", [True, False])
 def test_evaluate_writes_tables_json_and_figures(tmp_path, direct):
     # the graph's four runs two at a time: each in its own process and ROS domain
-    result = run("evaluate.py", "--suite", "perturbation", "--steps", "400", "--seeds", "2",
-                 "--models", "idm,bcm", "--out", str(tmp_path),
-                 *(["--direct"] if direct else ["--jobs", "2"]))
+    result = run(
+        "evaluate.py",
+        "--suite",
+        "perturbation",
+        "--steps",
+        "400",
+        "--seeds",
+        "2",
+        "--models",
+        "idm,bcm",
+        "--out",
+        str(tmp_path),
+        *(["--direct"] if direct else ["--jobs", "2"]),
+    )
     assert result.returncode == 0, result.stderr
     folder = tmp_path / "perturbation"
     table = json.loads((folder / "table.json").read_text())
@@ -30,8 +46,13 @@ def test_evaluate_writes_tables_json_and_figures(tmp_path, direct):
     text = (folder / "table.md").read_text()
     assert "| idm |" in text and "| bcm |" in text and "Produced by `scripts/evaluate.py" in text
     assert "The paper's figures" in text
-    for name in ("ttc_distribution", "headway_over_time", "accel_over_time", "space_time",
-                 "string_stability"):
+    for name in (
+        "ttc_distribution",
+        "headway_over_time",
+        "accel_over_time",
+        "space_time",
+        "string_stability",
+    ):
         assert (folder / f"{name}.png").stat().st_size > 5000
     assert len(list((folder / "summaries").glob("*.json"))) == 4
     if not direct:
@@ -41,22 +62,53 @@ def test_evaluate_writes_tables_json_and_figures(tmp_path, direct):
 def test_runs_side_by_side_give_the_same_table_in_the_same_order(tmp_path):
     tables = []
     for jobs in ("1", "3"):
-        result = run("evaluate.py", "--suite", "perturbation_080", "--direct", "--steps", "300",
-                     "--models", "bcm,idm,cfm", "--seeds", "1", "--jobs", jobs, "--out", str(tmp_path / jobs))
+        result = run(
+            "evaluate.py",
+            "--suite",
+            "perturbation_080",
+            "--direct",
+            "--steps",
+            "300",
+            "--models",
+            "bcm,idm,cfm",
+            "--seeds",
+            "1",
+            "--jobs",
+            jobs,
+            "--out",
+            str(tmp_path / jobs),
+        )
         assert result.returncode == 0, result.stderr
-        tables.append(json.loads((tmp_path / jobs / "perturbation_080" / "table.json")
-                                 .read_text())["table"])
+        tables.append(
+            json.loads((tmp_path / jobs / "perturbation_080" / "table.json").read_text())["table"]
+        )
         assert [line.split("]")[0] for line in result.stderr.splitlines() if "[" in line] == [
-            "perturbation_080 [1/3", "perturbation_080 [2/3", "perturbation_080 [3/3"]
+            "perturbation_080 [1/3",
+            "perturbation_080 [2/3",
+            "perturbation_080 [3/3",
+        ]
     assert list(tables[0]) == list(tables[1]) == ["bcm", "idm", "cfm"]
     assert tables[0] == tables[1]
     bad = run("evaluate.py", "--suite", "perturbation", "--jobs", "0")
-    assert bad.returncode == 2 and bad.stderr.strip() == "evaluate.py: error: --jobs must be at least 1"
+    assert bad.returncode == 2
+    assert bad.stderr.strip() == "evaluate.py: error: --jobs must be at least 1"
 
 
 def test_ring_waves_suite_direct(tmp_path):
-    result = run("evaluate.py", "--suite", "ring_waves", "--direct", "--steps", "300",
-                 "--models", "idm", "--seeds", "1", "--out", str(tmp_path))
+    result = run(
+        "evaluate.py",
+        "--suite",
+        "ring_waves",
+        "--direct",
+        "--steps",
+        "300",
+        "--models",
+        "idm",
+        "--seeds",
+        "1",
+        "--out",
+        str(tmp_path),
+    )
     assert result.returncode == 0, result.stderr
     table = json.loads((tmp_path / "ring_waves" / "table.json").read_text())["table"]
     assert set(table) == {"idm (1 AV)", "idm (4 AVs)"}
@@ -66,10 +118,25 @@ def test_ring_waves_suite_direct(tmp_path):
 
 def test_plot_draws_from_a_bag_recorded_here(tmp_path):
     bag, summary = tmp_path / "bag", tmp_path / "summary.json"
-    recorded = subprocess.run([sys.executable, str(ROOT / "scripts" / "run.py"), "--scenario",
-                               "platoon", "-p", "num_controlled:=3", "--steps", "300",
-                               "--bag", str(bag), "--summary", str(summary)],
-                              capture_output=True, text=True, timeout=300)
+    recorded = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "scripts" / "run.py"),
+            "--scenario",
+            "platoon",
+            "-p",
+            "num_controlled:=3",
+            "--steps",
+            "300",
+            "--bag",
+            str(bag),
+            "--summary",
+            str(summary),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert recorded.returncode == 0, recorded.stderr
     result = run("plot.py", str(bag), "--out", str(tmp_path / "plots"))
     assert result.returncode == 0, result.stderr
@@ -81,11 +148,25 @@ def test_plot_draws_from_a_bag_recorded_here(tmp_path):
 
 def test_learned_rows_span_their_training_seeds_and_the_tuned_cfm_is_a_row(tmp_path):
     from cf_harness.tuned import seed_checkpoints
+
     trained = seed_checkpoints("bcm_dlrl", 1.26)
     assert len(trained) >= 3  # the protocol's training seeds are committed
-    result = run("evaluate.py", "--suite", "closed_loop", "--direct", "--steps", "300",
-                 "--seeds", "2", "--models", "cfm (tuned),bcm_dlrl", "--jobs", "2",
-                 "--out", str(tmp_path))
+    result = run(
+        "evaluate.py",
+        "--suite",
+        "closed_loop",
+        "--direct",
+        "--steps",
+        "300",
+        "--seeds",
+        "2",
+        "--models",
+        "cfm (tuned),bcm_dlrl",
+        "--jobs",
+        "2",
+        "--out",
+        str(tmp_path),
+    )
     assert result.returncode == 0, result.stderr
     table = json.loads((tmp_path / "closed_loop" / "table.json").read_text())
     assert table["seeds"] == [0, 1]
@@ -94,8 +175,9 @@ def test_learned_rows_span_their_training_seeds_and_the_tuned_cfm_is_a_row(tmp_p
     assert len(learned["training_means"]) == len(trained)
     summaries = sorted(p.name for p in (tmp_path / "closed_loop" / "summaries").glob("*.json"))
     assert "bcm_dlrl-train0-seed1.json" in summaries
-    tuned = json.loads((tmp_path / "closed_loop" / "summaries" / "cfm_tuned-seed0.json")
-                       .read_text())
+    tuned = json.loads(
+        (tmp_path / "closed_loop" / "summaries" / "cfm_tuned-seed0.json").read_text()
+    )
     gains = json.loads((ROOT / "policies" / "tuned" / "cfm_h1.26.json").read_text())
     assert tuned["params"]["controllers"]["cfm"]["gap_gain"] == gains["parameters"]["gap_gain"]
     assert table["table"]["cfm (tuned)"]["headway_mean_s"]["training_std"] is None
@@ -103,25 +185,50 @@ def test_learned_rows_span_their_training_seeds_and_the_tuned_cfm_is_a_row(tmp_p
 
 def test_quality_check_gives_a_verdict_per_training_seed(tmp_path):
     def cell(*means):
-        return {"mean": sum(means) / len(means), "std": 0.0, "n": len(means),
-                "training_std": None, "training_seeds": len(means),
-                "training_means": list(means)}
-    classical = {"headway_mean_s": cell(2.0), "jerk_abs_mean": cell(0.30),
-                 "unsafe_ttc_share": cell(0.001), "collisions": cell(0.0),
-                 "worst_pairwise": cell(0.9), "head_to_tail": cell(0.1)}
-    table = {"idm": classical, "gipps": classical, "bcm": classical, "cfm": classical,
-             # seed 0 meets every goal; seed 1 is too slow and jerkier than the classical
-             "bcm_dlrl": {"headway_mean_s": cell(1.30, 1.60), "jerk_abs_mean": cell(0.2, 0.4),
-                          "unsafe_ttc_share": cell(0.0, 0.0), "collisions": cell(0.0, 0.0),
-                          "worst_pairwise": cell(0.8, 0.95), "head_to_tail": cell(0.1, 0.2)}}
+        return {
+            "mean": sum(means) / len(means),
+            "std": 0.0,
+            "n": len(means),
+            "training_std": None,
+            "training_seeds": len(means),
+            "training_means": list(means),
+        }
+
+    classical = {
+        "headway_mean_s": cell(2.0),
+        "jerk_abs_mean": cell(0.30),
+        "unsafe_ttc_share": cell(0.001),
+        "collisions": cell(0.0),
+        "worst_pairwise": cell(0.9),
+        "head_to_tail": cell(0.1),
+    }
+    table = {
+        "idm": classical,
+        "gipps": classical,
+        "bcm": classical,
+        "cfm": classical,
+        # seed 0 meets every goal; seed 1 is too slow and jerkier than the classical
+        "bcm_dlrl": {
+            "headway_mean_s": cell(1.30, 1.60),
+            "jerk_abs_mean": cell(0.2, 0.4),
+            "unsafe_ttc_share": cell(0.0, 0.0),
+            "collisions": cell(0.0, 0.0),
+            "worst_pairwise": cell(0.8, 0.95),
+            "head_to_tail": cell(0.1, 0.2),
+        },
+    }
     folder = tmp_path / "perturbation"
     folder.mkdir()
-    (folder / "table.json").write_text(json.dumps(
-        {"table": table, "seeds": [0, 1, 2, 3, 4], "mode": "direct", "commit": "abc"}))
+    (folder / "table.json").write_text(
+        json.dumps({"table": table, "seeds": [0, 1, 2, 3, 4], "mode": "direct", "commit": "abc"})
+    )
     result = run("quality_check.py", "--results", str(tmp_path))
     assert result.returncode == 0, result.stderr
-    rows = {line.split(" | ")[0].lstrip("| "): line.split(" | ")[1:3]
-            for line in result.stdout.splitlines() if line.startswith("| ") and "|---" not in line}
+    rows = {
+        line.split(" | ")[0].lstrip("| "): line.split(" | ")[1:3]
+        for line in result.stdout.splitlines()
+        if line.startswith("| ") and "|---" not in line
+    }
     assert rows["zero collisions"] == ["PASS", "✓ ✓"]
     assert rows["headway within 10 % of 1.26 s (1.134-1.386)"] == ["MISS", "✓ ✗"]
     assert rows["mean abs jerk below every classical model's (best: idm 0.300)"] == ["MISS", "✓ ✗"]
@@ -133,22 +240,38 @@ def test_quality_check_gives_a_verdict_per_training_seed(tmp_path):
 
 def test_scaling_figures_by_hand(tmp_path):
     """The scaling curve's message count and linear fit against values worked by hand."""
-    from cf_harness.reporting.scaling import (graph_bound, linear_cost, messages_per_step,
-                                              scaling_figure)
+    from cf_harness.reporting.scaling import (
+        graph_bound,
+        linear_cost,
+        messages_per_step,
+        scaling_figure,
+    )
+
     # 5 controlled: 5 states + 5 commands + snapshot written, 5 + 5 + 1 taken (no /clock)
     assert messages_per_step("container", 5) == 22
     assert messages_per_step("processes", 100) == 402
     assert messages_per_step("direct", 100) == 0
     # 2 s of bridge CPU over 1000 steps at 400 steps/s: 2 of each 2.5 ms; 4.4 ms of CPU in
     # all over 22 messages: 200 µs each
-    assert graph_bound({"bridge": 2.0, "controller_container": 1.6, "recorder": 0.8}, 1000,
-                       400.0, "container", 5, 2) == (
+    assert graph_bound(
+        {"bridge": 2.0, "controller_container": 1.6, "recorder": 0.8},
+        1000,
+        400.0,
+        "container",
+        5,
+        2,
+    ) == (
         "bridge: 2.00 CPU ms per 2.50 ms step (80% of a core); all 3 processes: 4.40 CPU ms "
-        "per step (1.8 of 2 cores); 22 DDS messages per step, 200 µs of CPU each")
+        "per step (1.8 of 2 cores); 22 DDS messages per step, 200 µs of CPU each"
+    )
     fixed, per_vehicle = linear_cost([10, 20, 40], [3.0, 5.0, 9.0])  # 1 + 0.2 n exactly
     assert fixed == pytest.approx(1.0) and per_vehicle == pytest.approx(0.2)
     assert all(math.isnan(v) for v in linear_cost([10], [3.0]))
-    rows = {"direct": [{"vehicles": 10, "steps_per_s": 100.0, "cpu_ms_per_step": 10.0},
-                       {"vehicles": 50, "steps_per_s": 20.0, "cpu_ms_per_step": 50.0}],
-            "processes": [{"vehicles": 10, "skipped": "does not fit"}]}
+    rows = {
+        "direct": [
+            {"vehicles": 10, "steps_per_s": 100.0, "cpu_ms_per_step": 10.0},
+            {"vehicles": 50, "steps_per_s": 20.0, "cpu_ms_per_step": 50.0},
+        ],
+        "processes": [{"vehicles": 10, "skipped": "does not fit"}],
+    }
     assert scaling_figure(rows, tmp_path / "scaling.png").stat().st_size > 0

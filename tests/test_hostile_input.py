@@ -8,9 +8,9 @@ graph with a broken learned policy (a real checkpoint whose metadata makes infer
 and a property test firing garbage, truncated, oversized, NaN, infinite, out-of-range and
 misaddressed messages at every subscribed topic of a running graph.
 """
+
 import json
 import math
-import os
 import shutil
 import struct
 import time
@@ -21,13 +21,30 @@ from hypothesis import HealthCheck, Phase, given, settings, strategies as st
 rclpy = pytest.importorskip("rclpy")
 
 from cf_common import cdr  # noqa: E402
-from cf_common.cdr import (Command, DecodeError, Snapshot, decode_command,  # noqa: E402
-                           decode_snapshot, decode_uint64, decode_vehicle_state,
-                           encode_command, encode_snapshot, encode_uint64,
-                           encode_vehicle_state, episode_of, stamp_ns_of)
-from cf_common.input_checks import (MALFORMED, NON_FINITE, OUT_OF_RANGE,  # noqa: E402
-                                    WRONG_VEHICLE, DroppedInputs, snapshot_problem,
-                                    state_problem)
+from cf_common.cdr import (  # noqa: E402
+    Command,
+    DecodeError,
+    Snapshot,
+    decode_command,
+    decode_snapshot,
+    decode_uint64,
+    decode_vehicle_state,
+    encode_command,
+    encode_snapshot,
+    encode_uint64,
+    encode_vehicle_state,
+    episode_of,
+    stamp_ns_of,
+)
+from cf_common.input_checks import (  # noqa: E402
+    MALFORMED,
+    NON_FINITE,
+    OUT_OF_RANGE,
+    WRONG_VEHICLE,
+    DroppedInputs,
+    snapshot_problem,
+    state_problem,
+)
 from cf_core.vehicle_state import VehicleState  # noqa: E402
 from test_faults import DdsPeer  # noqa: E402
 
@@ -35,11 +52,25 @@ EPISODE = 777
 
 
 def good_state(vehicle_id="av_0", step=3, **changes):
-    values = dict(vehicle_id=vehicle_id, step=step, time_s=step * 0.1, position=120.0,
-                  speed=20.0, accel=0.1, length=5.0, speed_limit=28.0, has_leader=True,
-                  leader_id="leader", leader_gap=25.0, leader_speed=19.0, leader_length=5.0,
-                  has_follower=True, follower_id="av_1", follower_gap=30.0,
-                  follower_speed=20.5)
+    values = dict(
+        vehicle_id=vehicle_id,
+        step=step,
+        time_s=step * 0.1,
+        position=120.0,
+        speed=20.0,
+        accel=0.1,
+        length=5.0,
+        speed_limit=28.0,
+        has_leader=True,
+        leader_id="leader",
+        leader_gap=25.0,
+        leader_speed=19.0,
+        leader_length=5.0,
+        has_follower=True,
+        follower_id="av_1",
+        follower_gap=30.0,
+        follower_speed=20.5,
+    )
     values.update(changes)
     return VehicleState(**values)
 
@@ -51,11 +82,23 @@ def good_command(vehicle_id="av_0", step=3, accel=0.5, episode_id=EPISODE):
 def good_snapshot(step=3, states=None):
     states = states if states is not None else [good_state(), good_state("av_1")]
     n = len(states)
-    return Snapshot(0, 0, step, EPISODE, 0.1, vehicles=states, controllable=[True] * n,
-                    commanded_accel=[math.nan] * n, applied_accel=[0.1] * n,
-                    controller=["idm"] * n, fallback=[False] * n, clipped=[False] * n,
-                    shield_active=[False] * n, collision_colliders=["av_0"],
-                    collision_victims=["leader"])
+    return Snapshot(
+        0,
+        0,
+        step,
+        EPISODE,
+        0.1,
+        vehicles=states,
+        controllable=[True] * n,
+        commanded_accel=[math.nan] * n,
+        applied_accel=[0.1] * n,
+        controller=["idm"] * n,
+        fallback=[False] * n,
+        clipped=[False] * n,
+        shield_active=[False] * n,
+        collision_colliders=["av_0"],
+        collision_victims=["leader"],
+    )
 
 
 ENCODED = {
@@ -87,7 +130,7 @@ def test_a_huge_length_field_is_refused_without_allocating_it(name):
     data, decode = ENCODED[name]
     started = time.process_time()
     for offset in range(4, len(data) - 3, 4):
-        mutated = data[:offset] + struct.pack("<I", 0xFFFFFFFF) + data[offset + 4:]
+        mutated = data[:offset] + struct.pack("<I", 0xFFFFFFFF) + data[offset + 4 :]
         try:
             decode(mutated)
         except DecodeError:
@@ -127,10 +170,10 @@ def test_random_bytes_decode_or_raise_decode_error_only(data, decode):
 def test_strings_need_their_nul_and_valid_utf8():
     data = bytearray(ENCODED["AccelCommand"][0])
     at = data.index(b"av_0\x00")
-    broken = bytes(data[:at + 4]) + b"X" + bytes(data[at + 5:])  # NUL overwritten
+    broken = bytes(data[: at + 4]) + b"X" + bytes(data[at + 5 :])  # NUL overwritten
     with pytest.raises(DecodeError):
         decode_command(broken)
-    not_utf8 = bytes(data[:at]) + b"\xff\xfe_0" + bytes(data[at + 4:])
+    not_utf8 = bytes(data[:at]) + b"\xff\xfe_0" + bytes(data[at + 4 :])
     with pytest.raises(DecodeError):
         decode_command(not_utf8)
 
@@ -138,23 +181,35 @@ def test_strings_need_their_nul_and_valid_utf8():
 def test_the_new_fields_default_from_the_msg_files():
     command = good_command()
     assert command.model_failed is False and command.dropped_inputs == 0
-    back = decode_command(encode_command(Command(0, 0, 1, 2, "av_0", math.nan, "idm", False,
-                                                 True, 7)))
+    back = decode_command(
+        encode_command(Command(0, 0, 1, 2, "av_0", math.nan, "idm", False, True, 7))
+    )
     assert back.model_failed is True and back.dropped_inputs == 7 and math.isnan(back.accel)
     snapshot = decode_snapshot(encode_snapshot(good_snapshot()))
-    assert (snapshot.malformed_commands, snapshot.model_errors,
-            snapshot.controller_dropped_inputs) == (0, 0, 0)
+    assert (
+        snapshot.malformed_commands,
+        snapshot.model_errors,
+        snapshot.controller_dropped_inputs,
+    ) == (0, 0, 0)
 
 
 # ------------------------------------------------------------ checks and counts (no ROS)
-@pytest.mark.parametrize("changes, kind", [
-    ({"speed": math.nan}, NON_FINITE), ({"leader_gap": math.inf}, NON_FINITE),
-    ({"follower_speed": -math.inf}, NON_FINITE), ({"speed": 1e30}, OUT_OF_RANGE),
-    ({"speed": -1.0}, OUT_OF_RANGE), ({"accel": -5e3}, OUT_OF_RANGE),
-    ({"length": 0.0}, OUT_OF_RANGE), ({"leader_gap": -1e6}, OUT_OF_RANGE),
-    ({"position": 1e12}, OUT_OF_RANGE), ({"speed_limit": 1e9}, OUT_OF_RANGE),
-    ({"vehicle_id": "av_9"}, WRONG_VEHICLE),
-])
+@pytest.mark.parametrize(
+    "changes, kind",
+    [
+        ({"speed": math.nan}, NON_FINITE),
+        ({"leader_gap": math.inf}, NON_FINITE),
+        ({"follower_speed": -math.inf}, NON_FINITE),
+        ({"speed": 1e30}, OUT_OF_RANGE),
+        ({"speed": -1.0}, OUT_OF_RANGE),
+        ({"accel": -5e3}, OUT_OF_RANGE),
+        ({"length": 0.0}, OUT_OF_RANGE),
+        ({"leader_gap": -1e6}, OUT_OF_RANGE),
+        ({"position": 1e12}, OUT_OF_RANGE),
+        ({"speed_limit": 1e9}, OUT_OF_RANGE),
+        ({"vehicle_id": "av_9"}, WRONG_VEHICLE),
+    ],
+)
 def test_state_problems(changes, kind):
     assert state_problem(good_state(), "av_0") is None
     assert state_problem(good_state(**changes), "av_0").kind == kind
@@ -188,6 +243,7 @@ def test_dropped_inputs_counts_every_message_and_logs_per_topic_and_kind_throttl
 
         def warning(self, text):
             self.lines.append(text)
+
     now = [0.0]
     dropped = DroppedInputs(Log(), every_s=5.0, clock=lambda: now[0])
     for second in range(10):
@@ -203,6 +259,7 @@ def test_dropped_inputs_counts_every_message_and_logs_per_topic_and_kind_throttl
 
 def test_a_command_whose_model_failed_is_not_applied_and_is_counted():
     from cf_bridge.lockstep import CommandInbox, Verdict, step_commands
+
     inbox = CommandInbox(EPISODE)
     failed = Command(0, 0, 4, EPISODE, "av_0", math.nan, "bcm_dlrl", False, True, 2)
     assert inbox.offer("av_0", failed, 4) is Verdict.ACCEPTED
@@ -232,8 +289,8 @@ class RaisingAt:
         return self.inner.command(obs)
 
 
-def test_a_controller_node_whose_model_raises_falls_back_that_step_and_serves_the_next(
-        tmp_path):
+@pytest.mark.graph
+def test_a_controller_node_whose_model_raises_falls_back_that_step_and_serves_the_next(tmp_path):
     from rclpy.executors import SingleThreadedExecutor
 
     from cf_common.qos import CONTROL_QOS
@@ -250,19 +307,27 @@ def test_a_controller_node_whose_model_raises_falls_back_that_step_and_serves_th
         executor.add_node(node)
         executor.add_node(probe)
         commands = []
-        probe.create_subscription(AccelCommand, "/vehicles/av_0/cmd_accel",
-                                  lambda data: commands.append(decode_command(data)),
-                                  CONTROL_QOS, raw=True)
-        publisher = probe.create_publisher(VehicleStateMsg, "/vehicles/av_0/state",
-                                           CONTROL_QOS)
+        probe.create_subscription(
+            AccelCommand,
+            "/vehicles/av_0/cmd_accel",
+            lambda data: commands.append(decode_command(data)),
+            CONTROL_QOS,
+            raw=True,
+        )
+        publisher = probe.create_publisher(VehicleStateMsg, "/vehicles/av_0/state", CONTROL_QOS)
         deadline = time.monotonic() + 10.0
-        while (node.publisher is None or node.publisher.get_subscription_count() == 0) \
-                and time.monotonic() < deadline:
+        while (
+            node.publisher is None or node.publisher.get_subscription_count() == 0
+        ) and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.05)
-        hostile = [b"\x00\x01\x00\x00garbage", b"\x07", encode_vehicle_state(good_state(), 1)[:-8],
-                   encode_vehicle_state(good_state(speed=math.nan), 1),
-                   encode_vehicle_state(good_state(leader_gap=1e30), 1),
-                   encode_vehicle_state(good_state("av_1"), 1)]
+        hostile = [
+            b"\x00\x01\x00\x00garbage",
+            b"\x07",
+            encode_vehicle_state(good_state(), 1)[:-8],
+            encode_vehicle_state(good_state(speed=math.nan), 1),
+            encode_vehicle_state(good_state(leader_gap=1e30), 1),
+            encode_vehicle_state(good_state("av_1"), 1),
+        ]
         for step in range(8):
             if step == 3:
                 for data in hostile:
@@ -276,8 +341,12 @@ def test_a_controller_node_whose_model_raises_falls_back_that_step_and_serves_th
         assert failed == [2, 5] and all(math.isnan(c.accel) for c in commands if c.model_failed)
         assert all(math.isfinite(c.accel) for c in commands if not c.model_failed)
         assert node.model_errors == 2
-        assert node.dropped.counts == {MALFORMED: 3, NON_FINITE: 1, OUT_OF_RANGE: 1,
-                                       WRONG_VEHICLE: 1}
+        assert node.dropped.counts == {
+            MALFORMED: 3,
+            NON_FINITE: 1,
+            OUT_OF_RANGE: 1,
+            WRONG_VEHICLE: 1,
+        }
         assert [c.dropped_inputs for c in commands] == [0, 0, 0, 6, 0, 0, 0, 0]
         node.destroy_node()
         probe.destroy_node()
@@ -290,6 +359,7 @@ def broken_policy(folder):
     """The shipped bcm_dlrl policy with a speed scale of 0 in its metadata: it loads (the
     metadata is not checked at load), and every inference raises ZeroDivisionError."""
     from policies.models.rl import CHECKPOINT_DIR
+
     checkpoint = folder / "bcm_dlrl_broken.pt"
     shutil.copy(CHECKPOINT_DIR / "bcm_dlrl_h1.26.pt", checkpoint)
     metadata = json.loads((CHECKPOINT_DIR / "bcm_dlrl_h1.26.json").read_text())
@@ -298,41 +368,47 @@ def broken_policy(folder):
     return checkpoint
 
 
+@pytest.mark.graph
 def test_a_policy_that_raises_in_the_graph_falls_back_each_step_until_swapped(tmp_path):
     from cf_common.graph_runner import GraphOptions, run_graph
     from cf_harness.experiment import make_experiment, parse_controller_assignment
-    from policies.models.rl import resolve_policy, RLParameters
-    from policies.registry import make_controller
+    from policies.models.rl import RLParameters, resolve_policy
     from policies.observation import Observation
+    from policies.registry import make_controller
 
     checkpoint = broken_policy(tmp_path)
     broken = make_controller("bcm_dlrl", {"checkpoint": str(checkpoint)})
     with pytest.raises(ZeroDivisionError):  # the premise: it loads, then raises when run
         broken.command(Observation.from_state(good_state(), 0.1))
     assert resolve_policy("bcm_dlrl", RLParameters(checkpoint=str(checkpoint)))
-    experiment = make_experiment("platoon", parse_controller_assignment("av_0=bcm_dlrl,av_1=idm"),
-                                 {"steps": 150, "num_controlled": 2,
-                                  "bcm_dlrl.checkpoint": str(checkpoint)})
+    experiment = make_experiment(
+        "platoon",
+        parse_controller_assignment("av_0=bcm_dlrl,av_1=idm"),
+        {"steps": 150, "num_controlled": 2, "bcm_dlrl.checkpoint": str(checkpoint)},
+    )
     logs = tmp_path / "logs"
-    summary = run_graph(experiment, {"bcm_dlrl": {"checkpoint": str(checkpoint)}},
-                        GraphOptions(swaps=["8:av_0=idm"], log_dir=logs))
+    summary = run_graph(
+        experiment,
+        {"bcm_dlrl": {"checkpoint": str(checkpoint)}},
+        GraphOptions(swaps=["8:av_0=idm"], log_dir=logs),
+    )
     assert summary["steps_recorded"] == 150 and summary["node_failures"] == []
-    assert summary["model_errors"] == 80        # steps 0..79, then idm from step 80
-    assert summary["fallback_steps"] == 80      # SUMO's model drove av_0 those steps
+    assert summary["model_errors"] == 80  # steps 0..79, then idm from step 80
+    assert summary["fallback_steps"] == 80  # SUMO's model drove av_0 those steps
     assert summary["rejected_commands"] == 0 and summary["late_commands"] == 0
     assert {"step": 80, "vehicle": "av_0", "controller": "idm"} in summary["controller_timeline"]
     log = (logs / "controller_av_0.log").read_text()
     errors = [line for line in log.splitlines() if "model bcm_dlrl failed" in line]
     assert errors and "av_0: model bcm_dlrl failed at step 0 (ZeroDivisionError" in errors[0]
-    assert len(errors) <= 3                      # throttled: at most one per 5 s
-    assert "model errors: 80" in log             # the node's own count at exit
+    assert len(errors) <= 3  # throttled: at most one per 5 s
+    assert "model errors: 80" in log  # the node's own count at exit
     assert "80 model errors" in (logs / "bridge.log").read_text()
 
 
 # ------------------------------------------- the property test: a graph under fire
 STEPS = 120
 VEHICLES = ("av_0", "av_1", "av_2")
-FIRST_INJECTION = 3       # the first step whose state triggers a hostile message
+FIRST_INJECTION = 3  # the first step whose state triggers a hostile message
 BAD_COMMAND_STEPS = range(60, 80)  # where av_0's own (peer) commands may be garbage
 # which controller nodes read each vehicle's state topic (av_2 runs the centralized bcm_clrl:
 # its group is av_0 .. av_2, so it also reads av_0's and av_1's states and departures; av_0
@@ -349,34 +425,47 @@ SNAPSHOT_KINDS = (*BROKEN, "unparallel", "nan_dt", "beyond", "bad_state", "forei
 FIRST_LENGTH_AT = {"command": 28, "state": 28, "snapshot": 36}  # vehicle_id / vehicles
 
 seeds = st.integers(0, 2**31 - 1)
-hostile_items = st.lists(st.one_of(
-    st.tuples(st.just("command"), st.sampled_from(VEHICLES), st.sampled_from(COMMAND_KINDS),
-              seeds),
-    st.tuples(st.just("state"), st.sampled_from(VEHICLES), st.sampled_from(STATE_KINDS), seeds),
-    st.tuples(st.just("departed"), st.sampled_from(DEPARTURE_TOPICS),
-              st.sampled_from(DEPARTURE_KINDS), seeds),
-    st.tuples(st.just("snapshot"), st.just(""), st.sampled_from(SNAPSHOT_KINDS), seeds)),
-    min_size=10, max_size=30)
-bad_commands = st.dictionaries(st.sampled_from(BAD_COMMAND_STEPS),
-                               st.sampled_from([math.nan, math.inf, -math.inf, 1e30]),
-                               max_size=6)
+hostile_items = st.lists(
+    st.one_of(
+        st.tuples(
+            st.just("command"), st.sampled_from(VEHICLES), st.sampled_from(COMMAND_KINDS), seeds
+        ),
+        st.tuples(st.just("state"), st.sampled_from(VEHICLES), st.sampled_from(STATE_KINDS), seeds),
+        st.tuples(
+            st.just("departed"),
+            st.sampled_from(DEPARTURE_TOPICS),
+            st.sampled_from(DEPARTURE_KINDS),
+            seeds,
+        ),
+        st.tuples(st.just("snapshot"), st.just(""), st.sampled_from(SNAPSHOT_KINDS), seeds),
+    ),
+    min_size=10,
+    max_size=30,
+)
+bad_commands = st.dictionaries(
+    st.sampled_from(BAD_COMMAND_STEPS),
+    st.sampled_from([math.nan, math.inf, -math.inf, 1e30]),
+    max_size=6,
+)
 
 
 def broken_bytes(kind, valid, seed, where):
     """Bytes of ``kind`` (one of BROKEN) made from the valid encoding ``valid``."""
     import random
+
     rng = random.Random(seed)
     if kind == "garbage":  # a big-endian CDR header (Fast DDS refuses to send some other
         # encapsulation ids, e.g. 01 00: "cannot publish data"), then noise
         longest = 8 if where == "departed" else 80
-        return b"\x00\x00\x00\x00" + bytes(rng.randrange(256)
-                                          for _ in range(rng.randrange(longest + 1)))
+        return b"\x00\x00\x00\x00" + bytes(
+            rng.randrange(256) for _ in range(rng.randrange(longest + 1))
+        )
     if kind == "truncated":  # at least 4 bytes short: see on_the_wire
-        return valid[:rng.randrange(1, len(valid) - 3)]
+        return valid[: rng.randrange(1, len(valid) - 3)]
     if kind == "padded":
         return valid + bytes(rng.randrange(256) for _ in range(cdr.MAX_TRAILING + 1 + seed % 40))
     offset = FIRST_LENGTH_AT[where]  # "huge_length": the first length field says 2^32 - 1
-    return valid[:offset] + struct.pack("<I", 0xFFFFFFFF) + valid[offset + 4:]
+    return valid[:offset] + struct.pack("<I", 0xFFFFFFFF) + valid[offset + 4 :]
 
 
 def on_the_wire(data):
@@ -400,8 +489,11 @@ def hostile_payload(item, step):
     if where in ("state", "departed"):
         if where == "departed":
             return broken_bytes(kind, encode_uint64(step), seed, where)
-        changes = {"nan": {"speed": math.nan}, "inf": {"leader_gap": math.inf},
-                   "out_of_range": {"speed": 1e30}}.get(kind, {})
+        changes = {
+            "nan": {"speed": math.nan},
+            "inf": {"leader_gap": math.inf},
+            "out_of_range": {"speed": 1e30},
+        }.get(kind, {})
         state = good_state(other if kind == "wrong_vehicle" else vehicle, step, **changes)
         episode = EPISODE + 1 if kind == "foreign" else EPISODE
         valid = encode_vehicle_state(state, episode)
@@ -421,12 +513,24 @@ def hostile_payload(item, step):
 
 def expected_counts(items, bad):
     """What the summary must say for ``items`` and av_0's ``bad`` commands."""
-    counts = {"bridge": 0, "controllers": 0, "recorder": 0, "rejected": 0, "late": 0,
-              "foreign_commands": 0, "foreign_not_recorded": 0, "fallback": 0, "clipped": 0,
-              "recorder_kinds": dict.fromkeys((MALFORMED, NON_FINITE, OUT_OF_RANGE,
-                                               WRONG_VEHICLE), 0)}
-    recorder_kind = {"unparallel": MALFORMED, "nan_dt": NON_FINITE, "beyond": OUT_OF_RANGE,
-                     "bad_state": OUT_OF_RANGE}
+    counts = {
+        "bridge": 0,
+        "controllers": 0,
+        "recorder": 0,
+        "rejected": 0,
+        "late": 0,
+        "foreign_commands": 0,
+        "foreign_not_recorded": 0,
+        "fallback": 0,
+        "clipped": 0,
+        "recorder_kinds": dict.fromkeys((MALFORMED, NON_FINITE, OUT_OF_RANGE, WRONG_VEHICLE), 0),
+    }
+    recorder_kind = {
+        "unparallel": MALFORMED,
+        "nan_dt": NON_FINITE,
+        "beyond": OUT_OF_RANGE,
+        "bad_state": OUT_OF_RANGE,
+    }
     for where, vehicle, kind, _ in items:
         if kind == "foreign":
             counts["foreign_not_recorded"] += 1
@@ -459,12 +563,18 @@ def expected_counts(items, bad):
 
 def test_every_hostile_payload_is_of_the_kind_the_expectation_assumes():
     """The premise of the property test, checked with the decoders and checks alone."""
-    decoders = {"command": decode_command, "state": decode_vehicle_state,
-                "departed": decode_uint64, "snapshot": decode_snapshot}
-    for where, kinds, vehicles in (("command", COMMAND_KINDS, VEHICLES),
-                                   ("state", STATE_KINDS, VEHICLES),
-                                   ("departed", DEPARTURE_KINDS, DEPARTURE_TOPICS),
-                                   ("snapshot", SNAPSHOT_KINDS, [""])):
+    decoders = {
+        "command": decode_command,
+        "state": decode_vehicle_state,
+        "departed": decode_uint64,
+        "snapshot": decode_snapshot,
+    }
+    for where, kinds, vehicles in (
+        ("command", COMMAND_KINDS, VEHICLES),
+        ("state", STATE_KINDS, VEHICLES),
+        ("departed", DEPARTURE_KINDS, DEPARTURE_TOPICS),
+        ("snapshot", SNAPSHOT_KINDS, [""]),
+    ):
         for kind in kinds:
             for vehicle in vehicles:
                 for seed in range(40):
@@ -477,7 +587,8 @@ def test_every_hostile_payload_is_of_the_kind_the_expectation_assumes():
                     if where == "state" and kind != "foreign":
                         problem = state_problem(message, vehicle)
                         assert problem is not None and (problem.kind == WRONG_VEHICLE) == (
-                            kind == "wrong_vehicle")
+                            kind == "wrong_vehicle"
+                        )
                     if where == "snapshot" and kind != "foreign":
                         assert snapshot_problem(message, 0.1, STEPS, 20) is not None
 
@@ -493,15 +604,18 @@ class HostilePeer(DdsPeer):
         from cf_common.qos import CONTROL_QOS
         from cf_msgs.msg import AccelCommand, VehicleState as VehicleStateMsg
         from policies.registry import make_controller
+
         self.items, self.bad = list(items), dict(bad)
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
         self.node = rclpy.create_node("controller_av_0", context=self.context)
         self.idm = make_controller("idm")
         self.command_publisher = self.node.create_publisher(
-            AccelCommand, "/vehicles/av_0/cmd_accel", CONTROL_QOS)
-        self.node.create_subscription(VehicleStateMsg, "/vehicles/av_0/state", self.on_state,
-                                      CONTROL_QOS, raw=True)
+            AccelCommand, "/vehicles/av_0/cmd_accel", CONTROL_QOS
+        )
+        self.node.create_subscription(
+            VehicleStateMsg, "/vehicles/av_0/state", self.on_state, CONTROL_QOS, raw=True
+        )
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.publishers = None
@@ -516,21 +630,27 @@ class HostilePeer(DdsPeer):
 
         from cf_common.qos import CONTROL_QOS, DEPARTURE_QOS, SNAPSHOT_QOS, SNAPSHOT_TOPIC
         from cf_msgs.msg import AccelCommand, TrafficSnapshot, VehicleState as VehicleStateMsg
+
         create = self.node.create_publisher
         publishers, readers = {}, {}
         for v in VEHICLES:
-            publishers["command", v] = (self.command_publisher if v == "av_0" else
-                                        create(AccelCommand, f"/vehicles/{v}/cmd_accel",
-                                               CONTROL_QOS))
-            readers["command", v] = 2           # the bridge and the recorder
-            publishers["state", v] = create(VehicleStateMsg, f"/vehicles/{v}/state",
-                                            CONTROL_QOS)
+            publishers["command", v] = (
+                self.command_publisher
+                if v == "av_0"
+                else create(AccelCommand, f"/vehicles/{v}/cmd_accel", CONTROL_QOS)
+            )
+            readers["command", v] = 2  # the bridge and the recorder
+            publishers["state", v] = create(VehicleStateMsg, f"/vehicles/{v}/state", CONTROL_QOS)
             readers["state", v] = STATE_READERS[v] + 1 + (v == "av_0")  # + recorder, + us
         # the bridge's departure QoS, but a deeper history: UInt64 is a bounded type, so Fast
         # DDS may deliver it through shared memory, where a writer keeping only its last
         # sample can overwrite one before the reader took it
-        deep = QoSProfile(depth=100, reliability=DEPARTURE_QOS.reliability,
-                          history=DEPARTURE_QOS.history, durability=DEPARTURE_QOS.durability)
+        deep = QoSProfile(
+            depth=100,
+            reliability=DEPARTURE_QOS.reliability,
+            history=DEPARTURE_QOS.history,
+            durability=DEPARTURE_QOS.durability,
+        )
         for v in DEPARTURE_TOPICS:
             publishers["departed", v] = create(UInt64, f"/vehicles/{v}/departed", deep)
             readers["departed", v] = 1
@@ -538,10 +658,12 @@ class HostilePeer(DdsPeer):
         readers["snapshot", ""] = 1
         deadline = time.monotonic() + 20.0
         while time.monotonic() < deadline and any(
-                publishers[key].get_subscription_count() < n for key, n in readers.items()):
+            publishers[key].get_subscription_count() < n for key, n in readers.items()
+        ):
             time.sleep(0.01)
-        self.matched = all(publishers[key].get_subscription_count() >= n
-                           for key, n in readers.items())
+        self.matched = all(
+            publishers[key].get_subscription_count() >= n for key, n in readers.items()
+        )
         # matched on our side is not yet matched on the reader's: a reader drops samples of a
         # writer it has not matched yet (a first message was lost so, now and then)
         time.sleep(1.0)
@@ -549,12 +671,16 @@ class HostilePeer(DdsPeer):
 
     def on_state(self, data):
         from policies.observation import Observation
+
         try:
             state = decode_vehicle_state(data)
         except DecodeError:
             return  # our own hostile messages come back to us too
-        if (episode_of(data) != EPISODE or state.step != self.expected_step
-                or state_problem(state, "av_0") is not None):
+        if (
+            episode_of(data) != EPISODE
+            or state.step != self.expected_step
+            or state_problem(state, "av_0") is not None
+        ):
             return
         step = state.step
         self.expected_step = step + 1
@@ -570,9 +696,9 @@ class HostilePeer(DdsPeer):
             self.sent.append(item)
         accel = self.bad.get(step, self.idm.command(Observation.from_state(state, 0.1)))
         sec, nanosec = cdr.time_parts(state.time_s)
-        self.command_publisher.publish(encode_command(Command(
-            sec, nanosec, step, EPISODE, "av_0", accel, "peer", False)))
-
+        self.command_publisher.publish(
+            encode_command(Command(sec, nanosec, step, EPISODE, "av_0", accel, "peer", False))
+        )
 
 
 def run_graph_under_fire(folder, items, bad):
@@ -586,19 +712,40 @@ def run_graph_under_fire(folder, items, bad):
 
     experiment = make_experiment("platoon", "idm", {"steps": STEPS, "num_controlled": 3})
     params = folder / "params.yaml"
-    params.write_text(yaml.safe_dump(params_document(
-        experiment, {}, GraphOptions(command_timeout_s=30.0))))
+    params.write_text(
+        yaml.safe_dump(params_document(experiment, {}, GraphOptions(command_timeout_s=30.0)))
+    )
     common = ["--ros-args", "--params-file", str(params), "-p", f"episode_id:={EPISODE}"]
     log_path = folder / "graph.log"
     log = open(log_path, "w")
     summary_path = folder / "summary.json"
-    recorder = start([executable("cf_recorder", "recorder_node"), *common,
-                      "-p", f"summary_path:={summary_path}", "-p", f"bag_path:={folder / 'bag'}"],
-                     log)
-    controllers = [start([executable("cf_controller", "controller_node"), *common, "-r",
-                          f"__node:=controller_{v}", "-p", f"vehicle_id:={v}", "-p",
-                          f"model:={model}"], log)
-                   for v, model in (("av_1", "idm"), ("av_2", "bcm_clrl"))]
+    recorder = start(
+        [
+            executable("cf_recorder", "recorder_node"),
+            *common,
+            "-p",
+            f"summary_path:={summary_path}",
+            "-p",
+            f"bag_path:={folder / 'bag'}",
+        ],
+        log,
+    )
+    controllers = [
+        start(
+            [
+                executable("cf_controller", "controller_node"),
+                *common,
+                "-r",
+                f"__node:=controller_{v}",
+                "-p",
+                f"vehicle_id:={v}",
+                "-p",
+                f"model:={model}",
+            ],
+            log,
+        )
+        for v, model in (("av_1", "idm"), ("av_2", "bcm_clrl"))
+    ]
     peer = HostilePeer(items, bad)
     bridge = start([executable("cf_bridge", "bridge_node"), *common], log)
     try:
@@ -622,9 +769,15 @@ def run_graph_under_fire(folder, items, bad):
 # no shrinking: each example is a whole graph run; a failure prints its example as drawn
 # several whole graph runs (the explicit examples and 3 drawn ones): on a slow machine they
 # took longer than the suite's 300 s per test, so this one gets 900 s
+@pytest.mark.graph
 @pytest.mark.timeout(900)
-@settings(max_examples=3, deadline=None, suppress_health_check=list(HealthCheck),
-          phases=[Phase.explicit, Phase.reuse, Phase.generate], database=None)
+@settings(
+    max_examples=3,
+    deadline=None,
+    suppress_health_check=list(HealthCheck),
+    phases=[Phase.explicit, Phase.reuse, Phase.generate],
+    database=None,
+)
 @given(hostile_items, bad_commands)
 def test_a_graph_under_fire_finishes_its_episode_and_counts_every_message(items, bad):
     import tempfile
@@ -636,9 +789,11 @@ def test_a_graph_under_fire_finishes_its_episode_and_counts_every_message(items,
     assert codes == {"bridge": 0, "recorder": 0, "controllers": [0, 0]}, log[-4000:]
     assert summary is not None and summary["steps_recorded"] == STEPS, log[-4000:]
     expected = expected_counts(items, bad)
-    assert summary["malformed_messages"] == {"bridge": expected["bridge"],
-                                             "controllers": expected["controllers"],
-                                             "recorder": expected["recorder"]}, log[-4000:]
+    assert summary["malformed_messages"] == {
+        "bridge": expected["bridge"],
+        "controllers": expected["controllers"],
+        "recorder": expected["recorder"],
+    }, log[-4000:]
     assert summary["dropped_by_recorder"] == expected["recorder_kinds"]
     assert summary["rejected_commands"] == expected["rejected"]
     assert summary["late_commands"] == expected["late"]
@@ -649,3 +804,55 @@ def test_a_graph_under_fire_finishes_its_episode_and_counts_every_message(items,
     assert summary["model_errors"] == 0
     if expected["bridge"] or expected["controllers"] or expected["recorder"]:
         assert "dropped" in log and "message(s) on /" in log  # said on the console
+
+
+STEPS_UNDER_FLOOD = 1500
+
+
+@pytest.mark.graph
+@pytest.mark.timeout(600)
+def test_a_flood_on_three_vehicles_topics_displaces_no_real_message():
+    """A peer floods every vehicle's state and command topics (forged, wrong-vehicle,
+    garbage and truncated messages, thousands per second, tests/flood_peer.py) for the whole
+    run: nothing of it is applied, and no real state or command is pushed out of a queue by
+    it, so no step falls back and the run equals its in-process twin."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from cf_common.graph_runner import GraphOptions, run_graph
+    from cf_harness.experiment import make_experiment, run_direct
+    from test_graph import assert_same_figures
+
+    settings = {"steps": STEPS_UNDER_FLOOD, "num_controlled": 3}
+    experiment = make_experiment("platoon", "idm", settings)
+    flood = subprocess.Popen(
+        [sys.executable, str(Path(__file__).parent / "flood_peer.py"), str(EPISODE), *VEHICLES],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        ros = run_graph(
+            experiment,
+            {},
+            GraphOptions(
+                command_timeout_s=30.0,
+                domain_id=int(os.environ["ROS_DOMAIN_ID"]),
+                episode_id=EPISODE,
+            ),
+        )
+    finally:
+        flood.terminate()
+        sent, error = flood.communicate(timeout=60)
+    assert flood.returncode == 0 and int(sent) > 10_000, (flood.returncode, sent, error)
+    direct = run_direct(experiment)
+    assert ros["steps_recorded"] == STEPS_UNDER_FLOOD
+    assert ros["fallback_steps"] == 0, ros["fallback_steps"]
+    # the driving equals its twin; the rejected count is the flood's misaddressed commands
+    assert_same_figures(ros, {**direct, "rejected_commands": ros["rejected_commands"]})
+    # the flood reached every kind of reader, and each counted what it dropped
+    assert ros["foreign_commands"] > 0 and ros["rejected_commands"] > 0
+    dropped = ros["malformed_messages"]
+    assert dropped["bridge"] > 0 and dropped["controllers"] > 0  # no bag: no recorder reader

@@ -1,15 +1,19 @@
 """The learnable task's options (issue #24), each by hand: neighbour flags, per-vehicle
 termination, the follower and front reward forms, the normalised actor objective, the
-absolute selection rule and the larger validation set. The paper's form stays the default."""
+absolute selection rule, the larger validation set and follower dropout. The paper's form
+stays the default."""
+
 from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Any
 
 import numpy as np
 import pytest
 import torch
 
+from cf_core.vehicle_state import VehicleState
 from cf_harness.env import CarFollowingEnv
 from cf_harness.protocol import TEST_SEEDS, TrainingDistribution
 from cf_harness.training.trainer import TrainConfig, Trainer
@@ -20,16 +24,23 @@ from policies.inference.observation_vector import ObservationSpec, vectorize
 from policies.inference.policy import load_policy
 from policies.learning.algorithms import LearnerConfig, actor_objective
 from policies.learning.networks import Actor
-from policies.learning.reward import RewardForm, back_terms, front_terms
+from policies.learning.reward import RewardForm, back_terms, front_terms, reward
 from policies.observation import Observation
 from policies.registry import make_controller
-from cf_core.vehicle_state import VehicleState
 from test_learning import make_state  # noqa: E402 (tests/ is on the path)
 
 
 def observation(**kw) -> Observation:
-    base = dict(speed=20.0, leader_gap=25.2, leader_relative_speed=0.0, follower_gap=25.2,
-                follower_relative_speed=0.0, target_speed=28.0, previous_accel=0.0, dt=0.1)
+    base: dict[str, Any] = dict(
+        speed=20.0,
+        leader_gap=25.2,
+        leader_relative_speed=0.0,
+        follower_gap=25.2,
+        follower_relative_speed=0.0,
+        target_speed=28.0,
+        previous_accel=0.0,
+        dt=0.1,
+    )
     base.update(kw)
     return Observation(**base)
 
@@ -45,7 +56,16 @@ def test_flags_tell_a_missing_follower_from_one_at_the_sensing_edge():
     assert np.array_equal(vectorize(none, paper), vectorize(far, paper))
     # flagged: told apart, the missing one's entries 0 and its flag 0
     assert vectorize(none, flagged).tolist() == [
-        20 / 30, 0.252, 0.0, 0.0, 0.0, 28 / 30, 0.0, 1.0, 0.0]
+        20 / 30,
+        0.252,
+        0.0,
+        0.0,
+        0.0,
+        28 / 30,
+        0.0,
+        1.0,
+        0.0,
+    ]
     assert vectorize(far, flagged).tolist()[3:5] == [2.5, 0.0]
     assert vectorize(far, flagged).tolist()[-1] == 1.0
 
@@ -59,8 +79,11 @@ def test_with_flags_a_missing_followers_command_does_not_depend_on_a_placeholder
         for sensing_range in (150.0, 250.0):
             spec = ObservationSpec(neighbour_flags=flags, sensing_range=sensing_range)
             with torch.no_grad():
-                commands[flags, sensing_range] = float(actor(torch.as_tensor(
-                    vectorize(none, spec), dtype=torch.float32)[None, :])[0, 0])
+                commands[flags, sensing_range] = float(
+                    actor(torch.as_tensor(vectorize(none, spec), dtype=torch.float32)[None, :])[
+                        0, 0
+                    ]
+                )
     # the paper's placeholder is the sensing edge, so the command moves with it; flagged, not
     assert commands[False, 150.0] != commands[False, 250.0]
     assert commands[True, 150.0] == commands[True, 250.0]
@@ -68,8 +91,9 @@ def test_with_flags_a_missing_followers_command_does_not_depend_on_a_placeholder
 
 def test_the_free_road_rule_reads_the_leader_flag_when_there_is_one():
     spec = ObservationSpec(neighbour_flags=True)
-    head = ActionHead(block_size=spec.size, free_road_gain=0.25,
-                      leader_flag_column=spec.names.index("has_leader"))
+    head = ActionHead(
+        block_size=spec.size, free_road_gain=0.25, leader_flag_column=spec.names.index("has_leader")
+    )
     alone = vectorize(observation(has_leader=False, leader_gap=0.0, speed=20.0), spec)
     close = vectorize(observation(leader_gap=0.0, speed=20.0), spec)  # a leader at gap 0
     out = head.accelerations(np.zeros((2, 1)), np.stack([alone, close]), np.clip, np.where)
@@ -77,11 +101,22 @@ def test_the_free_road_rule_reads_the_leader_flag_when_there_is_one():
 
 
 def small(tmp_path, **kw) -> TrainConfig:
-    return TrainConfig(agent="bcm_dlrl", scenario="platoon", episodes=1, steps=80, seed=3,
-                       out=str(tmp_path / "run"), warmup_steps=20, train_every=2,
-                       batch_size=16, eval_every=0, save_every=0,
-                       learner=LearnerConfig(hidden=(8, 8)),
-                       scenario_values={"num_controlled": 3, "initial_gap": 8.0}, **kw)
+    return TrainConfig(
+        agent="bcm_dlrl",
+        scenario="platoon",
+        episodes=1,
+        steps=80,
+        seed=3,
+        out=str(tmp_path / "run"),
+        warmup_steps=20,
+        train_every=2,
+        batch_size=16,
+        eval_every=0,
+        save_every=0,
+        learner=LearnerConfig(hidden=(8, 8)),
+        scenario_values={"num_controlled": 3, "initial_gap": 8.0},
+        **kw,
+    )
 
 
 def test_a_flagged_policy_deploys_with_its_flags(tmp_path):
@@ -108,16 +143,14 @@ def collide(env: CarFollowingEnv) -> dict:
 
 
 @pytest.mark.parametrize("per_vehicle", [False, True])
-def test_a_collision_is_terminal_for_the_vehicles_involved_only_when_asked(tmp_path,
-                                                                           per_vehicle):
+def test_a_collision_is_terminal_for_the_vehicles_involved_only_when_asked(tmp_path, per_vehicle):
     trainer = Trainer(small(tmp_path, per_vehicle_termination=per_vehicle))
     info = collide(trainer.env)
     assert info["collisions"] and info["agent_terminated"].tolist() == [False, True, True]
     rewards = info["agent_rewards"]
     assert rewards[1] < -90 and rewards[2] < -90 and rewards[0] > -10  # penalty: involved only
     observation = np.zeros((3, trainer.env.spec_.size))
-    trainer.store(observation, np.zeros(3), rewards, observation, True,
-                  info["agent_terminated"])
+    trainer.store(observation, np.zeros(3), rewards, observation, True, info["agent_terminated"])
     dones = trainer.buffer.dones[:3, 0].tolist()
     assert dones == ([0.0, 1.0, 1.0] if per_vehicle else [1.0, 1.0, 1.0])
     trainer.env.close()
@@ -125,13 +158,21 @@ def test_a_collision_is_terminal_for_the_vehicles_involved_only_when_asked(tmp_p
 
 def state(**kw) -> VehicleState:
     """Steady following at 20 m/s, 1.25 s behind the leader, the follower 2.5 s behind."""
-    return make_state(**{"accel": 0.0, "leader_gap": 20.0, "leader_speed": 20.0,
-                         "follower_gap": 45.0, "follower_speed": 20.0, **kw})
+    return make_state(
+        **{
+            "accel": 0.0,
+            "leader_gap": 20.0,
+            "leader_speed": 20.0,
+            "follower_gap": 45.0,
+            "follower_speed": 20.0,
+            **kw,
+        }
+    )
 
 
 def test_the_follower_and_front_forms_by_hand():
     mode = metrics.efficiency_mode(1.26)
-    assert mode == pytest.approx(math.exp(0.4226 - 0.4365 ** 2), abs=1e-12)
+    assert mode == pytest.approx(math.exp(0.4226 - 0.4365**2), abs=1e-12)
     peak = metrics.efficiency_term(mode, 1.26)
     one_sided = RewardForm(follower="one_sided", follower_weight=0.5)
     # follower 50 m (2.5 s) back: the paper pays the log-normal there, one-sided its peak
@@ -140,7 +181,8 @@ def test_the_follower_and_front_forms_by_hand():
     assert back_terms(far, 1.26, one_sided)[1] == pytest.approx(0.5 * peak)
     near = state(follower_gap=15.0)  # 1.0 s: below the mode, both pay the log-normal
     assert back_terms(near, 1.26, one_sided)[1] == pytest.approx(
-        0.5 * metrics.efficiency_term(1.0, 1.26))
+        0.5 * metrics.efficiency_term(1.0, 1.26)
+    )
     # front 5 s behind the leader: eq. 14 pays 0.0045, the tail peak x mode / 5
     tail = RewardForm(front="tail")
     gap = state(leader_gap=95.0)
@@ -155,10 +197,14 @@ def peaks(form: RewardForm, total: float) -> list[float]:
     """Front headways where front + follower efficiency peak, ``total`` s between leader and
     follower (follower headway = total - front headway)."""
     grid = np.linspace(0.3, total - 0.3, 4001)
-    value = np.array([form.front_efficiency(h, 1.26) + form.follower_efficiency(total - h, 1.26)
-                      for h in grid])
-    return [float(grid[i]) for i in range(1, len(grid) - 1)
-            if value[i] > value[i - 1] and value[i] >= value[i + 1]]
+    value = np.array(
+        [form.front_efficiency(h, 1.26) + form.follower_efficiency(total - h, 1.26) for h in grid]
+    )
+    return [
+        float(grid[i])
+        for i in range(1, len(grid) - 1)
+        if value[i] > value[i - 1] and value[i] >= value[i + 1]
+    ]
 
 
 def test_eq_17_is_bistable_and_the_one_sided_form_is_not():
@@ -166,8 +212,10 @@ def test_eq_17_is_bistable_and_the_one_sided_form_is_not():
     assert len(paper) == 2 and paper[0] == pytest.approx(1.26, abs=0.01)
     assert paper[1] == pytest.approx(6.74, abs=0.01)
     for total in (3.0, 4.26, 6.0, 8.0, 12.0):
-        for form in (RewardForm(follower="one_sided"),
-                     RewardForm(follower="one_sided", front="tail")):
+        for form in (
+            RewardForm(follower="one_sided"),
+            RewardForm(follower="one_sided", front="tail"),
+        ):
             (only,) = peaks(form, total)
             assert only == pytest.approx(mode_or_half(total), abs=0.01)
 
@@ -187,8 +235,13 @@ def test_the_normalised_actor_objective_does_not_scale_with_the_value():
 
 
 def figures(**kw) -> dict:
-    base = {"collisions": 0, "unsafe_ttc_share": 0.001, "headway_mean_s": 1.4,
-            "speed_mean": 15.0, "score": 0.5}
+    base = {
+        "collisions": 0,
+        "unsafe_ttc_share": 0.001,
+        "headway_mean_s": 1.4,
+        "speed_mean": 15.0,
+        "score": 0.5,
+    }
     base.update(kw)
     return base
 
@@ -196,12 +249,12 @@ def figures(**kw) -> dict:
 def test_the_sane_rule_needs_many_unsafe_steps_a_sane_headway_and_speed():
     reference = {"unsafe_ttc_share": 0.00006, "speed_mean": 15.0}
     key = lambda c: selection_key(c, reference, SANE_RULE, 1.26)  # noqa: E731
-    assert key(figures()) == (2, 0.5)        # 0.1 % unsafe: the reference rule would refuse
+    assert key(figures()) == (2, 0.5)  # 0.1 % unsafe: the reference rule would refuse
     assert selection_key(figures(), reference) == (1, 0.5)
     assert key(figures(unsafe_ttc_share=0.006))[0] == 1
-    assert key(figures(headway_mean_s=5.8))[0] == 1   # timid
-    assert key(figures(headway_mean_s=0.6))[0] == 1   # tailgating
-    assert key(figures(speed_mean=13.0))[0] == 1      # below 90 % of the reference's
+    assert key(figures(headway_mean_s=5.8))[0] == 1  # timid
+    assert key(figures(headway_mean_s=0.6))[0] == 1  # tailgating
+    assert key(figures(speed_mean=13.0))[0] == 1  # below 90 % of the reference's
     assert key(figures(collisions=1))[0] == 0
 
 
@@ -221,3 +274,38 @@ def test_the_papers_form_is_the_default():
     assert (config.neighbour_flags, config.per_vehicle_termination) == (False, False)
     assert config.reward_form == RewardForm() and config.selection_rule == "reference"
     assert dataclasses.asdict(LearnerConfig())["normalise_q"] is False
+
+
+def test_follower_dropout_hides_the_follower_from_observation_and_reward():
+    env = CarFollowingEnv(
+        "platoon", {"num_controlled": 6, "steps": 20}, neighbour_flags=True, follower_dropout=0.5
+    )
+    env.reset(seed=4)
+    hidden = env.hidden_followers
+    assert hidden and hidden != frozenset(env.ids)  # some, not all, of 6 at one half
+    flag = env.spec_.names.index("has_follower")
+    action = np.zeros(len(env.ids))
+    observation, _, _, _, info = env.step(action)
+    for row, vehicle in enumerate(env.ids):
+        state = env.states[vehicle]
+        sensed = env.sensed(vehicle)
+        assert state.has_follower  # the follower is on the road behind every one of them
+        assert observation[row, flag] == (0.0 if vehicle in hidden else 1.0)
+        assert sensed.has_follower == (vehicle not in hidden)
+        # a hidden follower's vehicle is rewarded as one with no follower: the front terms
+        # and comfort only
+        expected = reward(sensed, info["applied"][vehicle], 0.0, env.dt, env.target_headway, True)
+        assert info["agent_rewards"][row] == pytest.approx(expected, abs=1e-12)
+        if vehicle in hidden:
+            assert expected == pytest.approx(
+                reward(state, info["applied"][vehicle], 0.0, env.dt, env.target_headway, False),
+                abs=1e-12,
+            )
+    # drawn per episode from the env's generator, and switched off by the reset option
+    env.reset(seed=4)
+    assert env.hidden_followers == hidden
+    env.reset(seed=4, options={"follower_dropout": 0.0})
+    assert env.hidden_followers == frozenset()
+    env.close()
+    with pytest.raises(ValueError, match="follower_dropout"):
+        CarFollowingEnv("platoon", follower_dropout=1.5)

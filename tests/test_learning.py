@@ -1,27 +1,29 @@
 """Learning: environment contract, reward terms, reproducible training, checkpoints."""
+
 import math
-from pathlib import Path
 import pickle
+from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 
-from policies.learning.algorithms import LearnerConfig, imitation_penalty, smoothness_penalty
-from policies.learning.networks import Actor
-from cf_harness.env import CarFollowingEnv
-from policies.inference.policy import load_policy
-from policies.learning.reward import ComfortShaping, back_terms, front_terms, reward
-from cf_harness.training import warm_start
-from cf_harness.training.trainer import TrainConfig, Trainer
-from policies.observation import Observation
-from policies.registry import make_controller
 from cf_core.parameters import ParameterError
 from cf_core.vehicle_state import VehicleState
+from cf_harness.env import CarFollowingEnv
+from cf_harness.training import warm_start
+from cf_harness.training.trainer import TrainConfig, Trainer
+from policies.inference.policy import load_policy
+from policies.learning.algorithms import LearnerConfig, imitation_penalty, smoothness_penalty
+from policies.learning.networks import Actor
+from policies.learning.reward import ComfortShaping, back_terms, front_terms, reward
+from policies.observation import Observation
+from policies.registry import make_controller
 
 
 def test_environment_passes_the_gymnasium_checker():
     from gymnasium.utils.env_checker import check_env
+
     env = CarFollowingEnv("ring_ramps", {"steps": 100})
     try:
         check_env(env, skip_render_check=True)
@@ -32,8 +34,12 @@ def test_environment_passes_the_gymnasium_checker():
         assert total == pytest.approx(info["agent_rewards"].sum())
     finally:
         env.close()
-    unilateral = CarFollowingEnv("platoon", {"steps": 50, "num_controlled": 3},
-                                 observation="unilateral", bilateral_reward=False)
+    unilateral = CarFollowingEnv(
+        "platoon",
+        {"steps": 50, "num_controlled": 3},
+        observation="unilateral",
+        bilateral_reward=False,
+    )
     try:
         assert unilateral.reset(seed=0)[0].shape == (3, 5)
     finally:
@@ -41,10 +47,25 @@ def test_environment_passes_the_gymnasium_checker():
 
 
 def make_state(**kw):
-    base = dict(vehicle_id="a", step=1, time_s=0.1, position=0.0, speed=20.0, accel=0.5,
-                length=5.0, speed_limit=28.0, has_leader=True, leader_id="l", leader_gap=30.0,
-                leader_speed=15.0, leader_length=5.0, has_follower=True, follower_id="f",
-                follower_gap=12.0, follower_speed=24.0)
+    base = dict(
+        vehicle_id="a",
+        step=1,
+        time_s=0.1,
+        position=0.0,
+        speed=20.0,
+        accel=0.5,
+        length=5.0,
+        speed_limit=28.0,
+        has_leader=True,
+        leader_id="l",
+        leader_gap=30.0,
+        leader_speed=15.0,
+        leader_length=5.0,
+        has_follower=True,
+        follower_id="f",
+        follower_gap=12.0,
+        follower_speed=24.0,
+    )
     base.update(kw)
     return VehicleState(**base)
 
@@ -55,39 +76,58 @@ def test_reward_terms_by_hand():
     safety, efficiency = front_terms(state, 1.26)
     assert safety == 0.0
     assert efficiency == pytest.approx(
-        math.exp(-(math.log(1.75) - 0.4226) ** 2 / (2 * 0.4365 ** 2))
-        / (math.sqrt(2 * math.pi) * 1.75 * 0.4365), abs=1e-12)
+        math.exp(-((math.log(1.75) - 0.4226) ** 2) / (2 * 0.4365**2))
+        / (math.sqrt(2 * math.pi) * 1.75 * 0.4365),
+        abs=1e-12,
+    )
     # back: follower closes at 4 m/s over 12 m: TTC 3 -> ln(3/4); its H = (12 + 5) / 24
     back_safety, back_efficiency = back_terms(state, 1.26)
     assert back_safety == pytest.approx(math.log(0.75), abs=1e-12)
     # eq. 14 at the follower's headway h = 17/24, the paper's mu and sigma (target 1.26 s)
     h = 17 / 24
     assert back_efficiency == pytest.approx(
-        math.exp(-(math.log(h) - 0.4226) ** 2 / (2 * 0.4365 ** 2))
-        / (math.sqrt(2 * math.pi) * h * 0.4365), abs=1e-12)
+        math.exp(-((math.log(h) - 0.4226) ** 2) / (2 * 0.4365**2))
+        / (math.sqrt(2 * math.pi) * h * 0.4365),
+        abs=1e-12,
+    )
     jerk = (1.1 - 0.5) / 0.1
-    comfort = -jerk ** 2 / 3600
+    comfort = -(jerk**2) / 3600
     assert reward(state, 1.1, 0.5, 0.1, 1.26, bilateral=False) == pytest.approx(
-        efficiency + comfort, abs=1e-12)
+        efficiency + comfort, abs=1e-12
+    )
     assert reward(state, 1.1, 0.5, 0.1, 1.26, bilateral=True) == pytest.approx(
-        efficiency + back_safety + back_efficiency + comfort, abs=1e-12)
+        efficiency + back_safety + back_efficiency + comfort, abs=1e-12
+    )
     shaped = ComfortShaping(comfort_weight=40.0, jerk_penalty=0.02)
-    assert reward(state, 1.1, 0.5, 0.1, 1.26, bilateral=False, comfort=shaped) == \
-        pytest.approx(efficiency + 40.0 * comfort - 0.02 * 6.0, abs=1e-12)  # comfort only
+    assert reward(state, 1.1, 0.5, 0.1, 1.26, bilateral=False, comfort=shaped) == pytest.approx(
+        efficiency + 40.0 * comfort - 0.02 * 6.0, abs=1e-12
+    )  # comfort only
     lonely = make_state(has_leader=False, has_follower=False)
     assert reward(lonely, 0.5, 0.5, 0.1, 1.26, bilateral=True) == 0.0
 
 
 def small_config(tmp_path, agent="bcm_dlrl", algo="td3", name="run"):
-    return TrainConfig(agent=agent, algo=algo, scenario="platoon", episodes=2, steps=120,
-                       seed=5, out=str(tmp_path / name), warmup_steps=40, train_every=2,
-                       batch_size=32, eval_every=0, save_every=1,
-                       learner=LearnerConfig(hidden=(16, 16)),
-                       scenario_values={"num_controlled": 3, "leader_start_time": 2.0})
+    return TrainConfig(
+        agent=agent,
+        algo=algo,
+        scenario="platoon",
+        episodes=2,
+        steps=120,
+        seed=5,
+        out=str(tmp_path / name),
+        warmup_steps=40,
+        train_every=2,
+        batch_size=32,
+        eval_every=0,
+        save_every=1,
+        learner=LearnerConfig(hidden=(16, 16)),
+        scenario_values={"num_controlled": 3, "leader_start_time": 2.0},
+    )
 
 
-@pytest.mark.parametrize("agent, algo", [("bcm_dlrl", "td3"), ("bcm_clrl", "ddpg"),
-                                         ("cfm_clrl", "td3")])
+@pytest.mark.parametrize(
+    "agent, algo", [("bcm_dlrl", "td3"), ("bcm_clrl", "ddpg"), ("cfm_clrl", "td3")]
+)
 def test_seeded_training_is_reproducible(tmp_path, agent, algo):
     first = Trainer(small_config(tmp_path, agent, algo, "a")).train()
     second = Trainer(small_config(tmp_path, agent, algo, "b")).train()
@@ -99,25 +139,46 @@ def test_seeded_training_is_reproducible(tmp_path, agent, algo):
 
 def test_training_mixed_with_random_sine_platoons_is_reproducible(tmp_path):
     def config(name):
-        return TrainConfig(agent="bcm_dlrl", algo="td3", scenario="ring", episodes=4, steps=60,
-                           seed=3, out=str(tmp_path / name), warmup_steps=40, train_every=2,
-                           batch_size=32, eval_every=0, save_every=0,
-                           learner=LearnerConfig(hidden=(16, 16)), platoon_share=0.5)
+        return TrainConfig(
+            agent="bcm_dlrl",
+            algo="td3",
+            scenario="ring",
+            episodes=4,
+            steps=60,
+            seed=3,
+            out=str(tmp_path / name),
+            warmup_steps=40,
+            train_every=2,
+            batch_size=32,
+            eval_every=0,
+            save_every=0,
+            learner=LearnerConfig(hidden=(16, 16)),
+            platoon_share=0.5,
+        )
+
     first = Trainer(config("a")).train()
     second = Trainer(config("b")).train()
     strip = lambda rows: [{k: v for k, v in r.items() if k != "wall_s"} for r in rows]  # noqa: E731
     assert strip(first) == strip(second)
     assert {row["scenario"] for row in first} == {"ring", "platoon"}
     # A centralized agent trains on a platoon of as many followers as its joint observation.
-    central = Trainer(TrainConfig(**{**config("c").__dict__, "agent": "bcm_clrl",
-                                     "scenario_values": {"num_controlled": 3}}))
+    central = Trainer(
+        TrainConfig(
+            **{
+                **config("c").__dict__,
+                "agent": "bcm_clrl",
+                "scenario_values": {"num_controlled": 3},
+            }
+        )
+    )
     assert central.agents == 3 and central.platoon.parameters.num_controlled == 3
     assert {row["scenario"] for row in central.train()} == {"ring", "platoon"}
     # Checkpoint selection scores both kinds of driving: the road and a fixed sine platoon.
     trainer = Trainer(config("d"))
     row = trainer.evaluate()
     assert row["eval_return"] == pytest.approx(
-        (row["eval_road_return"] + row["eval_platoon_return"]) / 2.0, abs=1e-12)
+        (row["eval_road_return"] + row["eval_platoon_return"]) / 2.0, abs=1e-12
+    )
     assert row["eval_road_return"] != row["eval_platoon_return"]
     leader = trainer.platoon.world.scenario.leader_profile
     assert (leader.kind, leader.period, leader.amplitude) == ("sine", 12.0, 3.0)
@@ -135,9 +196,11 @@ def test_training_mixed_with_random_sine_platoons_is_reproducible(tmp_path):
 
 def test_reset_option_replaces_the_leader_profile_for_one_episode():
     import dataclasses
+
     env = CarFollowingEnv("platoon", {"steps": 50, "num_controlled": 2})
-    sine = dataclasses.replace(env.built.leader_profile, kind="sine", period=8.0,
-                               amplitude=3.0, start_time=0.0)
+    sine = dataclasses.replace(
+        env.built.leader_profile, kind="sine", period=8.0, amplitude=3.0, start_time=0.0
+    )
     env.reset(seed=0, options={"leader_profile": sine})
     for _ in range(20):
         env.step(np.zeros(2))
@@ -162,8 +225,9 @@ def test_the_selection_score_drives_the_deployed_policy(tmp_path):
     # the same episode driven by hand with the deployed (float64) policy gives it exactly ...
     policy = trainer.current_policy()
     config = trainer.config
-    env = CarFollowingEnv("platoon", {"steps": config.steps, "target_headway": 1.26,
-                                      **config.scenario_values})
+    env = CarFollowingEnv(
+        "platoon", {"steps": config.steps, "target_headway": 1.26, **config.scenario_values}
+    )
 
     def drive(act) -> float:
         observation, _ = env.reset(seed=config.seed)
@@ -179,8 +243,11 @@ def test_the_selection_score_drives_the_deployed_policy(tmp_path):
     assert drive(lambda o: trainer.act(o, explore=False)) == score
     # ... which the float32 Torch actor does not: the two differ by ~1e-6 m/s^2
     with torch.no_grad():
-        torch_actor = lambda o: trainer.learner.actor(  # noqa: E731
-            torch.as_tensor(o, dtype=torch.float32)).numpy()[:, 0].astype(np.float64)
+
+        def torch_actor(o):
+            actor = trainer.learner.actor(torch.as_tensor(o, dtype=torch.float32))
+            return actor.numpy()[:, 0].astype(np.float64)
+
         assert drive(torch_actor) != score
     env.close()
 
@@ -191,12 +258,15 @@ def test_every_evaluated_actor_is_kept_and_the_best_is_one_of_them(tmp_path):
     rows = trainer.train()
     folder = tmp_path / "run" / "evaluated"
     assert sorted(p.name for p in folder.glob("*.pt")) == [
-        f"episode_{row['episode']}.pt" for row in rows]
+        f"episode_{row['episode']}.pt" for row in rows
+    ]
     best = torch.load(tmp_path / "run" / "best_policy.pt", weights_only=True)
     kept = torch.load(folder / f"episode_{trainer.best_episode}.pt", weights_only=True)
     assert all(torch.equal(best[k], kept[k]) for k in best)
-    assert load_policy(folder / "episode_1.pt").metadata["evaluation"]["eval_return"] == \
-        rows[0]["eval_return"]
+    assert (
+        load_policy(folder / "episode_1.pt").metadata["evaluation"]["eval_return"]
+        == rows[0]["eval_return"]
+    )
 
 
 def test_checkpoint_round_trip_and_registry(tmp_path):
@@ -212,21 +282,31 @@ def test_checkpoint_round_trip_and_registry(tmp_path):
         expected = trainer.learner.actor(torch.as_tensor(vectors, dtype=torch.float32)).numpy()
     assert np.allclose(policy.act(vectors), expected, atol=1e-5)
     controller = make_controller("bcm_dlrl", {"checkpoint": str(path)})
-    obs = Observation(speed=20.0, leader_gap=30.0, leader_relative_speed=-1.0, follower_gap=25.0,
-                      follower_relative_speed=0.5, target_speed=28.0, previous_accel=0.2, dt=0.1)
+    obs = Observation(
+        speed=20.0,
+        leader_gap=30.0,
+        leader_relative_speed=-1.0,
+        follower_gap=25.0,
+        follower_relative_speed=0.5,
+        target_speed=28.0,
+        previous_accel=0.2,
+        dt=0.1,
+    )
     value = controller.command(obs)
     assert math.isfinite(value) and abs(value) <= 3.0
     with pytest.raises(ParameterError, match="is a bcm_dlrl policy, not bcm_clrl"):
         make_controller("bcm_clrl", {"checkpoint": str(path)})
-    with pytest.warns(UserWarning, match="trained for target headway 1.26 s; this scenario's "
-                      "is 0.80 s"):
+    with pytest.warns(
+        UserWarning, match="trained for target headway 1.26 s; this scenario's is 0.80 s"
+    ):
         make_controller("bcm_dlrl", {"checkpoint": str(path)}, target_headway=0.8)
 
 
 def test_every_committed_checkpoint_loads_and_says_how_it_was_made():
     """Each file in policies/checkpoints loads safely and records its command and commit;
     the registry's default for (agent, T) is <agent>_h<T>.pt, never another file."""
-    from policies.models.rl import CHECKPOINT_DIR, LEARNED_MODELS, resolve_policy, RLParameters
+    from policies.models.rl import CHECKPOINT_DIR, LEARNED_MODELS, RLParameters, resolve_policy
+
     files = sorted(CHECKPOINT_DIR.rglob("*.pt"))  # the training seeds' (seeds/) included
     assert len(files) >= 6
     for path in files:
@@ -249,8 +329,9 @@ def test_every_committed_checkpoint_loads_and_says_how_it_was_made():
 def test_resume_continues_the_same_run(tmp_path):
     config = small_config(tmp_path, name="straight")
     straight = Trainer(TrainConfig(**{**config.__dict__, "episodes": 3})).train()
-    resumed_config = TrainConfig(**{**config.__dict__, "episodes": 2,
-                                    "out": str(tmp_path / "resumed")})
+    resumed_config = TrainConfig(
+        **{**config.__dict__, "episodes": 2, "out": str(tmp_path / "resumed")}
+    )
     Trainer(resumed_config).train()
     continued = Trainer(TrainConfig(**{**resumed_config.__dict__, "episodes": 3}))
     assert continued.load_resume() and continued.episode == 2
@@ -286,9 +367,17 @@ def test_jacobian_smoothness_is_the_squared_gain_by_finite_differences():
     config = LearnerConfig(max_action=3.0, jacobian_smoothness=2.0)
     step = 1e-6
     with torch.no_grad():
-        gains = torch.stack([(actor(s + step * torch.eye(3, dtype=torch.float64)[i])
-                              - actor(s - step * torch.eye(3, dtype=torch.float64)[i]))[:, 0]
-                             / (2 * step) for i in range(3)], dim=1)
+        gains = torch.stack(
+            [
+                (
+                    actor(s + step * torch.eye(3, dtype=torch.float64)[i])
+                    - actor(s - step * torch.eye(3, dtype=torch.float64)[i])
+                )[:, 0]
+                / (2 * step)
+                for i in range(3)
+            ],
+            dim=1,
+        )
     expected = 2.0 * gains.pow(2).sum(dim=1).mean().item() / 9.0
     penalty = smoothness_penalty(actor, s, s, config)
     assert expected > 0 and penalty.item() == pytest.approx(expected, rel=1e-5)
@@ -301,21 +390,30 @@ def test_a_run_initialised_from_another_starts_from_its_networks(tmp_path):
     first.train()
     selected = {k: v + 0.5 for k, v in first.learner.actor.state_dict().items()}
     torch.save(selected, tmp_path / "first" / "best_policy.pt")  # differs from the last actor
-    config = TrainConfig(**{**small_config(tmp_path, name="second").__dict__,
-                            "init_from": str(tmp_path / "first")})
-    config = TrainConfig(**{**config.__dict__, "learner": LearnerConfig(
-        **{**config.learner.__dict__, "actor_lr": 3e-5}), "init_replay": True})
+    config = TrainConfig(
+        **{**small_config(tmp_path, name="second").__dict__, "init_from": str(tmp_path / "first")}
+    )
+    config = TrainConfig(
+        **{
+            **config.__dict__,
+            "learner": LearnerConfig(**{**config.learner.__dict__, "actor_lr": 3e-5}),
+            "init_replay": True,
+        }
+    )
     second = Trainer(config)
     second.initialise_from(tmp_path / "first")
     for name, tensor in second.learner.actor.state_dict().items():
         assert torch.equal(tensor, selected[name])  # the evaluation-selected actor
-    for a, b in zip(first.learner.critic_1.parameters(), second.learner.critic_1.parameters()):
+    for a, b in zip(
+        first.learner.critic_1.parameters(), second.learner.critic_1.parameters(), strict=True
+    ):
         assert torch.equal(a, b)
     assert [g["lr"] for g in second.learner.actor_optimizer.param_groups] == [3e-5]
     assert second.initialised_from["actor"] == "best_policy.pt"
     assert second.buffer.size == first.buffer.size > 0  # the critics' data came along
-    assert np.array_equal(second.buffer.rewards[:first.buffer.size],
-                          first.buffer.rewards[:first.buffer.size])
+    assert np.array_equal(
+        second.buffer.rewards[: first.buffer.size], first.buffer.rewards[: first.buffer.size]
+    )
     assert second.episode == 0 and second.initialised_from["run"] == str(tmp_path / "first")
     assert second.metadata(None, "x")["initialised_from"]["env_steps"] == first.env_steps
     with pytest.raises(ValueError, match="cannot initialise from"):
@@ -325,23 +423,31 @@ def test_a_run_initialised_from_another_starts_from_its_networks(tmp_path):
 def test_a_replay_taken_over_is_reshaped_to_this_runs_comfort_terms(tmp_path):
     first = Trainer(small_config(tmp_path, name="first"))
     first.train()
-    config = TrainConfig(**{**small_config(tmp_path, name="second").__dict__,
-                            "init_from": str(tmp_path / "first"), "init_replay": True,
-                            "comfort_weight": 40.0, "jerk_penalty": 0.05})
+    config = TrainConfig(
+        **{
+            **small_config(tmp_path, name="second").__dict__,
+            "init_from": str(tmp_path / "first"),
+            "init_replay": True,
+            "comfort_weight": 40.0,
+            "jerk_penalty": 0.05,
+        }
+    )
     second = Trainer(config)
     second.initialise_from(tmp_path / "first")
-    assert second.initialised_from["replay_comfort"] == {"comfort_weight": 1.0,
-                                                         "jerk_penalty": 0.0}
+    assert second.initialised_from["replay_comfort"] == {"comfort_weight": 1.0, "jerk_penalty": 0.0}
     # Replay the first run's stored actions through an environment with the new comfort terms:
     # its rewards are what the second run's buffer must now hold, row for row.
-    values = {"steps": config.steps, "target_headway": config.target_headway,
-              **config.scenario_values}
+    values = {
+        "steps": config.steps,
+        "target_headway": config.target_headway,
+        **config.scenario_values,
+    }
     env = CarFollowingEnv("platoon", values, comfort=ComfortShaping(40.0, 0.05))
     n, row, expected = len(env.ids), 0, []
     for episode in range(first.episode):
         env.reset(seed=config.seed * 100_003 + episode)
         while row < first.buffer.size:
-            action = first.buffer.actions[row:row + n, 0].astype(np.float64)
+            action = first.buffer.actions[row : row + n, 0].astype(np.float64)
             _, _, terminated, truncated, info = env.step(action)
             expected.extend(info["agent_rewards"])
             row += n
@@ -399,8 +505,12 @@ def test_loading_a_hostile_checkpoint_runs_no_code(tmp_path):
 
 def jerk_config(tmp_path, name, max_jerk=5.0, agent="bcm_dlrl"):
     config = small_config(tmp_path, agent=agent, name=name)
-    return TrainConfig(**{**config.__dict__, "learner": LearnerConfig(
-        **{**config.learner.__dict__, "max_jerk": max_jerk})})
+    return TrainConfig(
+        **{
+            **config.__dict__,
+            "learner": LearnerConfig(**{**config.learner.__dict__, "max_jerk": max_jerk}),
+        }
+    )
 
 
 def test_the_jerk_head_bounds_the_change_of_acceleration_in_training_and_deployment(tmp_path):
@@ -417,8 +527,8 @@ def test_the_jerk_head_bounds_the_change_of_acceleration_in_training_and_deploym
     actions = policy.act(vectors)[:, 0]
     previous = vectors[:, 6] * 3.0
     change = np.abs(actions - previous)
-    assert change.max() <= 5.0 * 0.1 + 1e-12   # max_jerk x dt
-    assert change.min() > 0.49                 # saturated: the bound is reached
+    assert change.max() <= 5.0 * 0.1 + 1e-12  # max_jerk x dt
+    assert change.min() > 0.49  # saturated: the bound is reached
     with torch.no_grad():
         body = trainer.learner.actor.body(torch.as_tensor(vectors, dtype=torch.float32))
         torch_actions = trainer.learner.actor(torch.as_tensor(vectors, dtype=torch.float32))
@@ -426,7 +536,7 @@ def test_the_jerk_head_bounds_the_change_of_acceleration_in_training_and_deploym
     assert np.allclose(actions, by_hand, atol=1e-5)
     assert np.allclose(actions, torch_actions.numpy()[:, 0], atol=1e-5)
     near_bound = vectors.copy()
-    near_bound[:, 6] = 0.95                    # a_prev 2.85: a step up is clipped to 3
+    near_bound[:, 6] = 0.95  # a_prev 2.85: a step up is clipped to 3
     assert np.all(np.abs(policy.act(near_bound)) <= 3.0)
     # exploration stays inside the bound too
     observation, _ = trainer.env.reset(seed=3)
@@ -443,10 +553,10 @@ def test_the_jerk_head_bounds_the_change_of_acceleration_in_training_and_deploym
     central.env.close()
 
 
-def test_a_checkpoint_without_an_action_head_record_is_the_papers_acceleration_output(
-        tmp_path):
+def test_a_checkpoint_without_an_action_head_record_is_the_papers_acceleration_output(tmp_path):
     import json
     import shutil
+
     shutil.copy("policies/checkpoints/bcm_dlrl_h1.26.pt", tmp_path / "old.pt")
     metadata = json.loads(Path("policies/checkpoints/bcm_dlrl_h1.26.json").read_text())
     metadata["action"] = {"low": -3.0, "high": 3.0, "unit": "m/s^2"}  # as before the heads
@@ -473,11 +583,22 @@ def test_a_run_is_not_initialised_from_an_actor_with_another_action_head(tmp_pat
 
 def imitation_config(tmp_path, name, agent="bcm_dlrl"):
     from policies.learning.imitation import ImitationConfig
+
     config = small_config(tmp_path, agent=agent, name=name)
-    return TrainConfig(**{**config.__dict__, "episodes": 4, "imitation": ImitationConfig(
-        model="cfm", parameters={"gap_gain": "0.05", "speed_gain": "0.3"}, episodes=2,
-        epochs=60, critic_updates=20), "learner": LearnerConfig(
-        **{**config.learner.__dict__, "imitation_weight": 0.4})})
+    return TrainConfig(
+        **{
+            **config.__dict__,
+            "episodes": 4,
+            "imitation": ImitationConfig(
+                model="cfm",
+                parameters={"gap_gain": "0.05", "speed_gain": "0.3"},
+                episodes=2,
+                epochs=60,
+                critic_updates=20,
+            ),
+            "learner": LearnerConfig(**{**config.learner.__dict__, "imitation_weight": 0.4}),
+        }
+    )
 
 
 def test_imitation_clones_the_demonstrator_and_seeds_the_replay(tmp_path):
@@ -490,8 +611,9 @@ def test_imitation_clones_the_demonstrator_and_seeds_the_replay(tmp_path):
     assert "eval_return" in record["clone_evaluation"]
     assert trainer.metadata(None, "x")["imitation"]["model"] == "cfm"
     # on fresh states of another episode the clone commands what the demonstrator does
-    demonstrator = make_controller("cfm", {"gap_gain": "0.05", "speed_gain": "0.3"},
-                                   target_headway=1.26)
+    demonstrator = make_controller(
+        "cfm", {"gap_gain": "0.05", "speed_gain": "0.3"}, target_headway=1.26
+    )
     policy = trainer.current_policy()
     observation, _ = trainer.env.reset(seed=11)
     errors = []
@@ -501,7 +623,7 @@ def test_imitation_clones_the_demonstrator_and_seeds_the_replay(tmp_path):
         errors.append(np.abs(action - wanted))
         observation, *_ = trainer.env.step(action)
     assert float(np.mean(errors)) < 0.05
-    assert float(np.mean(errors)) > 0.0   # a fit, not a copy
+    assert float(np.mean(errors)) > 0.0  # a fit, not a copy
     trainer.env.close()
 
 
@@ -547,9 +669,10 @@ def test_imitation_penalty_by_hand():
     q_values = torch.tensor([[-2.0], [4.0]])
     config = LearnerConfig(max_action=3.0, imitation_weight=0.4)
     output = 3.0 * math.tanh(0.5)
-    expected = 0.4 * 3.0 * (output ** 2 + (output - 1.0) ** 2) / 2 / 9.0  # mean |Q| = 3
-    assert imitation_penalty(actor, q_values, (states, commands), config).item() == \
-        pytest.approx(expected, rel=1e-6)
+    expected = 0.4 * 3.0 * (output**2 + (output - 1.0) ** 2) / 2 / 9.0  # mean |Q| = 3
+    assert imitation_penalty(actor, q_values, (states, commands), config).item() == pytest.approx(
+        expected, rel=1e-6
+    )
     assert imitation_penalty(actor, q_values, None, config).item() == 0.0
     off = LearnerConfig(max_action=3.0)
     assert imitation_penalty(actor, q_values, (states, commands), off).item() == 0.0
@@ -561,18 +684,21 @@ def test_the_training_rewards_jerk_is_the_recorders_jerk():
     has no earlier command; the reward sees the vehicle's initial acceleration)."""
     from cf_harness.experiment import make_experiment, run_direct
     from cf_harness.rollout import episode_rewards
+
     values = {"steps": 300, "num_controlled": 3, "leader_profile": "bangbang"}
-    ids, plain, steps, collisions = episode_rewards("platoon", "cfm", values, True,
-                                                    ComfortShaping(1.0, 0.0))
-    _, penalised, _, _ = episode_rewards("platoon", "cfm", values, True,
-                                         ComfortShaping(1.0, 0.05))
+    ids, plain, steps, collisions = episode_rewards(
+        "platoon", "cfm", values, True, ComfortShaping(1.0, 0.0)
+    )
+    _, penalised, _, _ = episode_rewards("platoon", "cfm", values, True, ComfortShaping(1.0, 0.05))
     assert (steps, collisions, len(ids)) == (300, 0, 3)
     experiment = make_experiment("platoon", "cfm", values)
     env = CarFollowingEnv("platoon", values)
     env.reset(seed=0)
-    first = sum(abs(np.clip(experiment.controllers[v].command(obs), -3, 3)
-                    - env.world.states()[v].accel) / env.dt
-                for v, obs in zip(env.ids, env.observations()))
+    first = sum(
+        abs(np.clip(experiment.controllers[v].command(obs), -3, 3) - env.world.states()[v].accel)
+        / env.dt
+        for v, obs in zip(env.ids, env.observations(), strict=True)
+    )
     env.close()
     recorded = run_direct(experiment)["controlled"]["jerk_abs_mean"] * (steps - 1) * 3
     assert (plain - penalised).sum() / 0.05 == pytest.approx(recorded + first, rel=1e-9)
@@ -580,8 +706,9 @@ def test_the_training_rewards_jerk_is_the_recorders_jerk():
 
 def test_selection_safer_than_a_reference_only_picks_eligible_evaluations(tmp_path):
     config = small_config(tmp_path, name="safer")
-    config = TrainConfig(**{**config.__dict__, "episodes": 4, "eval_every": 1,
-                            "selection_reference": "idm"})
+    config = TrainConfig(
+        **{**config.__dict__, "episodes": 4, "eval_every": 1, "selection_reference": "idm"}
+    )
     trainer = Trainer(config)
     rows = trainer.train()
     reference = trainer.reference
@@ -589,14 +716,18 @@ def test_selection_safer_than_a_reference_only_picks_eligible_evaluations(tmp_pa
     evaluated = [r for r in rows if "eval_return" in r]
     assert evaluated
     for row in evaluated:
-        assert row["eval_eligible"] == (row["eval_collisions"] == 0 and
-                                        row["eval_unsafe_ttc_share"] <= reference["unsafe_ttc_share"])
+        assert row["eval_eligible"] == (
+            row["eval_collisions"] == 0
+            and row["eval_unsafe_ttc_share"] <= reference["unsafe_ttc_share"]
+        )
     eligible = [r for r in evaluated if r["eval_eligible"]]
     if eligible:
         best = max(eligible, key=lambda r: r["eval_return"])
         assert trainer.best_episode == best["episode"]
-        assert load_policy(tmp_path / "safer" / "best_policy.pt").metadata[
-            "selection_reference"] == reference
+        assert (
+            load_policy(tmp_path / "safer" / "best_policy.pt").metadata["selection_reference"]
+            == reference
+        )
     else:
         assert trainer.best_episode == 0 and not (tmp_path / "safer" / "best_policy.pt").exists()
     # a reference nothing can match: no evaluation is eligible, nothing is selected

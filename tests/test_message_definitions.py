@@ -1,4 +1,5 @@
 """The .msg parser and the start-up check of the hand-written VehicleState (no ROS needed)."""
+
 import pytest
 
 from cf_core.message_definitions import SOURCE, DefinitionError, Field, parse
@@ -8,12 +9,19 @@ VEHICLE_STATE = (SOURCE / "VehicleState.msg").read_text()
 
 
 def test_the_parser_reads_the_subset_the_messages_use():
-    fields = parse("# comment\nbuiltin_interfaces/Time stamp  # trailing\nint32 A_CONSTANT=3\n"
-                   "float64 x 1.5\nstring<=8 name\nVehicleState[] vehicles\nbool[<=3] flags\n"
-                   "uint8[4] bytes\n")
-    assert fields == (Field("stamp", "builtin_interfaces/Time"), Field("x", "float64"),
-                      Field("name", "string"), Field("vehicles", "cf_msgs/VehicleState", "[]"),
-                      Field("flags", "bool", "[]"), Field("bytes", "uint8", "[4]"))
+    fields = parse(
+        "# comment\nbuiltin_interfaces/Time stamp  # trailing\nint32 A_CONSTANT=3\n"
+        "float64 x 1.5\nstring<=8 name\nVehicleState[] vehicles\nbool[<=3] flags\n"
+        "uint8[4] bytes\n"
+    )
+    assert fields == (
+        Field("stamp", "builtin_interfaces/Time"),
+        Field("x", "float64"),
+        Field("name", "string"),
+        Field("vehicles", "cf_msgs/VehicleState", "[]"),
+        Field("flags", "bool", "[]"),
+        Field("bytes", "uint8", "[4]"),
+    )
     assert fields[-1].length == 4 and fields[3].sequence and fields[3].python_type == "VehicleState"
     for line in ("wstring w", "float64", "float64[<=2 x", "float64 x\nfloat64 x"):
         with pytest.raises(DefinitionError):
@@ -26,13 +34,16 @@ def test_the_source_definitions_parse():
     check_against(parse(VEHICLE_STATE))
 
 
-@pytest.mark.parametrize("edit, field", [
-    (lambda text: text + "float64 jerk  # a new field\n", "jerk"),
-    (lambda text: text.replace("float64 follower_speed", "# removed"), "follower_speed"),
-    (lambda text: text.replace("float64 speed ", "string speed "), "speed"),
-    (lambda text: text.replace("float64 leader_gap", "float64[] leader_gap"), "leader_gap"),
-    (lambda text: text.replace("builtin_interfaces/Time stamp", "uint64 stamp"), "stamp"),
-])
+@pytest.mark.parametrize(
+    "edit, field",
+    [
+        (lambda text: text + "float64 jerk  # a new field\n", "jerk"),
+        (lambda text: text.replace("float64 follower_speed", "# removed"), "follower_speed"),
+        (lambda text: text.replace("float64 speed ", "string speed "), "speed"),
+        (lambda text: text.replace("float64 leader_gap", "float64[] leader_gap"), "leader_gap"),
+        (lambda text: text.replace("builtin_interfaces/Time stamp", "uint64 stamp"), "stamp"),
+    ],
+)
 def test_a_changed_message_is_refused_by_name_in_one_line(edit, field):
     with pytest.raises(MessageMismatch) as refused:
         check_against(parse(edit(VEHICLE_STATE)))

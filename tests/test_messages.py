@@ -1,4 +1,5 @@
 """cf_msgs built from msgs_schema: each type published and received through rclpy over DDS."""
+
 import math
 import time
 
@@ -9,10 +10,21 @@ from cf_msgs.msg import AccelCommand, TrafficSnapshot, VehicleState  # noqa: E40
 
 
 def sample_state(vehicle_id="av_0"):
-    return VehicleState(step=7, vehicle_id=vehicle_id, position=12.5, speed=20.0, accel=-0.5,
-                        length=5.0, speed_limit=28.0, has_leader=True, leader_id="human_leader",
-                        leader_gap=30.25, leader_speed=19.0, leader_length=5.0,
-                        has_follower=False)
+    return VehicleState(
+        step=7,
+        vehicle_id=vehicle_id,
+        position=12.5,
+        speed=20.0,
+        accel=-0.5,
+        length=5.0,
+        speed_limit=28.0,
+        has_leader=True,
+        leader_id="human_leader",
+        leader_gap=30.25,
+        leader_speed=19.0,
+        leader_length=5.0,
+        has_follower=False,
+    )
 
 
 def test_each_message_type_round_trips_over_dds():
@@ -25,14 +37,27 @@ def test_each_message_type_round_trips_over_dds():
         received = {}
         samples = {
             "/test/state": (VehicleState, sample_state()),
-            "/test/command": (AccelCommand, AccelCommand(step=7, vehicle_id="av_0", accel=1.25,
-                                                         controller="idm")),
-            "/test/snapshot": (TrafficSnapshot, TrafficSnapshot(
-                step=7, dt=0.1, vehicles=[sample_state(), sample_state("human_1")],
-                controllable=[True, False], commanded_accel=[1.25, math.nan],
-                applied_accel=[1.25, 0.3], controller=["idm", "sumo"], fallback=[False, False],
-                clipped=[False, False], shield_active=[False, False],
-                collision_colliders=["a"], collision_victims=["b"])),
+            "/test/command": (
+                AccelCommand,
+                AccelCommand(step=7, vehicle_id="av_0", accel=1.25, controller="idm"),
+            ),
+            "/test/snapshot": (
+                TrafficSnapshot,
+                TrafficSnapshot(
+                    step=7,
+                    dt=0.1,
+                    vehicles=[sample_state(), sample_state("human_1")],
+                    controllable=[True, False],
+                    commanded_accel=[1.25, math.nan],
+                    applied_accel=[1.25, 0.3],
+                    controller=["idm", "sumo"],
+                    fallback=[False, False],
+                    clipped=[False, False],
+                    shield_active=[False, False],
+                    collision_colliders=["a"],
+                    collision_victims=["b"],
+                ),
+            ),
         }
         publishers = {}
         for topic, (kind, _) in samples.items():
@@ -47,7 +72,11 @@ def test_each_message_type_round_trips_over_dds():
         assert set(received) == set(samples)
         state = received["/test/state"]
         assert (state.step, state.vehicle_id, state.leader_gap, state.has_follower) == (
-            7, "av_0", 30.25, False)
+            7,
+            "av_0",
+            30.25,
+            False,
+        )
         command = received["/test/command"]
         assert (command.accel, command.controller) == (1.25, "idm")
         snapshot = received["/test/snapshot"]

@@ -1,11 +1,14 @@
 """Metrics against values computed by hand (DESIGN.md section 6)."""
+
 import math
+import sys
 
 import pytest
 
+from cf_core.vehicle_state import VehicleState
 from policies import metrics
 from policies.episode_metrics import EpisodeMetrics
-from cf_core.vehicle_state import VehicleState
+from policies.figures import CONTROLLED, FIGURES, PooledFigures, figure
 
 
 def test_time_to_collision_closing_and_not_closing():
@@ -35,20 +38,21 @@ def test_safety_term_equation_13():
 
 def test_efficiency_term_equation_14_and_target_shift():
     h = 1.0
-    expected = math.exp(-(math.log(h) - 0.4226) ** 2 / (2 * 0.4365 ** 2)) / (
-        math.sqrt(2 * math.pi) * h * 0.4365)
+    expected = math.exp(-((math.log(h) - 0.4226) ** 2) / (2 * 0.4365**2)) / (
+        math.sqrt(2 * math.pi) * h * 0.4365
+    )
     assert metrics.efficiency_term(h) == pytest.approx(expected, abs=1e-12)
     # paper: maximum near h = 1.26 with value about 0.659
     assert metrics.efficiency_term(1.26) == pytest.approx(0.659, abs=0.002)
-    mode = math.exp(metrics.lognormal_mu(0.8) - 0.4365 ** 2)
+    mode = math.exp(metrics.lognormal_mu(0.8) - 0.4365**2)
     assert mode == pytest.approx(0.8, abs=0.002)
     assert metrics.efficiency_term(None) == 0.0
 
 
 def test_string_stability_ratios():
-    leader = [0.0, 2.0, 0.0, 2.0]        # amplitude sqrt(4 * 1) = 2
-    first = [0.0, 1.0, 0.0, 1.0]         # 1
-    second = [0.0, 1.5, 0.0, 1.5]        # 1.5
+    leader = [0.0, 2.0, 0.0, 2.0]  # amplitude sqrt(4 * 1) = 2
+    first = [0.0, 1.0, 0.0, 1.0]  # 1
+    second = [0.0, 1.5, 0.0, 1.5]  # 1.5
     result = metrics.string_stability([leader, first, second])
     assert result["amplification"] == pytest.approx([0.5, 0.75])
     assert result["head_to_tail"] == pytest.approx(0.75)
@@ -56,19 +60,28 @@ def test_string_stability_ratios():
 
 
 def state(vehicle_id, step, speed, leader=True, gap=20.0, leader_speed=10.0):
-    return VehicleState(vehicle_id=vehicle_id, step=step, time_s=step * 0.1, position=0.0,
-                        speed=speed, accel=0.0, length=5.0, speed_limit=30.0,
-                        has_leader=leader, leader_id="x" if leader else "",
-                        leader_gap=gap if leader else 0.0,
-                        leader_speed=leader_speed if leader else 0.0,
-                        leader_length=5.0 if leader else 0.0)
+    return VehicleState(
+        vehicle_id=vehicle_id,
+        step=step,
+        time_s=step * 0.1,
+        position=0.0,
+        speed=speed,
+        accel=0.0,
+        length=5.0,
+        speed_limit=30.0,
+        has_leader=leader,
+        leader_id="x" if leader else "",
+        leader_gap=gap if leader else 0.0,
+        leader_speed=leader_speed if leader else 0.0,
+        leader_length=5.0 if leader else 0.0,
+    )
 
 
 def test_episode_metrics_by_hand():
     m = EpisodeMetrics(0.1, ["a"])
-    m.add_step(0, {"a": state("a", 0, 15.0)}, {"a": 1.0})          # TTC 4, H 25/15
+    m.add_step(0, {"a": state("a", 0, 15.0)}, {"a": 1.0})  # TTC 4, H 25/15
     m.add_step(1, {"a": state("a", 1, 12.0, gap=4.0)}, {"a": 0.5})  # TTC 2, H 9/12
-    m.add_step(2, {"a": state("a", 2, 8.0)}, {"a": 0.5})             # not closing
+    m.add_step(2, {"a": state("a", 2, 8.0)}, {"a": 0.5})  # not closing
     m.add_step(3, {"a": state("a", 3, 8.0, leader=False)}, {"a": 0.0})  # no leader
     figures = m.summary()["controlled"]
     assert figures["samples"] == 4
@@ -79,3 +92,27 @@ def test_episode_metrics_by_hand():
     assert figures["unsafe_ttc_share"] == pytest.approx(1 / 4)
     assert figures["safety_mean"] == pytest.approx(math.log(0.5) / 4)
     assert figures["speed_mean"] == pytest.approx((15 + 12 + 8 + 8) / 4)
+
+
+def test_the_safety_term_of_a_vanishing_ttc_is_finite():
+    # hypothesis found it: a gap of 5e-324 m closing at 1 m/s made TTC / 4 underflow to 0
+    assert metrics.safety_term(5e-324) == math.log(sys.float_info.min)
+    assert metrics.safety_term(2.0) == math.log(0.5)
+
+
+def test_the_figure_registry_names_every_pooled_figure_and_reads_each_source():
+    m = EpisodeMetrics(0.1, ["a"], platoon_order=["a"])
+    m.add_step(0, {"a": state("a", 0, 15.0)}, {"a": 1.0})
+    summary = {**m.summary(), "collisions": 2, "speed_spread_mean": 0.5}
+    pooled = set(summary["controlled"])
+    assert pooled == set(PooledFigures.__annotations__)
+    assert {f.key for f in FIGURES.values() if f.source == CONTROLLED} == pooled - {"samples"}
+    assert figure("collisions").value(summary) == 2.0
+    assert figure("speed_spread_mean").value(summary) == 0.5
+    assert figure("headway_mean_s").value(summary) == pytest.approx(25 / 15)
+    assert figure("worst_pairwise").value(summary) == summary["string_stability"]["worst_pairwise"]
+    assert figure("worst_pairwise").value({"controlled": {}}) is None
+    assert figure("unsafe_ttc_share").cell(0.00012) == "0.0001"
+    assert all(len(f.short) <= 11 for f in FIGURES.values())  # the terminal table's width
+    with pytest.raises(KeyError, match="unknown figure 'jerk'"):
+        figure("jerk")

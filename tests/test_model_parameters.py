@@ -5,6 +5,7 @@ For each classical model, every one of its parameters is set away from its defau
 the run through the ROS graph (a process per controller, the container, ``ros2 launch``)
 must equal the ``--direct`` run: same figures, same parameters reported.
 """
+
 from __future__ import annotations
 
 import json
@@ -17,26 +18,56 @@ from pathlib import Path
 
 import pytest
 
+from test_graph import PATIENT_S
+
 ROOT = Path(__file__).resolve().parent.parent
 VALUES = {
-    "idm": {"max_accel": "2", "comfortable_decel": "1.5", "time_headway": "2",
-            "min_gap": "3", "delta": "3"},
-    "gipps": {"max_accel": "2", "decel": "4", "leader_decel": "3.5", "reaction_time": "0.8",
-              "min_gap": "3"},
-    "bcm": {"gap_gain": "0.3", "speed_gain": "1", "time_headway": "2",
-            "respect_speed_limit": "false", "ttc_guard": "3", "guard_gain": "0.5",
-            "bilateral_weight": "0.7"},
-    "cfm": {"gap_gain": "0.3", "speed_gain": "1", "time_headway": "2",
-            "respect_speed_limit": "false", "ttc_guard": "3", "guard_gain": "0.5",
-            "bilateral_weight": "0.7"},
+    "idm": {
+        "max_accel": "2",
+        "comfortable_decel": "1.5",
+        "time_headway": "2",
+        "min_gap": "3",
+        "delta": "3",
+    },
+    "gipps": {
+        "max_accel": "2",
+        "decel": "4",
+        "leader_decel": "3.5",
+        "reaction_time": "0.8",
+        "min_gap": "3",
+    },
+    "bcm": {
+        "gap_gain": "0.3",
+        "speed_gain": "1",
+        "time_headway": "2",
+        "respect_speed_limit": "false",
+        "ttc_guard": "3",
+        "guard_gain": "0.5",
+        "bilateral_weight": "0.7",
+    },
+    "cfm": {
+        "gap_gain": "0.3",
+        "speed_gain": "1",
+        "time_headway": "2",
+        "respect_speed_limit": "false",
+        "ttc_guard": "3",
+        "guard_gain": "0.5",
+        "bilateral_weight": "0.7",
+    },
 }
-RUN = {"scenario": "platoon", "num_controlled": "3", "steps": "150", "seed": "3",
-       "leader_profile": "sine"}
+RUN = {
+    "scenario": "platoon",
+    "num_controlled": "3",
+    "steps": "150",
+    "seed": "3",
+    "leader_profile": "sine",
+}
 
 
 def test_every_parameter_of_every_classical_model_is_listed():
     from cf_core.parameters import specs
     from policies.registry import CLASSICAL_MODELS, MODELS
+
     assert sorted(VALUES) == sorted(CLASSICAL_MODELS)
     for model, values in VALUES.items():
         declared = specs(MODELS[model].parameters)
@@ -46,8 +77,18 @@ def test_every_parameter_of_every_classical_model_is_listed():
 
 def run_py(model: str, tmp_path: Path, *extra: str) -> dict:
     summary = tmp_path / f"{model}{'-'.join(extra)}.json"
-    command = [sys.executable, "scripts/run.py", "--controller", model, "--quiet",
-               "--summary", str(summary), *extra]
+    command = [
+        sys.executable,
+        "scripts/run.py",
+        "--controller",
+        model,
+        "--quiet",
+        "--summary",
+        str(summary),
+        *extra,
+    ]
+    if "--direct" not in extra:  # no answer can miss the wait, however loaded the machine
+        command += ["--command-timeout", str(PATIENT_S)]
     for name, value in {**RUN, **{f"{model}.{k}": v for k, v in VALUES[model].items()}}.items():
         command += ["-p", f"{name}:={value}"]
     done = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=300)
@@ -63,12 +104,17 @@ def launched(model: str, tmp_path: Path) -> dict:
         pytest.skip("no ros2 command line here")
     summary = tmp_path / f"{model}-launch.json"
     arguments = [f"{k}:={v}" for k, v in RUN.items()] + [f"model:={model}"]
+    arguments += [f"command_timeout_s:={PATIENT_S}"]
     arguments += [f"{model}.{k}:={v}" for k, v in VALUES[model].items()]
-    process = subprocess.Popen([ros2, "launch", "cf_bringup", "graph.launch.py", *arguments,
-                                f"summary_path:={summary}"], cwd=ROOT, text=True,
-                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                               start_new_session=True,
-                               preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    process = subprocess.Popen(
+        [ros2, "launch", "cf_bringup", "graph.launch.py", *arguments, f"summary_path:={summary}"],
+        cwd=ROOT,
+        text=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        start_new_session=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
     try:
         output, _ = process.communicate(timeout=300)
     except subprocess.TimeoutExpired:
@@ -82,12 +128,16 @@ def launched(model: str, tmp_path: Path) -> dict:
 def test_model_parameters_reach_the_graph_typed(model, tmp_path):
     direct = run_py(model, tmp_path, "--direct")
     given = direct["params"]["controllers"][model]
-    expected = {k: (v == "true") if v in ("true", "false") else float(v)
-                for k, v in VALUES[model].items()}
+    expected = {
+        k: (v == "true") if v in ("true", "false") else float(v) for k, v in VALUES[model].items()
+    }
     assert {k: given[k] for k in expected} == expected
-    for name, ros in (("process", run_py(model, tmp_path)),
-                      ("container", run_py(model, tmp_path, "--container")),
-                      ("launch", launched(model, tmp_path))):
+    for name, ros in (
+        ("process", run_py(model, tmp_path)),
+        ("container", run_py(model, tmp_path, "--container")),
+        ("launch", launched(model, tmp_path)),
+    ):
         assert ros["params"]["controllers"][model] == given, name
+        assert ros["fallback_steps"] == 0, name  # a step SUMO drove would differ anyway
         assert ros["controlled"] == direct["controlled"], name
-        assert ros["collisions"] == direct["collisions"] and ros["fallback_steps"] == 0, name
+        assert ros["collisions"] == direct["collisions"], name

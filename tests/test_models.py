@@ -1,27 +1,39 @@
 """Each model against values computed by hand from its equation in the paper."""
+
 import math
 
 import pytest
 
+from cf_core.parameters import ParameterError
 from policies.models.gipps import GippsParameters, gipps_accel, safe_speed
 from policies.models.idm import IDMParameters, desired_gap, idm_accel
 from policies.models.linear import LinearParameters, bcm_accel, cfm_accel
 from policies.observation import Observation
 from policies.registry import MODELS, make_controller
-from cf_core.parameters import ParameterError
 
 
 def obs(**kw):
-    base = dict(speed=20.0, leader_gap=30.0, leader_relative_speed=-2.0, follower_gap=25.0,
-                follower_relative_speed=1.0, target_speed=28.0, previous_accel=0.0, dt=0.1,
-                has_leader=True, has_follower=True, leader_length=5.0)
+    base = dict(
+        speed=20.0,
+        leader_gap=30.0,
+        leader_relative_speed=-2.0,
+        follower_gap=25.0,
+        follower_relative_speed=1.0,
+        target_speed=28.0,
+        previous_accel=0.0,
+        dt=0.1,
+        has_leader=True,
+        has_follower=True,
+        leader_length=5.0,
+    )
     base.update(kw)
     return Observation(**base)
 
 
 def test_idm_equation_8_and_9():
-    p = IDMParameters(max_accel=3.0, comfortable_decel=2.0, time_headway=1.26, min_gap=2.0,
-                      delta=4.0)
+    p = IDMParameters(
+        max_accel=3.0, comfortable_decel=2.0, time_headway=1.26, min_gap=2.0, delta=4.0
+    )
     # v=20, dv = v - v_l = 2: s* = 2 + max(0, 20*1.26 + 20*2/(2*sqrt(6)))
     s_star = 2.0 + 25.2 + 40.0 / (2.0 * math.sqrt(6.0))
     assert desired_gap(20.0, 2.0, p) == pytest.approx(s_star, abs=1e-12)
@@ -42,10 +54,9 @@ def test_idm_free_road_without_leader():
 
 
 def test_gipps_equation_7_safe_speed_binds():
-    p = GippsParameters(max_accel=3.0, decel=3.0, leader_decel=3.0, reaction_time=1.0,
-                        min_gap=2.0)
+    p = GippsParameters(max_accel=3.0, decel=3.0, leader_decel=3.0, reaction_time=1.0, min_gap=2.0)
     o = obs()  # leader at 18 m/s, gap 30
-    v_safe = -3.0 + math.sqrt(9.0 + 3.0 * (2.0 * 28.0 - 20.0 + 18.0 ** 2 / 3.0))
+    v_safe = -3.0 + math.sqrt(9.0 + 3.0 * (2.0 * 28.0 - 20.0 + 18.0**2 / 3.0))
     assert safe_speed(o, p) == pytest.approx(v_safe, abs=1e-12)
     expected = (min(20.0 + 0.3, 28.0, v_safe) - 20.0) / 0.1
     assert gipps_accel(o, p) == pytest.approx(expected, abs=1e-9)
@@ -61,15 +72,13 @@ def test_gipps_free_flow_and_desired_speed():
 
 
 def test_bcm_equation_10_bilateral():
-    p = LinearParameters(gap_gain=0.2, speed_gain=0.8, time_headway=1.26,
-                         respect_speed_limit=False)
+    p = LinearParameters(gap_gain=0.2, speed_gain=0.8, time_headway=1.26, respect_speed_limit=False)
     # k_d (30 - 25) + k_v ((-2) - (1)) = 1.0 - 2.4
     assert bcm_accel(obs(), p) == pytest.approx(0.2 * 5.0 + 0.8 * (-3.0), abs=1e-12)
 
 
 def test_bcm_switches_to_equation_11_without_follower():
-    p = LinearParameters(gap_gain=0.2, speed_gain=0.8, time_headway=1.26,
-                         respect_speed_limit=False)
+    p = LinearParameters(gap_gain=0.2, speed_gain=0.8, time_headway=1.26, respect_speed_limit=False)
     o = obs(has_follower=False, follower_gap=0.0, follower_relative_speed=0.0)
     expected = 0.2 * (30.0 - 20.0 * 1.26) + 0.8 * (-2.0)
     assert bcm_accel(o, p) == pytest.approx(expected, abs=1e-12)
@@ -78,13 +87,13 @@ def test_bcm_switches_to_equation_11_without_follower():
 
 def test_bcm_bilateral_weight_mixes_equations_10_and_11():
     base = dict(gap_gain=0.2, speed_gain=0.8, time_headway=1.26, respect_speed_limit=False)
-    bilateral = 0.2 * 5.0 + 0.8 * (-3.0)                  # eq. 10, as above
+    bilateral = 0.2 * 5.0 + 0.8 * (-3.0)  # eq. 10, as above
     unilateral = 0.2 * (30.0 - 20.0 * 1.26) + 0.8 * (-2.0)  # eq. 11
     mixed = LinearParameters(**base, bilateral_weight=0.25)
-    assert bcm_accel(obs(), mixed) == pytest.approx(0.25 * bilateral + 0.75 * unilateral,
-                                                    abs=1e-12)
+    assert bcm_accel(obs(), mixed) == pytest.approx(0.25 * bilateral + 0.75 * unilateral, abs=1e-12)
     assert bcm_accel(obs(), LinearParameters(**base, bilateral_weight=0.0)) == pytest.approx(
-        cfm_accel(obs(), LinearParameters(**base)), abs=1e-12)
+        cfm_accel(obs(), LinearParameters(**base)), abs=1e-12
+    )
     assert cfm_accel(obs(), mixed) == cfm_accel(obs(), LinearParameters(**base))
 
 
@@ -97,10 +106,17 @@ def test_linear_models_capped_by_speed_limit():
 
 
 def test_cfm_ttc_guard_brakes_only_below_its_tau():
-    plain = LinearParameters(gap_gain=0.05, speed_gain=0.2, time_headway=0.8,
-                             respect_speed_limit=False)
-    guarded = LinearParameters(gap_gain=0.05, speed_gain=0.2, time_headway=0.8,
-                               respect_speed_limit=False, ttc_guard=10.0, guard_gain=4.0)
+    plain = LinearParameters(
+        gap_gain=0.05, speed_gain=0.2, time_headway=0.8, respect_speed_limit=False
+    )
+    guarded = LinearParameters(
+        gap_gain=0.05,
+        speed_gain=0.2,
+        time_headway=0.8,
+        respect_speed_limit=False,
+        ttc_guard=10.0,
+        guard_gain=4.0,
+    )
     # closing at 2 m/s on a 30 m gap: TTC 15 s > tau, the guard is silent
     assert cfm_accel(obs(), guarded) == cfm_accel(obs(), plain)
     # closing at 5 m/s on a 30 m gap: TTC 6 s, extra -4 * 5 * (1 - 6/10)^2 = -3.2

@@ -1,59 +1,35 @@
 """Two hosts: the bridge and recorder in one network namespace, the controllers in another,
-joined by a veth pair; discovery across the link. Needs root and iproute2 (CI runs as root).
+joined by a veth pair (conftest.py ``two_hosts``); discovery across the link. Needs root and
+iproute2 (CI runs as root).
 """
-import os
-import shutil
-import subprocess
-import uuid
 
-import pytest
+import os
 
 from cf_common.graph_runner import GraphOptions, run_graph
 from cf_harness.experiment import make_experiment, run_direct
 from test_graph import PATIENT_S, assert_same_figures, read_bag
 
 
-def ip(*arguments: str) -> None:
-    subprocess.run(["ip", *arguments], check=True, capture_output=True, timeout=30)
-
-
-@pytest.fixture
-def two_hosts():
-    """Namespaces cfA-* (10.231.7.1) and cfB-* (10.231.7.2) on a veth link; removed after."""
-    if os.geteuid() != 0 or shutil.which("ip") is None:
-        pytest.skip("network namespaces need root and iproute2")
-    tag = uuid.uuid4().hex[:6]
-    hosts = (f"cfA-{tag}", f"cfB-{tag}")
-    links = (f"cfa{tag}", f"cfb{tag}")
-    created = []
-    try:
-        for host in hosts:
-            ip("netns", "add", host)
-            created.append(host)
-        ip("link", "add", links[0], "type", "veth", "peer", "name", links[1])
-        for index, (host, link) in enumerate(zip(hosts, links)):
-            ip("link", "set", link, "netns", host)
-            ip("-n", host, "addr", "add", f"10.231.7.{index + 1}/24", "dev", link)
-            ip("-n", host, "link", "set", link, "up", "multicast", "on")
-            ip("-n", host, "link", "set", "lo", "up")
-            ip("-n", host, "route", "add", "224.0.0.0/4", "dev", link)
-        yield hosts
-    finally:
-        for host in created:  # deleting a namespace deletes its end of the veth pair
-            subprocess.run(["ip", "netns", "delete", host], capture_output=True, timeout=30)
-
-
 def test_controllers_on_another_host_equal_the_in_process_run(two_hosts, tmp_path):
     experiment = make_experiment("ring_ramps", "bcm", {"steps": 300, "num_controlled": 3})
     host_a, host_b = (["ip", "netns", "exec", host] for host in two_hosts)
     bag = tmp_path / "bag"
-    ros = run_graph(experiment, {}, GraphOptions(
-        domain_id=int(os.environ["ROS_DOMAIN_ID"]), bag=str(bag), log_dir=tmp_path / "logs",
-        command_timeout_s=PATIENT_S,
-        wrap={"bridge": host_a, "recorder": host_a, "controller": host_b},
-        # UDP only: no shared-memory shortcut between the two "hosts" of this one machine
-        environment={"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET",
-                     "FASTDDS_BUILTIN_TRANSPORTS": "UDPv4"}))
+    ros = run_graph(
+        experiment,
+        {},
+        GraphOptions(
+            domain_id=int(os.environ["ROS_DOMAIN_ID"]),
+            bag=str(bag),
+            log_dir=tmp_path / "logs",
+            command_timeout_s=PATIENT_S,
+            wrap={"bridge": host_a, "recorder": host_a, "controller": host_b},
+            # UDP only: no shared-memory shortcut between the two "hosts" of this one machine
+            environment={
+                "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET",
+                "FASTDDS_BUILTIN_TRANSPORTS": "UDPv4",
+            },
+        ),
+    )
     direct = run_direct(experiment)
     assert_same_figures(ros, direct)
     assert ros["fallback_steps"] == 0 and ros["node_failures"] == []

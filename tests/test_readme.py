@@ -15,6 +15,7 @@ The only edit is the ROS domain: ``ROS_DOMAIN_ID=7`` becomes this test session's
 one. A block that uses the ``ros2`` command needs it (``.ci/run`` installs it; without it
 the test skips unless ``CF_REQUIRE_ROS2_CLI=1``).
 """
+
 from __future__ import annotations
 
 import os
@@ -30,8 +31,11 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-BLOCK = re.compile(r"(?:<!-- readme-test: (?P<mark>[^>]*?) -->\n)?```(?P<lang>\w*)\n(?P<body>.*?)```",
-                   re.S)
+BLOCK = re.compile(
+    r"(?:<!-- readme-test: (?P<mark>[^>]*?) -->\n)?"
+    r"```(?P<lang>\w*)\n(?P<body>.*?)```",
+    re.S,
+)
 VARIABLE = re.compile(r"wall [\d.]+ s  \([\d.]+ steps/s\)")
 BLOCK_TIMEOUT_S = 300.0
 
@@ -91,9 +95,16 @@ def finish(process: subprocess.Popen, timeout: float) -> str:
 
 
 def start(block: Block, cwd: Path) -> subprocess.Popen:
-    return subprocess.Popen(script(block), cwd=cwd, env=environment(), text=True,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                            start_new_session=True, preexec_fn=default_sigint)
+    return subprocess.Popen(
+        script(block),
+        cwd=cwd,
+        env=environment(),
+        text=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        start_new_session=True,
+        preexec_fn=default_sigint,
+    )
 
 
 def default_sigint() -> None:
@@ -113,7 +124,8 @@ def wait_for_graph(log: Path, timeout: float = 120.0) -> None:
 def test_the_readme_commands_work_as_written(tmp_path):
     blocks = readme_blocks()
     if any("ros2 " in b.body for b in blocks if b.runnable) and not (
-            shutil.which("ros2", path=environment()["PATH"])):
+        shutil.which("ros2", path=environment()["PATH"])
+    ):
         if os.environ.get("CF_REQUIRE_ROS2_CLI") == "1":
             pytest.fail("CF_REQUIRE_ROS2_CLI=1 but there is no ros2 command")
         pytest.skip("the README's ROS blocks need the ros2 command line")
@@ -130,8 +142,9 @@ def test_the_readme_commands_work_as_written(tmp_path):
     assert (tmp_path / "out" / "s.json").exists() and (tmp_path / "out" / "platoon.json").exists()
 
 
-def run_blocks(blocks: list[Block], cwd: Path, tmp_path: Path,
-               started: list[subprocess.Popen]) -> None:
+def run_blocks(
+    blocks: list[Block], cwd: Path, tmp_path: Path, started: list[subprocess.Popen]
+) -> None:
     """Run the README's blocks in order (the module docstring's rules); every process
     started goes to ``started``."""
     previous_output = ""
@@ -141,16 +154,24 @@ def run_blocks(blocks: list[Block], cwd: Path, tmp_path: Path,
         if block.mark == "output-of-previous":
             for line in block.body.strip().splitlines():
                 assert VARIABLE.sub("wall", line.strip()) in VARIABLE.sub(
-                    "wall", previous_output), f"expected output line missing: {line}"
+                    "wall", previous_output
+                ), f"expected output line missing: {line}"
             continue
         if not block.runnable:
             continue
         ran += 1
         if block.mark == "background":
             log = tmp_path / f"block{index}.log"
-            process = subprocess.Popen(script(block), cwd=cwd, env=environment(), text=True,
-                                       stdout=open(log, "w"), stderr=subprocess.STDOUT,
-                                       start_new_session=True, preexec_fn=default_sigint)
+            process = subprocess.Popen(
+                script(block),
+                cwd=cwd,
+                env=environment(),
+                text=True,
+                stdout=open(log, "w"),
+                stderr=subprocess.STDOUT,
+                start_new_session=True,
+                preexec_fn=default_sigint,
+            )
             started.append(process)
             background = (process, log)
             wait_for_graph(log)
@@ -158,8 +179,9 @@ def run_blocks(blocks: list[Block], cwd: Path, tmp_path: Path,
         process = start(block, cwd)
         started.append(process)
         output = finish(process, BLOCK_TIMEOUT_S)
-        assert process.returncode == 0 and "Traceback" not in output, \
+        assert process.returncode == 0 and "Traceback" not in output, (
             f"README block {index} failed ({process.returncode}):\n{block.body}\n{output[-3000:]}"
+        )
         if block.mark == "while-background":
             assert background is not None, "while-background follows a background block"
             process, log = background
@@ -167,8 +189,9 @@ def run_blocks(blocks: list[Block], cwd: Path, tmp_path: Path,
                 code = process.wait(timeout=BLOCK_TIMEOUT_S)  # it ends by itself
             except subprocess.TimeoutExpired:
                 os.killpg(process.pid, signal.SIGKILL)
-                pytest.fail(f"the background block did not end by itself:\n"
-                            f"{log.read_text()[-3000:]}")
+                pytest.fail(
+                    f"the background block did not end by itself:\n{log.read_text()[-3000:]}"
+                )
             assert code == 0, log.read_text()[-3000:]
             background = None
         previous_output = output

@@ -1,4 +1,5 @@
 """The paper's closed loop over a simulated hour: inflow enters, humans leave, AVs stay."""
+
 from cf_harness.experiment import make_experiment
 from policies.observation import Observation
 from sumo_bridge.world import World
@@ -14,8 +15,10 @@ def test_ring_ramps_hour_under_idm():
         states = world.reset()
         assert len(states) == 10
         while not world.done:
-            commands = {v: experiment.controllers[v].command(Observation.from_state(states[v], 0.1))
-                        for v in built.controllable_ids}
+            commands = {
+                v: experiment.controllers[v].command(Observation.from_state(states[v], 0.1))
+                for v in built.controllable_ids
+            }
             world.step(commands)
             states = world.states()
             for vehicle_id, state in states.items():

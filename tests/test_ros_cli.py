@@ -5,9 +5,10 @@ They use the ``ros2`` command on PATH (a ROS 2 install) or the one in this virtu
 with ``CF_REQUIRE_ROS2_CLI=1`` (set by ``.ci/run`` when it installed the tools) a missing
 command is a failure, so CI can never skip them silently.
 """
+
 import json
-import re
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -36,8 +37,10 @@ def needs_ros2_cli():
     if ROS2 is None:
         if os.environ.get("CF_REQUIRE_ROS2_CLI") == "1":
             pytest.fail("CF_REQUIRE_ROS2_CLI=1 but there is no ros2 command")
-        pytest.skip("no ros2 command line here: source a ROS 2 install or run "
-                    "../shared/ros2-tools/install .venv")
+        pytest.skip(
+            "no ros2 command line here: source a ROS 2 install or run "
+            "../shared/ros2-tools/install .venv"
+        )
 
 
 @pytest.fixture(autouse=True, scope="module")
@@ -48,8 +51,17 @@ def no_daemon_left_behind():
         subprocess.run([ROS2, "daemon", "stop"], capture_output=True, timeout=60)
 
 
-def ros2(*arguments: str, timeout: float = 60.0) -> subprocess.CompletedProcess:
-    return subprocess.run([ROS2, *arguments], capture_output=True, text=True, timeout=timeout)
+def ros2(
+    *arguments: str, timeout: float = 60.0, env: dict[str, str] | None = None
+) -> subprocess.CompletedProcess:
+    assert ROS2 is not None  # needs_ros2_cli skipped the test without it
+    return subprocess.run(
+        [ROS2, *arguments],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env=None if env is None else {**os.environ, **env},
+    )
 
 
 def default_sigint() -> None:
@@ -62,13 +74,19 @@ def default_sigint() -> None:
 
 
 def launch(launch_file: str, *arguments: str, log: Path, **popen) -> subprocess.Popen:
-    return subprocess.Popen([ROS2, "launch", "cf_bringup", launch_file, *arguments],
-                            stdout=log.open("w"), stderr=subprocess.STDOUT,
-                            preexec_fn=default_sigint, **popen)
+    assert ROS2 is not None  # needs_ros2_cli skipped the test without it
+    return subprocess.Popen(
+        [ROS2, "launch", "cf_bringup", launch_file, *arguments],
+        stdout=log.open("w"),
+        stderr=subprocess.STDOUT,
+        preexec_fn=default_sigint,
+        **popen,
+    )
 
 
-def launch_to_the_end(launch_file: str, *arguments: str, log: Path,
-                      timeout: float = 180.0) -> tuple[int | str, str]:
+def launch_to_the_end(
+    launch_file: str, *arguments: str, log: Path, timeout: float = 180.0
+) -> tuple[int | str, str]:
     """Run a launch until it ends by itself: (exit status, its log); interrupted if not."""
     process = launch(launch_file, *arguments, log=log)
     try:
@@ -80,8 +98,18 @@ def launch_to_the_end(launch_file: str, *arguments: str, log: Path,
 
 def run_py_direct(scenario: str, model: str, values: dict, path: Path) -> dict:
     """scripts/run.py --direct for the same scenario, model and parameters."""
-    command = [sys.executable, str(ROOT / "scripts" / "run.py"), "--direct", "--quiet",
-               "--scenario", scenario, "--controller", model, "--summary", str(path)]
+    command = [
+        sys.executable,
+        str(ROOT / "scripts" / "run.py"),
+        "--direct",
+        "--quiet",
+        "--scenario",
+        scenario,
+        "--controller",
+        model,
+        "--summary",
+        str(path),
+    ]
     for name, value in values.items():
         command += ["-p", f"{name}:={value}"]
     subprocess.run(command, check=True, capture_output=True, timeout=120)
@@ -89,8 +117,17 @@ def run_py_direct(scenario: str, model: str, values: dict, path: Path) -> dict:
 
 
 CASES = [
-    ("platoon", "gipps", {"num_controlled": 3, "steps": 200, "seed": 4,
-                          "target_headway": 0.8, "gipps.reaction_time": 0.8}),
+    (
+        "platoon",
+        "gipps",
+        {
+            "num_controlled": 3,
+            "steps": 200,
+            "seed": 4,
+            "target_headway": 0.8,
+            "gipps.reaction_time": 0.8,
+        },
+    ),
     ("ring_ramps", "bcm", {"steps": 200, "seed": 2, "bcm.gap_gain": 0.3}),
     ("ring", "idm", {"steps": 200, "num_controlled": 2, "idm.max_accel": 2.0}),
 ]
@@ -98,46 +135,74 @@ CASES = [
 
 @pytest.mark.parametrize("launch_file", ["graph.launch.py", "container.launch.py"])
 @pytest.mark.parametrize("scenario, model, values", CASES)
-def test_launch_ends_by_itself_with_the_summary_of_run_py(launch_file, scenario, model,
-                                                           values, tmp_path):
+def test_launch_ends_by_itself_with_the_summary_of_run_py(
+    launch_file, scenario, model, values, tmp_path
+):
     summary_path = tmp_path / "summary.json"
-    arguments = [f"scenario:={scenario}", f"model:={model}", f"summary_path:={summary_path}",
-                 f"command_timeout_s:={PATIENT_S}",  # no answer can miss it, however loaded
-                 *(f"{name}:={value}" for name, value in values.items())]
+    arguments = [
+        f"scenario:={scenario}",
+        f"model:={model}",
+        f"summary_path:={summary_path}",
+        f"command_timeout_s:={PATIENT_S}",  # no answer can miss it, however loaded
+        *(f"{name}:={value}" for name, value in values.items()),
+    ]
     code, log = launch_to_the_end(launch_file, *arguments, log=tmp_path / "launch.log")
     assert code == 0, log[-3000:]
     ros = json.loads(summary_path.read_text())
     direct = run_py_direct(scenario, model, values, tmp_path / "direct.json")
-    assert ros["controller"] == model            # what drove, not a YAML default
-    for key in FIGURE_KEYS:                      # params: every value that drove
-        if key in direct:                        # string_stability: platoons only
+    assert ros["controller"] == model  # what drove, not a YAML default
+    for key in FIGURE_KEYS:  # params: every value that drove
+        if key in direct:  # string_stability: platoons only
             assert ros[key] == direct[key], key
     assert ros["fallback_steps"] == 0 and ros["foreign_commands"] == 0
 
 
 def test_launch_fails_with_status_1_when_the_bridge_fails(tmp_path):
-    code, log = launch_to_the_end("graph.launch.py", "scenario:=platoon", "num_controlled:=1",
-                                  "leader_profile:=zigzag", log=tmp_path / "launch.log",
-                                  timeout=120.0)
+    code, log = launch_to_the_end(
+        "graph.launch.py",
+        "scenario:=platoon",
+        "num_controlled:=1",
+        "leader_profile:=zigzag",
+        log=tmp_path / "launch.log",
+        timeout=120.0,
+    )
     assert code == 1, log[-3000:]
     # the recorder refuses the same setting: whichever fails first ends the launch
     assert re.search(r"the (bridge|recorder) failed \(exit status 2\)", log), log[-3000:]
 
 
-@pytest.mark.parametrize("package, executable, arguments, node", [
-    ("cf_controller", "controller_node", ["-p", "vehicle_id:=av_0", "-r",
-                                          "__node:=controller_av_0"], "/controller_av_0"),
-    ("cf_controller", "controller_container", ["-p", "vehicle_ids:=['av_0','av_1']"],
-     "/controller_av_1"),
-    ("cf_recorder", "recorder_node", ["-p", "scenario:=platoon"], "/recorder"),
-    ("cf_bridge", "bridge_node", ["-p", "scenario:=platoon", "-p", "attach_timeout_s:=60.0"],
-     "/sumo_bridge"),
-])
+@pytest.mark.parametrize(
+    "package, executable, arguments, node",
+    [
+        (
+            "cf_controller",
+            "controller_node",
+            ["-p", "vehicle_id:=av_0", "-r", "__node:=controller_av_0"],
+            "/controller_av_0",
+        ),
+        (
+            "cf_controller",
+            "controller_container",
+            ["-p", "vehicle_ids:=['av_0','av_1']"],
+            "/controller_av_1",
+        ),
+        ("cf_recorder", "recorder_node", ["-p", "scenario:=platoon"], "/recorder"),
+        (
+            "cf_bridge",
+            "bridge_node",
+            ["-p", "scenario:=platoon", "-p", "attach_timeout_s:=60.0"],
+            "/sumo_bridge",
+        ),
+    ],
+)
 def test_ros2_run_starts_each_executable(package, executable, arguments, node, tmp_path):
     log = tmp_path / "node.log"
-    process = subprocess.Popen([ROS2, "run", package, executable, "--ros-args", *arguments],
-                               stdout=log.open("w"), stderr=subprocess.STDOUT,
-                               start_new_session=True)
+    process = subprocess.Popen(
+        [ROS2, "run", package, executable, "--ros-args", *arguments],
+        stdout=log.open("w"),
+        stderr=subprocess.STDOUT,
+        start_new_session=True,
+    )
     try:
         deadline = time.monotonic() + 60
         names = ""
@@ -169,10 +234,17 @@ def test_a_running_graph_through_the_cli(tmp_path):
     summary_path = tmp_path / "summary.json"
     # 60000 steps at 10x real time outlast the test's own timeout: the graph never ends by
     # itself while the checks below wait for it, however slow the machine
-    process = launch("graph.launch.py", "scenario:=platoon", "num_controlled:=2",
-                     "steps:=60000", "road_length:=160000.0", "mode:=realtime",
-                     "real_time_factor:=10.0", f"summary_path:={summary_path}",
-                     log=tmp_path / "launch.log")
+    process = launch(
+        "graph.launch.py",
+        "scenario:=platoon",
+        "num_controlled:=2",
+        "steps:=60000",
+        "road_length:=160000.0",
+        "mode:=realtime",
+        "real_time_factor:=10.0",
+        f"summary_path:={summary_path}",
+        log=tmp_path / "launch.log",
+    )
     try:
         graph = {"/sumo_bridge", "/recorder", "/controller_av_0", "/controller_av_1"}
         assert graph <= wait_for_nodes(graph), (tmp_path / "launch.log").read_text()[-3000:]
@@ -191,10 +263,13 @@ def test_a_running_graph_through_the_cli(tmp_path):
                 time.sleep(0.5)
                 info = ros2("topic", "info", topic).stdout
             assert "Publisher count: 1" in info and "Subscription count: 1" in info, info
-        for topic, field in (("/vehicles/av_0/state", "episode_id:"),
-                             ("/vehicles/av_0/cmd_accel", "controller: idm"),
-                             ("/traffic/snapshot", "foreign_commands:"),
-                             ("/clock", "nanosec:"), ("/recorder/figures", "data:")):
+        for topic, field in (
+            ("/vehicles/av_0/state", "episode_id:"),
+            ("/vehicles/av_0/cmd_accel", "controller: idm"),
+            ("/traffic/snapshot", "foreign_commands:"),
+            ("/clock", "nanosec:"),
+            ("/recorder/figures", "data:"),
+        ):
             echoed = ros2("topic", "echo", "--once", topic, timeout=60)
             assert echoed.returncode == 0 and field in echoed.stdout, (topic, echoed.stderr)
         refused = ros2("param", "set", "/controller_av_1", "model", "nosuch")
@@ -203,21 +278,29 @@ def test_a_running_graph_through_the_cli(tmp_path):
         assert "Set parameter successful" in swapped.stdout, swapped.stdout + swapped.stderr
         timeout = ros2("param", "set", "/sumo_bridge", "command_timeout_s", "2.5")
         assert "Set parameter successful" in timeout.stdout
-        assert ros2("param", "get", "/sumo_bridge", "command_timeout_s").stdout.split()[-1] \
-            == "2.5"
+        assert ros2("param", "get", "/sumo_bridge", "command_timeout_s").stdout.split()[-1] == "2.5"
         read_only = ros2("param", "set", "/sumo_bridge", "mode", "lockstep")
         assert "Set parameter successful" not in read_only.stdout
         # bcm drives av_1 (not the realtime fallback) and the recorder has that step: an
         # event, not a sleep, so a loaded machine only makes it come later
+        from std_msgs.msg import String
+
         from cf_common.qos import SNAPSHOT_TOPIC
         from cf_msgs.msg import TrafficSnapshot
-        from std_msgs.msg import String
+
         assert process.poll() is None, (tmp_path / "launch.log").read_text()[-3000:]
-        driven = wait_for_message(SNAPSHOT_TOPIC, TrafficSnapshot, lambda m: any(
-            v.vehicle_id == "av_1" and m.controller[i] == "bcm" and not m.fallback[i]
-            for i, v in enumerate(m.vehicles)), 120.0)
-        wait_for_message(FIGURES_TOPIC, String,
-                         lambda m: json.loads(m.data)["step"] > driven.step, 120.0)
+        driven = wait_for_message(
+            SNAPSHOT_TOPIC,
+            TrafficSnapshot,
+            lambda m: any(
+                v.vehicle_id == "av_1" and m.controller[i] == "bcm" and not m.fallback[i]
+                for i, v in enumerate(m.vehicles)
+            ),
+            120.0,
+        )
+        wait_for_message(
+            FIGURES_TOPIC, String, lambda m: json.loads(m.data)["step"] > driven.step, 120.0
+        )
     finally:
         process.send_signal(signal.SIGINT)
         try:
@@ -229,3 +312,53 @@ def test_a_running_graph_through_the_cli(tmp_path):
     timeline = json.loads(summary_path.read_text())["controller_timeline"]
     assert [e["controller"] for e in timeline if e["vehicle"] == "av_1"] == ["idm", "bcm"]
     assert [e["controller"] for e in timeline if e["vehicle"] == "av_0"] == ["idm"]
+
+
+def test_a_discovery_server_graph_through_the_cli_as_a_super_client(tmp_path):
+    """A graph whose nodes are clients of a discovery server: the CLI, a super client of
+    the same server, lists its nodes and swaps a controller."""
+    from cf_common import discovery
+
+    server, address = discovery.start_server()
+    process = launch(
+        "graph.launch.py",
+        "scenario:=platoon",
+        "num_controlled:=2",
+        "steps:=60000",
+        "road_length:=160000.0",
+        "mode:=realtime",
+        "real_time_factor:=10.0",
+        f"discovery_server:={address}",
+        f"summary_path:={tmp_path / 'summary.json'}",
+        log=tmp_path / "launch.log",
+    )
+    cli = {"ROS_DISCOVERY_SERVER": address, "ROS_SUPER_CLIENT": "TRUE"}
+    try:
+        graph = {"/sumo_bridge", "/recorder", "/controller_av_0", "/controller_av_1"}
+        deadline = time.monotonic() + 90.0
+        names: set[str] = set()
+        while not graph <= names and time.monotonic() < deadline:
+            names = set(
+                ros2("node", "list", "--no-daemon", "--spin-time", "5", env=cli).stdout.split()
+            )
+        assert graph <= names, (tmp_path / "launch.log").read_text()[-3000:]
+        swapped = ros2(
+            "param",
+            "set",
+            "--no-daemon",
+            "--spin-time",
+            "10",
+            "/controller_av_1",
+            "model",
+            "bcm",
+            env=cli,
+        )
+        assert "Set parameter successful" in swapped.stdout, swapped.stdout + swapped.stderr
+        got = ros2(
+            "param", "get", "--no-daemon", "--spin-time", "10", "/controller_av_1", "model", env=cli
+        )
+        assert got.stdout.split()[-1] == "bcm"
+        assert process.poll() is None, (tmp_path / "launch.log").read_text()[-3000:]
+    finally:
+        exit_codes_after_sigint([process])
+        discovery.stop_server(server)

@@ -1,4 +1,5 @@
 """scripts/run.py: a summary with the documented schema; bad input -> one line, exit 2."""
+
 import json
 import math
 import subprocess
@@ -7,11 +8,14 @@ from pathlib import Path
 
 import pytest
 
+from in_process import call_main
+from policies.figures import CONTROLLED, FIGURES as REGISTRY
+
 ROOT = Path(__file__).resolve().parent.parent
 RUN = [sys.executable, str(ROOT / "scripts" / "run.py")]
 
-FIGURES = {"headway_mean_s", "jerk_abs_mean", "ttc_min_s", "ttc_p5_s", "ttc_median_s",
-           "unsafe_ttc_share", "safety_mean", "speed_mean"}
+# every pooled figure of the registry (policies.figures)
+FIGURES = {f.key for f in REGISTRY.values() if f.source == CONTROLLED}
 
 
 def run(*args, cwd=None):
@@ -22,18 +26,50 @@ def test_direct_platoon_summary(tmp_path):
     params = tmp_path / "params.yaml"
     params.write_text("leader_start_time: 5.0\nbcm:\n  gap_gain: 0.3\n")
     summary_path = tmp_path / "out" / "summary.json"
-    result = run("--direct", "--scenario", "platoon", "--controller", "bcm", "--steps", "300",
-                 "--seed", "3", "--params-file", str(params), "-p", "num_controlled:=4",
-                 "--summary", str(summary_path))
+    result = run(
+        "--direct",
+        "--scenario",
+        "platoon",
+        "--controller",
+        "bcm",
+        "--steps",
+        "300",
+        "--seed",
+        "3",
+        "--params-file",
+        str(params),
+        "-p",
+        "num_controlled:=4",
+        "--summary",
+        str(summary_path),
+    )
     assert result.returncode == 0, result.stderr
     assert "all controlled" in result.stdout and "string stability" in result.stdout
     summary = json.loads(summary_path.read_text())
-    for key in ("scenario", "controller", "mode", "steps", "dt", "seed", "params", "wall_s",
-                "steps_per_s", "collisions", "fallback_steps", "clipped_commands",
-                "rejected_commands", "controlled", "vehicles", "string_stability"):
+    for key in (
+        "scenario",
+        "controller",
+        "mode",
+        "steps",
+        "dt",
+        "seed",
+        "params",
+        "wall_s",
+        "steps_per_s",
+        "collisions",
+        "fallback_steps",
+        "clipped_commands",
+        "rejected_commands",
+        "controlled",
+        "vehicles",
+        "string_stability",
+    ):
         assert key in summary
     assert (summary["scenario"], summary["controller"], summary["mode"]) == (
-        "platoon", "bcm", "direct")
+        "platoon",
+        "bcm",
+        "direct",
+    )
     assert (summary["steps"], summary["seed"], summary["dt"]) == (300, 3, 0.1)
     assert summary["params"]["scenario"]["num_controlled"] == 4
     assert summary["params"]["scenario"]["leader_start_time"] == 5.0
@@ -46,8 +82,22 @@ def test_direct_platoon_summary(tmp_path):
 def direct_figures(tmp_path, name, *args):
     """The figures of a --direct 4-vehicle bcm platoon of 300 steps, seed 3."""
     path = tmp_path / f"{name}.json"
-    result = run("--direct", "--scenario", "platoon", "--controller", "bcm", "--steps", "300",
-                 "--seed", "3", "-p", "num_controlled:=4", "--summary", str(path), *args)
+    result = run(
+        "--direct",
+        "--scenario",
+        "platoon",
+        "--controller",
+        "bcm",
+        "--steps",
+        "300",
+        "--seed",
+        "3",
+        "-p",
+        "num_controlled:=4",
+        "--summary",
+        str(path),
+        *args,
+    )
     assert result.returncode == 0, result.stderr
     summary = json.loads(path.read_text())
     return summary["controlled"], summary["vehicles"], summary["string_stability"]
@@ -56,20 +106,26 @@ def direct_figures(tmp_path, name, *args):
 def test_params_file_values_drive_the_run(tmp_path):
     """Not only echoed: each value of the file changes the run, as the same value given
     with -p does."""
+
     def params(text):
         path = tmp_path / f"params{len(list(tmp_path.glob('params*')))}.yaml"
         path.write_text(text)
         return str(path)
-    both = direct_figures(tmp_path, "both", "--params-file",
-                          params("leader_start_time: 5.0\nbcm:\n  gap_gain: 0.3\n"))
-    same_by_p = direct_figures(tmp_path, "by_p", "-p", "leader_start_time:=5.0",
-                               "-p", "bcm.gap_gain:=0.3")
-    default_gain = direct_figures(tmp_path, "gain", "--params-file",
-                                  params("leader_start_time: 5.0\n"))
-    default_start = direct_figures(tmp_path, "start", "--params-file",
-                                   params("bcm:\n  gap_gain: 0.3\n"))
+
+    both = direct_figures(
+        tmp_path, "both", "--params-file", params("leader_start_time: 5.0\nbcm:\n  gap_gain: 0.3\n")
+    )
+    same_by_p = direct_figures(
+        tmp_path, "by_p", "-p", "leader_start_time:=5.0", "-p", "bcm.gap_gain:=0.3"
+    )
+    default_gain = direct_figures(
+        tmp_path, "gain", "--params-file", params("leader_start_time: 5.0\n")
+    )
+    default_start = direct_figures(
+        tmp_path, "start", "--params-file", params("bcm:\n  gap_gain: 0.3\n")
+    )
     assert both == same_by_p
-    assert both[0] != default_gain[0]    # k_d 0.3 instead of 0.2 drives differently
+    assert both[0] != default_gain[0]  # k_d 0.3 instead of 0.2 drives differently
     # the bang-bang leader starts at 5 s instead of 30 s (= the end of these 300 steps), so
     # only with it do the followers see a perturbation: their speeds vary
     assert both[2] != default_start[2] and both[0] != default_start[0]
@@ -80,10 +136,24 @@ def test_per_vehicle_controller_mapping(tmp_path):
     out in test_graph.gipps_by_hand) for the state it was sent, and not IDM's."""
     pytest.importorskip("rclpy")
     from test_graph import PATIENT_S, gipps_by_hand, idm_by_hand, read_bag
+
     bag, summary_path = tmp_path / "bag", tmp_path / "summary.json"
-    result = run("--scenario", "platoon", "--controller", "av_0=bcm,av_1=gipps",
-                 "-p", "num_controlled:=2", "--steps", "50", "--bag", str(bag),
-                 "--command-timeout", str(PATIENT_S), "--summary", str(summary_path))
+    result = run(
+        "--scenario",
+        "platoon",
+        "--controller",
+        "av_0=bcm,av_1=gipps",
+        "-p",
+        "num_controlled:=2",
+        "--steps",
+        "50",
+        "--bag",
+        str(bag),
+        "--command-timeout",
+        str(PATIENT_S),
+        "--summary",
+        str(summary_path),
+    )
     assert result.returncode == 0, result.stderr
     assert "av_0=bcm,av_1=gipps" in result.stdout
     summary = json.loads(summary_path.read_text())
@@ -98,10 +168,10 @@ def test_per_vehicle_controller_mapping(tmp_path):
     # defaults a = b = b^ = 3, tau = 1, s0 = 2: v_safe = -3 + sqrt(9 + 3 (2 (30 - 2) - 20
     # + 20^2 / 3)) = -3 + sqrt(517) = 19.7377; a = (19.7377 - 20) / 0.1 = -2.623
     first = states[0]
-    assert (first.leader_gap, first.speed, first.leader_speed, first.speed_limit) == \
-        pytest.approx((30.0, 20.0, 20.0, 30.0), abs=1e-9)
-    assert commands[0].accel == pytest.approx((-3.0 + math.sqrt(517.0) - 20.0) / 0.1,
-                                              abs=1e-9)
+    assert (first.leader_gap, first.speed, first.leader_speed, first.speed_limit) == pytest.approx(
+        (30.0, 20.0, 20.0, 30.0), abs=1e-9
+    )
+    assert commands[0].accel == pytest.approx((-3.0 + math.sqrt(517.0) - 20.0) / 0.1, abs=1e-9)
     for command in commands:
         state = states[command.step]
         assert command.accel == pytest.approx(gipps_by_hand(state), abs=1e-9)
@@ -111,22 +181,25 @@ def test_per_vehicle_controller_mapping(tmp_path):
     assert abs(commands[0].accel - idm_by_hand(first, time_headway=1.26)) > 2.0
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--scenario", "highway"], "unknown scenario 'highway'"),
-    (["--controller", "pid"], "unknown model 'pid'"),
-    (["-p", "inflow:=3"], "unknown parameter 'inflow'"),
-    (["-p", "steps:=ten"], "parameter 'steps': expected an integer"),
-    (["-p", "bend_radius:=-5"], "below the minimum"),
-    (["-p", "steps"], "malformed parameter 'steps'"),
-    (["-p", "idm.speed:=3"], "unknown parameter 'speed'"),
-    (["--controller", "av_9=idm"], "no controllable vehicle av_9"),
-    (["--scenario", "ring", "-p", "num_vehicles:=200"], "need at least"),
-    (["--steps", "abc"], "invalid int value"),
-    (["--params-file", "/nonexistent.yaml"], "cannot read params file"),
-    (["--real-time-factor", "5"], "need the ROS graph"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--scenario", "highway"], "unknown scenario 'highway'"),
+        (["--controller", "pid"], "unknown model 'pid'"),
+        (["-p", "inflow:=3"], "unknown parameter 'inflow'"),
+        (["-p", "steps:=ten"], "parameter 'steps': expected an integer"),
+        (["-p", "bend_radius:=-5"], "below the minimum"),
+        (["-p", "steps"], "malformed parameter 'steps'"),
+        (["-p", "idm.speed:=3"], "unknown parameter 'speed'"),
+        (["--controller", "av_9=idm"], "no controllable vehicle av_9"),
+        (["--scenario", "ring", "-p", "num_vehicles:=200"], "need at least"),
+        (["--steps", "abc"], "invalid int value"),
+        (["--params-file", "/nonexistent.yaml"], "cannot read params file"),
+        (["--real-time-factor", "5"], "need the ROS graph"),
+    ],
+)
 def test_bad_input_one_line_exit_2(args, message):
-    result = run("--direct", *args)
+    result = call_main("run", "--direct", *args)
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1, result.stderr
@@ -137,7 +210,7 @@ def test_bad_input_one_line_exit_2(args, message):
 def test_malformed_yaml_one_line_exit_2(tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text("steps: [1, 2\n")
-    result = run("--direct", "--params-file", str(bad))
+    result = call_main("run", "--direct", "--params-file", str(bad))
     assert result.returncode == 2
     assert result.stderr.strip().count("\n") == 0
     assert "not valid YAML" in result.stderr
@@ -148,17 +221,20 @@ def test_bringup_params_files_drive_the_direct_run(scenario, tmp_path):
     """Every shared value of the bring-up file is the run's effective value, and changing a
     model parameter in the file changes how the vehicles drive."""
     import yaml
+
     params = ROOT / "ros2_ws" / "src" / "cf_bringup" / "config" / f"{scenario}.yaml"
     shared = yaml.safe_load(params.read_text())["/**"]["ros__parameters"]
     summaries = []
-    for name, text in (("file", params.read_text()),
-                       ("changed", params.read_text().replace("max_accel: 3.0",
-                                                              "max_accel: 0.6"))):
+    for name, text in (
+        ("file", params.read_text()),
+        ("changed", params.read_text().replace("max_accel: 3.0", "max_accel: 0.6")),
+    ):
         path = tmp_path / f"{name}.yaml"
         path.write_text(text)
         summary = tmp_path / f"{name}.json"
-        result = run("--direct", "--params-file", str(path), "--steps", "300",
-                     "--summary", str(summary))
+        result = run(
+            "--direct", "--params-file", str(path), "--steps", "300", "--summary", str(summary)
+        )
         assert result.returncode == 0, result.stderr
         assert result.stdout.startswith(f"{scenario} | controller idm")
         summaries.append(json.loads(summary.read_text()))
@@ -173,26 +249,33 @@ def test_bringup_params_files_drive_the_direct_run(scenario, tmp_path):
         else:
             assert flat[name] == value, name
     assert summaries[1]["params"]["controllers"]["idm"]["max_accel"] == 0.6
-    assert (summaries[1]["controlled"]["jerk_abs_mean"]
-            != summaries[0]["controlled"]["jerk_abs_mean"])
+    assert (
+        summaries[1]["controlled"]["jerk_abs_mean"] != summaries[0]["controlled"]["jerk_abs_mean"]
+    )
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--max-jerk", "-1"], "--max-jerk must be in [0, 100] m/s^3"),
-    (["--jerk-penalty", "20"], "--jerk-penalty must be in [0, 10]"),
-    (["--init-replay"], "--init-replay needs --init-from RUN"),
-    (["--imitate", "nope"], "unknown model 'nope'"),
-    (["--imitate", "sumo"], "cannot imitate sumo: imitation needs a classical model"),
-    (["--imitate", "cfm", "--imitate-param", "gap_gain:=-1"], "below the minimum"),
-    (["--imitate-param", "gap_gain:=1"],
-     "--imitate-param, --imitation-weight and --clone-epochs need --imitate MODEL"),
-    (["--clone-epochs", "100"], "--imitate-param, --imitation-weight and --clone-epochs need --imitate MODEL"),
-    (["--imitate", "cfm", "--clone-epochs", "0"], "--clone-epochs must be at least 1"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--max-jerk", "-1"], "--max-jerk must be in [0, 100] m/s^3"),
+        (["--jerk-penalty", "20"], "--jerk-penalty must be in [0, 10]"),
+        (["--init-replay"], "--init-replay needs --init-from RUN"),
+        (["--imitate", "nope"], "unknown model 'nope'"),
+        (["--imitate", "sumo"], "cannot imitate sumo: imitation needs a classical model"),
+        (["--imitate", "cfm", "--imitate-param", "gap_gain:=-1"], "below the minimum"),
+        (
+            ["--imitate-param", "gap_gain:=1"],
+            "--imitate-param, --imitation-weight and --clone-epochs need --imitate MODEL",
+        ),
+        (
+            ["--clone-epochs", "100"],
+            "--imitate-param, --imitation-weight and --clone-epochs need --imitate MODEL",
+        ),
+        (["--imitate", "cfm", "--clone-epochs", "0"], "--clone-epochs must be at least 1"),
+    ],
+)
 def test_train_bad_input_one_line_exit_2(tmp_path, args, message):
-    result = subprocess.run([sys.executable, str(ROOT / "scripts" / "train.py"), "--agent",
-                             "bcm_dlrl", "--out", str(tmp_path / "run"), *args],
-                            capture_output=True, text=True, timeout=120)
+    result = call_main("train", "--agent", "bcm_dlrl", "--out", str(tmp_path / "run"), *args)
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0], result.stderr
@@ -200,70 +283,107 @@ def test_train_bad_input_one_line_exit_2(tmp_path, args, message):
 
 
 def test_episode_reward_refuses_a_model_without_commands():
-    result = subprocess.run([sys.executable, str(ROOT / "scripts" / "episode_reward.py"),
-                             "--scenario", "ring", "--controller", "sumo"],
-                            capture_output=True, text=True, timeout=120)
+    result = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "scripts" / "episode_reward.py"),
+            "--scenario",
+            "ring",
+            "--controller",
+            "sumo",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and "needs a model that commands each vehicle" in lines[0]
 
 
 def test_demonstrator_scan_bad_headway_one_line_exit_2():
-    result = subprocess.run([sys.executable, str(ROOT / "scripts" / "demonstrator_scan.py"),
-                             "--target-headway", "9"], capture_output=True, text=True,
-                            timeout=120)
+    result = subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / "demonstrator_scan.py"), "--target-headway", "9"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and "target_headway" in lines[0]
 
 
-@pytest.mark.parametrize("option, value, message", [
-    ("--guard", "10:x", "expected TAU:GAIN"),
-    ("--guard", "-1:6", "must be >= 0"),
-    ("--gap-gains", "0.1,a", "comma-separated numbers"),
-    ("--speed-gains", "-0.2", "gains must be >= 0"),
-])
+@pytest.mark.parametrize(
+    "option, value, message",
+    [
+        ("--guard", "10:x", "expected TAU:GAIN"),
+        ("--guard", "-1:6", "must be >= 0"),
+        ("--gap-gains", "0.1,a", "comma-separated numbers"),
+        ("--speed-gains", "-0.2", "gains must be >= 0"),
+    ],
+)
 def test_demonstrator_scan_bad_grid_one_line_exit_2(option, value, message):
-    result = subprocess.run([sys.executable, str(ROOT / "scripts" / "demonstrator_scan.py"),
-                             f"{option}={value}"], capture_output=True, text=True,
-                            timeout=120)
+    result = subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / "demonstrator_scan.py"), f"{option}={value}"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0], lines
 
 
-def test_tune_cfm_refuses_a_bad_grid_in_one_line():
-    result = subprocess.run([sys.executable, str(ROOT / "scripts" / "tune_cfm.py"),
-                             "--target-headway", "1.26", "--gap-gains", "0.1,-2"],
-                            capture_output=True, text=True, timeout=120)
-    assert result.returncode == 2
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and "gains must be in [0, 10], got '0.1,-2'" in lines[0]
-
-
 # scripts that must refuse bad input in one line, exit 2, and write nothing: (script, the
 # option naming what it would write, that path's name, bad arguments, the message)
 REFUSING_SCRIPTS = [
-    ("train_protocol.py", "--runs", "runs", ["--seeds", "0,x"],
-     "--seeds wants numbers like 0,1,2, got '0,x'"),
+    (
+        "train_protocol.py",
+        "--runs",
+        "runs",
+        ["--seeds", "0,x"],
+        "--seeds wants numbers like 0,1,2, got '0,x'",
+    ),
     ("train_protocol.py", "--runs", "runs", ["--jobs", "0"], "--jobs must be at least 1"),
-    ("scaling.py", "--out", "PERFORMANCE.md", ["--vehicles", "10,x"],
-     "--vehicles wants numbers like 10,50, got '10,x'"),
-    ("scaling.py", "--out", "PERFORMANCE.md", ["--vehicles", "1"],
-     "--vehicles takes 2 to 2000 vehicles per point, got '1'"),
-    ("scaling.py", "--out", "PERFORMANCE.md", ["--loops", "direct,gpu"],
-     "--loops takes direct, container, processes, got 'direct,gpu'"),
-    ("scaling.py", "--out", "PERFORMANCE.md", ["--steps", "3"],
-     "--steps must be at least 10, got 3"),
+    (
+        "scaling.py",
+        "--out",
+        "PERFORMANCE.md",
+        ["--vehicles", "10,x"],
+        "--vehicles wants numbers like 10,50, got '10,x'",
+    ),
+    (
+        "scaling.py",
+        "--out",
+        "PERFORMANCE.md",
+        ["--vehicles", "1"],
+        "--vehicles takes 2 to 2000 vehicles per point, got '1'",
+    ),
+    (
+        "scaling.py",
+        "--out",
+        "PERFORMANCE.md",
+        ["--loops", "direct,gpu"],
+        "--loops takes direct, container, processes, processes_ds, got 'direct,gpu'",
+    ),
+    (
+        "scaling.py",
+        "--out",
+        "PERFORMANCE.md",
+        ["--steps", "3"],
+        "--steps must be at least 10, got 3",
+    ),
 ]
 
 
 @pytest.mark.parametrize("script, option, output, args, message", REFUSING_SCRIPTS)
-def test_bad_input_one_line_exit_2_nothing_written(tmp_path, script, option, output, args,
-                                                   message):
-    result = subprocess.run([sys.executable, str(ROOT / "scripts" / script),
-                             option, str(tmp_path / output), *args],
-                            capture_output=True, text=True, timeout=120)
+def test_bad_input_one_line_exit_2_nothing_written(tmp_path, script, option, output, args, message):
+    result = subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / script), option, str(tmp_path / output), *args],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert result.returncode == 2
     assert result.stderr.strip() == f"{script}: error: {message}"
     assert not (tmp_path / output).exists()

@@ -1,12 +1,12 @@
 """The safety shield, and property tests of models and metrics over the observation space."""
+
 import math
 
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
+from hypothesis import given, settings, strategies as st
 
-from policies import metrics
 from cf_harness.experiment import make_experiment, run_direct
+from policies import metrics
 from policies.models.rl import shipped_models
 from policies.observation import Observation
 from policies.registry import make_controller
@@ -23,13 +23,19 @@ def observations(draw):
     has_leader, has_follower = draw(st.booleans()), draw(st.booleans())
     leader_dv = max(draw(relative), -speed) if has_leader else 0.0
     follower_dv = min(draw(relative), speed) if has_follower else 0.0
-    return Observation(speed=speed, leader_gap=draw(gaps) if has_leader else 0.0,
-                       leader_relative_speed=leader_dv,
-                       follower_gap=draw(gaps) if has_follower else 0.0,
-                       follower_relative_speed=follower_dv, target_speed=draw(st.floats(0.0, 40.0)),
-                       previous_accel=draw(st.floats(-6.0, 3.0)), dt=0.1,
-                       has_leader=has_leader, has_follower=has_follower,
-                       leader_length=5.0 if has_leader else 0.0)
+    return Observation(
+        speed=speed,
+        leader_gap=draw(gaps) if has_leader else 0.0,
+        leader_relative_speed=leader_dv,
+        follower_gap=draw(gaps) if has_follower else 0.0,
+        follower_relative_speed=follower_dv,
+        target_speed=draw(st.floats(0.0, 40.0)),
+        previous_accel=draw(st.floats(-6.0, 3.0)),
+        dt=0.1,
+        has_leader=has_leader,
+        has_follower=has_follower,
+        leader_length=5.0 if has_leader else 0.0,
+    )
 
 
 CLASSICAL = ("idm", "gipps", "bcm", "cfm")
@@ -72,11 +78,18 @@ def test_metrics_never_raise_and_stay_in_range(gap, speed, leader_speed, length)
 # The premise of the shield tests: a leader braking at the simulated vehicles' physical
 # limit (SUMO's emergencyDecel of the human and leader types, 9 m/s^2, written here by hand)
 # from 30 m/s, 20 s into the run; three controlled followers.
-HARD_BRAKING = {"steps": 350, "num_controlled": 3, "initial_speed": 30.0,
-                "leader_profile": "brake", "leader_brake_time": 20.0, "leader_brake_decel": 9.0}
+HARD_BRAKING = {
+    "steps": 350,
+    "num_controlled": 3,
+    "initial_speed": 30.0,
+    "leader_profile": "brake",
+    "leader_brake_time": 20.0,
+    "leader_brake_decel": 9.0,
+}
 # every model a controller node can run; ``sumo`` (SUMO's own model) is not ours to filter
-SHIELDED_MODELS = [(headway, model) for headway in (1.26, 0.8)
-                   for model in (*CLASSICAL, *shipped_models(headway))]
+SHIELDED_MODELS = [
+    (headway, model) for headway in (1.26, 0.8) for model in (*CLASSICAL, *shipped_models(headway))
+]
 
 
 @pytest.mark.parametrize("headway, model", SHIELDED_MODELS)
@@ -91,14 +104,17 @@ def test_shield_prevents_collisions_behind_a_leader_braking_at_the_physical_limi
 
 def test_the_shield_assumes_the_physical_limit_by_default_and_warns_when_a_leader_exceeds_it():
     from cf_harness.settings import run_settings, shield_assumption_warning
-    settings = run_settings("platoon", {"safety_shield": True, "leader_profile": "brake",
-                                        "leader_brake_decel": 12.0})
+
+    settings = run_settings(
+        "platoon", {"safety_shield": True, "leader_profile": "brake", "leader_brake_decel": 12.0}
+    )
     assert settings.control.leader_max_decel == 9.0
     assert settings.control.emergency_decel == 6.0  # the ego's guarantee, a separate value
     built = make_experiment("platoon", "idm", settings.values()).build()
     assert shield_assumption_warning(built, settings.control) == (
         "safety shield: a leader in platoon can brake at 12 m/s^2, harder than the shield "
-        "assumes (leader_max_decel 9 m/s^2); its no-collision guarantee does not hold")
+        "assumes (leader_max_decel 9 m/s^2); its no-collision guarantee does not hold"
+    )
     calm = make_experiment("platoon", "idm", {**settings.values(), "leader_brake_decel": 9.0})
     assert shield_assumption_warning(calm.build(), calm.control) is None
     unshielded = make_experiment("platoon", "idm", {**settings.values(), "safety_shield": False})

@@ -1,13 +1,12 @@
 """A swap is all or nothing (issue #25): ``swap.py --all`` on a 10-controller graph beside a
 CPU burner swaps all ten, ten times out of ten; a vehicle it cannot swap is named, exit 1."""
+
 from __future__ import annotations
 
-import json
 import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -19,19 +18,42 @@ SWAPS = 10
 
 
 def swap(*arguments: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "scripts/swap.py", *arguments], cwd=ROOT,
-                          capture_output=True, text=True, timeout=120)
+    return subprocess.run(
+        [sys.executable, "scripts/swap.py", *arguments],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
 
 
 def test_swap_all_swaps_every_controller_beside_a_cpu_burner(tmp_path):
     summary = tmp_path / "summary.json"
     burner = subprocess.Popen([sys.executable, "-c", "while True: pass"])
-    run = subprocess.Popen([sys.executable, "scripts/run.py", "--scenario", "platoon",
-                            "--controller", "idm", "--steps", "3000", "--real-time-factor", "2",
-                            "--summary", str(summary), "--quiet",
-                            "--domain-id", os.environ["ROS_DOMAIN_ID"]],
-                           cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                           text=True, start_new_session=True)
+    run = subprocess.Popen(
+        [
+            sys.executable,
+            "scripts/run.py",
+            "--scenario",
+            "platoon",
+            "--controller",
+            "idm",
+            "--steps",
+            "3000",
+            "--real-time-factor",
+            "2",
+            "--summary",
+            str(summary),
+            "--quiet",
+            "--domain-id",
+            os.environ["ROS_DOMAIN_ID"],
+        ],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        start_new_session=True,
+    )
     try:
         outcomes = []
         for index in range(SWAPS):
@@ -56,5 +78,6 @@ def test_swap_all_swaps_every_controller_beside_a_cpu_burner(tmp_path):
 def test_a_refused_value_is_its_range_error_before_any_node_is_asked():
     done = swap("--vehicle", "av_3", "--model", "gipps", "-p", "gipps.reaction_time:=-5")
     assert done.returncode == 2
-    assert done.stderr.strip() == ("swap.py: error: parameter 'gipps.reaction_time': -5.0 is "
-                                   "below the minimum 0.01")
+    assert done.stderr.strip() == (
+        "swap.py: error: parameter 'gipps.reaction_time': -5.0 is below the minimum 0.01"
+    )

@@ -1,9 +1,11 @@
 """The trainer's parts on their own: options from config dataclasses, the run log, resume."""
+
 from __future__ import annotations
 
 import csv
-import importlib.util
+import dataclasses
 import json
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -11,11 +13,16 @@ import numpy as np
 import pytest
 import torch
 
+from cf_core.parameters import ParameterError
 from cf_harness.config_cli import add_options, from_options, option
+from cf_harness.recipes import run_recipe
 from cf_harness.run_options import OneLineParser
 from cf_harness.training import checkpoints
+from cf_harness.training.cli import configure, make_parser, recipe_config
 from cf_harness.training.run_log import RunLog
 from cf_harness.training.trainer import TrainConfig, Trainer
+from cf_harness.tuned import recipe_label, seed_checkpoint, tuned_path
+from policies.learning.agents import AGENTS
 from policies.learning.algorithms import LearnerConfig
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -46,11 +53,30 @@ def parser(**overrides) -> OneLineParser:
 def test_options_come_from_the_fields_nested_ones_too():
     args = parser().parse_args([])
     assert from_options(Outer, args) == Outer()
-    args = parser().parse_args(["--name", "b", "--count", "5", "--switch", "-v", "x:=1",
-                                "-v", "y:=2", "--rate", "0.25", "--widths", "8,16"])
+    args = parser().parse_args(
+        [
+            "--name",
+            "b",
+            "--count",
+            "5",
+            "--switch",
+            "-v",
+            "x:=1",
+            "-v",
+            "y:=2",
+            "--rate",
+            "0.25",
+            "--widths",
+            "8,16",
+        ]
+    )
     assert from_options(Outer, args) == Outer(
-        name="b", count=5, switch=True, values={"x": "1", "y": "2"},
-        inner=Inner(rate=0.25, widths=(8, 16)))
+        name="b",
+        count=5,
+        switch=True,
+        values={"x": "1", "y": "2"},
+        inner=Inner(rate=0.25, widths=(8, 16)),
+    )
     assert from_options(Outer, args, count=9).count == 9  # a value the caller computed
     help_text = parser().format_help()
     assert "--rate R" in help_text and "--count COUNT" in help_text
@@ -58,8 +84,10 @@ def test_options_come_from_the_fields_nested_ones_too():
     assert parser(count={"default": None}).parse_args([]).count is None
 
 
-@pytest.mark.parametrize("argv", [["--count", "x"], ["--widths", "4,a"], ["-v", "novalue"],
-                                  ["--name", "c"], ["--rate", "fast"]])
+@pytest.mark.parametrize(
+    "argv",
+    [["--count", "x"], ["--widths", "4,a"], ["-v", "novalue"], ["--name", "c"], ["--rate", "fast"]],
+)
 def test_a_bad_value_is_one_line_and_exit_2(argv, capsys):
     with pytest.raises(SystemExit) as stopped:
         parser().parse_args(argv)
@@ -68,24 +96,74 @@ def test_a_bad_value_is_one_line_and_exit_2(argv, capsys):
     assert error.startswith("prog: error: argument ") and error.count("\n") == 1
 
 
-def train_script():
-    spec = importlib.util.spec_from_file_location("train_script", ROOT / "scripts" / "train.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 def test_train_options_default_to_the_config():
-    train = train_script()
-    config = train.configure(train.make_parser().parse_args(["--agent", "bcm_dlrl"]))
+    config = configure(make_parser().parse_args(["--agent", "bcm_dlrl"]))
     assert config == TrainConfig(agent="bcm_dlrl", out="runs/bcm_dlrl_td3_h1.26")
-    config = train.configure(train.make_parser().parse_args(
-        ["--agent", "cfm_clrl", "--algo", "ddpg", "--hidden", "32,32", "--actor-lr", "3e-5",
-         "--imitate", "cfm", "--critic-warmup", "7", "-p", "steps:=50"]))
+    config = configure(
+        make_parser().parse_args(
+            [
+                "--agent",
+                "cfm_clrl",
+                "--algo",
+                "ddpg",
+                "--hidden",
+                "32,32",
+                "--actor-lr",
+                "3e-5",
+                "--imitate",
+                "cfm",
+                "--critic-warmup",
+                "7",
+                "-p",
+                "steps:=50",
+            ]
+        )
+    )
     assert (config.exploration, config.exploration_sigma) == ("ou", 0.05)
     assert config.learner == LearnerConfig(hidden=(32, 32), actor_lr=3e-5)
     assert (config.imitation.model, config.imitation.critic_updates) == ("cfm", 7)
     assert config.scenario_values == {"steps": "50"}
+
+
+def test_train_help_formats_every_option():
+    # a help text with a literal % once made `train.py --help` raise inside argparse
+    help_text = make_parser("train.py").format_help()
+    assert "--selection-rule" in help_text and "0.5 %," in help_text
+
+
+def test_a_recipe_config_is_its_command_line():
+    config = recipe_config("learnable", "bcm_dlrl", 1.26)
+    assert (config.selection_rule, config.validation_road, config.validation_platoons) == (
+        "sane",
+        4,
+        4,
+    )
+    assert config.per_vehicle_termination and config.neighbour_flags
+    assert config.reward_form.follower == "one_sided"
+    centralized = recipe_config("learnable", "bcm_clrl", 1.26)
+    assert not centralized.per_vehicle_termination  # a decentralized-only option
+    assert recipe_config("paper", "bcm_dlrl", 0.8).selection_rule == "reference"
+
+
+def test_the_dropout_recipe_shares_every_run_but_the_bilateral_agents():
+    dropout = recipe_config("dropout", "bcm_dlrl", 1.26)
+    assert dropout.follower_dropout == 0.3
+    assert dataclasses.replace(dropout, follower_dropout=0.0) == recipe_config(
+        "learnable", "bcm_dlrl", 1.26
+    )
+    assert recipe_config("dropout", "cfm_dlrl", 1.26) == recipe_config(
+        "learnable", "cfm_dlrl", 1.26
+    )
+    # so cfm_dlrl's dropout run is the learnable one: stored, labelled and found there
+    assert run_recipe("dropout", AGENTS["cfm_dlrl"]) == "learnable"
+    assert run_recipe("dropout", AGENTS["bcm_dlrl"]) == "dropout"
+    assert recipe_label("cfm_dlrl", "dropout") == "cfm_dlrl (learnable)"
+    assert seed_checkpoint("cfm_dlrl", 1.26, 2, "dropout") == seed_checkpoint(
+        "cfm_dlrl", 1.26, 2, "learnable"
+    )
+    assert tuned_path("idm", 1.26, "dropout") == tuned_path("idm", 1.26, "learnable")
+    with pytest.raises(ParameterError, match="follower-dropout is for"):
+        configure(make_parser().parse_args(["--agent", "cfm_dlrl", "--follower-dropout", "0.3"]))
 
 
 def test_run_log_keeps_every_column(tmp_path):
@@ -97,30 +175,47 @@ def test_run_log_keeps_every_column(tmp_path):
     log.close()
     with (tmp_path / "log.csv").open() as handle:
         rows = list(csv.DictReader(handle))
-    assert rows == [{"episode": "1", "return": "1.0", "eval_return": ""},
-                    {"episode": "2", "return": "2.0", "eval_return": "0.5"}]
+    assert rows == [
+        {"episode": "1", "return": "1.0", "eval_return": ""},
+        {"episode": "2", "return": "2.0", "eval_return": "0.5"},
+    ]
 
 
 def test_resume_restores_what_the_next_episode_depends_on(tmp_path):
-    config = TrainConfig(agent="bcm_dlrl", scenario="platoon", steps=20, out=str(tmp_path),
-                         learner=LearnerConfig(hidden=(8,)), exploration="ou",
-                         scenario_values={"num_controlled": 2})
+    config = TrainConfig(
+        agent="bcm_dlrl",
+        scenario="platoon",
+        steps=20,
+        out=str(tmp_path),
+        learner=LearnerConfig(hidden=(8,)),
+        exploration="ou",
+        scenario_values={"num_controlled": 2},
+    )
     saved = Trainer(config)
     saved.episode, saved.env_steps, saved.best_episode, saved.best_return = 3, 60, 2, -1.5
     saved.history = [{"episode": 1}]
     saved.rng.standard_normal(5)
     saved.exploration.noise.sample(saved.rng)
     observation, _ = saved.env.reset(seed=1)
-    saved.store(observation, saved.act(observation, explore=True),
-                np.ones(len(observation)), observation, False)
+    saved.store(
+        observation,
+        saved.act(observation, explore=True),
+        np.ones(len(observation)),
+        observation,
+        False,
+    )
     checkpoints.save_resume(saved)
     metadata = checkpoints.metadata(saved, {"eval_return": 1.0}, "cmd")
     checkpoints.save_policy(saved, tmp_path / "policy.pt", {"eval_return": 1.0}, "cmd")
     assert json.loads((tmp_path / "policy.json").read_text()) == metadata
     loaded = Trainer(config)
     assert loaded.load_resume()
-    assert (loaded.episode, loaded.env_steps, loaded.best_episode, loaded.best_return) == \
-        (3, 60, 2, -1.5)
+    assert (loaded.episode, loaded.env_steps, loaded.best_episode, loaded.best_return) == (
+        3,
+        60,
+        2,
+        -1.5,
+    )
     assert loaded.history == saved.history and loaded.buffer.size == saved.buffer.size
     assert np.array_equal(loaded.exploration.noise.state, saved.exploration.noise.state)
     assert loaded.rng.standard_normal() == saved.rng.standard_normal()
@@ -130,3 +225,17 @@ def test_resume_restores_what_the_next_episode_depends_on(tmp_path):
             assert all(torch.equal(v, other[k]) for k, v in module.state_dict().items())
     for trainer in (saved, loaded):
         trainer.env.close()
+
+
+def test_the_learning_logs_settings_table_states_the_codes_defaults():
+    """Every "(`--option VALUE`, the default" in docs/LEARNING_LOG.md's settings table is
+    what train.py runs with when the option is not given."""
+    text = (Path(__file__).resolve().parent.parent / "docs" / "LEARNING_LOG.md").read_text()
+    table = text.split("## Learners", 1)[1].split("\n\n**", 1)[0]
+    claims = re.findall(r"\(`(--[a-z-]+) ([^`]+)`, the default", table)
+    assert len(claims) >= 4, claims
+    parser = make_parser()
+    agent = ["--agent", "bcm_dlrl"]
+    default = configure(parser.parse_args(agent))
+    for flag, value in claims:
+        assert configure(parser.parse_args([*agent, flag, value])) == default, (flag, value)

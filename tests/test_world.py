@@ -1,4 +1,5 @@
 """The libsumo World: exact integration, limits, rejection, fallback, collisions, neighbours."""
+
 import math
 
 import pytest
@@ -23,7 +24,8 @@ def test_commands_are_integrated_exactly_and_limits_enforced():
         after = world.states()["av_1"]
         assert after.speed == pytest.approx(before.speed + 1.5 * 0.1, abs=1e-9)
         assert after.position - before.position == pytest.approx(
-            0.1 * (before.speed + after.speed) / 2.0, abs=1e-9)
+            0.1 * (before.speed + after.speed) / 2.0, abs=1e-9
+        )
         assert outcome.applied["av_1"] == pytest.approx(1.5, abs=1e-9)
         assert outcome.clipped == {"av_2"}
         assert outcome.applied["av_2"] == pytest.approx(3.0, abs=1e-9)
@@ -70,7 +72,8 @@ def test_platoon_leader_follows_its_profile():
         while not world.done:
             world.step({}, sumo_driven=built.controllable_ids)
             assert world.states()["leader"].speed == pytest.approx(
-                profile.speed(world.time_s), abs=1e-9)
+                profile.speed(world.time_s), abs=1e-9
+            )
     finally:
         world.close()
 
@@ -101,8 +104,11 @@ def trajectories(experiment):
         states = world.reset()
         sumo_driven = [v for v, c in experiment.controllers.items() if c.drives_itself]
         while not world.done:
-            commands = {v: c.command(Observation.from_state(states[v], built.dt))
-                        for v, c in experiment.controllers.items() if not c.drives_itself}
+            commands = {
+                v: c.command(Observation.from_state(states[v], built.dt))
+                for v, c in experiment.controllers.items()
+                if not c.drives_itself
+            }
             world.step(commands, sumo_driven)
             states = world.states()
             out.append({v: (states[v].position, states[v].speed) for v in built.controllable_ids})
@@ -116,7 +122,9 @@ def test_idm_controller_drives_exactly_like_sumo_idm_in_the_platoon():
     ours = trajectories(make_experiment("platoon", "idm", values))
     sumo = trajectories(make_experiment("platoon", "sumo", values))
     assert len(ours) == len(sumo) == 1500
-    worst = max(abs(a[v][i] - b[v][i]) for a, b in zip(ours, sumo) for v in a for i in (0, 1))
+    worst = max(
+        abs(a[v][i] - b[v][i]) for a, b in zip(ours, sumo, strict=True) for v in a for i in (0, 1)
+    )
     assert worst < 1e-6
     # and the perturbation really reached the followers
     speeds = [step["av_0"][1] for step in ours]

@@ -7,6 +7,7 @@ This module scans the file record by record, keeps every complete chunk's schema
 and messages, stops at the first incomplete record, and writes them as a new, complete bag:
 what ``ros2 bag reindex`` does for rosbag2, for readers (rosbags) that need the footer too.
 """
+
 from __future__ import annotations
 
 import struct
@@ -24,7 +25,8 @@ class BagRecoveryError(ValueError):
 @dataclass
 class RecoveredContent:
     """What a truncated MCAP file still holds."""
-    schemas: dict[int, str] = field(default_factory=dict)           # id -> message type
+
+    schemas: dict[int, str] = field(default_factory=dict)  # id -> message type
     channels: dict[int, tuple[str, int]] = field(default_factory=dict)  # id -> (topic, schema)
     messages: list[tuple[int, int, bytes]] = field(default_factory=list)  # channel, time, data
     complete_chunks: int = 0
@@ -39,14 +41,14 @@ def _records(data: bytes | memoryview, position: int):
         end = position + 9 + length
         if end > len(data):
             break
-        yield opcode, memoryview(data)[position + 9:end]
+        yield opcode, memoryview(data)[position + 9 : end]
         position = end
     yield None, position
 
 
 def _string(body: memoryview, offset: int) -> tuple[str, int]:
     (length,) = struct.unpack_from("<I", body, offset)
-    return bytes(body[offset + 4:offset + 4 + length]).decode(), offset + 4 + length
+    return bytes(body[offset + 4 : offset + 4 + length]).decode(), offset + 4 + length
 
 
 def _read_inner(body: memoryview, content: RecoveredContent) -> None:
@@ -61,8 +63,7 @@ def _read_inner(body: memoryview, content: RecoveredContent) -> None:
             channel_id, schema_id = struct.unpack_from("<HH", record, 0)
             content.channels[channel_id] = (_string(record, 4)[0], schema_id)
         elif opcode == OP_MESSAGE:
-            channel_id, _sequence, log_time, _publish_time = struct.unpack_from("<HIQQ",
-                                                                                record, 0)
+            channel_id, _sequence, log_time, _publish_time = struct.unpack_from("<HIQQ", record, 0)
             content.messages.append((channel_id, log_time, bytes(record[22:])))
 
 
@@ -84,9 +85,11 @@ def scan(path: Path) -> RecoveredContent:
             compression, offset = _string(body, offset)
             (size,) = struct.unpack_from("<Q", body, offset)
             if compression:
-                raise BagRecoveryError(f"{path}: compressed chunks ({compression}) are not "
-                                       "supported; the recorder writes them uncompressed")
-            _read_inner(body[offset + 8:offset + 8 + size], content)
+                raise BagRecoveryError(
+                    f"{path}: compressed chunks ({compression}) are not "
+                    "supported; the recorder writes them uncompressed"
+                )
+            _read_inner(body[offset + 8 : offset + 8 + size], content)
             content.complete_chunks += 1
     return content
 
@@ -96,6 +99,7 @@ def recover_bag(bag: str | Path, out: str | Path) -> RecoveredContent:
     from rosbags.rosbag2 import StoragePlugin, Writer
 
     from cf_harness.reporting.bags import typestore_with_cf_msgs
+
     bag, out = Path(bag), Path(out)
     files = sorted(bag.glob("*.mcap")) if bag.is_dir() else [bag]
     if not files or not files[0].is_file():
@@ -119,10 +123,11 @@ def recover_bag(bag: str | Path, out: str | Path) -> RecoveredContent:
     writer.open()
     try:
         connections = {}
-        for channel_id, (topic, schema_id) in sorted(content.channels.items()):
+        for _channel_id, (topic, schema_id) in sorted(content.channels.items()):
             if topic not in connections:
-                connections[topic] = writer.add_connection(topic, content.schemas[schema_id],
-                                                           typestore=store)
+                connections[topic] = writer.add_connection(
+                    topic, content.schemas[schema_id], typestore=store
+                )
         for channel_id, timestamp, data in content.messages:
             writer.write(connections[content.channels[channel_id][0]], timestamp, data)
     finally:

@@ -1,4 +1,5 @@
 """Generated sections of hand-written documents (docs/RESULTS.md, docs/PERFORMANCE.md, ...)."""
+
 from __future__ import annotations
 
 from pathlib import Path

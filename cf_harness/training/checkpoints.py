@@ -8,6 +8,7 @@ warm starts, evaluation). The resumable state (``resume.pt``, ``replay.npz``,
 networks, optimisers, counters, exploration noise and both random generators, so a resumed
 run continues exactly as an uninterrupted one would.
 """
+
 from __future__ import annotations
 
 import json
@@ -28,8 +29,12 @@ ROOT = Path(__file__).resolve().parents[2]
 
 def git_commit() -> str:
     try:
-        return subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True,
-                              text=True, timeout=5).stdout.strip() or "unknown"
+        return (
+            subprocess.run(
+                ["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True, timeout=5
+            ).stdout.strip()
+            or "unknown"
+        )
     except (OSError, subprocess.SubprocessError):
         return "unknown"
 
@@ -44,8 +49,12 @@ def metadata(trainer: Trainer, evaluation: dict | None, command: str) -> dict:
         "agents": trainer.blocks,
         "vehicle_ids": list(trainer.env.ids),
         "observation": trainer.env.spec_.to_dict(),
-        "action": {"low": -config.learner.max_action, "high": config.learner.max_action,
-                   "unit": "m/s^2", **trainer.head.to_dict()},
+        "action": {
+            "low": -config.learner.max_action,
+            "high": config.learner.max_action,
+            "unit": "m/s^2",
+            **trainer.head.to_dict(),
+        },
         "target_headway": config.target_headway,
         "training": config.to_dict(),
         "seed": config.seed,
@@ -73,7 +82,8 @@ def save_policy(trainer: Trainer, path: Path, evaluation: dict | None, command: 
     state = {k: v.detach().clone() for k, v in trainer.learner.actor.state_dict().items()}
     torch.save(state, path)
     path.with_suffix(".json").write_text(
-        json.dumps(metadata(trainer, evaluation, command), indent=2) + "\n")
+        json.dumps(metadata(trainer, evaluation, command), indent=2) + "\n"
+    )
 
 
 def load_modules(trainer: Trainer, state: dict) -> None:
@@ -91,19 +101,28 @@ def save_resume(trainer: Trainer) -> None:
     out = trainer.out
     out.mkdir(parents=True, exist_ok=True)
     state = {f"{name}": module.state_dict() for name, module in trainer.learner.modules().items()}
-    torch.save({"modules": state, "episode": trainer.episode, "env_steps": trainer.env_steps,
-                "updates": trainer.learner.updates, "train_seconds": trainer.train_seconds,
-                "noise": torch.as_tensor(trainer.exploration.noise.state),
-                "best_return": trainer.best_return, "best_episode": trainer.best_episode,
-                "best_tier": trainer.best_tier,
-                "rng": json.dumps(trainer.rng.bit_generator.state),
-                "torch_rng": torch.get_rng_state(),
-                "imitation": json.dumps(trainer.imitation_record)}, out / "resume.pt")
-    np.savez(out / "replay.npz", **trainer.buffer.state())
+    torch.save(
+        {
+            "modules": state,
+            "episode": trainer.episode,
+            "env_steps": trainer.env_steps,
+            "updates": trainer.learner.updates,
+            "train_seconds": trainer.train_seconds,
+            "noise": torch.as_tensor(trainer.exploration.noise.state),
+            "best_return": trainer.best_return,
+            "best_episode": trainer.best_episode,
+            "best_tier": trainer.best_tier,
+            "rng": json.dumps(trainer.rng.bit_generator.state),
+            "torch_rng": torch.get_rng_state(),
+            "imitation": json.dumps(trainer.imitation_record),
+        },
+        out / "resume.pt",
+    )
+    # numpy's stub lets mypy match the **arrays to allow_pickle
+    np.savez(out / "replay.npz", **trainer.buffer.state())  # type: ignore[arg-type]
     kept = out / "demonstrations.npz"
     if trainer.demonstrations is not None and not kept.exists():  # they never change
-        np.savez(kept, observations=trainer.demonstrations[0],
-                 commands=trainer.demonstrations[1])
+        np.savez(kept, observations=trainer.demonstrations[0], commands=trainer.demonstrations[1])
     (out / "history.json").write_text(json.dumps(trainer.history))
 
 

@@ -11,18 +11,25 @@ score the selected ``best_policy.pt``, with ``selection_reference`` only a colli
 evaluation whose TTC < 4 s share is no worse than the reference model's (a protocol run:
 ``cf_harness.validation.selection_key``, which falls back to collision-free ones).
 """
+
 from __future__ import annotations
 
 import dataclasses
-
 from typing import TYPE_CHECKING, Any
 
 from cf_harness.env import CarFollowingEnv
 from cf_harness.training.checkpoints import current_policy, save_policy
-from cf_harness.training.envs import evaluation_sine_leader
-from cf_harness.validation import (FIGURES, RewardSettings, classical_actor, eligible,
-                                   policy_actor, selection_key, validation_score)
 from cf_harness.training.config import TrainConfig
+from cf_harness.training.envs import evaluation_sine_leader
+from cf_harness.validation import (
+    FIGURES,
+    RewardSettings,
+    classical_actor,
+    eligible,
+    policy_actor,
+    selection_key,
+    validation_score,
+)
 from policies.inference.policy import LoadedPolicy
 from policies.learning.agents import AgentKind
 
@@ -30,10 +37,15 @@ if TYPE_CHECKING:
     from cf_harness.training.trainer import Trainer
 
 
-def evaluation_return(trainer: Trainer, policy: LoadedPolicy, env: CarFollowingEnv | None = None,
-                      options: dict | None = None) -> float:
+def evaluation_return(
+    trainer: Trainer,
+    policy: LoadedPolicy,
+    env: CarFollowingEnv | None = None,
+    options: dict | None = None,
+) -> float:
     """Mean per-vehicle reward per step of one deterministic episode (collision ends it,
-    penalty included) on the evaluation seed, on the training scenario unless ``env``.
+    penalty included) on the evaluation seed, on the training scenario unless ``env``,
+    every follower sensed (no ``follower_dropout``).
 
     ``policy`` is the deployed form of the actor (``current_policy``, float64 NumPy), as
     the controllers and the recorded figures use it; the Torch actor (float32) differs
@@ -41,7 +53,9 @@ def evaluation_return(trainer: Trainer, policy: LoadedPolicy, env: CarFollowingE
     """
     env = env or trainer.env
     act = policy_actor(policy)
-    observation, _ = env.reset(seed=trainer.config.seed, options=options)
+    observation, _ = env.reset(
+        seed=trainer.config.seed, options={**(options or {}), "follower_dropout": 0.0}
+    )
     total = 0.0
     while True:
         observation, _, terminated, truncated, info = env.step(act(env, observation))
@@ -57,16 +71,25 @@ def validation_reward(trainer: Trainer) -> RewardSettings:
 
 def training_reward(kind: AgentKind, config: TrainConfig) -> RewardSettings:
     """The reward a run of ``kind`` with ``config`` trains and is validated in."""
-    return RewardSettings(kind.observation, kind.bilateral_reward, config.comfort,
-                          config.collision_penalty, config.reward_form, config.neighbour_flags)
+    return RewardSettings(
+        kind.observation,
+        kind.bilateral_reward,
+        config.comfort,
+        config.collision_penalty,
+        config.reward_form,
+        config.neighbour_flags,
+    )
 
 
 def checkpoint_reward(metadata: dict) -> RewardSettings:
     """The reward the run that made a checkpoint trained in, from its metadata (``agent``,
     ``training``); options a record predates take their defaults."""
     fields = set(TrainConfig.__dataclass_fields__)
-    recorded = {k: v for k, v in metadata["training"].items()
-                if k in fields and k not in ("learner", "imitation")}
+    recorded = {
+        k: v
+        for k, v in metadata["training"].items()
+        if k in fields and k not in ("learner", "imitation")
+    }
     return training_reward(AgentKind(**metadata["agent"]), TrainConfig(**recorded))
 
 
@@ -75,20 +98,32 @@ def evaluate_on_validation(trainer: Trainer, policy: LoadedPolicy) -> dict[str, 
     against the selection reference's on the same cases)."""
     config = trainer.config
     if trainer.validation_cases is None:
+        assert trainer.distribution is not None, "validation needs the protocol's distribution"
         trainer.validation_cases = trainer.distribution.validation_cases(
-            config.validation_road, config.validation_platoons, steps=config.validation_steps)
-    result = validation_score(trainer.validation_cases, policy_actor(policy),
-                              validation_reward(trainer))
-    row = {"eval_return": result["score"], "eval_collisions": result["collisions"],
-           **{f"eval_{name}": result[name] for name in FIGURES}}
+            config.validation_road, config.validation_platoons, steps=config.validation_steps
+        )
+    result = validation_score(
+        trainer.validation_cases, policy_actor(policy), validation_reward(trainer)
+    )
+    row = {
+        "eval_return": result["score"],
+        "eval_collisions": result["collisions"],
+        **{f"eval_{name}": result[name] for name in FIGURES},
+    }
     if config.selection_reference:
         if trainer.reference is None:
-            trainer.reference = {"model": config.selection_reference, **validation_score(
-                trainer.validation_cases, classical_actor(config.selection_reference),
-                validation_reward(trainer))}
+            trainer.reference = {
+                "model": config.selection_reference,
+                **validation_score(
+                    trainer.validation_cases,
+                    classical_actor(config.selection_reference),
+                    validation_reward(trainer),
+                ),
+            }
         row["eval_eligible"] = eligible(result, trainer.reference)
-    row["eval_tier"] = selection_key(result, trainer.reference, config.selection_rule,
-                                     config.target_headway)[0]
+    row["eval_tier"] = selection_key(
+        result, trainer.reference, config.selection_rule, config.target_headway
+    )[0]
     return row
 
 
@@ -96,6 +131,7 @@ def evaluate(trainer: Trainer) -> dict[str, Any]:
     """Deterministic episodes with the current actor: the score and the recorder's figures."""
     from cf_harness.experiment import make_experiment, run_direct
     from policies.registry import rl_controller
+
     config = trainer.config
     policy = current_policy(trainer)
     if trainer.distribution is not None:
@@ -103,30 +139,45 @@ def evaluate(trainer: Trainer) -> dict[str, Any]:
     score = evaluation_return(trainer, policy)
     parts = {}
     if trainer.platoon is not None:
-        platoon = evaluation_return(trainer, policy, trainer.platoon, {
-            "leader_profile": evaluation_sine_leader(trainer.platoon.built.leader_profile)})
+        profile = trainer.platoon.built.leader_profile
+        assert profile is not None, "a platoon without a leader profile"
+        platoon = evaluation_return(
+            trainer, policy, trainer.platoon, {"leader_profile": evaluation_sine_leader(profile)}
+        )
         parts = {"eval_road_return": score, "eval_platoon_return": platoon}
         score = (score + platoon) / 2.0
     trainer.env.close()
-    values = {"steps": config.steps, "target_headway": config.target_headway,
-              "seed": config.seed, **config.scenario_values}
+    values = {
+        "steps": config.steps,
+        "target_headway": config.target_headway,
+        "seed": config.seed,
+        **config.scenario_values,
+    }
     experiment = make_experiment(config.scenario, "idm", values)
     controller = rl_controller(config.agent, policy)
     experiment = dataclasses.replace(
-        experiment, controllers={v: controller for v in experiment.controllers},
-        controller_label=config.agent)
+        experiment,
+        controllers={v: controller for v in experiment.controllers},
+        controller_label=config.agent,
+    )
     summary = run_direct(experiment)
     figures = summary["controlled"]
-    row = {"eval_return": score, "eval_collisions": summary["collisions"],
-           "eval_headway_mean_s": figures["headway_mean_s"],
-           "eval_jerk_abs_mean": figures["jerk_abs_mean"],
-           "eval_unsafe_ttc_share": figures["unsafe_ttc_share"],
-           "eval_safety_mean": figures["safety_mean"],
-           "eval_speed_mean": figures["speed_mean"], **parts}
+    row = {
+        "eval_return": score,
+        "eval_collisions": summary["collisions"],
+        "eval_headway_mean_s": figures["headway_mean_s"],
+        "eval_jerk_abs_mean": figures["jerk_abs_mean"],
+        "eval_unsafe_ttc_share": figures["unsafe_ttc_share"],
+        "eval_safety_mean": figures["safety_mean"],
+        "eval_speed_mean": figures["speed_mean"],
+        **parts,
+    }
     if config.selection_reference:
         reference = reference_figures(trainer, values)
-        row["eval_eligible"] = (row["eval_collisions"] == 0 and row["eval_unsafe_ttc_share"]
-                                <= reference["unsafe_ttc_share"])
+        row["eval_eligible"] = (
+            row["eval_collisions"] == 0
+            and row["eval_unsafe_ttc_share"] <= reference["unsafe_ttc_share"]
+        )
     return row
 
 
@@ -135,10 +186,14 @@ def reference_figures(trainer: Trainer, values: dict) -> dict:
     kept as ``trainer.reference``)."""
     if trainer.reference is None:
         from cf_harness.experiment import make_experiment, run_direct
+
         model = trainer.config.selection_reference
         summary = run_direct(make_experiment(trainer.config.scenario, model, values))
-        trainer.reference = {"model": model, "collisions": summary["collisions"],
-                             "unsafe_ttc_share": summary["controlled"]["unsafe_ttc_share"]}
+        trainer.reference = {
+            "model": model,
+            "collisions": summary["collisions"],
+            "unsafe_ttc_share": summary["controlled"]["unsafe_ttc_share"],
+        }
     return trainer.reference
 
 
@@ -147,11 +202,14 @@ def select(trainer: Trainer, row: dict) -> None:
     row.update(evaluate(trainer))
     evaluation = {k: v for k, v in row.items() if k.startswith("eval_")}
     # every evaluated actor is kept (small), to study a run after the fact
-    save_policy(trainer, trainer.out / "evaluated" / f"episode_{trainer.episode}.pt",
-                evaluation, trainer.command)
+    save_policy(
+        trainer,
+        trainer.out / "evaluated" / f"episode_{trainer.episode}.pt",
+        evaluation,
+        trainer.command,
+    )
     if "eval_tier" in row:  # a protocol run: the validation rule (selection_key)
-        better = (row["eval_tier"], row["eval_return"]) > (trainer.best_tier,
-                                                           trainer.best_return)
+        better = (row["eval_tier"], row["eval_return"]) > (trainer.best_tier, trainer.best_return)
     else:
         better = row["eval_return"] > trainer.best_return and row.get("eval_eligible", True)
     if better:

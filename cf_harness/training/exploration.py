@@ -5,6 +5,7 @@ x the action bound per vehicle and step) or Ornstein-Uhlenbeck noise (DDPG's, on
 per vehicle, reset every episode); a jerk head's exploration stays within its jerk bound
 around the previous acceleration; every action is clipped to the action bound.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -20,14 +21,21 @@ def action_head(learner: LearnerConfig, env: CarFollowingEnv) -> ActionHead:
     """The paper's acceleration output, or (``learner.max_jerk`` > 0) the jerk head."""
     spec = env.spec_
     kind = JERK if learner.max_jerk > 0.0 else ACCELERATION
-    return ActionHead(kind, learner.max_action, learner.max_jerk, env.dt, spec.size,
-                      spec.names.index("previous_accel"), spec.accel_scale,
-                      free_road_gain=learner.free_road_gain, speed_scale=spec.speed_scale,
-                      no_leader_gap=spec.sensing_range / spec.gap_scale,
-                      leader_gap_column=spec.names.index("leader_gap"),
-                      target_speed_column=spec.names.index("target_speed"),
-                      leader_flag_column=(spec.names.index("has_leader")
-                                          if spec.neighbour_flags else -1))
+    return ActionHead(
+        kind,
+        learner.max_action,
+        learner.max_jerk,
+        env.dt,
+        spec.size,
+        spec.names.index("previous_accel"),
+        spec.accel_scale,
+        free_road_gain=learner.free_road_gain,
+        speed_scale=spec.speed_scale,
+        no_leader_gap=spec.sensing_range / spec.gap_scale,
+        leader_gap_column=spec.names.index("leader_gap"),
+        target_speed_column=spec.names.index("target_speed"),
+        leader_flag_column=(spec.names.index("has_leader") if spec.neighbour_flags else -1),
+    )
 
 
 class Exploration:
@@ -41,8 +49,9 @@ class Exploration:
     def reset(self) -> None:
         self.noise.reset()
 
-    def perturb(self, action: np.ndarray, observation: np.ndarray,
-                rng: np.random.Generator) -> np.ndarray:
+    def perturb(
+        self, action: np.ndarray, observation: np.ndarray, rng: np.random.Generator
+    ) -> np.ndarray:
         """``action`` plus noise; ``observation`` (the actor's input) bounds a jerk head's."""
         n = len(action)
         if self.kind == "ou":
@@ -51,6 +60,7 @@ class Exploration:
             action = action + self.scale * rng.standard_normal(n)
         if self.head.kind == JERK:  # exploration stays within the jerk bound
             previous = self.head.previous_accels(observation).reshape(n)
-            action = np.clip(action, previous - self.head.step_change,
-                             previous + self.head.step_change)
+            action = np.clip(
+                action, previous - self.head.step_change, previous + self.head.step_change
+            )
         return action

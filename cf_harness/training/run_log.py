@@ -5,6 +5,7 @@ order of first appearance), so a row that adds columns (an evaluation) never bre
 an interrupted run leaves a complete file. TensorBoard gets every numeric value but the
 episode number, against environment steps.
 """
+
 from __future__ import annotations
 
 import csv

@@ -10,22 +10,29 @@ The parts beside this loop: ``config`` (TrainConfig), ``envs``, ``exploration``,
 ``warm_start`` (imitation, another run), ``evaluation`` (and selection), ``checkpoints``
 (policy records, resume), ``run_log`` (CSV, TensorBoard).
 """
+
 from __future__ import annotations
 
 import random
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 import torch
 
 from cf_harness.env import CarFollowingEnv
+from cf_harness.protocol import TrainingDistribution
 from cf_harness.training import checkpoints, evaluation, warm_start
 from cf_harness.training.config import TrainConfig
-from cf_harness.protocol import TrainingDistribution
-from cf_harness.training.envs import (PLATOON_SHARES, episode_env, make_env, make_platoon,
-                                      platoon_episode)
+from cf_harness.training.envs import (
+    PLATOON_SHARES,
+    episode_env,
+    make_env,
+    make_platoon,
+    platoon_episode,
+)
 from cf_harness.training.exploration import Exploration, action_head
 from cf_harness.training.run_log import RunLog
 from policies.inference.policy import LoadedPolicy, forward, layers_from_state
@@ -49,8 +56,12 @@ class Trainer:
     ``env`` (and ``platoon``) default to the config's (``envs.make_env``, ``make_platoon``).
     """
 
-    def __init__(self, config: TrainConfig, env: CarFollowingEnv | None = None,
-                 platoon: CarFollowingEnv | None = None) -> None:
+    def __init__(
+        self,
+        config: TrainConfig,
+        env: CarFollowingEnv | None = None,
+        platoon: CarFollowingEnv | None = None,
+    ) -> None:
         torch.set_num_threads(1)
         self.config = config
         self.kind = AGENTS[config.agent]
@@ -62,23 +73,26 @@ class Trainer:
         self.observation_size = size * self.blocks
         self.action_size = self.blocks
         self.head = action_head(config.learner, self.env)
-        self.learner = LEARNERS[config.algo](self.observation_size, self.action_size,
-                                             config.learner, self.head)
-        self.buffer = ReplayBuffer(config.replay_capacity, self.observation_size,
-                                   self.action_size)
+        self.learner = LEARNERS[config.algo](
+            self.observation_size, self.action_size, config.learner, self.head
+        )
+        self.buffer = ReplayBuffer(config.replay_capacity, self.observation_size, self.action_size)
         # the protocol's randomized episodes, or one scenario (and a sine platoon)
         self.distribution: TrainingDistribution | None = None
         if config.protocol:
             self.distribution = TrainingDistribution(
-                config.target_headway, config.platoon_share, config.steps,
+                config.target_headway,
+                config.platoon_share,
+                config.steps,
                 fixed_vehicles=self.agents if self.kind.centralized else 0,
-                extra={k: v for k, v in config.scenario_values.items()
-                       if k in PLATOON_SHARES})
+                extra={k: v for k, v in config.scenario_values.items() if k in PLATOON_SHARES},
+            )
             self.platoon = None
             most = max(self.agents, TrainingDistribution.MOST_VEHICLES)
         else:
-            self.platoon = platoon if platoon is not None else make_platoon(
-                config, self.kind, self.agents)
+            self.platoon = (
+                platoon if platoon is not None else make_platoon(config, self.kind, self.agents)
+            )
             most = max(self.agents, len(self.platoon.ids) if self.platoon else 0)
         self.exploration = Exploration(config, self.head, most)
         self.episode = 0
@@ -112,26 +126,37 @@ class Trainer:
         bound = self.config.learner.max_action
         return np.clip(action, -bound, bound)
 
-    def store(self, observation: np.ndarray, action: np.ndarray, rewards: np.ndarray,
-              next_observation: np.ndarray, done: bool,
-              agent_terminated: np.ndarray | None = None) -> None:
+    def store(
+        self,
+        observation: np.ndarray,
+        action: np.ndarray,
+        rewards: np.ndarray,
+        next_observation: np.ndarray,
+        done: bool,
+        agent_terminated: np.ndarray | None = None,
+    ) -> None:
         """One step's transitions: a CL agent's one joint row, a DL agent's one per vehicle.
 
         ``done``: the episode terminated. With ``per_vehicle_termination`` a DL agent's
         row is terminal only for the vehicles ``agent_terminated`` names (those in the
         collision); the others bootstrap from their next observation."""
         if self.kind.centralized:
-            self.buffer.add_batch(observation.reshape(1, -1), action.reshape(1, -1),
-                                  np.array([[rewards.mean()]]), next_observation.reshape(1, -1),
-                                  np.array([[float(done)]]))
+            self.buffer.add_batch(
+                observation.reshape(1, -1),
+                action.reshape(1, -1),
+                np.array([[rewards.mean()]]),
+                next_observation.reshape(1, -1),
+                np.array([[float(done)]]),
+            )
         else:
             n = len(observation)
             if self.config.per_vehicle_termination and agent_terminated is not None:
                 dones = np.asarray(agent_terminated, dtype=np.float64).reshape(n, 1)
             else:
                 dones = np.full((n, 1), float(done))
-            self.buffer.add_batch(observation, action.reshape(n, 1), rewards.reshape(n, 1),
-                                  next_observation, dones)
+            self.buffer.add_batch(
+                observation, action.reshape(n, 1), rewards.reshape(n, 1), next_observation, dones
+            )
 
     def run_episode(self) -> dict[str, Any]:
         config = self.config
@@ -149,24 +174,34 @@ class Trainer:
             action = self.act(observation, explore=True)
             next_observation, _, terminated, truncated, info = env.step(action)
             rewards = info["agent_rewards"]
-            self.store(observation, action, rewards, next_observation, terminated,
-                       info["agent_terminated"])
+            self.store(
+                observation, action, rewards, next_observation, terminated, info["agent_terminated"]
+            )
             episode_return += float(rewards.mean())
             collisions += len(info["collisions"])
             self.env_steps += 1
             steps += 1
             if self.env_steps > config.warmup_steps and self.env_steps % config.train_every == 0:
-                losses = self.learner.update(self.buffer.sample(config.batch_size, self.rng),
-                                             anchor=warm_start.anchor_batch(self))
+                losses = self.learner.update(
+                    self.buffer.sample(config.batch_size, self.rng),
+                    anchor=warm_start.anchor_batch(self),
+                )
             observation = next_observation
             if terminated or truncated:
                 break
         if env is not self.env and env is not self.platoon:
             env.close()  # an episode's own env (the protocol's)
         self.episode += 1
-        return {"episode": self.episode, "steps": steps, "env_steps": self.env_steps,
-                "updates": self.learner.updates, "return": episode_return,
-                "collisions": collisions, "scenario": env.built.name, **losses}
+        return {
+            "episode": self.episode,
+            "steps": steps,
+            "env_steps": self.env_steps,
+            "updates": self.learner.updates,
+            "return": episode_return,
+            "collisions": collisions,
+            "scenario": env.built.name,
+            **losses,
+        }
 
     def train(self, on_episode: Callable[[dict], None] | None = None) -> list[dict]:
         config = self.config

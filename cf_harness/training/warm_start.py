@@ -10,6 +10,7 @@ optimisers (with this run's learning rates), and with ``init_replay`` its replay
 whose rewards are reshaped to this run's comfort terms (``reshape_replay_comfort``).
 Episodes, budget and selection stay this run's own.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -24,8 +25,12 @@ import torch
 from cf_harness.training.checkpoints import load_modules, load_replay
 from cf_harness.training.envs import platoon_episode
 from cf_harness.training.evaluation import evaluate
-from policies.learning.imitation import (Demonstrations, clone, demonstrator_commands,
-                                         make_demonstrator)
+from policies.learning.imitation import (
+    Demonstrations,
+    clone,
+    demonstrator_commands,
+    make_demonstrator,
+)
 from policies.learning.replay import ReplayBuffer
 from policies.learning.reward import PAPER_COMFORT, ComfortShaping, comfort_change
 
@@ -37,27 +42,27 @@ def imitate(trainer: Trainer) -> dict:
     """The imitation warm start; returns (and keeps as ``imitation_record``) its record."""
     config = trainer.config
     imitation, bound = config.imitation, config.learner.max_action
-    demonstrator = make_demonstrator(imitation.model, imitation.parameters,
-                                     config.target_headway)
+    demonstrator = make_demonstrator(imitation.model, imitation.parameters, config.target_headway)
     started, steps = time.perf_counter(), 0
     demonstrations = Demonstrations()
     for index in range(imitation.episodes):
         env, options = trainer.env, None
         if trainer.platoon is not None and index % 2 == 1:
             env, options = platoon_episode(trainer.platoon, trainer.rng)
-        observation, _ = env.reset(seed=config.seed * 100_003 + 50_000 + index,
-                                   options=options)
+        observation, _ = env.reset(seed=config.seed * 100_003 + 50_000 + index, options=options)
         while True:
             command = demonstrator_commands(demonstrator, env.observations(), bound)
             if trainer.kind.centralized:
                 demonstrations.add(observation.reshape(1, -1), command.reshape(1, -1))
             else:
                 demonstrations.add(observation, command.reshape(-1, 1))
-            applied = np.clip(command + imitation.noise * bound
-                              * trainer.rng.standard_normal(len(command)), -bound, bound)
+            applied = np.clip(
+                command + imitation.noise * bound * trainer.rng.standard_normal(len(command)),
+                -bound,
+                bound,
+            )
             next_observation, _, terminated, truncated, info = env.step(applied)
-            trainer.store(observation, applied, info["agent_rewards"], next_observation,
-                          terminated)
+            trainer.store(observation, applied, info["agent_rewards"], next_observation, terminated)
             steps += 1
             observation = next_observation
             if terminated or truncated:
@@ -68,15 +73,18 @@ def imitate(trainer: Trainer) -> dict:
     loss = clone(trainer.learner.actor, observations, commands, imitation.epochs, trainer.rng)
     trainer.learner.actor_target.load_state_dict(trainer.learner.actor.state_dict())
     for _ in range(imitation.critic_updates):
-        trainer.learner.update(trainer.buffer.sample(config.batch_size, trainer.rng),
-                               train_actor=False)
+        trainer.learner.update(
+            trainer.buffer.sample(config.batch_size, trainer.rng), train_actor=False
+        )
     trainer.train_seconds += time.perf_counter() - started
     trainer.imitation_record = {
         **dataclasses.asdict(imitation),
         "demonstrator_parameters": dataclasses.asdict(demonstrator.parameters),
         "demonstration_steps": steps,
-        "transitions": int(len(observations)), "clone_mse": loss,
-        "clone_evaluation": evaluate(trainer)}
+        "transitions": int(len(observations)),
+        "clone_mse": loss,
+        "clone_evaluation": evaluate(trainer),
+    }
     return trainer.imitation_record
 
 
@@ -129,25 +137,32 @@ def initialise_from(trainer: Trainer, path: str | Path) -> None:
     training = record.get("training", {})
     source_jerk = float(training.get("learner", {}).get("max_jerk", 0.0))
     if source_jerk != config.learner.max_jerk:
-        raise ValueError(f"cannot initialise from {path.parent}: its actor's max_jerk is "
-                         f"{source_jerk}, this run's {config.learner.max_jerk}")
+        raise ValueError(
+            f"cannot initialise from {path.parent}: its actor's max_jerk is "
+            f"{source_jerk}, this run's {config.learner.max_jerk}"
+        )
     replay_comfort = ComfortShaping(
         training.get("comfort_weight", PAPER_COMFORT.comfort_weight),
-        training.get("jerk_penalty", PAPER_COMFORT.jerk_penalty))
+        training.get("jerk_penalty", PAPER_COMFORT.jerk_penalty),
+    )
     if config.init_replay:
-        reshape_replay_comfort(trainer.buffer, trainer.env, trainer.blocks, replay_comfort,
-                               config.comfort)
+        reshape_replay_comfort(
+            trainer.buffer, trainer.env, trainer.blocks, replay_comfort, config.comfort
+        )
     trainer.initialised_from = {
-        "run": str(path.parent), "env_steps": int(state.get("env_steps", 0)),
+        "run": str(path.parent),
+        "env_steps": int(state.get("env_steps", 0)),
         "actor": best.name if best.exists() else "resume.pt",
         "replay_transitions": trainer.buffer.size if config.init_replay else 0,
         "replay_comfort": dataclasses.asdict(replay_comfort),
         "command": record.get("command", ""),
-        "initialised_from": record.get("initialised_from")}
+        "initialised_from": record.get("initialised_from"),
+    }
 
 
-def reshape_replay_comfort(buffer: ReplayBuffer, env, blocks: int,
-                           replay_comfort: ComfortShaping, comfort: ComfortShaping) -> None:
+def reshape_replay_comfort(
+    buffer: ReplayBuffer, env, blocks: int, replay_comfort: ComfortShaping, comfort: ComfortShaping
+) -> None:
     """Make the buffer's rewards ``comfort``'s when it was filled under ``replay_comfort``:
     each transition's jerk is read from the previous_accel entries of its observation (the
     acceleration before the step) and next observation (the one applied); each row holds
@@ -162,6 +177,11 @@ def reshape_replay_comfort(buffer: ReplayBuffer, env, blocks: int,
     def accels(rows: np.ndarray) -> np.ndarray:
         return rows[:n].reshape(n, blocks, spec.size)[:, :, column] * spec.accel_scale
 
-    change = comfort_change(accels(buffer.observations), accels(buffer.next_observations),
-                            env.dt, replay_comfort, comfort)
+    change = comfort_change(
+        accels(buffer.observations),
+        accels(buffer.next_observations),
+        env.dt,
+        replay_comfort,
+        comfort,
+    )
     buffer.rewards[:n] += change.mean(axis=1, keepdims=True).astype(np.float32)

@@ -17,6 +17,7 @@ trained without this rule learned to stop on an empty road and be rear-ended
 (docs/LEARNING_LOG.md).
 One definition, used by the Torch actor (training) and the NumPy policy (deployment).
 """
+
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
@@ -31,18 +32,18 @@ class ActionHead:
     """The parametrisation of the action and what it needs from the observation layout."""
 
     kind: str = ACCELERATION
-    max_action: float = 3.0        # |acceleration| bound (m/s^2)
-    max_jerk: float = 0.0          # jerk head: |jerk| bound (m/s^3)
-    dt: float = 0.1                # jerk head: the step the rate is integrated over (s)
-    block_size: int = 7            # entries per vehicle in the observation vector
+    max_action: float = 3.0  # |acceleration| bound (m/s^2)
+    max_jerk: float = 0.0  # jerk head: |jerk| bound (m/s^3)
+    dt: float = 0.1  # jerk head: the step the rate is integrated over (s)
+    block_size: int = 7  # entries per vehicle in the observation vector
     previous_accel_column: int = 6  # where a vehicle's previous_accel sits in its block
-    accel_scale: float = 3.0       # previous_accel entry = acceleration / accel_scale
-    free_road_gain: float = 0.0    # > 0: no leader sensed -> free_road_gain (v_t - v)
-    speed_scale: float = 30.0      # speed entries = speed / speed_scale
-    no_leader_gap: float = 2.5     # the leader-gap entry of "no leader sensed"
+    accel_scale: float = 3.0  # previous_accel entry = acceleration / accel_scale
+    free_road_gain: float = 0.0  # > 0: no leader sensed -> free_road_gain (v_t - v)
+    speed_scale: float = 30.0  # speed entries = speed / speed_scale
+    no_leader_gap: float = 2.5  # the leader-gap entry of "no leader sensed"
     leader_gap_column: int = 1
     target_speed_column: int = 5
-    leader_flag_column: int = -1   # >= 0: the has_leader entry says "no leader" (0)
+    leader_flag_column: int = -1  # >= 0: the has_leader entry says "no leader" (0)
 
     def __post_init__(self) -> None:
         if self.kind not in (ACCELERATION, JERK):
@@ -57,16 +58,18 @@ class ActionHead:
         """The largest acceleration change per step of the jerk head (m/s^2)."""
         return self.max_jerk * self.dt
 
-    def accelerations(self, squashed: Any, observation: Any, clip: Any,
-                      where: Any = None) -> Any:
+    def accelerations(self, squashed: Any, observation: Any, clip: Any, where: Any = None) -> Any:
         """Accelerations from tanh outputs ``squashed`` (rows x vehicles) and the rows'
         observation vectors; ``clip(x, low, high)`` and ``where(condition, x, y)`` are the
         array library's (numpy or torch; ``where`` only for the free-road rule)."""
         if self.kind == ACCELERATION:
             out = self.max_action * squashed
         else:
-            out = clip(self.previous_accels(observation) + self.step_change * squashed,
-                       -self.max_action, self.max_action)
+            out = clip(
+                self.previous_accels(observation) + self.step_change * squashed,
+                -self.max_action,
+                self.max_action,
+            )
         if self.free_road_gain <= 0.0:
             return out
         rows = observation.reshape(observation.shape[0], -1, self.block_size)
@@ -83,11 +86,11 @@ class ActionHead:
         rows = observation.reshape(observation.shape[0], -1, self.block_size)
         return rows[:, :, self.previous_accel_column] * self.accel_scale
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, record: dict[str, Any] | None, max_action: float) -> "ActionHead":
+    def from_dict(cls, record: dict[str, Any] | None, max_action: float) -> ActionHead:
         """The head a checkpoint's ``action`` record describes; a record without one (older
         checkpoints) is the paper's acceleration head."""
         record = record or {}

@@ -8,9 +8,11 @@ and a missing neighbour's entries are 0: the policy is told it is missing, and w
 does then cannot depend on a placeholder distance. Each entry is divided by a fixed scale
 (recorded in every checkpoint).
 """
+
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from typing import Any
 
 import numpy as np
 
@@ -46,22 +48,25 @@ class ObservationSpec:
         names += ("target_speed", "previous_accel")
         return names + flags if self.neighbour_flags else names
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return {**asdict(self), "size": self.size, "names": list(self.names)}
 
     @classmethod
-    def from_dict(cls, record: dict) -> "ObservationSpec":
+    def from_dict(cls, record: dict[str, Any]) -> ObservationSpec:
         """The spec a checkpoint's ``observation`` record describes (older records have no
         ``neighbour_flags``: the paper's form)."""
         return cls(**{k: record[k] for k in cls.__dataclass_fields__ if k in record})
 
 
-def _neighbour(sensed: bool, gap: float, relative_speed: float,
-               spec: ObservationSpec) -> list[float]:
+def _neighbour(
+    sensed: bool, gap: float, relative_speed: float, spec: ObservationSpec
+) -> list[float]:
     """A neighbour's two scaled entries: measured, or the placeholder of a missing one."""
     if sensed:
-        return [min(gap, spec.sensing_range) / spec.gap_scale,
-                relative_speed / spec.relative_speed_scale]
+        return [
+            min(gap, spec.sensing_range) / spec.gap_scale,
+            relative_speed / spec.relative_speed_scale,
+        ]
     if spec.neighbour_flags:
         return [0.0, 0.0]
     return [spec.sensing_range / spec.gap_scale, 0.0]
@@ -69,12 +74,13 @@ def _neighbour(sensed: bool, gap: float, relative_speed: float,
 
 def vectorize(obs: Observation, spec: ObservationSpec) -> np.ndarray:
     """The scaled state vector of ``obs`` (float64)."""
-    head = [obs.speed / spec.speed_scale,
-            *_neighbour(obs.has_leader, obs.leader_gap, obs.leader_relative_speed, spec)]
+    head = [
+        obs.speed / spec.speed_scale,
+        *_neighbour(obs.has_leader, obs.leader_gap, obs.leader_relative_speed, spec),
+    ]
     flags = [float(obs.has_leader)]
     if spec.kind == BILATERAL:
-        head += _neighbour(obs.has_follower, obs.follower_gap, obs.follower_relative_speed,
-                           spec)
+        head += _neighbour(obs.has_follower, obs.follower_gap, obs.follower_relative_speed, spec)
         flags.append(float(obs.has_follower))
     head += [obs.target_speed / spec.speed_scale, obs.previous_accel / spec.accel_scale]
     if spec.neighbour_flags:

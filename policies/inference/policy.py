@@ -3,18 +3,20 @@
 Inference in numpy keeps the controller fast and makes the direct path and the controller
 node compute bit-identical commands from the same observation.
 """
+
 from __future__ import annotations
 
 import functools
 import json
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from cf_core.parameters import ParameterError
 from policies.inference.action_head import ActionHead
 from policies.inference.observation_vector import ObservationSpec
-from cf_core.parameters import ParameterError
 
 CHECKPOINT_FORMAT = "cf-stack-policy/1"
 
@@ -30,12 +32,12 @@ class Layer:
 class LoadedPolicy:
     """Actor MLP (Linear -> LayerNorm -> ReLU ..., Linear, tanh, action head) in numpy."""
 
-    def __init__(self, layers: list[Layer], action_scale: float, metadata: dict) -> None:
+    def __init__(self, layers: list[Layer], action_scale: float, metadata: dict[str, Any]) -> None:
         self.layers = layers
         self.action_scale = action_scale
         self.metadata = metadata
         self.spec = ObservationSpec.from_dict(metadata["observation"])
-        self.agents = int(metadata["agents"])          # joint size (1 for DL)
+        self.agents = int(metadata["agents"])  # joint size (1 for DL)
         self.centralized = bool(metadata["agent"]["centralized"])
         self.head = ActionHead.from_dict(metadata.get("action"), action_scale)
 
@@ -55,36 +57,41 @@ def forward(layers: list[Layer], head: ActionHead, vectors: np.ndarray) -> np.nd
         x = centred / np.sqrt(variance + 1e-5) * layer.norm_weight + layer.norm_bias
         x = np.maximum(x, 0.0)
     last = layers[-1]
-    return head.accelerations(np.tanh(x @ last.weight.T + last.bias), inputs, np.clip, np.where)
+    accelerations: np.ndarray = head.accelerations(
+        np.tanh(x @ last.weight.T + last.bias), inputs, np.clip, np.where
+    )
+    return accelerations
 
 
 def metadata_path(checkpoint: Path) -> Path:
     return checkpoint.with_suffix(".json")
 
 
-def policy_from_state(state: dict, metadata: dict) -> LoadedPolicy:
+def policy_from_state(state: dict[str, Any], metadata: dict[str, Any]) -> LoadedPolicy:
     """Build the numpy policy from an actor state dict (tensors or arrays)."""
     layers = layers_from_state(state)
-    return LoadedPolicy(layers, float(state_array(state, "action_scale")),
-                        metadata)
+    return LoadedPolicy(layers, float(state_array(state, "action_scale")), metadata)
 
 
-def state_array(state: dict, name: str, copy: bool = True) -> np.ndarray:
+def state_array(state: dict[str, Any], name: str, copy: bool = True) -> np.ndarray:
     """One entry of an actor state dict as an array: a float64 copy, or (``copy`` False) a
     view of the tensor's own memory that follows its in-place updates."""
     value = state[name]
     if hasattr(value, "detach"):
-        value = value.detach().cpu().numpy()
-        return value.astype(np.float64) if copy else value
+        array: np.ndarray = value.detach().cpu().numpy()
+        return array.astype(np.float64) if copy else array
     return np.asarray(value, dtype=np.float64)
 
 
-def layers_from_state(state: dict, copy: bool = True) -> list[Layer]:
+def layers_from_state(state: dict[str, Any], copy: bool = True) -> list[Layer]:
     """The layers of an actor state dict (``body.K.weight`` / ``.bias``, LayerNorms between)."""
+
     def array(name: str) -> np.ndarray:
         return state_array(state, name, copy)
+
     indices = sorted({int(k.split(".")[1]) for k in state if k.startswith("body.")})
-    layers, pending = [], None
+    layers: list[Layer] = []
+    pending: Layer | None = None
     for index in indices:
         prefix = f"body.{index}"
         weight = array(f"{prefix}.weight")
@@ -93,7 +100,9 @@ def layers_from_state(state: dict, copy: bool = True) -> list[Layer]:
                 layers.append(pending)
             pending = Layer(weight, array(f"{prefix}.bias"))
         else:  # LayerNorm after the pending linear layer
+            assert pending is not None, f"{prefix}: a LayerNorm before any linear layer"
             pending = Layer(pending.weight, pending.bias, weight, array(f"{prefix}.bias"))
+    assert pending is not None, "no linear layer in the actor state"
     layers.append(pending)
     return layers
 
@@ -101,11 +110,14 @@ def layers_from_state(state: dict, copy: bool = True) -> list[Layer]:
 @functools.lru_cache(maxsize=32)
 def _load(path: str, modified: float) -> LoadedPolicy:
     import torch
+
     file = Path(path)
     try:
         state = torch.load(file, map_location="cpu", weights_only=True)
     except Exception as error:  # unpickling refused, truncated file, not a torch file
-        reason = str(error).strip().splitlines()[0][:120] if str(error).strip() else type(error).__name__
+        reason = (
+            str(error).strip().splitlines()[0][:120] if str(error).strip() else type(error).__name__
+        )
         raise ParameterError(f"checkpoint {file} cannot be loaded safely: {reason}") from None
     if not isinstance(state, dict) or "body.0.weight" not in state or "action_scale" not in state:
         raise ParameterError(f"checkpoint {file} is not an actor checkpoint of this project")
@@ -113,7 +125,9 @@ def _load(path: str, modified: float) -> LoadedPolicy:
     try:
         metadata = json.loads(meta_file.read_text())
     except (OSError, ValueError):
-        raise ParameterError(f"checkpoint {file} has no readable metadata {meta_file.name}") from None
+        raise ParameterError(
+            f"checkpoint {file} has no readable metadata {meta_file.name}"
+        ) from None
     if metadata.get("format") != CHECKPOINT_FORMAT:
         raise ParameterError(f"checkpoint {file}: metadata format is not {CHECKPOINT_FORMAT}")
     return policy_from_state(state, metadata)

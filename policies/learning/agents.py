@@ -1,7 +1,9 @@
 """The learned controllers of the paper (Table I): what each observes, optimises, shares."""
+
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from typing import Any
 
 from policies.inference.observation_vector import BILATERAL, UNILATERAL
 
@@ -11,11 +13,11 @@ class AgentKind:
     """One learned controller family."""
 
     name: str
-    observation: str        # unilateral (5-dim) or bilateral (7-dim, eq. 12)
+    observation: str  # unilateral (5-dim) or bilateral (7-dim, eq. 12)
     bilateral_reward: bool  # eq. 17 instead of eq. 16
-    centralized: bool       # CL: one agent over the joint observation and action
+    centralized: bool  # CL: one agent over the joint observation and action
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return asdict(self)
 
 

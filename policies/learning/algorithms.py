@@ -4,11 +4,13 @@ Each is a small class: networks, optimisers and one ``update`` on a sampled batc
 written out on its own (twin critics, target policy smoothing, delayed actor updates),
 not as DDPG with switches.
 """
+
 from __future__ import annotations
 
 import copy
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
-from typing import Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
@@ -16,6 +18,9 @@ from torch import nn
 
 from policies.inference.action_head import ActionHead
 from policies.learning.networks import Actor, Critic
+
+if TYPE_CHECKING:
+    from torch.optim.optimizer import ParamsT
 
 
 @dataclass(frozen=True)
@@ -25,45 +30,92 @@ class LearnerConfig:
     A field with a ``help`` in its metadata is an option of scripts/train.py."""
 
     hidden: tuple[int, ...] = field(default=(128, 128), metadata={"help": "hidden layer widths"})
-    actor_lr: float = field(default=1e-4, metadata={
-        "help": "actor learning rate (lower it to fine-tune gently)"})
+    actor_lr: float = field(
+        default=1e-4, metadata={"help": "actor learning rate (lower it to fine-tune gently)"}
+    )
     critic_lr: float = 1e-3
     critic_weight_decay: float = 1e-2
     gamma: float = 0.99
     tau: float = 0.005
     max_action: float = 3.0
-    policy_noise: float = field(default=0.2, metadata={  # fraction of max_action
-        "flag": "--target-noise", "help": "TD3's target smoothing noise, fraction of the "
-        "action bound (0.2: 0.6 m/s^2, TD3's published value for its action range)"})
-    noise_clip: float = field(default=0.5, metadata={
-        "flag": "--target-noise-clip", "help": "its clip, fraction of the action bound"})
-    policy_delay: int = 2          # TD3: critic updates per actor update
-    temporal_smoothness: float = field(default=0.0, metadata={  # CAPS λ_T: |π(s) − π(s')|
-        "help": "CAPS weight of the action change between consecutive states in the actor "
-        "loss (0: off, the paper's learner)"})
-    spatial_smoothness: float = field(default=0.0, metadata={  # CAPS λ_S: |π(s) − π(s + ε)|
-        "help": "CAPS weight of the action change under a small state perturbation (0: off)"})
-    smoothness_sigma: float = 0.05    # CAPS σ (ε ~ N(0, σ)), in normalised observation units
-    normalise_q: bool = field(default=False, metadata={"help": (
-        "beyond the paper: divide the actor's Q term by the batch's mean |Q| (not "
-        "differentiated, TD3+BC's normalisation), so the smoothness and imitation weights "
-        "act against a unit-scale value whatever the reward's scale")})
-    jacobian_smoothness: float = field(default=0.0, metadata={  # λ_J: ‖∂π/∂s‖²
-        "help": "weight of the squared gradient of the action with respect to the "
-        "normalised state (the policy's feedback gains; 0: off)"})
-    free_road_gain: float = field(default=0.0, metadata={"metavar": "K", "help": (
-        "beyond the paper: a vehicle that senses no leader is commanded the classical "
-        "models' free-road law K (v_t - v) instead of the actor's output (0: the actor always "
-        "drives)")})
-    max_jerk: float = field(default=0.0, metadata={"metavar": "J", "help": (
-        "beyond the paper: the actor outputs a jerk bounded by J m/s^3, integrated from the "
-        "previous acceleration in its observation (0: it outputs the acceleration, the "
-        "paper's)")})
-    imitation_weight: float = field(default=0.0, metadata={"metavar": "W", "help": (
-        "with --imitate: keep the actor near the demonstrator during RL (TD3+BC's term, "
-        "W = 1/alpha; 0.4 is its published alpha 2.5; 0: clone, then plain RL)")})
+    policy_noise: float = field(
+        default=0.2,
+        metadata={  # fraction of max_action
+            "flag": "--target-noise",
+            "help": "TD3's target smoothing noise, fraction of the "
+            "action bound (0.2: 0.6 m/s^2, TD3's published value for its action range)",
+        },
+    )
+    noise_clip: float = field(
+        default=0.5,
+        metadata={"flag": "--target-noise-clip", "help": "its clip, fraction of the action bound"},
+    )
+    policy_delay: int = 2  # TD3: critic updates per actor update
+    temporal_smoothness: float = field(
+        default=0.0,
+        metadata={  # CAPS λ_T: |π(s) − π(s')|
+            "help": "CAPS weight of the action change between consecutive states in the actor "
+            "loss (0: off, the paper's learner)"
+        },
+    )
+    spatial_smoothness: float = field(
+        default=0.0,
+        metadata={  # CAPS λ_S: |π(s) − π(s + ε)|
+            "help": "CAPS weight of the action change under a small state perturbation (0: off)"
+        },
+    )
+    smoothness_sigma: float = 0.05  # CAPS σ (ε ~ N(0, σ)), in normalised observation units
+    normalise_q: bool = field(
+        default=False,
+        metadata={
+            "help": (
+                "beyond the paper: divide the actor's Q term by the batch's mean |Q| (not "
+                "differentiated, TD3+BC's normalisation), so the smoothness and imitation weights "
+                "act against a unit-scale value whatever the reward's scale"
+            )
+        },
+    )
+    jacobian_smoothness: float = field(
+        default=0.0,
+        metadata={  # λ_J: ‖∂π/∂s‖²
+            "help": "weight of the squared gradient of the action with respect to the "
+            "normalised state (the policy's feedback gains; 0: off)"
+        },
+    )
+    free_road_gain: float = field(
+        default=0.0,
+        metadata={
+            "metavar": "K",
+            "help": (
+                "beyond the paper: a vehicle that senses no leader is commanded the classical "
+                "models' free-road law K (v_t - v) instead of the actor's output (0: the actor "
+                "always drives)"
+            ),
+        },
+    )
+    max_jerk: float = field(
+        default=0.0,
+        metadata={
+            "metavar": "J",
+            "help": (
+                "beyond the paper: the actor outputs a jerk bounded by J m/s^3, integrated from "
+                "the previous acceleration in its observation (0: it outputs the acceleration, "
+                "the paper's)"
+            ),
+        },
+    )
+    imitation_weight: float = field(
+        default=0.0,
+        metadata={
+            "metavar": "W",
+            "help": (
+                "with --imitate: keep the actor near the demonstrator during RL (TD3+BC's term, "
+                "W = 1/alpha; 0.4 is its published alpha 2.5; 0: clone, then plain RL)"
+            ),
+        },
+    )
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return {**asdict(self), "hidden": list(self.hidden)}
 
 
@@ -73,7 +125,7 @@ def soft_update(target: nn.Module, source: nn.Module, tau: float) -> None:
         torch._foreach_lerp_(list(target.parameters()), list(source.parameters()), tau)
 
 
-def adam(parameters, **settings) -> torch.optim.Adam:
+def adam(parameters: ParamsT, **settings: Any) -> torch.optim.Adam:
     """Adam with PyTorch's fused kernel: one native call per tensor for the whole step, with
     the bias corrections computed inside it (the default CPU path runs a dozen small ops per
     tensor from Python; its multi-tensor path still spends half its time on Python-side
@@ -85,9 +137,12 @@ def _tensors(batch: Sequence[np.ndarray]) -> list[torch.Tensor]:
     return [torch.from_numpy(np.ascontiguousarray(x)) for x in batch]
 
 
-def actor_and_smoothness(actor: nn.Module, observation: torch.Tensor,
-                         next_observation: torch.Tensor,
-                         config: LearnerConfig) -> tuple[torch.Tensor, torch.Tensor]:
+def actor_and_smoothness(
+    actor: nn.Module,
+    observation: torch.Tensor,
+    next_observation: torch.Tensor,
+    config: LearnerConfig,
+) -> tuple[torch.Tensor, torch.Tensor]:
     """The actor's actions on ``observation`` and its action-smoothness penalty (CAPS,
     Mysore et al. 2021, and a gain term), from one forward pass over the stacked batches.
 
@@ -120,31 +175,47 @@ def actor_and_smoothness(actor: nn.Module, observation: torch.Tensor,
     if config.jacobian_smoothness != 0.0:
         (gradient,) = torch.autograd.grad(action.sum(), observation, create_graph=True)
         gains = gradient.pow(2).sum(dim=-1).mean()
-        penalty = penalty + config.jacobian_smoothness * gains / config.max_action ** 2
+        penalty = penalty + config.jacobian_smoothness * gains / config.max_action**2
     return action, penalty
 
 
-def smoothness_penalty(actor: nn.Module, observation: torch.Tensor,
-                       next_observation: torch.Tensor, config: LearnerConfig) -> torch.Tensor:
+def smoothness_penalty(
+    actor: nn.Module,
+    observation: torch.Tensor,
+    next_observation: torch.Tensor,
+    config: LearnerConfig,
+) -> torch.Tensor:
     """The actor's action-smoothness penalty alone (see ``actor_and_smoothness``)."""
     return actor_and_smoothness(actor, observation, next_observation, config)[1]
 
 
-def actor_objective(q_values: torch.Tensor, smoothness: torch.Tensor, actor: nn.Module,
-                    anchor: Sequence[np.ndarray] | None, config: LearnerConfig) -> torch.Tensor:
+def actor_objective(
+    q_values: torch.Tensor,
+    smoothness: torch.Tensor,
+    actor: nn.Module,
+    anchor: Sequence[np.ndarray] | None,
+    config: LearnerConfig,
+) -> torch.Tensor:
     """The actor's loss: -Q (with ``normalise_q``: -Q / mean |Q|), the smoothness penalty
     and the imitation term. Normalised, the penalties' weights are relative to a
     unit-scale value, so eq. 17 (about twice eq. 16's values) is not restrained half as
     much by the same weights."""
     if config.normalise_q:
         scale = q_values.abs().mean().detach().clamp_min(1e-6)
-        return -q_values.mean() / scale + smoothness + imitation_penalty(
-            actor, torch.ones_like(q_values), anchor, config)
+        return (
+            -q_values.mean() / scale
+            + smoothness
+            + imitation_penalty(actor, torch.ones_like(q_values), anchor, config)
+        )
     return -q_values.mean() + smoothness + imitation_penalty(actor, q_values, anchor, config)
 
 
-def imitation_penalty(actor: nn.Module, q_values: torch.Tensor,
-                      anchor: Sequence[np.ndarray] | None, config: LearnerConfig) -> torch.Tensor:
+def imitation_penalty(
+    actor: nn.Module,
+    q_values: torch.Tensor,
+    anchor: Sequence[np.ndarray] | None,
+    config: LearnerConfig,
+) -> torch.Tensor:
     """Behaviour-cloning term of TD3+BC (Fujimoto and Gu 2021): the squared distance, in units
     of the action bound, between the actor's and the demonstrator's commands on a batch of
     demonstration states (``anchor``), times the batch's mean |Q| (not differentiated) so
@@ -153,8 +224,9 @@ def imitation_penalty(actor: nn.Module, q_values: torch.Tensor,
     if anchor is None or config.imitation_weight == 0.0:
         return torch.zeros(())
     observation, command = _tensors(anchor)
-    distance = (actor(observation) - command).pow(2).mean() / config.max_action ** 2
-    return config.imitation_weight * q_values.abs().mean().detach() * distance
+    distance = (actor(observation) - command).pow(2).mean() / config.max_action**2
+    penalty: torch.Tensor = config.imitation_weight * q_values.abs().mean().detach() * distance
+    return penalty
 
 
 class DDPG:
@@ -162,21 +234,30 @@ class DDPG:
 
     name = "ddpg"
 
-    def __init__(self, observation_size: int, action_size: int, config: LearnerConfig,
-                 head: ActionHead | None = None) -> None:
+    def __init__(
+        self,
+        observation_size: int,
+        action_size: int,
+        config: LearnerConfig,
+        head: ActionHead | None = None,
+    ) -> None:
         self.config = config
-        self.actor = Actor(observation_size, action_size, config.hidden, config.max_action,
-                           head)
+        self.actor = Actor(observation_size, action_size, config.hidden, config.max_action, head)
         self.critic = Critic(observation_size, action_size, config.hidden)
         self.actor_target = copy.deepcopy(self.actor)
         self.critic_target = copy.deepcopy(self.critic)
         self.actor_optimizer = adam(self.actor.parameters(), lr=config.actor_lr)
-        self.critic_optimizer = adam(self.critic.parameters(), lr=config.critic_lr,
-                                                 weight_decay=config.critic_weight_decay)
+        self.critic_optimizer = adam(
+            self.critic.parameters(), lr=config.critic_lr, weight_decay=config.critic_weight_decay
+        )
         self.updates = 0
 
-    def update(self, batch: Sequence[np.ndarray], train_actor: bool = True,
-               anchor: Sequence[np.ndarray] | None = None) -> dict[str, float]:
+    def update(
+        self,
+        batch: Sequence[np.ndarray],
+        train_actor: bool = True,
+        anchor: Sequence[np.ndarray] | None = None,
+    ) -> dict[str, float]:
         """One update; ``train_actor`` False fits the critic to the current actor only;
         ``anchor`` (demonstration states, commands) feeds the imitation term."""
         observation, action, reward, next_observation, done = _tensors(batch)
@@ -191,8 +272,9 @@ class DDPG:
             soft_update(self.critic_target, self.critic, self.config.tau)
             self.updates += 1
             return {"critic_loss": critic_loss.item()}
-        action, smoothness = actor_and_smoothness(self.actor, observation, next_observation,
-                                                  self.config)
+        action, smoothness = actor_and_smoothness(
+            self.actor, observation, next_observation, self.config
+        )
         q_values = self.critic(observation, action)
         actor_loss = actor_objective(q_values, smoothness, self.actor, anchor, self.config)
         self.actor_optimizer.zero_grad()
@@ -204,9 +286,14 @@ class DDPG:
         return {"critic_loss": critic_loss.item(), "actor_loss": actor_loss.item()}
 
     def modules(self) -> dict[str, nn.Module | torch.optim.Optimizer]:
-        return {"actor": self.actor, "critic": self.critic, "actor_target": self.actor_target,
-                "critic_target": self.critic_target, "actor_optimizer": self.actor_optimizer,
-                "critic_optimizer": self.critic_optimizer}
+        return {
+            "actor": self.actor,
+            "critic": self.critic,
+            "actor_target": self.actor_target,
+            "critic_target": self.critic_target,
+            "actor_optimizer": self.actor_optimizer,
+            "critic_optimizer": self.critic_optimizer,
+        }
 
 
 class TD3:
@@ -214,11 +301,15 @@ class TD3:
 
     name = "td3"
 
-    def __init__(self, observation_size: int, action_size: int, config: LearnerConfig,
-                 head: ActionHead | None = None) -> None:
+    def __init__(
+        self,
+        observation_size: int,
+        action_size: int,
+        config: LearnerConfig,
+        head: ActionHead | None = None,
+    ) -> None:
         self.config = config
-        self.actor = Actor(observation_size, action_size, config.hidden, config.max_action,
-                           head)
+        self.actor = Actor(observation_size, action_size, config.hidden, config.max_action, head)
         self.critic_1 = Critic(observation_size, action_size, config.hidden)
         self.critic_2 = Critic(observation_size, action_size, config.hidden)
         self.actor_target = copy.deepcopy(self.actor)
@@ -226,27 +317,37 @@ class TD3:
         self.critic_2_target = copy.deepcopy(self.critic_2)
         self.actor_optimizer = adam(self.actor.parameters(), lr=config.actor_lr)
         self.critic_optimizer = adam(
-            [*self.critic_1.parameters(), *self.critic_2.parameters()], lr=config.critic_lr)
+            [*self.critic_1.parameters(), *self.critic_2.parameters()], lr=config.critic_lr
+        )
         self.updates = 0
         self._last_actor_loss = 0.0
         self._last_q_abs = 0.0
 
-    def update(self, batch: Sequence[np.ndarray], train_actor: bool = True,
-               anchor: Sequence[np.ndarray] | None = None) -> dict[str, float]:
+    def update(
+        self,
+        batch: Sequence[np.ndarray],
+        train_actor: bool = True,
+        anchor: Sequence[np.ndarray] | None = None,
+    ) -> dict[str, float]:
         """One update; ``train_actor`` False fits the critics to the current actor only;
         ``anchor`` (demonstration states, commands) feeds the imitation term."""
         observation, action, reward, next_observation, done = _tensors(batch)
         max_action = self.config.max_action
         with torch.no_grad():
             noise = (torch.randn_like(action) * self.config.policy_noise * max_action).clamp(
-                -self.config.noise_clip * max_action, self.config.noise_clip * max_action)
-            next_action = (self.actor_target(next_observation) + noise).clamp(-max_action,
-                                                                               max_action)
-            next_q = torch.min(self.critic_1_target(next_observation, next_action),
-                               self.critic_2_target(next_observation, next_action))
+                -self.config.noise_clip * max_action, self.config.noise_clip * max_action
+            )
+            next_action = (self.actor_target(next_observation) + noise).clamp(
+                -max_action, max_action
+            )
+            next_q = torch.min(
+                self.critic_1_target(next_observation, next_action),
+                self.critic_2_target(next_observation, next_action),
+            )
             target = reward + self.config.gamma * (1.0 - done) * next_q
-        critic_loss = (nn.functional.mse_loss(self.critic_1(observation, action), target)
-                       + nn.functional.mse_loss(self.critic_2(observation, action), target))
+        critic_loss = nn.functional.mse_loss(
+            self.critic_1(observation, action), target
+        ) + nn.functional.mse_loss(self.critic_2(observation, action), target)
         self.critic_optimizer.zero_grad()
         critic_loss.backward()
         self.critic_optimizer.step()
@@ -256,11 +357,11 @@ class TD3:
             soft_update(self.critic_2_target, self.critic_2, self.config.tau)
             return {"critic_loss": critic_loss.item()}
         if self.updates % self.config.policy_delay == 0:
-            action, smoothness = actor_and_smoothness(self.actor, observation,
-                                                      next_observation, self.config)
+            action, smoothness = actor_and_smoothness(
+                self.actor, observation, next_observation, self.config
+            )
             q_values = self.critic_1(observation, action)
-            actor_loss = actor_objective(q_values, smoothness, self.actor, anchor,
-                                         self.config)
+            actor_loss = actor_objective(q_values, smoothness, self.actor, anchor, self.config)
             self._last_q_abs = q_values.abs().mean().item()
             self.actor_optimizer.zero_grad()
             actor_loss.backward()
@@ -269,15 +370,23 @@ class TD3:
             soft_update(self.actor_target, self.actor, self.config.tau)
             soft_update(self.critic_1_target, self.critic_1, self.config.tau)
             soft_update(self.critic_2_target, self.critic_2, self.config.tau)
-        return {"critic_loss": critic_loss.item(), "actor_loss": self._last_actor_loss,
-                "q_abs_mean": self._last_q_abs}
+        return {
+            "critic_loss": critic_loss.item(),
+            "actor_loss": self._last_actor_loss,
+            "q_abs_mean": self._last_q_abs,
+        }
 
     def modules(self) -> dict[str, nn.Module | torch.optim.Optimizer]:
-        return {"actor": self.actor, "critic_1": self.critic_1, "critic_2": self.critic_2,
-                "actor_target": self.actor_target, "critic_1_target": self.critic_1_target,
-                "critic_2_target": self.critic_2_target,
-                "actor_optimizer": self.actor_optimizer,
-                "critic_optimizer": self.critic_optimizer}
+        return {
+            "actor": self.actor,
+            "critic_1": self.critic_1,
+            "critic_2": self.critic_2,
+            "actor_target": self.actor_target,
+            "critic_1_target": self.critic_1_target,
+            "critic_2_target": self.critic_2_target,
+            "actor_optimizer": self.actor_optimizer,
+            "critic_optimizer": self.critic_optimizer,
+        }
 
 
-LEARNERS = {"ddpg": DDPG, "td3": TD3}
+LEARNERS: dict[str, type[DDPG] | type[TD3]] = {"ddpg": DDPG, "td3": TD3}

@@ -9,6 +9,7 @@ learn what the demonstrator lacks (braking for merges) instead of rediscovering
 smoothness. The demonstrations are driven with exploration noise so the clone also sees
 states off the demonstrator's path; the targets are the demonstrator's clean commands.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -18,32 +19,58 @@ import numpy as np
 import torch
 from torch import nn
 
-from policies.observation import Observation
 from cf_core.parameters import ParameterError
+from policies.observation import Observation
 
 
 @dataclass(frozen=True)
 class ImitationConfig:
     """Which controller to clone, and how much (metadata: the options of scripts/train.py)."""
 
-    model: str = field(default="", metadata={  # "" = no imitation (the paper's)
-        "flag": "--imitate", "metavar": "MODEL", "help": "beyond the paper: before RL, clone "
-        "this classical model (e.g. cfm) into the actor from demonstration episodes, which "
-        "also seed the replay buffer and fit the critics (off: from scratch)"})
-    parameters: dict = field(default_factory=dict, metadata={
-        "flag": "--imitate-param", "help": "a parameter of the --imitate model (e.g. "
-        "gap_gain:=0.05); its time_headway defaults to the target"})
-    episodes: int = field(default=4, metadata={
-        "flag": "--imitate-episodes", "help": "demonstration episodes (each --steps long; "
-        "they count toward the budget)"})
-    noise: float = 0.1             # Gaussian noise on the applied command, x action bound
-    epochs: int = field(default=30, metadata={
-        "flag": "--clone-epochs", "metavar": "N", "help": "passes of the behaviour-cloning "
-        "fit over the demonstrations (a centralized agent has one joint sample per step, so "
-        "it gets fewer gradient steps per pass)"})
-    critic_updates: int = field(default=5000, metadata={
-        "flag": "--critic-warmup", "metavar": "N", "help": "critic-only updates on the "
-        "demonstrations after cloning"})
+    model: str = field(
+        default="",
+        metadata={  # "" = no imitation (the paper's)
+            "flag": "--imitate",
+            "metavar": "MODEL",
+            "help": "beyond the paper: before RL, clone "
+            "this classical model (e.g. cfm) into the actor from demonstration episodes, which "
+            "also seed the replay buffer and fit the critics (off: from scratch)",
+        },
+    )
+    parameters: dict[str, Any] = field(
+        default_factory=dict,
+        metadata={
+            "flag": "--imitate-param",
+            "help": "a parameter of the --imitate model (e.g. "
+            "gap_gain:=0.05); its time_headway defaults to the target",
+        },
+    )
+    episodes: int = field(
+        default=4,
+        metadata={
+            "flag": "--imitate-episodes",
+            "help": "demonstration episodes (each --steps long; they count toward the budget)",
+        },
+    )
+    noise: float = 0.1  # Gaussian noise on the applied command, x action bound
+    epochs: int = field(
+        default=30,
+        metadata={
+            "flag": "--clone-epochs",
+            "metavar": "N",
+            "help": "passes of the behaviour-cloning "
+            "fit over the demonstrations (a centralized agent has one joint sample per step, so "
+            "it gets fewer gradient steps per pass)",
+        },
+    )
+    critic_updates: int = field(
+        default=5000,
+        metadata={
+            "flag": "--critic-warmup",
+            "metavar": "N",
+            "help": "critic-only updates on the demonstrations after cloning",
+        },
+    )
 
     @property
     def enabled(self) -> bool:
@@ -65,26 +92,36 @@ class Demonstrations:
         return np.concatenate(self.observations), np.concatenate(self.commands)
 
 
-def make_demonstrator(model: str, parameters: dict, target_headway: float) -> Any:
+def make_demonstrator(model: str, parameters: dict[str, Any], target_headway: float) -> Any:
     """The registry controller to imitate; ParameterError (one line) unless it is a classical
     model that commands accelerations (not ``sumo``, not a learned policy)."""
     from policies.registry import make_controller
+
     controller = make_controller(model, parameters, target_headway)
     if controller.policy is not None or controller.drives_itself:
-        raise ParameterError(f"cannot imitate {model}: imitation needs a classical model that "
-                             "commands accelerations")
+        raise ParameterError(
+            f"cannot imitate {model}: imitation needs a classical model that commands accelerations"
+        )
     return controller
 
 
-def demonstrator_commands(controller: Any, observations: list[Observation],
-                          bound: float) -> np.ndarray:
+def demonstrator_commands(
+    controller: Any, observations: list[Observation], bound: float
+) -> np.ndarray:
     """The demonstrator's command for each vehicle, within the action bound."""
-    return np.clip([controller.command(obs) for obs in observations], -bound, bound)
+    commands: np.ndarray = np.clip([controller.command(obs) for obs in observations], -bound, bound)
+    return commands
 
 
-def clone(actor: nn.Module, observations: np.ndarray, commands: np.ndarray, epochs: int,
-          rng: np.random.Generator, batch_size: int = 256,
-          learning_rate: float = 1e-3) -> float:
+def clone(
+    actor: nn.Module,
+    observations: np.ndarray,
+    commands: np.ndarray,
+    epochs: int,
+    rng: np.random.Generator,
+    batch_size: int = 256,
+    learning_rate: float = 1e-3,
+) -> float:
     """Fit ``actor`` to the commands by mean squared error; returns the last epoch's loss."""
     optimizer = torch.optim.Adam(actor.parameters(), lr=learning_rate)
     x = torch.from_numpy(np.ascontiguousarray(observations, dtype=np.float32))
@@ -94,7 +131,7 @@ def clone(actor: nn.Module, observations: np.ndarray, commands: np.ndarray, epoc
         order = torch.from_numpy(rng.permutation(len(x)))
         total, count = 0.0, 0
         for start in range(0, len(x), batch_size):
-            index = order[start:start + batch_size]
+            index = order[start : start + batch_size]
             loss = nn.functional.mse_loss(actor(x[index]), y[index])
             optimizer.zero_grad()
             loss.backward()

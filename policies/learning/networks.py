@@ -3,9 +3,10 @@
 The actor's tanh output becomes an acceleration through its ``ActionHead``: directly (the
 paper's) or as a bounded jerk from the previous acceleration in the observation.
 """
+
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import torch
 from torch import nn
@@ -30,16 +31,24 @@ def mlp(inputs: int, outputs: int, hidden: Sequence[int]) -> nn.Sequential:
 class Actor(nn.Module):
     """Deterministic policy: observation -> acceleration in [-max_action, max_action]."""
 
-    def __init__(self, observation_size: int, action_size: int, hidden: Sequence[int],
-                 max_action: float, head: ActionHead | None = None) -> None:
+    def __init__(
+        self,
+        observation_size: int,
+        action_size: int,
+        hidden: Sequence[int],
+        max_action: float,
+        head: ActionHead | None = None,
+    ) -> None:
         super().__init__()
         self.body = mlp(observation_size, action_size, hidden)
         self.register_buffer("action_scale", torch.tensor(float(max_action)))
         self.head = head or ActionHead(max_action=float(max_action))
 
     def forward(self, observation: torch.Tensor) -> torch.Tensor:
-        return self.head.accelerations(torch.tanh(self.body(observation)), observation,
-                                       torch.clamp, torch.where)
+        accelerations: torch.Tensor = self.head.accelerations(
+            torch.tanh(self.body(observation)), observation, torch.clamp, torch.where
+        )
+        return accelerations
 
 
 class Critic(nn.Module):
@@ -50,4 +59,5 @@ class Critic(nn.Module):
         self.body = mlp(observation_size + action_size, 1, hidden)
 
     def forward(self, observation: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
-        return self.body(torch.cat([observation, action], dim=-1))
+        q_value: torch.Tensor = self.body(torch.cat([observation, action], dim=-1))
+        return q_value

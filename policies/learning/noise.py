@@ -1,4 +1,5 @@
 """Ornstein-Uhlenbeck exploration noise (the authors' DDPG setup), one process per action."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -15,6 +16,9 @@ class OrnsteinUhlenbeck:
         self.state = np.zeros(self.size)
 
     def sample(self, rng: np.random.Generator) -> np.ndarray:
-        self.state = (self.state - self.theta * self.state * self.dt
-                      + self.sigma * np.sqrt(self.dt) * rng.standard_normal(self.size))
+        self.state = (
+            self.state
+            - self.theta * self.state * self.dt
+            + self.sigma * np.sqrt(self.dt) * rng.standard_normal(self.size)
+        )
         return self.state.copy()

@@ -1,4 +1,5 @@
 """A fixed-size replay buffer of transitions in numpy arrays."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -17,8 +18,14 @@ class ReplayBuffer:
         self.size = 0
         self.position = 0
 
-    def add_batch(self, observations: np.ndarray, actions: np.ndarray, rewards: np.ndarray,
-                  next_observations: np.ndarray, dones: np.ndarray) -> None:
+    def add_batch(
+        self,
+        observations: np.ndarray,
+        actions: np.ndarray,
+        rewards: np.ndarray,
+        next_observations: np.ndarray,
+        dones: np.ndarray,
+    ) -> None:
         """Add rows (one per transition)."""
         for row in range(len(observations)):
             i = self.position
@@ -32,15 +39,25 @@ class ReplayBuffer:
 
     def sample(self, batch_size: int, rng: np.random.Generator) -> tuple[np.ndarray, ...]:
         index = rng.integers(0, self.size, size=batch_size)
-        return (self.observations[index], self.actions[index], self.rewards[index],
-                self.next_observations[index], self.dones[index])
+        return (
+            self.observations[index],
+            self.actions[index],
+            self.rewards[index],
+            self.next_observations[index],
+            self.dones[index],
+        )
 
     def state(self) -> dict[str, np.ndarray]:
         """The filled part, for resumable checkpoints."""
         n = self.size
-        return {"observations": self.observations[:n], "actions": self.actions[:n],
-                "rewards": self.rewards[:n], "next_observations": self.next_observations[:n],
-                "dones": self.dones[:n], "position": np.asarray(self.position)}
+        return {
+            "observations": self.observations[:n],
+            "actions": self.actions[:n],
+            "rewards": self.rewards[:n],
+            "next_observations": self.next_observations[:n],
+            "dones": self.dones[:n],
+            "position": np.asarray(self.position),
+        }
 
     def load(self, state: dict[str, np.ndarray]) -> None:
         n = len(state["observations"])

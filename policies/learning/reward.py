@@ -16,15 +16,18 @@ far behind its leader is not paid for closing in; ``front="tail"`` keeps the log
 up to where it falls below peak x mode / headway and that hyperbola beyond, a term that
 decreases with the headway everywhere past the mode.
 """
+
 from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
+from typing import Any, overload
 
 import numpy as np
+import numpy.typing as npt
 
-from policies import metrics
 from cf_core.vehicle_state import VehicleState
+from policies import metrics
 
 
 @dataclass(frozen=True)
@@ -37,9 +40,13 @@ class ComfortShaping:
     """
 
     comfort_weight: float = 1.0
-    jerk_penalty: float = 0.0   # reward per step per m/s^3 of |jerk|
+    jerk_penalty: float = 0.0  # reward per step per m/s^3 of |jerk|
 
-    def term(self, jerk: float | np.ndarray) -> float | np.ndarray:
+    @overload
+    def term(self, jerk: float) -> float: ...
+    @overload
+    def term(self, jerk: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]: ...
+    def term(self, jerk: Any) -> Any:  # typed by the overloads (abs() of a union is untyped)
         """The comfort part of the reward of a jerk (a float or an array of them)."""
         return self.comfort_weight * metrics.comfort_term(jerk) - self.jerk_penalty * abs(jerk)
 
@@ -63,8 +70,9 @@ class RewardForm:
 
     def __post_init__(self) -> None:
         if self.follower not in FOLLOWER_FORMS:
-            raise ValueError(f"follower reward must be one of {FOLLOWER_FORMS}, "
-                             f"not {self.follower!r}")
+            raise ValueError(
+                f"follower reward must be one of {FOLLOWER_FORMS}, not {self.follower!r}"
+            )
         if self.front not in FRONT_FORMS:
             raise ValueError(f"front reward must be one of {FRONT_FORMS}, not {self.front!r}")
         if not (math.isfinite(self.follower_weight) and self.follower_weight >= 0.0):
@@ -88,15 +96,16 @@ class RewardForm:
             headway = min(headway, mode)
         return self.follower_weight * metrics.efficiency_term(headway, target_headway)
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return asdict(self)
 
 
 PAPER_FORM = RewardForm()
 
 
-def front_terms(state: VehicleState, target_headway: float,
-                form: RewardForm = PAPER_FORM) -> tuple[float, float]:
+def front_terms(
+    state: VehicleState, target_headway: float, form: RewardForm = PAPER_FORM
+) -> tuple[float, float]:
     """(f_safety, f_eff) of the vehicle with respect to its leader."""
     if not state.has_leader:
         return 0.0, 0.0
@@ -105,8 +114,9 @@ def front_terms(state: VehicleState, target_headway: float,
     return metrics.safety_term(ttc), form.front_efficiency(headway, target_headway)
 
 
-def back_terms(state: VehicleState, target_headway: float,
-               form: RewardForm = PAPER_FORM) -> tuple[float, float]:
+def back_terms(
+    state: VehicleState, target_headway: float, form: RewardForm = PAPER_FORM
+) -> tuple[float, float]:
     """(f_safety-f, f_eff-f): the follower's TTC to and headway behind this vehicle."""
     if not state.has_follower:
         return 0.0, 0.0
@@ -115,9 +125,16 @@ def back_terms(state: VehicleState, target_headway: float,
     return metrics.safety_term(ttc), form.follower_efficiency(headway, target_headway)
 
 
-def reward(state: VehicleState, applied_accel: float, previous_accel: float, dt: float,
-           target_headway: float, bilateral: bool,
-           comfort: ComfortShaping = PAPER_COMFORT, form: RewardForm = PAPER_FORM) -> float:
+def reward(
+    state: VehicleState,
+    applied_accel: float,
+    previous_accel: float,
+    dt: float,
+    target_headway: float,
+    bilateral: bool,
+    comfort: ComfortShaping = PAPER_COMFORT,
+    form: RewardForm = PAPER_FORM,
+) -> float:
     """Eq. 16 (``bilateral`` False) or eq. 17, on the state reached after the action
     (``form``: the paper's efficiency terms or a variant)."""
     safety, efficiency = front_terms(state, target_headway, form)
@@ -129,10 +146,18 @@ def reward(state: VehicleState, applied_accel: float, previous_accel: float, dt:
     return total if math.isfinite(total) else -1e3
 
 
-def comfort_change(previous_accels: np.ndarray, applied_accels: np.ndarray, dt: float,
-                   old: ComfortShaping, new: ComfortShaping) -> np.ndarray:
+def comfort_change(
+    previous_accels: np.ndarray,
+    applied_accels: np.ndarray,
+    dt: float,
+    old: ComfortShaping,
+    new: ComfortShaping,
+) -> np.ndarray:
     """How much each stored transition's reward changes from ``old`` to ``new`` comfort
     shaping, from the accelerations before and after its step (to re-weigh a replay)."""
-    jerks = metrics.jerk(np.asarray(applied_accels, dtype=np.float64),
-                         np.asarray(previous_accels, dtype=np.float64), dt)
+    jerks = metrics.jerk(
+        np.asarray(applied_accels, dtype=np.float64),
+        np.asarray(previous_accels, dtype=np.float64),
+        dt,
+    )
     return new.term(jerks) - old.term(jerks)

@@ -15,35 +15,53 @@ Optional TTC guard (beyond the paper, off by default): with ``ttc_guard`` tau > 
 TTC = tau, so the command stays smooth; low gains then give gentle following while a
 cut-in or a fast approach still brakes firmly.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-from policies.metrics import time_to_collision
-from policies.observation import Observation
 from cf_core.parameters import parameter
 from cf_core.vehicle_types import HUMAN_TIME_HEADWAY_S
+from policies.metrics import time_to_collision
+from policies.observation import Observation
 
 
 @dataclass(frozen=True)
 class LinearParameters:
     """Gains of the linear models."""
 
-    gap_gain: float = parameter(0.2, "k_d, gain on the gap error (1/s^2)", minimum=0.0,
-                                maximum=10.0)
-    speed_gain: float = parameter(0.8, "k_v, gain on the speed difference (1/s)", minimum=0.0,
-                                  maximum=10.0)
-    time_headway: float = parameter(HUMAN_TIME_HEADWAY_S,
-                                    "T of the unilateral desired gap s0 = v T (s)",
-                                    minimum=0.0, maximum=10.0)
+    gap_gain: float = parameter(
+        0.2, "k_d, gain on the gap error (1/s^2)", minimum=0.0, maximum=10.0
+    )
+    speed_gain: float = parameter(
+        0.8, "k_v, gain on the speed difference (1/s)", minimum=0.0, maximum=10.0
+    )
+    time_headway: float = parameter(
+        HUMAN_TIME_HEADWAY_S,
+        "T of the unilateral desired gap s0 = v T (s)",
+        minimum=0.0,
+        maximum=10.0,
+    )
     respect_speed_limit: bool = parameter(True, "cap the command by k_v (v_t - v)")
-    ttc_guard: float = parameter(0.0, "tau of the TTC guard: brake harder while TTC < tau "
-                                 "(s; 0 = off)", minimum=0.0, maximum=20.0)
-    guard_gain: float = parameter(0.0, "k_g of the TTC guard: extra -k_g closing "
-                                  "(1 - TTC/tau)^2 (1/s)", minimum=0.0, maximum=10.0)
-    bilateral_weight: float = parameter(1.0, "BCM with a follower: weight of eq. 10 against "
-                                        "eq. 11 (1 = the paper's BCM; CFM ignores it)",
-                                        minimum=0.0, maximum=1.0)
+    ttc_guard: float = parameter(
+        0.0,
+        "tau of the TTC guard: brake harder while TTC < tau (s; 0 = off)",
+        minimum=0.0,
+        maximum=20.0,
+    )
+    guard_gain: float = parameter(
+        0.0,
+        "k_g of the TTC guard: extra -k_g closing (1 - TTC/tau)^2 (1/s)",
+        minimum=0.0,
+        maximum=10.0,
+    )
+    bilateral_weight: float = parameter(
+        1.0,
+        "BCM with a follower: weight of eq. 10 against "
+        "eq. 11 (1 = the paper's BCM; CFM ignores it)",
+        minimum=0.0,
+        maximum=1.0,
+    )
 
 
 def free_road_accel(obs: Observation, p: LinearParameters) -> float:
@@ -53,14 +71,17 @@ def free_road_accel(obs: Observation, p: LinearParameters) -> float:
 
 def unilateral_accel(obs: Observation, p: LinearParameters) -> float:
     """Eq. 11: k_d (s_lead - v T) + k_v (v_lead - v)."""
-    return (p.gap_gain * (obs.leader_gap - obs.speed * p.time_headway)
-            + p.speed_gain * obs.leader_relative_speed)
+    return (
+        p.gap_gain * (obs.leader_gap - obs.speed * p.time_headway)
+        + p.speed_gain * obs.leader_relative_speed
+    )
 
 
 def bilateral_accel(obs: Observation, p: LinearParameters) -> float:
     """Eq. 10: k_d (s_lead - s_follow) + k_v (r_lead - r_follow)."""
-    return (p.gap_gain * (obs.leader_gap - obs.follower_gap)
-            + p.speed_gain * (obs.leader_relative_speed - obs.follower_relative_speed))
+    return p.gap_gain * (obs.leader_gap - obs.follower_gap) + p.speed_gain * (
+        obs.leader_relative_speed - obs.follower_relative_speed
+    )
 
 
 def ttc_guard_accel(obs: Observation, p: LinearParameters) -> float:

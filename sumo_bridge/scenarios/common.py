@@ -1,4 +1,5 @@
 """What every scenario shares: common parameters, the built result, vehicle types, cache."""
+
 from __future__ import annotations
 
 import functools
@@ -8,9 +9,9 @@ import os
 import shutil
 import subprocess
 import tempfile
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 from xml.sax.saxutils import quoteattr
 
 from cf_core.control_settings import ControlSettings
@@ -35,24 +36,38 @@ class ScenarioParameters:
     steps: int = parameter(3600, "episode length in steps", minimum=1)
     dt: float = parameter(0.1, "step length (s)", minimum=0.01, maximum=1.0)
     num_controlled: int = parameter(5, "number of controllable vehicles", minimum=0)
-    accel_min: float = parameter(-3.0, "actuator limit: strongest braking (m/s^2)",
-                                 minimum=-20.0, maximum=0.0)
-    accel_max: float = parameter(3.0, "actuator limit: strongest acceleration (m/s^2)",
-                                 minimum=0.0, maximum=20.0)
+    accel_min: float = parameter(
+        -3.0, "actuator limit: strongest braking (m/s^2)", minimum=-20.0, maximum=0.0
+    )
+    accel_max: float = parameter(
+        3.0, "actuator limit: strongest acceleration (m/s^2)", minimum=0.0, maximum=20.0
+    )
     sensing_range: float = parameter(
-        250.0, "how far ahead a vehicle senses its leader (m); beyond, no leader",
-        minimum=1.0, maximum=10000.0)
-    human_headway: float = parameter(HUMAN_TIME_HEADWAY_S, "time headway of human IDM drivers (s)",
-                                     minimum=0.1, maximum=5.0)
-    human_max_accel: float = parameter(IDM_DEFAULTS.max_accel, "IDM a of the human drivers "
-                                       "(m/s^2)", minimum=0.1, maximum=10.0)
-    human_comfortable_decel: float = parameter(IDM_DEFAULTS.comfortable_decel, "IDM b of the "
-                                               "human drivers (m/s^2)", minimum=0.1,
-                                               maximum=10.0)
+        250.0,
+        "how far ahead a vehicle senses its leader (m); beyond, no leader",
+        minimum=1.0,
+        maximum=10000.0,
+    )
+    human_headway: float = parameter(
+        HUMAN_TIME_HEADWAY_S, "time headway of human IDM drivers (s)", minimum=0.1, maximum=5.0
+    )
+    human_max_accel: float = parameter(
+        IDM_DEFAULTS.max_accel, "IDM a of the human drivers (m/s^2)", minimum=0.1, maximum=10.0
+    )
+    human_comfortable_decel: float = parameter(
+        IDM_DEFAULTS.comfortable_decel,
+        "IDM b of the human drivers (m/s^2)",
+        minimum=0.1,
+        maximum=10.0,
+    )
     human_speed_deviation: float = parameter(
-        0.0, "spread of the human drivers' desired speeds: SUMO's speedDev, the standard "
+        0.0,
+        "spread of the human drivers' desired speeds: SUMO's speedDev, the standard "
         "deviation of each one's speed factor, drawn per vehicle from the seed (0: all drive "
-        "the speed limit)", minimum=0.0, maximum=0.5)
+        "the speed limit)",
+        minimum=0.0,
+        maximum=0.5,
+    )
 
     def validate(self) -> None:
         """Cross-field checks; raise ParameterError with a one-line reason."""
@@ -63,8 +78,7 @@ class ScenarioParameters:
 def check_settings(params: ScenarioParameters, control: ControlSettings) -> None:
     """Checks across the scenario and the control settings; ParameterError (one line)."""
     if control.emergency_decel < -params.accel_min:
-        raise ParameterError("emergency_decel cannot be weaker than the actuator limit "
-                             "-accel_min")
+        raise ParameterError("emergency_decel cannot be weaker than the actuator limit -accel_min")
 
 
 @dataclass(frozen=True)
@@ -96,9 +110,9 @@ class BuiltScenario:
     leader_profile: LeaderProfile | None = None
     human_noise: float = 0.0
     network_length: float = 0.0
-    platoon_order: tuple[str, ...] = ()   # leader first, for string stability
-    warmup_steps: int = 0                 # steps before the perturbation starts
-    merges: tuple["Merge", ...] = ()
+    platoon_order: tuple[str, ...] = ()  # leader first, for string stability
+    warmup_steps: int = 0  # steps before the perturbation starts
+    merges: tuple[Merge, ...] = ()
     extra_args: tuple[str, ...] = field(default_factory=tuple)
 
     @property
@@ -129,21 +143,27 @@ def vehicle_types_xml(params: ScenarioParameters, control: ControlSettings) -> s
     idm = IDM_DEFAULTS
 
     def idm_type(accel: float, decel: float, speed_deviation: float = 0.0) -> str:
-        return (f'carFollowModel="IDM" accel="{accel}" decel="{decel}" '
-                f'minGap="{idm.min_gap}" delta="{idm.delta}" length="{idm.vehicle_length}" '
-                f'speedFactor="1" speedDev="{speed_deviation:g}" sigma="0" maxSpeed="60" ')
+        return (
+            f'carFollowModel="IDM" accel="{accel}" decel="{decel}" '
+            f'minGap="{idm.min_gap}" delta="{idm.delta}" length="{idm.vehicle_length}" '
+            f'speedFactor="1" speedDev="{speed_deviation:g}" sigma="0" maxSpeed="60" '
+        )
+
     controlled = idm_type(idm.max_accel, idm.comfortable_decel)
-    human = idm_type(params.human_max_accel, params.human_comfortable_decel,
-                     params.human_speed_deviation)
+    human = idm_type(
+        params.human_max_accel, params.human_comfortable_decel, params.human_speed_deviation
+    )
     brake = -params.accel_min
-    return "\n".join([
-        f'  <vType id="{CONTROLLED_TYPE}" {controlled}tau="{control.target_headway}" '
-        f'emergencyDecel="{max(brake, idm.comfortable_decel)}" color="1,0,0"/>',
-        f'  <vType id="{HUMAN_TYPE}" {human}tau="{params.human_headway}" '
-        f'emergencyDecel="{PHYSICAL_EMERGENCY_DECEL:g}" color="0.6,0.6,0.6"/>',
-        f'  <vType id="{LEADER_TYPE}" {controlled}tau="{params.human_headway}" '
-        f'emergencyDecel="{PHYSICAL_EMERGENCY_DECEL:g}" color="0,0,1"/>',
-    ])
+    return "\n".join(
+        [
+            f'  <vType id="{CONTROLLED_TYPE}" {controlled}tau="{control.target_headway}" '
+            f'emergencyDecel="{max(brake, idm.comfortable_decel)}" color="1,0,0"/>',
+            f'  <vType id="{HUMAN_TYPE}" {human}tau="{params.human_headway}" '
+            f'emergencyDecel="{PHYSICAL_EMERGENCY_DECEL:g}" color="0.6,0.6,0.6"/>',
+            f'  <vType id="{LEADER_TYPE}" {controlled}tau="{params.human_headway}" '
+            f'emergencyDecel="{PHYSICAL_EMERGENCY_DECEL:g}" color="0,0,1"/>',
+        ]
+    )
 
 
 def cache_root() -> Path:
@@ -159,6 +179,7 @@ def netconvert_binary() -> str:
     """The netconvert that ships with eclipse-sumo (or on PATH)."""
     try:
         import sumo  # eclipse-sumo wheel
+
         candidate = Path(sumo.SUMO_HOME) / "bin" / "netconvert"
         if candidate.exists():
             return str(candidate)
@@ -192,9 +213,22 @@ def run_netconvert(directory: Path, nodes_xml: str, edges_xml: str, extra: list[
     """Write plain nodes/edges and build ``net.net.xml`` with netconvert."""
     (directory / "net.nod.xml").write_text(f"<nodes>\n{nodes_xml}\n</nodes>\n")
     (directory / "net.edg.xml").write_text(f"<edges>\n{edges_xml}\n</edges>\n")
-    command = [netconvert_binary(), "--node-files", "net.nod.xml", "--edge-files", "net.edg.xml",
-               "--output-file", "net.net.xml", "--no-turnarounds", "true",
-               "--offset.disable-normalization", "true", "--no-warnings", "true", *extra]
+    command = [
+        netconvert_binary(),
+        "--node-files",
+        "net.nod.xml",
+        "--edge-files",
+        "net.edg.xml",
+        "--output-file",
+        "net.net.xml",
+        "--no-turnarounds",
+        "true",
+        "--offset.disable-normalization",
+        "true",
+        "--no-warnings",
+        "true",
+        *extra,
+    ]
     result = subprocess.run(command, cwd=directory, capture_output=True, text=True)
     if result.returncode != 0:
         raise RuntimeError(f"netconvert failed: {result.stderr.strip().splitlines()[-1:]}")
@@ -204,8 +238,9 @@ def cached_network(name: str, layout: dict, nodes_xml: str, edges_xml: str) -> P
     """The ``net.net.xml`` of a road layout, built once for every run with that ``layout``
     (the parameters the road depends on): runs that differ only in their traffic share it."""
     key = {**layout, "type": name, "generator": generator_digest()}
-    directory = cached_directory(f"{name}-net", key,
-                                 lambda d: run_netconvert(d, nodes_xml, edges_xml, []))
+    directory = cached_directory(
+        f"{name}-net", key, lambda d: run_netconvert(d, nodes_xml, edges_xml, [])
+    )
     return directory / "net.net.xml"
 
 
@@ -214,13 +249,16 @@ def routes_document(params: ScenarioParameters, control: ControlSettings, body: 
     return f"<routes>\n{vehicle_types_xml(params, control)}\n{body}\n</routes>\n"
 
 
-def vehicle_xml(vehicle_id: str, vtype: str, route_edges: list[str], depart_pos: float,
-                depart_speed: float) -> str:
+def vehicle_xml(
+    vehicle_id: str, vtype: str, route_edges: list[str], depart_pos: float, depart_speed: float
+) -> str:
     """One vehicle present from t=0 at a fixed place and speed (no insertion checks)."""
-    return (f'  <vehicle id={quoteattr(vehicle_id)} type="{vtype}" depart="0" '
-            f'departPos="{depart_pos:.3f}" departSpeed="{depart_speed:.3f}" departLane="0" '
-            f'insertionChecks="none">\n'
-            f'    <route edges="{" ".join(route_edges)}"/>\n  </vehicle>')
+    return (
+        f'  <vehicle id={quoteattr(vehicle_id)} type="{vtype}" depart="0" '
+        f'departPos="{depart_pos:.3f}" departSpeed="{depart_speed:.3f}" departLane="0" '
+        f'insertionChecks="none">\n'
+        f'    <route edges="{" ".join(route_edges)}"/>\n  </vehicle>'
+    )
 
 
 @functools.lru_cache(maxsize=1)

@@ -1,12 +1,15 @@
 """Small geometry helpers for writing edge shapes."""
+
 from __future__ import annotations
 
 import math
 
 
-def arc(center: tuple[float, float], radius: float, start_deg: float, end_deg: float,
-        points: int = 24) -> list[tuple[float, float]]:
-    """Points on a circular arc from ``start_deg`` to ``end_deg`` (counter-clockwise if end > start)."""
+def arc(
+    center: tuple[float, float], radius: float, start_deg: float, end_deg: float, points: int = 24
+) -> list[tuple[float, float]]:
+    """Points on a circular arc from ``start_deg`` to ``end_deg`` (counter-clockwise if
+    end > start)."""
     cx, cy = center
     out = []
     for i in range(points + 1):

@@ -12,6 +12,8 @@
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>  <!-- policies' models and metrics -->
   <!-- Also imported, but no rosdep key can name them: this repository's own Python packages
        sumo_bridge and policies (`pip install -e .` at the repository root; `make setup` does

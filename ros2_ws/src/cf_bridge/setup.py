@@ -12,7 +12,8 @@ setup(
     ],
     install_requires=["setuptools"],
     zip_safe=True,
-    description="SUMO bridge node: owns the libsumo World, publishes states and snapshots, applies commands",
+    description="SUMO bridge node: owns the libsumo World, publishes states and snapshots, "
+    "applies commands",
     license="Apache-2.0",
     entry_points={
         "console_scripts": [

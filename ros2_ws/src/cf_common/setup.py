@@ -15,7 +15,6 @@ setup(
     description="Shared ROS helpers: parameters from specs, QoS, message conversions",
     license="Apache-2.0",
     entry_points={
-        "console_scripts": [
-        ],
+        "console_scripts": [],
     },
 )

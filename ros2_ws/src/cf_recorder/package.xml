@@ -12,6 +12,7 @@
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
+  <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>  <!-- policies' models and metrics -->
   <exec_depend>python3-rosbags-pip</exec_depend>  <!-- the bag writer (rosbags from PyPI) -->
   <!-- Also imported, but no rosdep key can name them: this repository's own Python packages

@@ -17,6 +17,7 @@ setup(
     entry_points={
         "console_scripts": [
             "recorder_node = cf_recorder.recorder_node:main",
+            "scene_server = cf_recorder.scene_server:main",
         ],
     },
 )

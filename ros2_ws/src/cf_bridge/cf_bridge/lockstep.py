@@ -10,12 +10,14 @@ clock the caller reads), so every decision here is deterministic and tested by h
 ``tests/test_lockstep.py``; the node (``bridge_node``) only reads the clock, spins, logs and
 publishes.
 """
+
 from __future__ import annotations
 
 import enum
 import math
+from collections.abc import Collection, Container, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Collection, Container, Iterable, Mapping, NamedTuple, Sequence
+from typing import NamedTuple
 
 from cf_common.cdr import Command
 from policies.registry import SUMO_MODEL
@@ -28,14 +30,13 @@ class Verdict(enum.Enum):
     """What becomes of one arriving command."""
 
     ACCEPTED = "accepted"  # for the current step (realtime: or an older one): kept
-    FOREIGN = "foreign"    # another episode's (another graph, a bag, by hand): counted
+    FOREIGN = "foreign"  # another episode's (another graph, a bag, by hand): counted
     # for another vehicle, or a step not yet published: counted as rejected
     MISADDRESSED = "misaddressed"
-    LATE = "late"          # lockstep: answers a step already driven: discarded, counted
+    LATE = "late"  # lockstep: answers a step already driven: discarded, counted
 
 
-def judge(message: Command, vehicle_id: str, episode_id: int, step: int,
-          lockstep: bool) -> Verdict:
+def judge(message: Command, vehicle_id: str, episode_id: int, step: int, lockstep: bool) -> Verdict:
     """The verdict on ``message``, arrived on ``vehicle_id``'s command topic at ``step``.
 
     Checked in this order: the episode first (a foreign command says nothing about this
@@ -55,10 +56,10 @@ def judge(message: Command, vehicle_id: str, episode_id: int, step: int,
 class StepCommands(NamedTuple):
     """What the World is told for one step, from the commands that count for it."""
 
-    commands: dict[str, float]   # m/s^2 per vehicle whose controller drives it
-    sumo_driven: list[str]       # vehicles whose controller is ``sumo``: SUMO drives on purpose
-    names: dict[str, str]        # the controller (model) name each command came from
-    shielded: list[str]          # commands the safety shield made (may brake harder)
+    commands: dict[str, float]  # m/s^2 per vehicle whose controller drives it
+    sumo_driven: list[str]  # vehicles whose controller is ``sumo``: SUMO drives on purpose
+    names: dict[str, str]  # the controller (model) name each command came from
+    shielded: list[str]  # commands the safety shield made (may brake harder)
 
 
 def step_commands(source: Mapping[str, Command]) -> StepCommands:
@@ -87,11 +88,11 @@ class StepCounts(NamedTuple):
     """The command counters of one driven step, as its snapshot reports them."""
 
     rejected: int  # the World's rejected commands plus misaddressed ones
-    late: int      # lockstep answers to a step already driven
-    foreign: int   # commands of another episode
+    late: int  # lockstep answers to a step already driven
+    foreign: int  # commands of another episode
     first_foreign: bool  # the episode's first foreign commands came this step (warn once)
-    malformed: int = 0       # messages on command topics that did not decode
-    model_errors: int = 0    # accepted commands whose model failed (``model_failed``)
+    malformed: int = 0  # messages on command topics that did not decode
+    model_errors: int = 0  # accepted commands whose model failed (``model_failed``)
     controller_dropped: int = 0  # inputs the controllers reported dropped (``dropped_inputs``)
 
 
@@ -153,15 +154,19 @@ class CommandInbox:
         """The commands that drive ``step``: lockstep this step's; realtime the fresh newest."""
         if self.lockstep:
             return self.received
-        return {v: m for v, m in self.latest.items()
-                if step - m.step <= REALTIME_FRESHNESS_STEPS}
+        return {v: m for v, m in self.latest.items() if step - m.step <= REALTIME_FRESHNESS_STEPS}
 
     def close_step(self, world_rejected: int) -> StepCounts:
         """The driven step's counts (``world_rejected``: the World's); reset them, add them up."""
-        counts = StepCounts(world_rejected + self.step_misaddressed, self.step_late,
-                            self.step_foreign, self.step_foreign > 0 and self.foreign_total == 0,
-                            self.step_malformed, self.step_model_errors,
-                            self.step_controller_dropped)
+        counts = StepCounts(
+            world_rejected + self.step_misaddressed,
+            self.step_late,
+            self.step_foreign,
+            self.step_foreign > 0 and self.foreign_total == 0,
+            self.step_malformed,
+            self.step_model_errors,
+            self.step_controller_dropped,
+        )
         self.late_total += self.step_late
         self.foreign_total += self.step_foreign
         self.malformed_total += self.step_malformed
@@ -198,8 +203,15 @@ class LockstepWait:
     deadline: float  # on the caller's clock
 
     @classmethod
-    def begin(cls, step: int, attached: Iterable[str], present: Container[str], now: float,
-              command_timeout_s: float, attach_timeout_s: float) -> LockstepWait:
+    def begin(
+        cls,
+        step: int,
+        attached: Iterable[str],
+        present: Container[str],
+        now: float,
+        command_timeout_s: float,
+        attach_timeout_s: float,
+    ) -> LockstepWait:
         """Start waiting at wall time ``now`` for the attached vehicles in ``present``."""
         timeout = step_timeout(step, command_timeout_s, attach_timeout_s)
         return cls(step, tuple(v for v in attached if v in present), timeout, now + timeout)
@@ -220,7 +232,7 @@ class LockstepWait:
 class AttachChange(NamedTuple):
     """Controllers that went away or came (back) at one refresh, sorted by vehicle."""
 
-    gone: list[str]    # attached before, not now, and their vehicle still in the network
+    gone: list[str]  # attached before, not now, and their vehicle still in the network
     joined: list[str]  # not attached before, now (never reported at the first refresh)
 
 
@@ -256,8 +268,9 @@ Endpoint = tuple[str, str]  # a node seen in the ROS graph: (namespace, node nam
 UNKNOWN_NODE: Endpoint = ("_NODE_NAMESPACE_UNKNOWN_", "_NODE_NAME_UNKNOWN_")
 
 
-def one_node_controls(command_publishers: Iterable[Endpoint],
-                      state_subscribers: Iterable[Endpoint]) -> bool:
+def one_node_controls(
+    command_publishers: Iterable[Endpoint], state_subscribers: Iterable[Endpoint]
+) -> bool:
     """Whether one node both publishes a vehicle's commands and takes its states.
 
     That is what a controller does (a node of its own, one in a container, a centralized
@@ -281,8 +294,9 @@ def every_discovered_matched(matched: int, discovered: int) -> bool:
     return matched > 0 and matched >= discovered
 
 
-def recorder_listening(matched: int, snapshot_subscribers: Sequence[Endpoint],
-                       recorder_node: str) -> bool:
+def recorder_listening(
+    matched: int, snapshot_subscribers: Sequence[Endpoint], recorder_node: str
+) -> bool:
     """Whether the recorder's own snapshot subscription is matched, so the bridge may start.
 
     ``snapshot_subscribers`` are the compatible subscriptions the graph shows on the
@@ -294,8 +308,9 @@ def recorder_listening(matched: int, snapshot_subscribers: Sequence[Endpoint],
     return named and every_discovered_matched(matched, len(snapshot_subscribers))
 
 
-def newly_departed(ids: Sequence[str], present: Container[str],
-                   announced: Container[str]) -> list[str]:
+def newly_departed(
+    ids: Sequence[str], present: Container[str], announced: Container[str]
+) -> list[str]:
     """Controllable vehicles not in the network this step and not yet announced as gone.
 
     All of them are inserted at reset and teleporting is off, so a vehicle that is missing

@@ -6,23 +6,30 @@ for a fallback or an uncontrolled vehicle), the safety flags and the step's comm
 and new collisions. The node encodes it with ``cf_common.cdr.encode_snapshot`` and publishes
 the bytes; ``tests/test_lockstep.py`` checks the fields by hand.
 """
+
 from __future__ import annotations
 
 import math
-from typing import Collection, Mapping
+from collections.abc import Collection, Mapping
 
+from cf_bridge.lockstep import StepCounts
 from cf_common.cdr import Snapshot, time_parts
 from cf_core.vehicle_state import VehicleState
 from policies.registry import SUMO_MODEL
 from sumo_bridge.world import StepOutcome
 
-from cf_bridge.lockstep import StepCounts
 
-
-def assemble_snapshot(states: Mapping[str, VehicleState], outcome: StepOutcome, *,
-                      controllable: Collection[str], names: Mapping[str, str],
-                      shielded: Collection[str], counts: StepCounts, episode_id: int,
-                      dt: float) -> Snapshot:
+def assemble_snapshot(
+    states: Mapping[str, VehicleState],
+    outcome: StepOutcome,
+    *,
+    controllable: Collection[str],
+    names: Mapping[str, str],
+    shielded: Collection[str],
+    counts: StepCounts,
+    episode_id: int,
+    dt: float,
+) -> Snapshot:
     """The snapshot of step ``outcome.step``, its vehicles in the order of ``states``.
 
     ``states``: every vehicle's state the commands answered (step ``outcome.step``);
@@ -32,11 +39,19 @@ def assemble_snapshot(states: Mapping[str, VehicleState], outcome: StepOutcome, 
     as driven by ``sumo`` and never as shielded.
     """
     sec, nanosec = time_parts(outcome.step * dt)
-    snapshot = Snapshot(sec, nanosec, outcome.step, episode_id, dt,
-                        rejected_commands=counts.rejected, late_commands=counts.late,
-                        foreign_commands=counts.foreign,
-                        malformed_commands=counts.malformed, model_errors=counts.model_errors,
-                        controller_dropped_inputs=counts.controller_dropped)
+    snapshot = Snapshot(
+        sec,
+        nanosec,
+        outcome.step,
+        episode_id,
+        dt,
+        rejected_commands=counts.rejected,
+        late_commands=counts.late,
+        foreign_commands=counts.foreign,
+        malformed_commands=counts.malformed,
+        model_errors=counts.model_errors,
+        controller_dropped_inputs=counts.controller_dropped,
+    )
     for vehicle_id, state in states.items():
         is_controlled = vehicle_id in controllable
         snapshot.vehicles.append(state)
@@ -44,8 +59,9 @@ def assemble_snapshot(states: Mapping[str, VehicleState], outcome: StepOutcome, 
         snapshot.commanded_accel.append(outcome.commanded.get(vehicle_id, math.nan))
         snapshot.applied_accel.append(outcome.applied.get(vehicle_id, math.nan))
         fallback = vehicle_id in outcome.fallback
-        snapshot.controller.append(SUMO_MODEL if fallback or not is_controlled
-                                   else names.get(vehicle_id, SUMO_MODEL))
+        snapshot.controller.append(
+            SUMO_MODEL if fallback or not is_controlled else names.get(vehicle_id, SUMO_MODEL)
+        )
         snapshot.fallback.append(fallback)
         snapshot.clipped.append(vehicle_id in outcome.clipped)
         snapshot.shield_active.append(vehicle_id in shielded and not fallback)

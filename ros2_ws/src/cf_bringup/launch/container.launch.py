@@ -4,6 +4,7 @@
 
 Takes exactly the arguments of graph.launch.py (it includes it with ``container:=true``).
 """
+
 import os
 
 from ament_index_python.packages import get_package_share_directory
@@ -13,7 +14,11 @@ from launch.launch_description_sources import PythonLaunchDescriptionSource
 
 
 def generate_launch_description():
-    graph = os.path.join(get_package_share_directory("cf_bringup"), "launch",
-                         "graph.launch.py")
-    return LaunchDescription([IncludeLaunchDescription(
-        PythonLaunchDescriptionSource(graph), launch_arguments={"container": "true"}.items())])
+    graph = os.path.join(get_package_share_directory("cf_bringup"), "launch", "graph.launch.py")
+    return LaunchDescription(
+        [
+            IncludeLaunchDescription(
+                PythonLaunchDescriptionSource(graph), launch_arguments={"container": "true"}.items()
+            )
+        ]
+    )

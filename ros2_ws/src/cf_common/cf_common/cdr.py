@@ -29,12 +29,14 @@ so the sim time and the episode of any serialized message can be read at fixed o
 without decoding it (``stamp_ns_of``, ``episode_of``): the recorder stamps and filters what
 it bags that way.
 """
+
 from __future__ import annotations
 
 import struct
+from collections.abc import Callable, Sequence
 from dataclasses import field as dataclass_field, fields, make_dataclass
 from operator import attrgetter, itemgetter
-from typing import Callable, Sequence
+from typing import TYPE_CHECKING, Any
 
 from cf_core import message_definitions
 from cf_core.message_definitions import PRIMITIVES, Field
@@ -43,8 +45,11 @@ from cf_core.vehicle_state import VehicleState, check_against
 HEADER = b"\x00\x01\x00\x00"  # CDR, little endian
 _U32 = struct.Struct("<I")
 _STAMP, _EPISODE = struct.Struct("<iI"), struct.Struct("<Q")
-LEADING = (Field("stamp", "builtin_interfaces/Time"), Field("step", "uint64"),
-           Field("episode_id", "uint64"))
+LEADING = (
+    Field("stamp", "builtin_interfaces/Time"),
+    Field("step", "uint64"),
+    Field("episode_id", "uint64"),
+)
 # rmw_fastrtps may append up to 8 bytes of padding after a message's last field (rclpy's
 # serialize_message appends 0, 4 or 8); more than this after the last field is malformed
 MAX_TRAILING = 8
@@ -60,8 +65,7 @@ def stamp_ns_of(data: bytes) -> int:
     """The leading builtin_interfaces/Time of a serialized cf_msgs message or Clock, in ns."""
     if len(data) < STAMP_OFFSET + _STAMP.size:
         raise DecodeError(f"{len(data)} bytes: too short for a stamp")
-    sec, nanosec = _STAMP.unpack_from(data, STAMP_OFFSET)
-    return sec * 1_000_000_000 + nanosec
+    return nanoseconds(*_STAMP.unpack_from(data, STAMP_OFFSET))
 
 
 def episode_of(data: bytes) -> int:
@@ -69,6 +73,12 @@ def episode_of(data: bytes) -> int:
     if len(data) < EPISODE_OFFSET + _EPISODE.size:
         raise DecodeError(f"{len(data)} bytes: too short for an episode_id")
     return _EPISODE.unpack_from(data, EPISODE_OFFSET)[0]
+
+
+def nanoseconds(sec: int, nanosec: int) -> int:
+    """A builtin_interfaces/Time's (sec, nanosec) as one count of nanoseconds (the inverse
+    of ``time_parts``): what bags and Foxglove log times take."""
+    return sec * 1_000_000_000 + nanosec
 
 
 def time_parts(time_s: float) -> tuple[int, int]:
@@ -118,16 +128,19 @@ def _string_at(data: bytes, offset: int, size: int) -> str:
     """The CDR string of ``size`` bytes (its NUL included) at ``offset``."""
     end = offset + size
     if size < 1 or end > len(data) or data[end - 1] != 0:
-        raise DecodeError(f"string of {size} bytes at {offset} in {len(data)} bytes: "
-                          "runs past the end or lacks its NUL")
-    return data[offset:end - 1].decode()
+        raise DecodeError(
+            f"string of {size} bytes at {offset} in {len(data)} bytes: "
+            "runs past the end or lacks its NUL"
+        )
+    return data[offset : end - 1].decode()
 
 
 def _check_count(data: bytes, offset: int, count: int, least: int, what: str) -> None:
     """Refuse a sequence length that cannot fit before the end (before allocating it)."""
     if count * least > len(data) - offset:
-        raise DecodeError(f"{what}: {count} elements of at least {least} bytes at {offset} "
-                          f"in {len(data)} bytes")
+        raise DecodeError(
+            f"{what}: {count} elements of at least {least} bytes at {offset} in {len(data)} bytes"
+        )
 
 
 def _read_strings(data: bytes, offset: int, count: int) -> tuple[list[str], int]:
@@ -151,14 +164,21 @@ class MessageCodec:
     nested message in one is a list of its own codec's flat values).
     """
 
-    def __init__(self, type_name: str, definition: Sequence[Field],
-                 load: Callable[[str], Sequence[Field]] = load_definition) -> None:
+    def __init__(
+        self,
+        type_name: str,
+        definition: Sequence[Field],
+        load: Callable[[str], Sequence[Field]] = load_definition,
+    ) -> None:
         self.type_name, self.fields = type_name, tuple(definition)
         self.leaves: list[Field] = []  # one per flat value, named by its flat name
         self._flatten(self.fields, load, {f.name for f in self.fields}, "")
         self.names = tuple(leaf.name for leaf in self.leaves)
-        self.nested = {leaf.name: MessageCodec(leaf.type, load(leaf.type), load)
-                       for leaf in self.leaves if leaf.type != "string" and not leaf.primitive}
+        self.nested = {
+            leaf.name: MessageCodec(leaf.type, load(leaf.type), load)
+            for leaf in self.leaves
+            if leaf.type != "string" and not leaf.primitive
+        }
         self._writers: list[Writer] = []
         self._readers: list[Reader] = []
         formats, first = "", 0
@@ -200,7 +220,7 @@ class MessageCodec:
             each = self.nested[leaf.name].min_size
         if leaf.array is None:
             return each
-        return 4 if leaf.sequence else each * leaf.length
+        return 4 if leaf.sequence or leaf.length is None else each * leaf.length
 
     def encode(self, values: Sequence) -> bytes:
         buffer = bytearray(HEADER)
@@ -216,8 +236,9 @@ class MessageCodec:
         except (struct.error, UnicodeDecodeError) as error:
             raise DecodeError(f"malformed {self.type_name}: {error}") from None
         if len(data) - end > MAX_TRAILING:
-            raise DecodeError(f"malformed {self.type_name}: {len(data) - end} bytes after "
-                              "its last field")
+            raise DecodeError(
+                f"malformed {self.type_name}: {len(data) - end} bytes after its last field"
+            )
         return values
 
     def write(self, buffer: bytearray, values: Sequence) -> None:
@@ -237,6 +258,7 @@ class MessageCodec:
         run = _Run(formats + ("I" if counted else ""))
         layouts, span = run.layouts, slice(first, index)
         if leaf is None:
+
             def write(buffer, values):
                 buffer += layouts[(len(buffer) - 4) & 7].pack(*values[span])
 
@@ -245,6 +267,7 @@ class MessageCodec:
                 out += layout.unpack_from(data, offset)
                 return offset + layout.size
         elif leaf.type == "string" and leaf.array is None:
+
             def write(buffer, values):
                 text = values[index].encode()
                 buffer += layouts[(len(buffer) - 4) & 7].pack(*values[span], len(text) + 1)
@@ -264,8 +287,9 @@ class MessageCodec:
             def write(buffer, values):
                 items = values[index]
                 if length is not None and len(items) != length:
-                    raise ValueError(f"{self.type_name}.{leaf.name} holds {length} elements, "
-                                     f"not {len(items)}")
+                    raise ValueError(
+                        f"{self.type_name}.{leaf.name} holds {length} elements, not {len(items)}"
+                    )
                 head = (*values[span], len(items)) if counted else values[span]
                 if run.formats:
                     buffer += layouts[(len(buffer) - 4) & 7].pack(*head)
@@ -281,6 +305,7 @@ class MessageCodec:
                 items, offset = read_items(data, offset, count) if count else ([], offset)
                 out.append(items)
                 return offset
+
         self._writers.append(write)
         self._readers.append(read)
 
@@ -301,22 +326,25 @@ class MessageCodec:
                 _check_count(data, offset, count, size, f"{self.type_name}.{leaf.name}")
                 items = list(struct.unpack_from(f"<{count}{code}", data, offset))
                 return items, offset + count * size
+
             return write_items, read_items
         element = self.nested[leaf.name]
 
-        def write_items(buffer, items):
+        def write_messages(buffer, items):
             for item in items:
                 element.write(buffer, item)
 
-        def read_items(data, offset, count):
-            _check_count(data, offset, count, max(1, element.min_size),
-                         f"{self.type_name}.{leaf.name}")
+        def read_messages(data, offset, count):
+            _check_count(
+                data, offset, count, max(1, element.min_size), f"{self.type_name}.{leaf.name}"
+            )
             items = []
             for _ in range(count):
                 item, offset = element.read(data, offset)
                 items.append(item)
             return items, offset
-        return write_items, read_items
+
+        return write_messages, read_messages
 
 
 # ------------------------------------------------ Python types of the flat values
@@ -332,8 +360,13 @@ class Binding:
     ``values(obj, episode_id)`` takes the episode of the enclosing message, if any (a
     VehicleState in a TrafficSnapshot is stamped with the snapshot's episode)."""
 
-    def __init__(self, codec: MessageCodec, python_type: type,
-                 values: Callable[[object, int], Sequence], make: Callable[[list], object]):
+    def __init__(
+        self,
+        codec: MessageCodec,
+        python_type: type,
+        values: Callable[[Any, int], Sequence[Any]],
+        make: Callable[[list[Any]], Any],
+    ):
         self.codec, self.type, self.values, self.make = codec, python_type, values, make
 
     def encode(self, obj, episode_id: int = 0) -> bytes:
@@ -351,30 +384,39 @@ def _default(leaf: Field):
     return {"bool": False, "int": 0, "float": 0.0, "str": ""}[leaf.python_type]
 
 
-def generated_binding(codec: MessageCodec, name: str, frozen: bool = False,
-                      bindings: dict[str, Binding] | None = None) -> Binding:
+def generated_binding(
+    codec: MessageCodec, name: str, frozen: bool = False, bindings: dict[str, Binding] | None = None
+) -> Binding:
     """A dataclass ``name`` with the codec's flat fields, and its Binding.
 
     The fields before the first sequence or array, or the first with a default in the .msg,
-    are required; the rest default to their .msg default, else zero, "" or []; a nested message in a sequence is of its own Binding's type (from
-    ``bindings`` by type name, else generated the same way, named after the type)."""
+    are required; the rest default to their .msg default, else zero, "" or []; a nested
+    message in a sequence is of its own Binding's type (from ``bindings`` by type name, else
+    generated the same way, named after the type)."""
     bindings = {} if bindings is None else bindings
     nested = {}
     for index, leaf in enumerate(codec.leaves):
         if leaf.name in codec.nested:
             if leaf.type not in bindings:
-                bindings[leaf.type] = generated_binding(codec.nested[leaf.name],
-                                                        leaf.type.rsplit("/", 1)[-1],
-                                                        bindings=bindings)
+                bindings[leaf.type] = generated_binding(
+                    codec.nested[leaf.name], leaf.type.rsplit("/", 1)[-1], bindings=bindings
+                )
             nested[index] = bindings[leaf.type]
-    optional = next((i for i, leaf in enumerate(codec.leaves)
-                     if leaf.array is not None or leaf.default is not None), len(codec.leaves))
+    optional = next(
+        (
+            i
+            for i, leaf in enumerate(codec.leaves)
+            if leaf.array is not None or leaf.default is not None
+        ),
+        len(codec.leaves),
+    )
     specification = []
     for index, leaf in enumerate(codec.leaves):
         kind = nested[index].type.__name__ if index in nested else leaf.python_type
         kind = f"list[{kind}]" if leaf.array is not None else kind
-        specification.append((leaf.name, kind) if index < optional
-                             else (leaf.name, kind, _default(leaf)))
+        specification.append(
+            (leaf.name, kind) if index < optional else (leaf.name, kind, _default(leaf))
+        )
     python_type = make_dataclass(name, specification, frozen=frozen)
     python_type.__module__ = __name__
     python_type.__doc__ = f"The fields of {codec.type_name} (generated from its .msg)."
@@ -395,6 +437,7 @@ def generated_binding(codec: MessageCodec, name: str, frozen: bool = False,
         for i, inner in nested.items():
             flat[i] = [inner.make(item) for item in flat[i]]
         return python_type(*flat)
+
     return Binding(codec, python_type, values, make)
 
 
@@ -406,8 +449,10 @@ def vehicle_state_binding(codec: MessageCodec) -> Binding:
     if names[:4] != ("sec", "nanosec", "step", "episode_id"):
         raise ValueError(f"{codec.type_name} must start with {LEADING}")
     shared = _getter(attrgetter, names[4:])
-    order = _getter(itemgetter, [len(names) if f.name == "time_s" else names.index(f.name)
-                                 for f in fields(VehicleState)])
+    order = _getter(
+        itemgetter,
+        [len(names) if f.name == "time_s" else names.index(f.name) for f in fields(VehicleState)],
+    )
 
     def values(state: VehicleState, episode_id: int) -> tuple:
         return (*time_parts(state.time_s), state.step, episode_id, *shared(state))
@@ -415,6 +460,7 @@ def vehicle_state_binding(codec: MessageCodec) -> Binding:
     def make(flat: list) -> VehicleState:
         flat.append(flat[0] + flat[1] * 1e-9)
         return VehicleState(*order(flat))
+
     return Binding(codec, VehicleState, values, make)
 
 
@@ -427,10 +473,15 @@ def _codec(type_name: str) -> MessageCodec:
 
 _STATE = vehicle_state_binding(_codec("cf_msgs/VehicleState"))
 BINDINGS = {"cf_msgs/VehicleState": _STATE}  # the Python type of each message type, by name
-_COMMAND = generated_binding(_codec("cf_msgs/AccelCommand"), "Command", frozen=True,
-                             bindings=BINDINGS)
+_COMMAND = generated_binding(
+    _codec("cf_msgs/AccelCommand"), "Command", frozen=True, bindings=BINDINGS
+)
 _SNAPSHOT = generated_binding(_codec("cf_msgs/TrafficSnapshot"), "Snapshot", bindings=BINDINGS)
-Command, Snapshot = _COMMAND.type, _SNAPSHOT.type
+if TYPE_CHECKING:  # dataclasses made from the .msg files at import: no static type for them
+    Command = Any
+    Snapshot = Any
+else:
+    Command, Snapshot = _COMMAND.type, _SNAPSHOT.type
 BINDINGS.update({"cf_msgs/AccelCommand": _COMMAND, "cf_msgs/TrafficSnapshot": _SNAPSHOT})
 # the same leading fields, so the same offsets in all three (stamp at 4, episode_id at 20)
 STAMP_OFFSET = _STATE.codec.offsets["sec"]  # also rosgraph_msgs/Clock's

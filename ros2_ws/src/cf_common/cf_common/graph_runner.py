@@ -13,6 +13,7 @@ every applied command must echo, so even runs sharing a domain cannot drive each
 vehicles. The nodes die with the runner (``PR_SET_PDEATHSIG``), and a node that exits while
 the episode runs is reported on the console and in the summary (``node_failures``).
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -24,13 +25,15 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any
 
 import yaml
 
-from cf_common.node_plan import PlannedNode, graph_plan, new_episode_id
+from cf_common import discovery
+from cf_common.node_plan import PlannedNode, foxglove_parameters, graph_plan, new_episode_id
 from cf_harness.experiment import Experiment
 
 PR_SET_PDEATHSIG = 1  # linux/prctl.h
@@ -63,24 +66,46 @@ class GraphOptions:
     timeout_s: float = 3600.0
     log_dir: Path | None = None
     domain_id: int | None = None  # ROS_DOMAIN_ID for this graph (None: one allocated for it)
-    profile: bool = False         # add "graph_stats": step timing, start-up, peak memory
+    profile: bool = False  # add "graph_stats": step timing, start-up, peak memory
     controller_parameters: dict[str, Any] = field(default_factory=dict)  # e.g. member_timeout_s
     episode_id: int | None = None  # None: a random one
     # command prefix per role ("bridge", "controller", "recorder"), e.g. ip netns exec NS
     wrap: dict[str, list[str]] = field(default_factory=dict)
     environment: dict[str, str] = field(default_factory=dict)  # extra variables for the nodes
     announce: bool = False  # print the domain and episode id at start (stderr)
+    # a Fast DDS discovery server for the graph (cf_common.discovery): START_SERVER starts
+    # one for the run and stops it after; "HOST:PORT" uses one that runs (checked first)
+    discovery_server: str | None = None
+    namespace: str | None = None  # every node, topic and service under it ("/run1")
+    # the road and vehicles as markers (cf_bridge.markers), bagged with the bag; None: on
+    # exactly when there is a bag
+    markers: bool | None = None
+    marker_period_steps: int = 1
+    # serve the scene live over Foxglove's WebSocket (cf_recorder.scene_server) on
+    # "PORT" or "HOST:PORT" (host 127.0.0.1 unless given); markers on unless said off
+    foxglove: str | None = None
+
+    @property
+    def with_markers(self) -> bool:
+        if self.markers is not None:
+            return self.markers
+        return self.bag is not None or self.foxglove is not None
 
 
-def params_document(experiment: Experiment, model_values: dict[str, dict[str, Any]],
-                    options: GraphOptions) -> dict:
+START_SERVER = "start"
+
+
+def params_document(
+    experiment: Experiment, model_values: dict[str, dict[str, Any]], options: GraphOptions
+) -> dict:
     """The ROS params file of the run: shared ``/**`` part and the bridge's own."""
-    shared: dict[str, Any] = {"scenario": experiment.scenario_name,
-                              **experiment.settings.values()}
+    shared: dict[str, Any] = {"scenario": experiment.scenario_name, **experiment.settings.values()}
     for model, values in model_values.items():
         shared[model] = dict(values)
     shared.update(options.controller_parameters)  # the other nodes do not declare them
-    bridge = {"command_timeout_s": options.command_timeout_s}
+    if options.with_markers:  # the bridge and the recorder declare both
+        shared.update(markers=True, marker_period_steps=options.marker_period_steps)
+    bridge: dict[str, Any] = {"command_timeout_s": options.command_timeout_s}
     if options.swaps:
         bridge["swap_schedule"] = list(options.swaps)
     if options.real_time_factor is not None:
@@ -88,8 +113,9 @@ def params_document(experiment: Experiment, model_values: dict[str, dict[str, An
     document = {"/**": {"ros__parameters": shared}, "sumo_bridge": {"ros__parameters": bridge}}
     if options.attach_timeout_s is not None:
         bridge["attach_timeout_s"] = options.attach_timeout_s
-        document["recorder"] = {"ros__parameters": {
-            "attach_timeout_s": options.attach_timeout_s / 2}}
+        document["recorder"] = {
+            "ros__parameters": {"attach_timeout_s": options.attach_timeout_s / 2}
+        }
     return document
 
 
@@ -116,8 +142,9 @@ def cpu_seconds(pid: int) -> float:
         return 0.0
 
 
-def running_cpu(total: dict[str, float], history: list[tuple[float, dict[str, float]]],
-                since_unix: float | None) -> dict[str, float]:
+def running_cpu(
+    total: dict[str, float], history: list[tuple[float, dict[str, float]]], since_unix: float | None
+) -> dict[str, float]:
     """CPU time of each node after ``since_unix`` (the first snapshot): ``total`` less the
     last sample of ``history`` taken before then (start-up excluded, to within a sample)."""
     before = [sample for at, sample in history if since_unix is not None and at <= since_unix]
@@ -150,19 +177,49 @@ def graph_domain(requested: int | None) -> Iterator[int]:
         yield requested
         return
     from domain_coordinator import domain_id
+
     with domain_id() as allocated:
         yield allocated
 
 
-def run_graph(experiment: Experiment, model_values: dict[str, dict[str, Any]],
-              options: GraphOptions) -> dict[str, Any]:
+def run_graph(
+    experiment: Experiment, model_values: dict[str, dict[str, Any]], options: GraphOptions
+) -> dict[str, Any]:
     """Run the experiment through the ROS graph; return the recorder's summary."""
-    with graph_domain(options.domain_id) as domain:
-        return _run_graph(experiment, model_values, options, domain)
+    with graph_domain(options.domain_id) as domain, graph_discovery(options, domain) as server:
+        summary = _run_graph(experiment, model_values, options, domain, server)
+    summary["discovery_server"] = server
+    return summary
 
 
-def _run_graph(experiment: Experiment, model_values: dict[str, dict[str, Any]],
-               options: GraphOptions, domain: int) -> dict[str, Any]:
+@contextlib.contextmanager
+def graph_discovery(options: GraphOptions, domain: int) -> Iterator[str | None]:
+    """The discovery server address of one run (None: simple discovery): one started for
+    the run (stopped after it), or the one ``options`` names once it answers; a
+    ``discovery.DiscoveryServerError`` (one line) when it cannot be had."""
+    if options.discovery_server is None:
+        yield None
+        return
+    if options.discovery_server != START_SERVER:
+        discovery.probe(options.discovery_server, options.wrap.get("controller"))
+        yield options.discovery_server
+        return
+    server, address = discovery.start_server(
+        wrap=options.wrap.get("discovery_server"), domain=domain
+    )
+    try:
+        yield address
+    finally:
+        discovery.stop_server(server)
+
+
+def _run_graph(
+    experiment: Experiment,
+    model_values: dict[str, dict[str, Any]],
+    options: GraphOptions,
+    domain: int,
+    server: str | None,
+) -> dict[str, Any]:
     env = dict(os.environ)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     env.setdefault("AMENT_PREFIX_PATH", sys.prefix)
@@ -170,8 +227,7 @@ def _run_graph(experiment: Experiment, model_values: dict[str, dict[str, Any]],
     env["ROS_DOMAIN_ID"] = str(domain)
     episode_id = options.episode_id or new_episode_id()
     if options.announce:
-        print(f"graph: ROS_DOMAIN_ID={domain}, episode {episode_id}", file=sys.stderr,
-              flush=True)
+        print(f"graph: ROS_DOMAIN_ID={domain}, episode {episode_id}", file=sys.stderr, flush=True)
     with tempfile.TemporaryDirectory(prefix="cf-graph-") as temporary:
         folder = Path(temporary)
         logs = options.log_dir or folder
@@ -186,11 +242,22 @@ def _run_graph(experiment: Experiment, model_values: dict[str, dict[str, Any]],
 
         def start(node: PlannedNode) -> subprocess.Popen:
             log = open(logs / f"{node.label}.log", "w")
-            command = [*options.wrap.get(node.role, []),
-                       executable(node.package, node.executable),
-                       "--ros-args", *node.ros_arguments(str(params))]
-            process = subprocess.Popen(command, env=env, stdout=log, stderr=subprocess.STDOUT,
-                                       preexec_fn=_die_with_parent)
+            command = [
+                *options.wrap.get(node.role, []),
+                executable(node.package, node.executable),
+                "--ros-args",
+                *node.ros_arguments(str(params)),
+            ]
+            node_env = (
+                env if server is None else {**env, **discovery.node_environment(node.role, server)}
+            )
+            process = subprocess.Popen(
+                command,
+                env=node_env,
+                stdout=log,
+                stderr=subprocess.STDOUT,
+                preexec_fn=_die_with_parent,
+            )
             processes.append((node.label, process))
             return process
 
@@ -202,22 +269,45 @@ def _run_graph(experiment: Experiment, model_values: dict[str, dict[str, Any]],
             """
             for label, process in processes:
                 code = process.poll()
-                if (code is None or code == 0 or label == "bridge"
-                        or any(f["node"] == label for f in failures)):
+                if (
+                    code is None
+                    or code == 0
+                    or label == "bridge"
+                    or any(f["node"] == label for f in failures)
+                ):
                     continue
-                failures.append({"node": label, "exit_code": code,
-                                 "after_s": round(time.time() - started_unix, 3)})
-                print(f"graph: {label} exited with status {code} while the episode ran",
-                      file=sys.stderr, flush=True)
+                failures.append(
+                    {
+                        "node": label,
+                        "exit_code": code,
+                        "after_s": round(time.time() - started_unix, 3),
+                    }
+                )
+                print(
+                    f"graph: {label} exited with status {code} while the episode ran",
+                    file=sys.stderr,
+                    flush=True,
+                )
 
         plan = graph_plan(
-            {v: c.name for v, c in experiment.controllers.items()}, episode_id,
+            {v: c.name for v, c in experiment.controllers.items()},
+            episode_id,
             container=options.container,
             bridge={"stats_path": str(stats_path)} if options.profile else {},
-            recorder={"summary_path": str(summary_path),
-                      **({"bag_path": options.bag} if options.bag else {}),
-                      **({"trace_path": str(Path(options.trace).resolve())}
-                         if options.trace else {"write_trace": "false"})})
+            recorder={
+                "summary_path": str(summary_path),
+                **({"bag_path": options.bag} if options.bag else {}),
+                **(
+                    {"trace_path": str(Path(options.trace).resolve())}
+                    if options.trace
+                    else {"write_trace": "false"}
+                ),
+            },
+            namespace=options.namespace,
+            scene_server=None
+            if options.foxglove is None
+            else foxglove_parameters(options.foxglove),
+        )
         try:
             started = {node.role: start(node) for node in plan}  # one bridge, one recorder
             recorder, bridge = started["recorder"], started["bridge"]
@@ -240,8 +330,11 @@ def _run_graph(experiment: Experiment, model_values: dict[str, dict[str, Any]],
                 recorder.wait(timeout=30.0)
             except subprocess.TimeoutExpired:
                 stop_process(recorder)
-            failed = [(label, p.returncode) for label, p in processes[:1] + processes[-1:]
-                      if p.returncode not in (0, None)]
+            failed = [
+                (label, p.returncode)
+                for label, p in processes[:1] + processes[-1:]
+                if p.returncode not in (0, None)
+            ]
         finally:
             for _, process in reversed(processes):
                 stop_process(process)
@@ -254,6 +347,7 @@ def _run_graph(experiment: Experiment, model_values: dict[str, dict[str, Any]],
             raise RuntimeError("the ROS graph failed: " + "; ".join(tails) + f" ({codes})")
         summary = json.loads(summary_path.read_text())
         summary["ros_domain_id"] = domain
+        summary["namespace"] = options.namespace or "/"
         summary["node_failures"] = failures
         if options.profile:
             first = summary.get("first_snapshot_unix")
@@ -263,5 +357,6 @@ def _run_graph(experiment: Experiment, model_values: dict[str, dict[str, Any]],
                 "cpu_s": cpu_s,  # CPU time of each node, start-up included
                 # ... and from the last sample before the first snapshot: the episode's own
                 "cpu_s_running": running_cpu(cpu_s, cpu_history, first),
-                **(json.loads(stats_path.read_text()) if stats_path.exists() else {})}
+                **(json.loads(stats_path.read_text()) if stats_path.exists() else {}),
+            }
         return summary

@@ -10,18 +10,20 @@ a ``DroppedInputs`` and drops it. The counts reach the recorder's summary
 (``malformed_messages``, see docs/RELIABILITY.md); the log says what was dropped, at most once
 per ``LOG_EVERY_S`` per topic and kind.
 """
+
 from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import fields
-from typing import Any, Callable, NamedTuple
+from typing import Any, NamedTuple
 
 from cf_core.vehicle_state import VehicleState
 
-MALFORMED = "malformed"          # not a message of the topic's type (DecodeError)
-NON_FINITE = "non_finite"        # a NaN or infinite number
-OUT_OF_RANGE = "out_of_range"    # a number no vehicle can have, or a step outside the episode
+MALFORMED = "malformed"  # not a message of the topic's type (DecodeError)
+NON_FINITE = "non_finite"  # a NaN or infinite number
+OUT_OF_RANGE = "out_of_range"  # a number no vehicle can have, or a step outside the episode
 WRONG_VEHICLE = "wrong_vehicle"  # another vehicle's message on a vehicle's topic
 KINDS = (MALFORMED, NON_FINITE, OUT_OF_RANGE, WRONG_VEHICLE)
 LOG_EVERY_S = 5.0
@@ -29,17 +31,17 @@ LOG_EVERY_S = 5.0
 # Bounds no simulated vehicle reaches: what lies outside is garbage, not driving. They are
 # wide on purpose (a collision can give a negative gap and a large deceleration); a value
 # that is merely wrong but physically possible cannot be told from a real one here.
-MAX_SPEED = 1000.0          # m/s, speeds and speed limits (>= 0)
-MAX_ACCEL = 1000.0          # m/s^2, |applied acceleration|
-MAX_LENGTH = 1000.0         # m, vehicle lengths
-GAP_RANGE = (-1e4, 1e7)     # m, bumper-to-bumper gaps
-MAX_POSITION = 1e10         # m, |odometer|
+MAX_SPEED = 1000.0  # m/s, speeds and speed limits (>= 0)
+MAX_ACCEL = 1000.0  # m/s^2, |applied acceleration|
+MAX_LENGTH = 1000.0  # m, vehicle lengths
+GAP_RANGE = (-1e4, 1e7)  # m, bumper-to-bumper gaps
+MAX_POSITION = 1e10  # m, |odometer|
 _FLOATS = tuple(f.name for f in fields(VehicleState) if f.type == "float")
 _SPEEDS = ("speed", "speed_limit", "leader_speed", "follower_speed")
 
 
 class Problem(NamedTuple):
-    kind: str    # one of KINDS
+    kind: str  # one of KINDS
     reason: str  # for the log
 
 
@@ -73,21 +75,29 @@ def snapshot_problem(snapshot: Any, dt: float, steps: int, last_step: int) -> Pr
     step length, or a vehicle state that ``state_problem`` refuses, is refused.
     """
     count = len(snapshot.vehicles)
-    for name in ("controllable", "commanded_accel", "applied_accel", "controller", "fallback",
-                 "clipped", "shield_active"):
+    for name in (
+        "controllable",
+        "commanded_accel",
+        "applied_accel",
+        "controller",
+        "fallback",
+        "clipped",
+        "shield_active",
+    ):
         if len(getattr(snapshot, name)) != count:
-            return Problem(MALFORMED, f"{len(getattr(snapshot, name))} {name} for {count} "
-                                      "vehicles")
+            return Problem(MALFORMED, f"{len(getattr(snapshot, name))} {name} for {count} vehicles")
     if len(snapshot.collision_colliders) != len(snapshot.collision_victims):
         return Problem(MALFORMED, "collision_colliders and collision_victims differ in length")
-    if not math.isfinite(snapshot.dt) or any(not math.isfinite(a) for a in snapshot.applied_accel
-                                              if not math.isnan(a)):
+    if not math.isfinite(snapshot.dt) or any(
+        not math.isfinite(a) for a in snapshot.applied_accel if not math.isnan(a)
+    ):
         return Problem(NON_FINITE, f"dt = {snapshot.dt} or an infinite applied_accel")
     if abs(snapshot.dt - dt) > 1e-9:
         return Problem(OUT_OF_RANGE, f"dt = {snapshot.dt} s, not {dt} s")
     if not last_step < snapshot.step < steps:
-        return Problem(OUT_OF_RANGE, f"step {snapshot.step} (recorded up to {last_step} of "
-                                     f"{steps})")
+        return Problem(
+            OUT_OF_RANGE, f"step {snapshot.step} (recorded up to {last_step} of {steps})"
+        )
     for state in snapshot.vehicles:
         problem = state_problem(state)
         if problem is not None:
@@ -103,8 +113,9 @@ class DroppedInputs:
     ``since_taken`` is what ``take`` hands on (a controller reports it in its next command).
     """
 
-    def __init__(self, logger: Any, every_s: float = LOG_EVERY_S,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+    def __init__(
+        self, logger: Any, every_s: float = LOG_EVERY_S, clock: Callable[[], float] = time.monotonic
+    ) -> None:
         self.logger, self.every_s, self.clock = logger, every_s, clock
         self.counts = dict.fromkeys(KINDS, 0)
         self.by_topic: dict[tuple[str, str], int] = {}
@@ -124,8 +135,10 @@ class DroppedInputs:
         now = self.clock()
         if now - self._logged_at.get(key, -math.inf) >= self.every_s:
             self._logged_at[key] = now
-            self.logger.warning(f"dropped {self.by_topic[key]} {kind} message(s) on {topic} so "
-                                f"far (last: {reason[:200]})")
+            self.logger.warning(
+                f"dropped {self.by_topic[key]} {kind} message(s) on {topic} so "
+                f"far (last: {reason[:200]})"
+            )
 
     def take(self) -> int:
         """The drops since the last ``take``, and start counting anew."""
@@ -134,7 +147,17 @@ class DroppedInputs:
 
     def describe(self) -> str:
         """``3 malformed (/a 2, /b 1), 1 non_finite (/a 1)``, or ``none``."""
-        return ", ".join(
-            f"{n} {kind} (" + ", ".join(f"{topic} {count}" for (topic, k), count
-                                       in sorted(self.by_topic.items()) if k == kind) + ")"
-            for kind, n in self.counts.items() if n) or "none"
+        return (
+            ", ".join(
+                f"{n} {kind} ("
+                + ", ".join(
+                    f"{topic} {count}"
+                    for (topic, k), count in sorted(self.by_topic.items())
+                    if k == kind
+                )
+                + ")"
+                for kind, n in self.counts.items()
+                if n
+            )
+            or "none"
+        )

@@ -1,12 +1,14 @@
 """The Jazzy ``main()`` shape shared by every node executable."""
+
 from __future__ import annotations
 
+import ctypes
 import faulthandler
 import os
 import re
 import signal
 import sys
-from typing import Callable
+from collections.abc import Callable, Iterable
 
 import rclpy
 import rclpy.parameter
@@ -16,9 +18,12 @@ from rclpy.executors import ExternalShutdownException
 from cf_core.parameters import ParameterError
 
 # How long a node's DDS teardown (destroy_node, shutdown) may take once its work is done.
-# It takes milliseconds; once, after its bridge was SIGKILLed, a controller hung inside
-# rcl_node_fini with the GIL held (CI, stop 22), where no Python code can run again.
-TEARDOWN_LIMIT_S = 15.0
+# It takes milliseconds; it has hung inside rcl_node_fini with the GIL held (CI, stops 22
+# and 30), where no Python code can run again, and a bridge with ~250 endpoints under load
+# took longer than 15 s (docs/PERFORMANCE.md). Past the limit the process ends without it.
+TEARDOWN_LIMIT_S = 5.0
+# after the limit's stack dump, the time its lines get to reach stderr before the exit
+TEARDOWN_EXIT_AFTER_DUMP_S = 0.5
 
 
 # the wait for a controller's parameter service in a swap (bridge, scripts/swap.py): long
@@ -49,10 +54,14 @@ def participant_keeper() -> object:
     left to the process's end (``run_node`` exits without a DDS teardown): peers drop it
     when its lease expires.
     """
-    return rclpy.create_node(f"_cf_participant_keeper_{os.getpid()}", enable_rosout=False,
-                             start_parameter_services=False, parameter_overrides=[
-                                 rclpy.parameter.Parameter("start_type_description_service",
-                                                           value=False)])
+    return rclpy.create_node(
+        f"_cf_participant_keeper_{os.getpid()}",
+        enable_rosout=False,
+        start_parameter_services=False,
+        parameter_overrides=[
+            rclpy.parameter.Parameter("start_type_description_service", value=False)
+        ],
+    )
 
 
 SHM_SEGMENT = re.compile(r"/dev/shm/(fastrtps_[0-9a-f]{16})_el")
@@ -75,19 +84,64 @@ def remove_own_shm_segments() -> int:
         except OSError:
             continue
         match = SHM_SEGMENT.fullmatch(target)
-        if match is None:
-            continue
-        for path in (f"/dev/shm/{match[1]}", target):
-            try:
-                os.unlink(path)
-                removed += 1
-            except FileNotFoundError:
-                pass
+        if match is not None:
+            removed += unlink_files((f"/dev/shm/{match[1]}", target))
     return removed
 
 
-def run_node(make_and_spin: Callable[[], None], name: str, own_signals: bool = False,
-             exit_process: bool = True) -> int:
+def unlink_files(paths: Iterable[str]) -> int:
+    """Unlink each of ``paths`` that still exists; how many were."""
+    removed = 0
+    for path in paths:
+        try:
+            os.unlink(path)
+            removed += 1
+        except FileNotFoundError:
+            pass
+    return removed
+
+
+SHM_PREFIX = "/dev/shm/fastrtps_"
+
+
+def shm_files_in_use() -> set[str]:
+    """The Fast DDS shared-memory files some live process has open or mapped."""
+    used: set[str] = set()
+    for pid in (p for p in os.listdir("/proc") if p.isdigit()):
+        try:
+            for descriptor in os.listdir(f"/proc/{pid}/fd"):
+                target = os.readlink(f"/proc/{pid}/fd/{descriptor}")
+                if target.startswith(SHM_PREFIX):
+                    used.add(target)
+            with open(f"/proc/{pid}/maps") as maps:
+                used.update(line.split()[-1] for line in maps if SHM_PREFIX in line)
+        except OSError:  # the process ended, or is not ours to read
+            continue
+    return used
+
+
+def remove_stale_shm_files() -> int:
+    """Remove the Fast DDS shared-memory files (segments, ports and their lock files) that
+    no live process has open or mapped: what killed processes leave. A new participant
+    that gets such a port can stall in its creation (seen: one controller process of 25
+    never came up, until these were gone). Returns how many files were removed."""
+    import glob
+
+    used = shm_files_in_use()
+
+    def in_use(path: str) -> bool:
+        base = path.removesuffix("_el")  # a file and its lock file go together
+        return base in used or base + "_el" in used
+
+    return unlink_files(path for path in glob.glob(SHM_PREFIX + "*") if not in_use(path))
+
+
+def run_node(
+    make_and_spin: Callable[[], None],
+    name: str,
+    own_signals: bool = False,
+    exit_process: bool = True,
+) -> int:
     """init, run, and always shut down; a configuration error is one line and exit 2.
 
     ``exit_process`` (the executables): end the process with the exit status once the
@@ -106,6 +160,7 @@ def run_node(make_and_spin: Callable[[], None], name: str, own_signals: bool = F
     default_discovery()
     if own_signals:
         from rclpy.signals import SignalHandlerOptions
+
         rclpy.init(args=sys.argv, signal_handler_options=SignalHandlerOptions.NO)
     else:
         rclpy.init(args=sys.argv)
@@ -114,8 +169,10 @@ def run_node(make_and_spin: Callable[[], None], name: str, own_signals: bool = F
     profiler = None
     if profile_dir:
         import cProfile
+
         profiler = cProfile.Profile()
         profiler.enable()
+    code: int | None = None  # None in the finally: an unexpected exception is on its way
     try:
         if own_signals:
             # before the node exists: one that inherited SIGINT as ignored (a background job
@@ -124,26 +181,22 @@ def run_node(make_and_spin: Callable[[], None], name: str, own_signals: bool = F
             interrupt_on_signals()
         make_and_spin()
         code = 0
-    except ParameterError as error:
+    except (ParameterError, ParameterException, NodeFailure) as error:
+        # ParameterException: rclpy's own checks (type, range in the descriptor)
         print(f"{name}: error: {error}", file=sys.stderr)
-        code = 2
-    except ParameterException as error:  # rclpy's own checks: type, range (descriptor)
-        print(f"{name}: error: {error}", file=sys.stderr)
-        code = 2
-    except NodeFailure as error:
-        print(f"{name}: error: {error}", file=sys.stderr)
-        code = 1
+        code = exit_status(error)
     except (KeyboardInterrupt, ExternalShutdownException):
         code = 0
     finally:
-        limit_teardown()
+        limit_teardown(code)
         if keeper is None:
             rclpy.try_shutdown()
-        faulthandler.cancel_dump_traceback_later()
-        if profiler is not None:
+        cancel_teardown_limit()
+        if profiler is not None and profile_dir:
             profiler.disable()
             os.makedirs(profile_dir, exist_ok=True)
             profiler.dump_stats(os.path.join(profile_dir, f"{name}-{os.getpid()}.prof"))
+    assert code is not None  # an unexpected exception would have left by now
     if keeper is not None:
         remove_own_shm_segments()
         sys.stdout.flush()
@@ -152,17 +205,116 @@ def run_node(make_and_spin: Callable[[], None], name: str, own_signals: bool = F
     return code
 
 
+def exit_status(error: BaseException | None) -> int:
+    """The process's exit status for a node whose work ended with ``error`` (None: done).
 
-def limit_teardown() -> None:
+    0 when done or stopped (SIGINT, SIGTERM, an external shutdown), 2 for a configuration
+    error, 1 for anything else: a ``NodeFailure`` or an unexpected exception."""
+    if error is None or isinstance(error, (KeyboardInterrupt, ExternalShutdownException)):
+        return 0
+    if isinstance(error, (ParameterError, ParameterException)):
+        return 2
+    return 1
+
+
+def limit_teardown(status: int | None = None) -> None:
     """From now on the process ends within ``TEARDOWN_LIMIT_S``: call it when a node's work
-    is done, before ``destroy_node``. A teardown that hangs in DDS then prints every
-    thread's stack ("Timeout (0:00:15)!") and exits with code 1, rather than never exiting.
+    is done, before ``destroy_node``. A teardown still running at the limit prints every
+    thread's stack ("Timeout (0:00:05)!") and the process ends half a second later with the
+    work's status (``status``; by default ``exit_status`` of the exception being handled,
+    so call it in the ``finally`` after the work), without finishing the teardown. Its
+    peers then drop its endpoints when its lease expires.
 
-    The limit is faulthandler's watchdog, a C thread: a hang inside rclpy's C++ code holds
-    the GIL, so neither a Python thread nor a signal handler could act on it. Calling it
-    again restarts the limit.
+    Both are native: a hang inside rclpy's C++ code holds the GIL, so no Python thread or
+    signal handler could act on it. The stacks come from faulthandler's watchdog thread, the
+    exit from a POSIX timer that calls ``_exit(status)`` on a thread of its own
+    (``ExitTimer``). Calling it again restarts the limit; ``cancel_teardown_limit`` ends it.
     """
-    faulthandler.dump_traceback_later(TEARDOWN_LIMIT_S, exit=True)
+    if status is None:
+        status = exit_status(sys.exc_info()[1])
+    sys.stdout.flush()  # what the node printed survives an exit that skips Python's
+    sys.stderr.flush()
+    faulthandler.dump_traceback_later(TEARDOWN_LIMIT_S, exit=False)
+    EXIT_TIMER.arm(TEARDOWN_LIMIT_S + TEARDOWN_EXIT_AFTER_DUMP_S, status)
+
+
+def cancel_teardown_limit() -> None:
+    """The teardown is over: neither its stack dump nor its exit will happen."""
+    faulthandler.cancel_dump_traceback_later()
+    EXIT_TIMER.disarm()
+
+
+class _SigEvent(ctypes.Structure):
+    """``struct sigevent`` of Linux (64 bytes) for ``SIGEV_THREAD``: ``function(value)``."""
+
+    _fields_ = [
+        ("value", ctypes.c_void_p),  # union sigval: passed to function as its argument
+        ("signo", ctypes.c_int),
+        ("notify", ctypes.c_int),
+        ("function", ctypes.c_void_p),
+        ("attributes", ctypes.c_void_p),
+        ("padding", ctypes.c_byte * 32),
+    ]
+
+
+class _TimeSpec(ctypes.Structure):
+    _fields_ = [("seconds", ctypes.c_long), ("nanoseconds", ctypes.c_long)]
+
+
+class _ITimerSpec(ctypes.Structure):
+    _fields_ = [("interval", _TimeSpec), ("value", _TimeSpec)]
+
+
+class ExitTimer:
+    """A one-shot POSIX timer whose expiry calls libc ``_exit(status)`` on a new thread.
+
+    No Python runs when it fires, so it ends a process whose main thread holds the GIL
+    forever. Created on first use; where the platform has no ``timer_create`` it does
+    nothing and faulthandler's stack dump is all a hang gets."""
+
+    SIGEV_THREAD = 2
+    CLOCK_MONOTONIC = 1
+
+    def __init__(self) -> None:
+        self._libc: ctypes.CDLL | None = None
+        self._timer = ctypes.c_void_p()
+        self._status: int | None = None
+
+    def _create(self, status: int) -> bool:
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            exit_now = ctypes.cast(libc._exit, ctypes.c_void_p).value
+            event = _SigEvent(value=status, notify=self.SIGEV_THREAD, function=exit_now)
+            if libc.timer_create(
+                self.CLOCK_MONOTONIC, ctypes.byref(event), ctypes.byref(self._timer)
+            ):
+                return False
+        except (OSError, AttributeError):
+            return False
+        self._libc, self._status = libc, status
+        return True
+
+    def arm(self, after_s: float, status: int) -> None:
+        """``_exit(status)`` in ``after_s`` seconds, unless disarmed or armed again first."""
+        if self._libc is not None and self._status != status:
+            self._libc.timer_delete(self._timer)  # the status is fixed when the timer is made
+            self._libc = None
+        if self._libc is None and not self._create(status):
+            return
+        whole = int(after_s)
+        self._set(whole, int((after_s - whole) * 1e9))
+
+    def disarm(self) -> None:
+        if self._libc is not None:
+            self._set(0, 0)
+
+    def _set(self, seconds: int, nanoseconds: int) -> None:
+        assert self._libc is not None
+        spec = _ITimerSpec(value=_TimeSpec(seconds, nanoseconds))
+        self._libc.timer_settime(self._timer, 0, ctypes.byref(spec), None)
+
+
+EXIT_TIMER = ExitTimer()
 
 
 def interrupt_on_signals() -> None:
@@ -207,13 +359,15 @@ def spin_events(*nodes, until: Callable[[], bool] | None = None) -> None:
     The EventsExecutor dispatches callbacks from C++ at a fraction of the
     SingleThreadedExecutor's per-message cost (which rebuilds its wait set in Python on
     every wake-up, so its cost grows with the number of nodes and entities: a container of
-    100 controllers spent ~4 ms per message there). Its ``spin()`` never returns to Python, so signals would not be
-    handled; short ``spin_once`` calls do return. Use with ``run_node(own_signals=True)``:
+    100 controllers spent ~4 ms per message there). Its ``spin()`` never returns to Python,
+    so signals would not be handled; short ``spin_once`` calls do return. Use with
+    ``run_node(own_signals=True)``:
     SIGINT and SIGTERM end the spin between callbacks (``stop_on_signals``).
     With ``until``, spinning ends when it returns True (asked between callbacks) and the
     caller handles signals itself: the recorder also stops when its episode is written.
     """
     from rclpy.experimental import EventsExecutor
+
     if until is None:
         until = stop_on_signals()
     context = nodes[0].context

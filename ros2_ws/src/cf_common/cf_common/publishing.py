@@ -5,6 +5,7 @@ subscriber of the topic dies uncleanly, e.g. a recorder killed with SIGKILL
 (ros2/rmw_fastrtps#313). A node of the graph must not crash because another one died:
 the publish is retried a few times, then dropped with a throttled warning.
 """
+
 from __future__ import annotations
 
 import time
@@ -28,9 +29,11 @@ def publish(publisher: Any, message: Any, logger: Any) -> bool:
             return True
         except RCLError as error:
             if attempt == RETRIES:
-                logger.warning(f"could not publish on {publisher.topic_name} "
-                               f"({str(error).splitlines()[0]}); message dropped",
-                               throttle_duration_sec=5.0)
+                logger.warning(
+                    f"could not publish on {publisher.topic_name} "
+                    f"({str(error).splitlines()[0]}); message dropped",
+                    throttle_duration_sec=5.0,
+                )
                 return False
             time.sleep(RETRY_PAUSE_S)
     return False
@@ -46,6 +49,7 @@ def wait_until_acknowledged(publishers: list[Any], timeout_s: float) -> list[str
     finished and exited before the resends).
     """
     from rclpy.duration import Duration
+
     deadline = time.monotonic() + timeout_s
     late = []
     for publisher in publishers:

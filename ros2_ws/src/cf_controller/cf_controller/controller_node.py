@@ -26,38 +26,59 @@ step's command says so (``model_failed``, accel NaN), SUMO's model drives the ve
 step (a fallback step), an error naming the vehicle and the model is logged (at most every
 5 s), and the node answers the next state as usual.
 """
+
 from __future__ import annotations
 
 import math
 import sys
 import time
 from dataclasses import replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import UInt64
 
-from cf_common.cdr import (Command, DecodeError, decode_uint64, decode_vehicle_state,
-                           encode_command, episode_of, time_parts)
+from cf_common.cdr import (
+    Command,
+    DecodeError,
+    decode_uint64,
+    decode_vehicle_state,
+    encode_command,
+    episode_of,
+    time_parts,
+)
 from cf_common.input_checks import LOG_EVERY_S, MALFORMED, NON_FINITE, DroppedInputs, state_problem
 from cf_common.parameters import declare_from_specs, declare_plain
 from cf_common.process import limit_teardown, run_node, spin_events, stop_on_signals
 from cf_common.publishing import publish
-from cf_common.qos import (CONTROL_QOS, CONTROL_WRITE_QOS, DEPARTURE_READ_QOS,
-                           EPISODE_END_QOS, EPISODE_END_TOPIC, command_topic, departure_topic,
-                           state_topic)
-from cf_msgs.msg import AccelCommand
-from cf_msgs.msg import VehicleState as VehicleStateMsg
+from cf_common.qos import (
+    CONTROL_QOS,
+    CONTROL_WRITE_QOS,
+    DEPARTURE_READ_QOS,
+    EPISODE_END_QOS,
+    EPISODE_END_TOPIC,
+    command_topic,
+    departure_topic,
+    in_namespace,
+    state_topic,
+)
+from cf_controller.group import GroupCollection, Readiness
+from cf_core.control_settings import ControlSettings
+from cf_core.parameters import ParameterError, from_values
+from cf_core.vehicle_state import VehicleState
+from cf_msgs.msg import AccelCommand, VehicleState as VehicleStateMsg
 from policies.models.rl import group_members
 from policies.observation import Observation
 from policies.registry import MODELS, Controller, make_controller
 from policies.safety import shield, shield_parameters
-from cf_core.control_settings import ControlSettings
-from cf_core.parameters import ParameterError, from_values
-from cf_core.vehicle_state import VehicleState
+
+if TYPE_CHECKING:
+    from rclpy.publisher import Publisher
+    from rclpy.timer import Timer
 
 # First command: wait up to this long for our publisher to match the bridge's command
 # subscription (the wait ends as soon as it does). The bridge starts once *its* side has
@@ -66,55 +87,88 @@ from cf_core.vehicle_state import VehicleState
 # back). It waits the whole time only for states from a source that takes no commands.
 MATCH_WAIT_S = 30.0
 STEADY_CLOCK = Clock(clock_type=ClockType.STEADY_TIME)
+ATTACH_BACKSTOP_S = 0.5  # the attach check's period when no matched event came
 
 
 class ControllerNode(Node):
     """One vehicle's controller."""
 
-    def __init__(self, node_name: str = "controller", vehicle_id: str | None = None,
-                 **kwargs: Any) -> None:
+    def __init__(
+        self, node_name: str = "controller", vehicle_id: str | None = None, **kwargs: Any
+    ) -> None:
         overrides = kwargs.pop("parameter_overrides", [])
         if vehicle_id is not None:
             overrides = [*overrides, Parameter("vehicle_id", value=vehicle_id)]
         super().__init__(node_name, parameter_overrides=overrides, **kwargs)
-        self.vehicle_id = declare_plain(self, "vehicle_id", "", "SUMO id of the vehicle this "
-                                        "node drives", read_only=True)
+        self.namespace = self.get_namespace()  # a run's --namespace: its topics under it
+        self.episode_end_topic = in_namespace(EPISODE_END_TOPIC, self.namespace)
+        self.vehicle_id = declare_plain(
+            self, "vehicle_id", "", "SUMO id of the vehicle this node drives", read_only=True
+        )
         if not self.vehicle_id:
             raise ParameterError("parameter 'vehicle_id' must be set (e.g. -p vehicle_id:=av_0)")
-        self.dt = declare_plain(self, "dt", 0.1, "simulation step length (s)", read_only=True,
-                                minimum=0.01, maximum=1.0)
+        self.dt = declare_plain(
+            self, "dt", 0.1, "simulation step length (s)", read_only=True, minimum=0.01, maximum=1.0
+        )
         # the run's control settings: target headway and shield (safety_shield writable)
         self.control = from_values(ControlSettings, declare_from_specs(self, ControlSettings))
         self.target_headway = self.control.target_headway
-        self.num_controlled = declare_plain(self, "num_controlled", 5, "controllable vehicles "
-                                            "of the scenario (groups of centralized policies)",
-                                            read_only=True, minimum=1, maximum=100000)
+        self.num_controlled = declare_plain(
+            self,
+            "num_controlled",
+            5,
+            "controllable vehicles of the scenario (groups of centralized policies)",
+            read_only=True,
+            minimum=1,
+            maximum=100000,
+        )
         self.member_timeout_s = declare_plain(
-            self, "member_timeout_s", 1.0, "centralized models: wall-clock wait for a group "
+            self,
+            "member_timeout_s",
+            1.0,
+            "centralized models: wall-clock wait for a group "
             "member that neither sent its state nor was announced departed (s)",
-            minimum=0.01, maximum=600.0)
-        self.accel_min = declare_plain(self, "accel_min", -3.0, "actuator braking limit the "
-                                       "bridge clips to (m/s^2)", read_only=True,
-                                       minimum=-20.0, maximum=0.0)
+            minimum=0.01,
+            maximum=600.0,
+        )
+        self.accel_min = declare_plain(
+            self,
+            "accel_min",
+            -3.0,
+            "actuator braking limit the bridge clips to (m/s^2)",
+            read_only=True,
+            minimum=-20.0,
+            maximum=0.0,
+        )
         self.shield = shield_parameters(self.control, self.accel_min)
         self.episode_id = declare_plain(
-            self, "episode_id", 0, "answer only states of this episode (0: of any episode, "
-            "echoing theirs)", read_only=True, minimum=0, maximum=2 ** 63 - 1)
+            self,
+            "episode_id",
+            0,
+            "answer only states of this episode (0: of any episode, echoing theirs)",
+            read_only=True,
+            minimum=0,
+            maximum=2**63 - 1,
+        )
         self.foreign_states = 0
         self.dropped = DroppedInputs(self.get_logger())
         self.model_errors = 0
         self._model_error_logged_at = -math.inf
         self._episode = self.episode_id  # the episode of the states being answered
         self.stay_after_episode = declare_plain(
-            self, "stay_after_episode", False, "keep running once the bridge has ended the "
-            "episode (for the next one); default: end with it, exit status 0", read_only=True)
+            self,
+            "stay_after_episode",
+            False,
+            "keep running once the bridge has ended the "
+            "episode (for the next one); default: end with it, exit status 0",
+            read_only=True,
+        )
         self.episode_over = False  # the bridge ended the episode this node drove in
         if not self.stay_after_episode:
             self._end_subscription = self.create_subscription(
-                UInt64, EPISODE_END_TOPIC, self._on_episode_end_data, EPISODE_END_QOS,
-                raw=True)
-        model = declare_plain(self, "model", "idm", "car-following model: "
-                              + ", ".join(MODELS))
+                UInt64, self.episode_end_topic, self._on_episode_end_data, EPISODE_END_QOS, raw=True
+            )
+        model = declare_plain(self, "model", "idm", "car-following model: " + ", ".join(MODELS))
         for name, spec in MODELS.items():
             if spec.parameters is not None:
                 defaults = {"time_headway": self.target_headway}
@@ -122,22 +176,31 @@ class ControllerNode(Node):
         self.controller: Controller = self._build(model, {})
         self.add_on_set_parameters_callback(self._validate)
         self.add_post_set_parameters_callback(self._apply)
-        self.publisher = None  # created once every state we need is matched: _attach
+        self.publisher: Publisher | None = None  # made once our states are matched: _attach
         self.subscription = self.create_subscription(  # raw: decoded by cf_common.cdr
-            VehicleStateMsg, state_topic(self.vehicle_id),
-            lambda data: self._on_state_data(data, self.vehicle_id, self._on_state), CONTROL_QOS,
-            raw=True)
+            VehicleStateMsg,
+            state_topic(self.vehicle_id, self.namespace),
+            # raw=True: rclpy passes the serialized bytes, which its types do not say
+            lambda data: self._on_state_data(data, self.vehicle_id, self._on_state),  # type: ignore[arg-type]
+            CONTROL_QOS,
+            raw=True,
+            event_callbacks=self._on_matched_events(),
+        )
         self._matched = False
         self._group_subscriptions: dict[str, Any] = {}
-        self._group_states: dict[int, dict[str, VehicleState]] = {}
-        self._answered_step = -1
-        self._absent: set[str] = set()   # members given up on after member_timeout_s
-        self._departed: dict[str, int] = {}  # member -> first step it is out of the network
+        self._collection = GroupCollection(self.vehicle_id)  # cf_controller.group
         self._departure_subscriptions: dict[str, Any] = {}
-        self._member_timer = None
+        self._member_timer: Timer | None = None
         self._update_group()
-        self._attach_timer = self.create_timer(0.02, self._attach, clock=STEADY_CLOCK)
+        # a state publisher's match calls _attach at once (event_callbacks); the timer is
+        # the backstop, slow: 200 waiting controllers polling every 20 ms took a third of
+        # a core each (docs/PERFORMANCE.md, scaling)
+        self._attach_timer = self.create_timer(ATTACH_BACKSTOP_S, self._attach, clock=STEADY_CLOCK)
         self.get_logger().info(f"driving {self.vehicle_id} with {self.controller.name}")
+
+    def _on_matched_events(self) -> SubscriptionEventCallbacks:
+        """A state subscription's matched event: try to attach (no polling needed)."""
+        return SubscriptionEventCallbacks(matched=lambda status: self._attach())
 
     def _attach(self) -> None:
         """Offer commands (create the command publisher) once every state topic this
@@ -148,17 +211,24 @@ class ControllerNode(Node):
         stepping: a centralized controller that announced itself before its group members'
         states reached it would miss their first step.
         """
-        subscriptions = [self.subscription, *(s for v, s in self._group_subscriptions.items()
-                                              if v not in self._departed)]
-        if all(s.get_publisher_count() > 0 for s in subscriptions):
+        subscriptions = [
+            self.subscription,
+            *(
+                s
+                for v, s in self._group_subscriptions.items()
+                if v not in self._collection.departed
+            ),
+        ]
+        if self.publisher is None and all(s.get_publisher_count() > 0 for s in subscriptions):
             self._offer_commands()
 
     def _offer_commands(self) -> None:
         """Create the command publisher (once); the attach timer has done its job."""
         self._attach_timer.cancel()
         if self.publisher is None:
-            self.publisher = self.create_publisher(AccelCommand, command_topic(self.vehicle_id),
-                                                   CONTROL_WRITE_QOS)
+            self.publisher = self.create_publisher(
+                AccelCommand, command_topic(self.vehicle_id, self.namespace), CONTROL_WRITE_QOS
+            )
 
     # ------------------------------------------------------------- parameters
     def _model_values(self, model: str, changes: dict[str, Any]) -> dict[str, Any]:
@@ -169,17 +239,18 @@ class ControllerNode(Node):
         values = {}
         for full, parameter in self._parameters.items():
             if full.startswith(prefix):
-                values[full[len(prefix):]] = parameter.value
+                values[full[len(prefix) :]] = parameter.value
         for full, value in changes.items():
             if full.startswith(prefix):
-                values[full[len(prefix):]] = value
+                values[full[len(prefix) :]] = value
         return values
 
     def _build(self, model: str, changes: dict[str, Any]) -> Controller:
         if model not in MODELS:
             make_controller(model)  # raises the one-line "unknown model" error
-        return make_controller(model, self._model_values(model, changes),
-                               target_headway=self.target_headway)
+        return make_controller(
+            model, self._model_values(model, changes), target_headway=self.target_headway
+        )
 
     def _validate(self, parameters: list[Parameter]) -> SetParametersResult:
         changes = {p.name: p.value for p in parameters}
@@ -195,8 +266,9 @@ class ControllerNode(Node):
         return SetParametersResult(successful=True)
 
     def _apply(self, parameters: list[Parameter]) -> None:
-        self.control = replace(self.control,
-                               safety_shield=self.get_parameter("safety_shield").value)
+        self.control = replace(
+            self.control, safety_shield=self.get_parameter("safety_shield").value
+        )
         self.member_timeout_s = self.get_parameter("member_timeout_s").value
         self.controller = self._build(self.get_parameter("model").value, {})
         self._update_group()
@@ -206,8 +278,7 @@ class ControllerNode(Node):
         """The vehicles whose joint observation a centralized policy needs (ours included)."""
         if not self.controller.joint:
             return [self.vehicle_id]
-        return group_members(self.vehicle_id, self.controller.policy.agents,
-                             self.num_controlled)
+        return group_members(self.vehicle_id, self.controller.policy.agents, self.num_controlled)
 
     def _update_group(self) -> None:
         wanted = set(self.group()) - {self.vehicle_id}
@@ -217,14 +288,22 @@ class ControllerNode(Node):
                 self.destroy_subscription(self._departure_subscriptions.pop(vehicle_id))
         for vehicle_id in wanted - set(self._group_subscriptions):
             self._group_subscriptions[vehicle_id] = self.create_subscription(
-                VehicleStateMsg, state_topic(vehicle_id),
-                lambda data, v=vehicle_id: self._on_state_data(data, v, self._collect),
-                CONTROL_QOS, raw=True)
+                VehicleStateMsg,
+                state_topic(vehicle_id, self.namespace),
+                # mypy cannot type a lambda whose default binds the vehicle
+                lambda data, v=vehicle_id: self._on_state_data(data, v, self._collect),  # type: ignore[misc]
+                CONTROL_QOS,
+                raw=True,
+                event_callbacks=self._on_matched_events(),
+            )
             self._departure_subscriptions[vehicle_id] = self.create_subscription(
-                UInt64, departure_topic(vehicle_id),
-                lambda data, v=vehicle_id: self._on_departure_data(v, data),
-                DEPARTURE_READ_QOS, raw=True)
-        self._group_states.clear()
+                UInt64,
+                departure_topic(vehicle_id, self.namespace),
+                lambda data, v=vehicle_id: self._on_departure_data(v, data),  # type: ignore[misc]
+                DEPARTURE_READ_QOS,
+                raw=True,
+            )
+        self._collection.clear()
 
     # ----------------------------------------------------------------- control
     def _on_state_data(self, data: bytes, vehicle_id: str, handle) -> None:
@@ -233,18 +312,20 @@ class ControllerNode(Node):
         try:
             state = decode_vehicle_state(data)
         except DecodeError as error:
-            self.dropped.drop(state_topic(vehicle_id), MALFORMED, str(error))
+            self.dropped.drop(state_topic(vehicle_id, self.namespace), MALFORMED, str(error))
             return
         episode = episode_of(data)
         if self.episode_id and episode != self.episode_id:
             self.foreign_states += 1
             self.get_logger().warning(
                 f"ignored {self.foreign_states} state(s) of another episode ({episode}, not "
-                f"{self.episode_id})", throttle_duration_sec=5.0)
+                f"{self.episode_id})",
+                throttle_duration_sec=5.0,
+            )
             return
         problem = state_problem(state, vehicle_id)
         if problem is not None:
-            self.dropped.drop(state_topic(vehicle_id), problem.kind, problem.reason)
+            self.dropped.drop(state_topic(vehicle_id, self.namespace), problem.kind, problem.reason)
             return
         self._episode = episode
         handle(state)
@@ -253,7 +334,7 @@ class ControllerNode(Node):
         try:
             step = decode_uint64(data)
         except DecodeError as error:
-            self.dropped.drop(departure_topic(vehicle_id), MALFORMED, str(error))
+            self.dropped.drop(departure_topic(vehicle_id, self.namespace), MALFORMED, str(error))
             return
         self._on_departed(vehicle_id, step)
 
@@ -264,7 +345,7 @@ class ControllerNode(Node):
         try:
             episode = decode_uint64(data)
         except DecodeError as error:
-            self.dropped.drop(EPISODE_END_TOPIC, MALFORMED, str(error))
+            self.dropped.drop(self.episode_end_topic, MALFORMED, str(error))
             return
         if episode == self._episode:
             self.episode_over = True
@@ -273,9 +354,11 @@ class ControllerNode(Node):
     def report_dropped(self) -> None:
         """At exit: what this node dropped and how often its model failed, if anything."""
         if self.dropped.total or self.model_errors:
-            self.get_logger().warning(f"{self.vehicle_id}: dropped inputs: "
-                                      f"{self.dropped.describe()}; model errors: "
-                                      f"{self.model_errors}")
+            self.get_logger().warning(
+                f"{self.vehicle_id}: dropped inputs: "
+                f"{self.dropped.describe()}; model errors: "
+                f"{self.model_errors}"
+            )
 
     def _model_failed(self, step: int, name: str, reason: str) -> None:
         """Count and report a model failure (an error at most every LOG_EVERY_S)."""
@@ -286,7 +369,8 @@ class ControllerNode(Node):
             self.get_logger().error(
                 f"{self.vehicle_id}: model {name} failed at step {step} ({reason[:200]}); "
                 f"SUMO's model drives the vehicle this step ({self.model_errors} failed "
-                "step(s) so far)")
+                "step(s) so far)"
+            )
 
     def _run_model(self, step: int, name: str, compute) -> float | None:
         """``compute()``'s acceleration, or None (counted, logged) if the model raised or
@@ -316,83 +400,90 @@ class ControllerNode(Node):
 
     def _collect(self, state: VehicleState) -> None:
         """Gather the group's states of one step; answer when all are there."""
-        step = state.step
-        if step <= self._answered_step or not self.controller.joint:
-            return
-        self._group_states.setdefault(step, {})[state.vehicle_id] = state
-        self._absent.discard(state.vehicle_id)
-        self._try_answer(step)
+        if self.controller.joint and self._collection.add(state):
+            self._try_answer(state.step)
 
     def _on_departed(self, vehicle_id: str, step: int) -> None:
         """The bridge says ``vehicle_id`` is out of the network from ``step`` on."""
-        self._departed[vehicle_id] = step
-        for pending in sorted(s for s in self._group_states if s > self._answered_step):
+        for pending in self._collection.depart(vehicle_id, step):
             self._try_answer(pending)
 
-    def _gone(self, vehicle_id: str, step: int) -> bool:
-        departed = self._departed.get(vehicle_id)
-        return (departed is not None and departed <= step) or vehicle_id in self._absent
-
     def _try_answer(self, step: int) -> None:
-        """Answer ``step`` if our state and every member still in the network are there."""
-        states = self._group_states.get(step)
-        if step <= self._answered_step or states is None or self.vehicle_id not in states:
-            return
-        own = states[self.vehicle_id]
-        if all(v in states or self._gone(v, step) for v in self.group()):
-            self._answer_group(step, own)
-        elif self._member_timer is None:
-            self._member_timer = self.create_timer(  # a wall-clock wait: sim time stands still
-                self.member_timeout_s, lambda: self._give_up_waiting(step, own),
-                clock=STEADY_CLOCK)
+        """Answer ``step`` if our state and every member still in the network are there,
+        else wait for them (a wall-clock wait: sim time stands still)."""
+        readiness = self._collection.readiness(step, self.group())
+        if readiness is Readiness.ANSWER:
+            self._answer_group(step)
+        elif readiness is Readiness.WAIT and self._member_timer is None:
+            self._member_timer = self.create_timer(
+                self.member_timeout_s, lambda: self._give_up_waiting(step), clock=STEADY_CLOCK
+            )
 
-    def _give_up_waiting(self, step: int, own: VehicleState) -> None:
+    def _give_up_waiting(self, step: int) -> None:
         """Last resort: members neither heard of nor announced departed are left out."""
         self._cancel_member_timer()
-        if step <= self._answered_step or step not in self._group_states:
+        missing = self._collection.give_up(step, self.group())
+        if missing is None:
             return
-        states = self._group_states[step]
-        missing = [v for v in self.group() if v not in states and not self._gone(v, step)]
         self.get_logger().warning(
             f"step {step}: no state from {', '.join(missing)} within {self.member_timeout_s} s "
-            "and no departure notice; answering without them", throttle_duration_sec=5.0)
-        self._absent.update(missing)
-        self._answer_group(step, own)
+            "and no departure notice; answering without them",
+            throttle_duration_sec=5.0,
+        )
+        self._answer_group(step)
 
     def _cancel_member_timer(self) -> None:
         if self._member_timer is not None:
             self.destroy_timer(self._member_timer)
             self._member_timer = None
 
-    def _answer_group(self, step: int, own: VehicleState) -> None:
+    def _answer_group(self, step: int) -> None:
         self._cancel_member_timer()
-        states = self._group_states[step]
-        for old in [s for s in self._group_states if s <= step]:
-            del self._group_states[old]
+        states = self._collection.take(step)
+        own = states[self.vehicle_id]
         controller, group = self.controller, self.group()
-        accel = self._run_model(step, controller.name, lambda: controller.command_group(
-            group, states, self.dt)[self.vehicle_id])
-        self._answered_step = step
+        accel = self._run_model(
+            step,
+            controller.name,
+            lambda: controller.command_group(group, states, self.dt)[self.vehicle_id],
+        )
         obs = Observation.from_state(own, self.dt)
         self._publish(own, accel, controller.name, obs)
 
-    def _publish(self, state: VehicleState, accel: float | None, name: str,
-                 obs: Observation | None = None) -> None:
+    def _publish(
+        self, state: VehicleState, accel: float | None, name: str, obs: Observation | None = None
+    ) -> None:
         """Send the command answering ``state``; ``accel`` None: the model failed."""
         active, failed = False, accel is None
         accel = math.nan if accel is None else accel
         if self.control.safety_shield and obs is not None and math.isfinite(accel):
             accel, active = shield(obs, accel, self.shield)
         self._offer_commands()  # a no-op unless a state came before the timer saw it matched
+        assert self.publisher is not None  # _offer_commands made it
         if not self._matched:
             deadline = time.monotonic() + MATCH_WAIT_S
             while self.publisher.get_subscription_count() == 0 and time.monotonic() < deadline:
                 time.sleep(0.005)
             self._matched = True
         sec, nanosec = time_parts(state.time_s)  # the state's stamp and step, echoed
-        publish(self.publisher, encode_command(Command(
-            sec, nanosec, state.step, self._episode, self.vehicle_id, float(accel), name,
-            active, failed, self.dropped.take())), self.get_logger())
+        publish(
+            self.publisher,
+            encode_command(
+                Command(
+                    sec,
+                    nanosec,
+                    state.step,
+                    self._episode,
+                    self.vehicle_id,
+                    float(accel),
+                    name,
+                    active,
+                    failed,
+                    self.dropped.take(),
+                )
+            ),
+            self.get_logger(),
+        )
 
 
 def main() -> int:
@@ -405,6 +496,7 @@ def main() -> int:
             limit_teardown()
             node.report_dropped()
             node.destroy_node()
+
     return run_node(spin, "controller_node", own_signals=True)
 
 

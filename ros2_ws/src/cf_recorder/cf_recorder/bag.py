@@ -1,9 +1,14 @@
 """A rosbag2 bag with MCAP storage written from serialized (CDR) messages, via rosbags."""
+
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from rosbags.rosbag2 import StoragePlugin, Writer
+
+if TYPE_CHECKING:
+    from rosbags.interfaces import Connection
 
 from cf_harness.reporting.bags import typestore_with_cf_msgs
 
@@ -18,12 +23,13 @@ class BagWriter:
         self.typestore = typestore_with_cf_msgs()
         self.writer = Writer(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
         self.writer.open()
-        self.connections: dict[str, object] = {}
+        self.connections: dict[str, Connection] = {}
         self.closed = False
 
     def add_topic(self, topic: str, msgtype: str) -> None:
-        self.connections[topic] = self.writer.add_connection(topic, msgtype,
-                                                             typestore=self.typestore)
+        self.connections[topic] = self.writer.add_connection(
+            topic, msgtype, typestore=self.typestore
+        )
 
     def write(self, topic: str, timestamp_ns: int, data: bytes) -> None:
         if not self.closed:

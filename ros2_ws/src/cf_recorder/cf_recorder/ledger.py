@@ -9,6 +9,7 @@ next heartbeat). The recorder closes its bag only once nothing is owed, or after
 longest wait. Per vehicle and kind only two small sets are kept: steps bagged before their
 snapshot came, and snapshot steps whose message has not been bagged yet.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -19,7 +20,7 @@ class Owed:
     """One kind of message of one vehicle: which steps the bag owes, which came early."""
 
     missing: set[int] = field(default_factory=set)  # a snapshot says sent, not bagged yet
-    ahead: set[int] = field(default_factory=set)    # bagged, its snapshot not seen yet
+    ahead: set[int] = field(default_factory=set)  # bagged, its snapshot not seen yet
 
     def sent(self, step: int) -> None:
         if step in self.ahead:
@@ -39,22 +40,31 @@ class BagLedger:
     """States and commands owed to the bag, per vehicle of ``vehicle_ids``."""
 
     vehicle_ids: tuple[str, ...]
+    marker_period_steps: int = 0  # the bridge's markers every this many steps (0: none)
     states: dict[str, Owed] = field(init=False)
     commands: dict[str, Owed] = field(init=False)
+    markers: Owed = field(init=False)  # the vehicle markers of the published steps
 
     def __post_init__(self) -> None:
         self.states = {v: Owed() for v in self.vehicle_ids}
         self.commands = {v: Owed() for v in self.vehicle_ids}
+        self.markers = Owed()
 
     def snapshot(self, step: int, vehicles: dict[str, bool]) -> None:
         """Step ``step``'s snapshot: each vehicle in the network, whether it fell back."""
+        if self.marker_period_steps and step % self.marker_period_steps == 0:
+            self.markers.sent(step)
         for vehicle_id, fallback in vehicles.items():
             if vehicle_id in self.states:
                 self.states[vehicle_id].sent(step)
                 if not fallback:
                     self.commands[vehicle_id].sent(step)
 
-    def owed(self) -> tuple[int, int]:
-        """(states, commands) the snapshots say were sent and the bag does not hold yet."""
-        return (sum(len(o.missing) for o in self.states.values()),
-                sum(len(o.missing) for o in self.commands.values()))
+    def owed(self) -> tuple[int, int, int]:
+        """(states, commands, marker arrays) the snapshots say were sent and the bag does not
+        hold yet."""
+        return (
+            sum(len(o.missing) for o in self.states.values()),
+            sum(len(o.missing) for o in self.commands.values()),
+            len(self.markers.missing),
+        )

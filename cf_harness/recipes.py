@@ -1,0 +1,130 @@
+"""The protocol's training recipes: one set of ``scripts/train.py`` options per recipe.
+
+Every run of a recipe trains with the same options (``scripts/train_protocol.py``), and
+every choice made for a recipe on the validation set (checkpoint selection, the tuned
+classical baselines of ``scripts/tune.py``) reads the recipe's validation set, reward and
+selection rule from the same options (``cf_harness.training.cli.recipe_config``).
+"""
+
+from __future__ import annotations
+
+from policies.inference.observation_vector import BILATERAL
+from policies.learning.agents import AgentKind
+
+PAPER_RECIPE = "paper"
+LEARNABLE_RECIPE = "learnable"
+DROPOUT_RECIPE = "dropout"
+
+# the paper's recipe, the shipped seed checkpoints': TD3 from scratch on the paper's
+# reward, eq. 16/17 with unit weights, CAPS smoothness terms on the actor, selection on the
+# validation set against idm; the budget is EPISODES x 3600 environment steps
+PAPER = (
+    "--protocol",
+    "--algo",
+    "td3",
+    "--episodes",
+    "75",
+    "--steps",
+    "3600",
+    "--train-every",
+    "4",
+    "--eval-every",
+    "10",
+    "--temporal-smoothness",
+    "1",
+    "--spatial-smoothness",
+    "0.5",
+    "--platoon-share",
+    "0.3",
+    "--free-road-gain",
+    "0.8",
+    "--select-safer-than",
+    "idm",
+    "--quiet",
+)
+# the task made learnable (docs/reference/learning.md, "The learnable task"): neighbour
+# flags, per-vehicle termination, a one-sided follower term and a front term with a tail,
+# smoothness weights against a unit-scale Q, TD3 target noise for the +-1 m/s^2 the
+# policies use, the paper's 432k updates (one per environment step), a larger validation
+# set and the absolute selection rule. Its seed checkpoints go to
+# policies/checkpoints/seeds/learnable/ (evaluate.py --recipe learnable), never over the
+# paper recipe's.
+LEARNABLE = (
+    "--protocol",
+    "--algo",
+    "td3",
+    "--episodes",
+    "120",
+    "--steps",
+    "3600",
+    "--train-every",
+    "1",
+    "--eval-every",
+    "10",
+    "--temporal-smoothness",
+    "0.02",
+    "--spatial-smoothness",
+    "0.01",
+    "--normalise-q",
+    "--target-noise",
+    "0.1",
+    "--target-noise-clip",
+    "0.25",
+    "--platoon-share",
+    "0.3",
+    "--free-road-gain",
+    "0.8",
+    "--neighbour-flags",
+    "--follower-reward",
+    "one_sided",
+    "--front-reward",
+    "tail",
+    "--validation-road",
+    "4",
+    "--validation-platoons",
+    "4",
+    "--selection-rule",
+    "sane",
+    "--select-safer-than",
+    "idm",
+    "--quiet",
+)
+# the learnable recipe with follower dropout (docs/reference/learning.md): a decentralized
+# bilateral agent's vehicles each miss their follower in 30 % of the training episodes, so
+# the policy learns to drive without one; every other agent's run is the learnable one
+RECIPES = {PAPER_RECIPE: PAPER, LEARNABLE_RECIPE: LEARNABLE, DROPOUT_RECIPE: LEARNABLE}
+# options of a recipe that only a decentralized agent takes
+DECENTRALIZED_ONLY = {
+    LEARNABLE_RECIPE: ("--per-vehicle-termination",),
+    DROPOUT_RECIPE: ("--per-vehicle-termination",),
+}
+# options of a recipe that only a decentralized agent with a follower in view takes
+BILATERAL_ONLY = {DROPOUT_RECIPE: ("--follower-dropout", "0.3")}
+# the recipe whose validation-set choices (the tuned classical baselines) another one reads:
+# they share validation set, reward and selection rule, and differ in training only
+VALIDATION_RECIPE = {DROPOUT_RECIPE: LEARNABLE_RECIPE}
+
+
+def recipe_options(recipe: str, agent: AgentKind) -> tuple[str, ...]:
+    """The train.py options of ``recipe`` for ``agent``."""
+    if recipe not in RECIPES:
+        raise ValueError(f"unknown recipe '{recipe}' (known: {', '.join(sorted(RECIPES))})")
+    if agent.centralized:
+        return RECIPES[recipe]
+    options = RECIPES[recipe] + DECENTRALIZED_ONLY.get(recipe, ())
+    if agent.observation == BILATERAL:
+        options += BILATERAL_ONLY.get(recipe, ())
+    return options
+
+
+def run_recipe(recipe: str, agent: AgentKind) -> str:
+    """The recipe whose runs of ``agent`` are ``recipe``'s: the first recipe with the very
+    same options for it (``cfm_dlrl`` under ``dropout`` is the ``learnable`` run), so one
+    run is never trained, stored or labelled twice."""
+    options = recipe_options(recipe, agent)
+    return next(name for name in RECIPES if recipe_options(name, agent) == options)
+
+
+def validation_recipe(recipe: str) -> str:
+    """The recipe whose tuned classical baselines ``recipe``'s tables compare against."""
+    return VALIDATION_RECIPE.get(recipe, recipe)

@@ -1,0 +1,181 @@
+"""Statistics over training seeds that hold: interquartile means with stratified bootstrap
+confidence intervals, and the probability of improvement (rliable; Agarwal et al. 2021).
+
+A suite's result for one row is a score matrix per figure: one row per training seed (a
+classical model is one "run"), one column per task, a task being one test case and test
+seed. The interquartile mean (IQM) pools the matrix; its 95 % interval comes from the
+stratified bootstrap over runs within each task. ``P(A < B)``, the probability of
+improvement, is the chance that a run of A has a lower (better) figure than a run of B on
+the same task, averaged over tasks (ties count half); its interval is bootstrapped the same
+way. Every figure here is lower-is-better; the headway error is |mean headway - target|.
+A classical model is one deterministic run per test seed, so its interval has no width:
+the bootstrap resamples runs (training seeds), not tasks.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from policies.figures import LOWER, figure as registered_figure
+
+REPS = 2000  # bootstrap replications (interval ends move by ~1e-3 at 2000)
+CONFIDENCE = 0.95
+BOOTSTRAP_SEED = 0  # the intervals are reproducible
+
+
+def headway_error(summary: Mapping, target: float) -> float | None:
+    headway = summary["controlled"].get("headway_mean_s")
+    return None if headway is None else abs(float(headway) - target)
+
+
+def _registered(key: str) -> tuple[str, str, Callable[[Mapping, float], float | None]]:
+    """A lower-is-better figure of the registry (policies.figures) as a statistic."""
+    registered = registered_figure(key)
+    assert registered.better == LOWER, key
+    return key, registered.label, lambda summary, _target: registered.value(summary)
+
+
+# (key, label, value of one summary); lower is better for every one: the headway as its
+# distance to the target, the others as the registry defines them
+FIGURES: tuple[tuple[str, str, Callable[[Mapping, float], float | None]], ...] = (
+    ("headway_error_s", "headway error s", headway_error),
+    *(
+        _registered(key)
+        for key in ("jerk_abs_mean", "unsafe_ttc_share", "collisions", "worst_pairwise")
+    ),
+)
+
+# label -> training seed (None: a classical model) -> its summaries over the suite's tasks
+Runs = Mapping[str, Mapping[Any, Sequence[Mapping]]]
+
+
+def score_matrix(
+    groups: Mapping[Any, Sequence[Mapping]], figure: str, target: float
+) -> np.ndarray | None:
+    """(runs, tasks) of one figure; None when any run lacks it (e.g. no platoon)."""
+    value = next(f for key, _, f in FIGURES if key == figure)
+    rows = []
+    for seed in sorted(groups, key=lambda s: -1 if s is None else s):
+        row = [value(summary, target) for summary in groups[seed]]
+        if any(v is None or not np.isfinite(v) for v in row):
+            return None
+        rows.append(row)
+    if len({len(row) for row in rows}) != 1:
+        raise ValueError(f"{figure}: the runs cover different numbers of tasks")
+    return np.asarray(rows, dtype=float)
+
+
+def iqm(matrix: np.ndarray) -> float:
+    """The interquartile mean of every run on every task."""
+    from rliable import metrics
+
+    return float(metrics.aggregate_iqm(matrix))
+
+
+def interval(
+    matrices: Mapping[str, Any], func: Callable[..., float], reps: int = REPS
+) -> dict[str, tuple]:
+    """Point estimate and 95 % stratified bootstrap interval of ``func`` per key."""
+    from rliable import library
+
+    with warnings.catch_warnings():  # arch's note on RandomState, which rliable passes
+        warnings.simplefilter("ignore", FutureWarning)
+        points, intervals = library.get_interval_estimates(
+            dict(matrices),
+            lambda *m: np.array([func(*m)]),
+            reps=reps,
+            confidence_interval_size=CONFIDENCE,
+            random_state=np.random.RandomState(BOOTSTRAP_SEED),
+        )
+    return {
+        key: (float(points[key][0]), float(intervals[key][0, 0]), float(intervals[key][1, 0]))
+        for key in matrices
+    }
+
+
+def probability_lower(x: np.ndarray, y: np.ndarray) -> float:
+    """P(a run of x has a lower figure than a run of y on the same task), ties half."""
+    from rliable import metrics
+
+    return float(metrics.probability_of_improvement(-x, -y))
+
+
+def suite_statistics(
+    runs: Runs, target: float, focus: str, rivals: Sequence[str], reps: int = REPS
+) -> dict[str, Any]:
+    """Per figure: every row's IQM with its interval, and ``focus``'s probability of
+    improvement over each of ``rivals`` that the suite has (``reps`` replications)."""
+    out: dict[str, Any] = {"reps": reps, "confidence": CONFIDENCE, "figures": {}}
+    for figure, label, _ in FIGURES:
+        matrices = {
+            name: m
+            for name, groups in runs.items()
+            if (m := score_matrix(groups, figure, target)) is not None
+        }
+        if not matrices:
+            continue
+        entry: dict[str, Any] = {"label": label, "iqm": {}, "improvement": {}}
+        for name, (point, low, high) in interval(matrices, iqm, reps).items():
+            entry["iqm"][name] = {
+                "iqm": point,
+                "low": low,
+                "high": high,
+                "runs": int(matrices[name].shape[0]),
+                "tasks": int(matrices[name].shape[1]),
+            }
+        if focus in matrices:
+            pairs = {
+                rival: (matrices[focus], matrices[rival])
+                for rival in rivals
+                if rival in matrices and rival != focus
+            }
+            if pairs:
+                for rival, (point, low, high) in interval(pairs, probability_lower, reps).items():
+                    entry["improvement"][rival] = {"p": point, "low": low, "high": high}
+        out["figures"][figure] = entry
+    return out
+
+
+def interval_cell(cell: Mapping[str, float] | None, point: str, digits: int) -> str:
+    """'0.316 [0.288, 0.349]': a point estimate and its interval ('-' when absent)."""
+    if cell is None:
+        return "-"
+    return f"{cell[point]:.{digits}f} [{cell['low']:.{digits}f}, {cell['high']:.{digits}f}]"
+
+
+def markdown(statistics: Mapping[str, Any], focus: str) -> str:
+    """The statistics as tables: IQM [95 % CI] per row and figure, then P(improve)."""
+    figures = statistics["figures"]
+    names = sorted({n for f in figures.values() for n in f["iqm"]})
+    lines = [
+        "| row | runs × tasks | " + " | ".join(f["label"] for f in figures.values()) + " |",
+        "|---|---|" + "---|" * len(figures),
+    ]
+    for name in names:
+        shape = next(
+            (
+                f"{f['iqm'][name]['runs']} × {f['iqm'][name]['tasks']}"
+                for f in figures.values()
+                if name in f["iqm"]
+            ),
+            "-",
+        )
+        cells = [interval_cell(f["iqm"].get(name), "iqm", 3) for f in figures.values()]
+        lines.append(f"| {name} | {shape} | " + " | ".join(cells) + " |")
+    rivals = sorted({r for f in figures.values() for r in f["improvement"]})
+    if rivals:
+        lines += [
+            "",
+            f"P({focus} lower than the row) [95 % CI], per figure:",
+            "",
+            "| rival | " + " | ".join(f["label"] for f in figures.values()) + " |",
+            "|---|" + "---|" * len(figures),
+        ]
+        for rival in rivals:
+            cells = [interval_cell(f["improvement"].get(rival), "p", 2) for f in figures.values()]
+            lines.append(f"| {rival} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"

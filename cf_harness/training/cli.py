@@ -1,0 +1,166 @@
+"""train.py's command line: its options (from ``TrainConfig``), their checks, and a
+recipe's configuration, so every script that needs a run's settings reads them one way."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+from typing import Any
+
+from cf_core.parameters import ParameterError
+from cf_harness.config_cli import add_options, from_options
+from cf_harness.recipes import recipe_options
+from cf_harness.run_options import OneLineParser
+from cf_harness.settings import run_settings
+from cf_harness.training.config import TrainConfig
+from cf_harness.validation import SANE_RULE
+from policies.inference.observation_vector import BILATERAL
+from policies.learning.agents import AGENTS
+from policies.learning.algorithms import LEARNERS
+from policies.learning.imitation import ImitationConfig, make_demonstrator
+from policies.registry import make_controller
+from sumo_bridge.scenarios import SCENARIOS
+
+# where the command line differs from TrainConfig's fields: registries' choices, defaults
+# computed from other options
+OVERRIDES: dict[str, dict[str, Any]] = {
+    "agent": {"required": True, "choices": sorted(AGENTS)},
+    "algo": {"choices": sorted(LEARNERS)},
+    "scenario": {"choices": sorted(SCENARIOS)},
+    "out": {"default": None, "help": "run folder (default runs/AGENT_ALGO_hT)"},
+    "exploration": {
+        "default": None,
+        "help": "exploration noise (default: ou for ddpg, gaussian for td3)",
+    },
+    "exploration_sigma": {
+        "default": None,
+        "help": "noise scale, fraction of the action bound (default 0.1, ou 0.05)",
+    },
+}
+
+
+def make_parser(description: str | None = None) -> OneLineParser:
+    """train.py's parser (``description``: its help text)."""
+    parser = OneLineParser(
+        prog="train.py",
+        description=description,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    add_options(parser, TrainConfig, OVERRIDES)
+    parser.add_argument(
+        "--ship",
+        action="store_true",
+        help="copy the evaluation-best policy (else the final one) to policies/checkpoints/",
+    )
+    parser.add_argument("--quiet", action="store_true")
+    return parser
+
+
+def configure(args: argparse.Namespace) -> TrainConfig:
+    """The run's TrainConfig from the options; ParameterError (one line) for a bad one."""
+    exploration = args.exploration or ("ou" if args.algo == "ddpg" else "gaussian")
+    sigma = (
+        args.exploration_sigma
+        if args.exploration_sigma is not None
+        else (0.05 if exploration == "ou" else 0.1)
+    )
+    out = args.out or f"runs/{args.agent}_{args.algo}_h{args.target_headway:.2f}"
+    config = from_options(
+        TrainConfig, args, exploration=exploration, exploration_sigma=sigma, out=out
+    )
+    learner, imitation = config.learner, config.imitation
+    run_settings(
+        config.scenario,
+        {**config.scenario_values, "steps": config.steps, "target_headway": config.target_headway},
+    )
+    if not 0 < learner.actor_lr < 1:
+        raise ParameterError("--actor-lr must be in (0, 1)")
+    if not 0.0 <= config.platoon_share <= 1.0:
+        raise ParameterError("--platoon-share must be in [0, 1]")
+    if config.init_replay and not config.init_from:
+        raise ParameterError("--init-replay needs --init-from RUN")
+    if not 0.0 <= config.comfort_weight <= 1e5:
+        raise ParameterError("--comfort-weight must be in [0, 100000]")
+    if not 0.0 <= config.jerk_penalty <= 10.0:
+        raise ParameterError("--jerk-penalty must be in [0, 10]")
+    if not 0.0 <= learner.free_road_gain <= 10.0:
+        raise ParameterError("--free-road-gain must be in [0, 10] 1/s")
+    if not 0.0 <= learner.max_jerk <= 100.0:
+        raise ParameterError("--max-jerk must be in [0, 100] m/s^3")
+    if imitation.enabled:
+        if config.init_from:
+            raise ParameterError(
+                "--imitate starts a run afresh: it cannot be combined with --init-from"
+            )
+        if imitation.episodes < 1 or imitation.epochs < 1 or imitation.critic_updates < 0:
+            raise ParameterError(
+                "--imitate-episodes and --clone-epochs must be at least 1 "
+                "and --critic-warmup non-negative"
+            )
+        make_demonstrator(
+            imitation.model, imitation.parameters, config.target_headway
+        )  # refuses others
+    elif (
+        imitation.parameters
+        or learner.imitation_weight
+        or (imitation.epochs != ImitationConfig.epochs)
+    ):
+        raise ParameterError(
+            "--imitate-param, --imitation-weight and --clone-epochs need --imitate MODEL"
+        )
+    else:  # without --imitate, its other options are ignored
+        config = dataclasses.replace(config, imitation=ImitationConfig())
+    if not 0.0 <= learner.imitation_weight <= 100.0:
+        raise ParameterError("--imitation-weight must be in [0, 100]")
+    if config.selection_reference:
+        reference = make_controller(config.selection_reference, None, config.target_headway)
+        if reference.policy is not None:
+            raise ParameterError(
+                f"--select-safer-than needs a classical model, not {config.selection_reference}"
+            )
+    if config.episodes < 1:
+        raise ParameterError("--episodes must be at least 1")
+    if (
+        config.validation_road < 0
+        or config.validation_platoons < 0
+        or (config.validation_road + config.validation_platoons < 1)
+    ):
+        raise ParameterError(
+            "--validation-road and --validation-platoons must be "
+            "non-negative and hold at least one case together"
+        )
+    if config.selection_rule == SANE_RULE and not config.protocol:
+        raise ParameterError("--selection-rule sane needs --protocol (its validation set)")
+    if config.per_vehicle_termination and AGENTS[config.agent].centralized:
+        raise ParameterError(
+            "--per-vehicle-termination is for a decentralized agent: a "
+            "centralized one's joint transition has one end"
+        )
+    if not (0.0 <= learner.policy_noise <= 1.0 and 0.0 <= learner.noise_clip <= 1.0):
+        raise ParameterError("--target-noise and --target-noise-clip must be in [0, 1]")
+    if not 0.0 <= config.follower_dropout < 1.0:
+        raise ParameterError("--follower-dropout must be in [0, 1)")
+    kind = AGENTS[config.agent]
+    if config.follower_dropout > 0.0 and (kind.centralized or kind.observation != BILATERAL):
+        raise ParameterError(
+            "--follower-dropout is for a decentralized agent that observes "
+            f"its follower, not {config.agent}"
+        )
+    if not 0.0 <= config.follower_weight <= 10.0:
+        raise ParameterError("--follower-weight must be in [0, 10]")
+    if (
+        min(learner.temporal_smoothness, learner.spatial_smoothness, learner.jacobian_smoothness)
+        < 0
+    ):
+        raise ParameterError("smoothness weights must be non-negative")
+    return config
+
+
+def recipe_config(recipe: str, agent: str, target_headway: float) -> TrainConfig:
+    """The configuration a run of ``recipe`` trains ``agent`` at ``target_headway`` with
+    (``scripts/train_protocol.py``'s command line, parsed and checked as train.py does)."""
+    options = recipe_options(recipe, AGENTS[agent])
+    args = make_parser().parse_args(
+        ["--agent", agent, "--target-headway", str(target_headway), *options]
+    )
+    return configure(args)

@@ -1,0 +1,55 @@
+#!/usr/bin/env python3
+"""Draw one step of a bag's markers as a 3D view (what RViz or Foxglove shows), as a PNG.
+
+  scripts/plot_scene.py BAG [--step 300] [--around av_0 --radius 80] [--out scene.png]
+
+The bag must hold the markers (recorded with --bag; markers are on with it). ``--around``
+centres the view on a vehicle (``--radius`` metres around it); without it the whole road.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from cf_harness.reporting.scene_view import CUBE, TEXT, draw_scene, scene_at
+from cf_harness.run_options import OneLineParser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = OneLineParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("bag", type=Path, help="a bag folder recorded with markers")
+    parser.add_argument("--step", type=int, default=0, help="the step to draw")
+    parser.add_argument("--around", default=None, metavar="VEHICLE", help="centre on it")
+    parser.add_argument("--radius", type=float, default=80.0, help="with --around (m)")
+    parser.add_argument("--out", type=Path, default=Path("scene.png"), help="PNG to write")
+    args = parser.parse_args(argv)
+    try:
+        road, vehicles = scene_at(args.bag, args.step)
+    except (ValueError, OSError) as error:
+        print(f"plot_scene.py: error: {str(error).splitlines()[0]}", file=sys.stderr)
+        return 2
+    window = None
+    if args.around is not None:
+        labels = {m.id: m.text.split()[0] for m in vehicles if m.type == TEXT}
+        boxes = [m for m in vehicles if m.type == CUBE and labels.get(m.id) == args.around]
+        if not boxes:
+            print(
+                f"plot_scene.py: error: no vehicle {args.around} at step {args.step}",
+                file=sys.stderr,
+            )
+            return 2
+        window = (boxes[0].pose.position.x, boxes[0].pose.position.y, args.radius)
+    title = f"{args.bag}, step {args.step}" + (f", around {args.around}" if window else "")
+    draw_scene(road, vehicles, args.out, title=title, window=window)
+    print(args.out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

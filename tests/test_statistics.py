@@ -1,0 +1,66 @@
+"""Statistics over training seeds (cf_harness/reporting/statistics.py), on hand-made runs."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cf_harness.reporting.statistics import (
+    iqm,
+    markdown,
+    probability_lower,
+    score_matrix,
+    suite_statistics,
+)
+
+
+def summary(
+    headway: float, jerk: float, collisions: int = 0, pairwise: float | None = None
+) -> dict:
+    stability = {} if pairwise is None else {"worst_pairwise": pairwise, "head_to_tail": 0.5}
+    return {
+        "collisions": collisions,
+        "string_stability": stability,
+        "controlled": {"headway_mean_s": headway, "jerk_abs_mean": jerk, "unsafe_ttc_share": 0.0},
+    }
+
+
+def test_the_interquartile_mean_drops_the_outer_quarters():
+    # 8 values: the middle 4 are 3, 4, 5, 6
+    assert iqm(np.array([[1.0, 2.0, 3.0, 4.0], [5.0, 6.0, 7.0, 100.0]])) == pytest.approx(4.5)
+
+
+def test_the_probability_of_improvement_counts_lower_runs_and_ties_half():
+    x = np.array([[1.0], [3.0]])  # two runs, one task
+    y = np.array([[2.0], [3.0]])
+    # pairs (x, y): 1<2 yes, 1<3 yes, 3<2 no, 3=3 half -> 2.5 / 4
+    assert probability_lower(x, y) == pytest.approx(0.625)
+    assert probability_lower(y, x) == pytest.approx(0.375)
+
+
+def test_a_score_matrix_is_runs_by_tasks_and_absent_figures_are_none():
+    groups = {1: [summary(1.3, 0.2), summary(1.5, 0.3)], 0: [summary(1.2, 0.1), summary(1.26, 0.4)]}
+    matrix = score_matrix(groups, "headway_error_s", 1.26)
+    np.testing.assert_allclose(matrix, [[0.06, 0.0], [0.04, 0.24]], atol=1e-12)  # seed 0 first
+    assert score_matrix(groups, "worst_pairwise", 1.26) is None
+    with pytest.raises(ValueError, match="different numbers of tasks"):
+        score_matrix({0: [summary(1, 1)], 1: [summary(1, 1)] * 2}, "jerk_abs_mean", 1.26)
+
+
+def test_suite_statistics_give_intervals_that_hold_the_point_and_a_comparison():
+    rng = np.random.default_rng(3)
+    agent = {
+        seed: [summary(1.26 + 0.01 * rng.standard_normal(), 0.1 + 0.01 * seed) for _ in range(4)]
+        for seed in range(5)
+    }
+    rival = {None: [summary(1.5, 0.3) for _ in range(4)]}
+    result = suite_statistics({"agent": agent, "rival": rival}, 1.26, "agent", ["rival"], reps=200)
+    jerk = result["figures"]["jerk_abs_mean"]
+    cell = jerk["iqm"]["agent"]
+    assert cell["low"] <= cell["iqm"] <= cell["high"] and cell["low"] < cell["high"]
+    assert (cell["runs"], cell["tasks"]) == (5, 4)
+    assert jerk["iqm"]["rival"]["low"] == jerk["iqm"]["rival"]["high"] == pytest.approx(0.3)
+    assert jerk["improvement"]["rival"]["p"] == 1.0  # every agent run is smoother
+    assert result["figures"]["collisions"]["improvement"]["rival"]["p"] == 0.5  # all tie
+    text = markdown(result, "agent")
+    assert "| agent | 5 × 4 |" in text and "P(agent lower than the row)" in text
