@@ -21,18 +21,19 @@ os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 def _reserve_domain() -> str:
     """A ROS domain for this test session alone, held until the process exits.
 
-    Reserved with ``domain_coordinator``, as every graph ``run_graph`` starts reserves its
-    own: so no graph of this or of another session on the host (another worktree's tests,
-    a ``scripts/run.py``) is given this domain while the session runs. (It used to be
-    ``10 + pid % 90``, reserved by nobody: a concurrent run could land on it, and its
-    controllers, fakes and hostile messages then talked to this session's bridge.)
+    Reserved with ``domain_coordinator`` (``graph_runner.held_domain``), as every graph
+    ``run_graph`` starts reserves its own: so no graph of this or of another session on
+    the host (another worktree's tests, a ``scripts/run.py``) is given this domain while
+    the session runs. (It used to be ``10 + pid % 90``, reserved by nobody: a concurrent
+    run could land on it, and its controllers, fakes and hostile messages then talked to
+    this session's bridge.)
     """
     try:
-        from domain_coordinator import domain_id
+        from cf_common.graph_runner import held_domain
     except ImportError:  # the tiers without ROS need no domain at all
         return str(10 + os.getpid() % 90)
     reservation = contextlib.ExitStack()
-    domain = reservation.enter_context(domain_id())
+    domain = reservation.enter_context(held_domain())
     _RESERVATIONS.append(reservation)
     return str(domain)
 

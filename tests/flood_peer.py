@@ -5,12 +5,15 @@
 Each round sends, on every named vehicle's ``state`` and ``cmd_accel`` topics, a forged
 message of another episode, one of another vehicle, garbage bytes and a truncated message,
 from reliable keep-last writers, as a peer on the domain could. At SIGTERM it prints the
-number of messages it published (one line) and exits 0. tests/test_hostile_input.py runs it
+number of messages it published and, per topic kind, the most readers its writers were ever
+matched with (one JSON line) and exits 0. It prints ``ready`` once its writers exist, so a
+test starts the graph on a flood already running. tests/test_hostile_input.py runs it
 beside a graph: not one real state or command may be displaced by it.
 """
 
 from __future__ import annotations
 
+import json
 import random
 import signal
 import sys
@@ -68,15 +71,20 @@ def main(argv: list[str]) -> int:
         )
     rng = random.Random(0)
     sent, step = 0, 0
+    matched = {"command": 0, "state": 0}  # the most readers one writer of each kind matched
+    print("ready", flush=True)
     while not stopped:
         for index, v in enumerate(vehicles):
             other = vehicles[(index + 1) % len(vehicles)]
             for kind, data in payloads(episode, v, other, step, rng):
                 publishers[kind, v].publish(data)
                 sent += 1
+        if step % 100 == 0:
+            for (kind, _), publisher in publishers.items():
+                matched[kind] = max(matched[kind], publisher.get_subscription_count())
         step += 1
         time.sleep(ROUND_PAUSE_S)
-    print(sent, flush=True)
+    print(json.dumps({"sent": sent, "matched": matched}), flush=True)
     node.destroy_node()
     rclpy.try_shutdown()
     return 0

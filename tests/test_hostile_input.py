@@ -834,6 +834,7 @@ def test_a_flood_on_three_vehicles_topics_displaces_no_real_message():
         text=True,
     )
     try:
+        assert flood.stdout is not None and flood.stdout.readline() == "ready\n"
         ros = run_graph(
             experiment,
             {},
@@ -845,14 +846,18 @@ def test_a_flood_on_three_vehicles_topics_displaces_no_real_message():
         )
     finally:
         flood.terminate()
-        sent, error = flood.communicate(timeout=60)
-    assert flood.returncode == 0 and int(sent) > 10_000, (flood.returncode, sent, error)
+        output, error = flood.communicate(timeout=60)
+    assert flood.returncode == 0, (flood.returncode, output, error)
+    report = json.loads(output)
+    # each command writer reached the bridge, each state writer a controller
+    assert report["sent"] > 10_000 and min(report["matched"].values()) >= 1, report
     direct = run_direct(experiment)
     assert ros["steps_recorded"] == STEPS_UNDER_FLOOD
     assert ros["fallback_steps"] == 0, ros["fallback_steps"]
     # the driving equals its twin; the rejected count is the flood's misaddressed commands
     assert_same_figures(ros, {**direct, "rejected_commands": ros["rejected_commands"]})
     # the flood reached every kind of reader, and each counted what it dropped
-    assert ros["foreign_commands"] > 0 and ros["rejected_commands"] > 0
+    counts = {k: ros[k] for k in ("foreign_commands", "rejected_commands", "malformed_messages")}
+    assert ros["foreign_commands"] > 0 and ros["rejected_commands"] > 0, (report, counts)
     dropped = ros["malformed_messages"]
     assert dropped["bridge"] > 0 and dropped["controllers"] > 0  # no bag: no recorder reader

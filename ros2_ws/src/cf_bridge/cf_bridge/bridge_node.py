@@ -42,7 +42,6 @@ from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
-from rclpy.qos import QoSCompatibility, qos_check_compatible
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import UInt64
 
@@ -50,7 +49,6 @@ from cf_bridge.lockstep import (  # noqa: I100
     AttachTracker,
     CommandInbox,
     LockstepWait,
-    every_discovered_matched,
     newly_departed,
     one_node_controls,
     recorder_listening,
@@ -70,7 +68,13 @@ from cf_common.process import (
     limit_teardown,
     run_node,
 )
-from cf_common.publishing import publish, wait_until_acknowledged
+from cf_common.publishing import (
+    compatible_subscribers,
+    endpoint_nodes,
+    every_discovered_matched,
+    publish,
+    wait_until_acknowledged,
+)
 from cf_common.qos import (
     CLOCK_QOS,
     CLOCK_TOPIC,
@@ -98,11 +102,6 @@ MODES = ("lockstep", "realtime")
 # after the last step, how long the bridge waits for its snapshots and states to be
 # acknowledged before it exits (a reader that fell behind gets its resends meanwhile)
 ACKNOWLEDGE_WAIT_S = 10.0
-
-
-def endpoint_nodes(endpoints) -> list[tuple[str, str]]:
-    """(namespace, node name) of each endpoint the ROS graph reports."""
-    return [(e.node_namespace, e.node_name) for e in endpoints]
 
 
 def write_step_stats(path: str, step_times: list[float], wait_times: list[float]) -> None:
@@ -342,30 +341,12 @@ class BridgeNode(Node):
             ),
         )
 
-    def _compatible_subscribers(self, topic: str) -> list[tuple[str, str]] | None:
-        """The nodes whose subscriptions on ``topic`` the graph shows and this node's own
-        publisher there can match (QoS compared as the graph reports both: a profile made
-        here has "default" deadline and lease, which reads as incompatible with any
-        discovered one); None while the graph does not show this node's publisher yet."""
-        own = [
-            e.qos_profile
-            for e in self.get_publishers_info_by_topic(topic)
-            if e.node_name == self.get_name() and e.node_namespace == self.get_namespace()
-        ]
-        if not own:
-            return None
-        return endpoint_nodes(
-            e
-            for e in self.get_subscriptions_info_by_topic(topic)
-            if qos_check_compatible(own[0], e.qos_profile)[0] != QoSCompatibility.ERROR
-        )
-
     def _controller_ready(self, vehicle_id: str) -> bool:
         """A controller takes ``vehicle_id``'s states and publishes its commands, and every
         subscriber the graph shows on its state topic is matched to this node's publisher."""
         if self.command_subscriptions[vehicle_id].get_publisher_count() == 0:
             return False
-        subscribers = self._compatible_subscribers(state_topic(vehicle_id, self.namespace))
+        subscribers = compatible_subscribers(self, state_topic(vehicle_id, self.namespace))
         return (
             subscribers is not None
             and every_discovered_matched(
@@ -376,13 +357,14 @@ class BridgeNode(Node):
 
     def _recorder_ready(self) -> bool:
         """The recorder's snapshot subscription is matched (``lockstep.recorder_listening``)."""
-        subscribers = self._compatible_subscribers(self.snapshot_topic)
+        subscribers = compatible_subscribers(self, self.snapshot_topic)
         return subscribers is not None and recorder_listening(
             self.snapshot_publisher.get_subscription_count(), subscribers, self.recorder_node
         )
 
     def wait_for_graph(self) -> None:
-        """Wait until every controller and the recorder are matched, or the attach timeout.
+        """Wait until every controller and the recorder are matched, or the attach timeout
+        (the command timeout if longer).
 
         Matched to this node's own endpoints (state publisher, command subscription), not
         merely discovered in the graph: a state published to a subscriber that is known but
@@ -391,7 +373,9 @@ class BridgeNode(Node):
         controller, and only the recorder's snapshot subscription (``recorder_node``) lets
         the bridge start: a ``ros2 topic pub`` or ``ros2 topic echo`` started first does not.
         """
-        deadline = time.monotonic() + self.attach_timeout_s
+        # as patient as step 0 (lockstep.step_timeout): a run told to wait 60 s for a
+        # command must not start without a controller that took 25 s to come up
+        deadline = time.monotonic() + max(self.attach_timeout_s, self.command_timeout_s)
         ready: set[str] = set()
         recorder = not self.wait_for_recorder
         while time.monotonic() < deadline:

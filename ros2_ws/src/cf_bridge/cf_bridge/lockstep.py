@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 from typing import NamedTuple
 
 from cf_common.cdr import Command
+from cf_common.matching import every_discovered_matched
 from policies.registry import SUMO_MODEL
 
 ATTACHED_REFRESH_S = 0.25  # how often the bridge asks DDS which controllers are alive (s)
@@ -283,15 +284,6 @@ def one_node_controls(
     started on them and all 40 steps fell back to SUMO).
     """
     return bool((set(command_publishers) - {UNKNOWN_NODE}) & set(state_subscribers))
-
-
-def every_discovered_matched(matched: int, discovered: int) -> bool:
-    """At least one subscriber, and every compatible one the graph shows is matched.
-
-    ``matched`` is what the publisher itself counts; a subscriber already in the graph but
-    not yet matched could miss the next message, so the count must reach the graph's.
-    """
-    return matched > 0 and matched >= discovered
 
 
 def recorder_listening(

@@ -20,6 +20,7 @@ import contextlib
 import ctypes
 import json
 import os
+import random
 import signal
 import subprocess
 import sys
@@ -170,15 +171,43 @@ def _die_with_parent() -> None:
         os._exit(1)
 
 
+class _RotatingDomains:
+    """``domain_coordinator``'s selector, from a random start and carried on between runs.
+
+    Its default starts at domain 1 every time, so runs one after the other got the same
+    domain back within a second of the last one's processes exiting, beside their
+    participants' shared-memory ports and leases; from here a process goes through all
+    100 domains before it takes one again, and two processes start far apart.
+    """
+
+    def __init__(self) -> None:
+        self._next = random.randrange(100)
+
+    def __call__(self) -> int:
+        domain = self._next % 100 + 1
+        self._next += 1
+        return domain
+
+
+_DOMAINS = _RotatingDomains()
+
+
+@contextlib.contextmanager
+def held_domain() -> Iterator[int]:
+    """A ROS domain (1-100) no other holder on this host has, held until the block ends."""
+    from domain_coordinator import domain_id
+
+    with domain_id(selector=_DOMAINS) as allocated:
+        yield allocated
+
+
 @contextlib.contextmanager
 def graph_domain(requested: int | None) -> Iterator[int]:
     """The ROS domain of one run: ``requested``, else one held for this run alone."""
     if requested is not None:
         yield requested
         return
-    from domain_coordinator import domain_id
-
-    with domain_id() as allocated:
+    with held_domain() as allocated:
         yield allocated
 
 

@@ -11,6 +11,8 @@ from __future__ import annotations
 import time
 from typing import Any
 
+from cf_common.matching import every_discovered_matched
+
 try:  # rclpy's error type for a failed rcl call (a RuntimeError)
     from rclpy._rclpy_pybind11 import RCLError
 except ImportError:  # pragma: no cover - other rclpy builds
@@ -37,6 +39,44 @@ def publish(publisher: Any, message: Any, logger: Any) -> bool:
                 return False
             time.sleep(RETRY_PAUSE_S)
     return False
+
+
+def endpoint_nodes(endpoints: Any) -> list[tuple[str, str]]:
+    """(namespace, node name) of each endpoint the ROS graph reports."""
+    return [(e.node_namespace, e.node_name) for e in endpoints]
+
+
+def compatible_subscribers(node: Any, topic: str) -> list[tuple[str, str]] | None:
+    """The nodes whose subscriptions on ``topic`` the graph shows and ``node``'s own
+    publisher there can match (QoS compared as the graph reports both: a profile made
+    here has "default" deadline and lease, which reads as incompatible with any
+    discovered one); None while the graph does not show the node's publisher yet."""
+    from rclpy.qos import QoSCompatibility, qos_check_compatible
+
+    own = [
+        e.qos_profile
+        for e in node.get_publishers_info_by_topic(topic)
+        if e.node_name == node.get_name() and e.node_namespace == node.get_namespace()
+    ]
+    if not own:
+        return None
+    return endpoint_nodes(
+        e
+        for e in node.get_subscriptions_info_by_topic(topic)
+        if qos_check_compatible(own[0], e.qos_profile)[0] != QoSCompatibility.ERROR
+    )
+
+
+def reaches_every_subscriber(node: Any, publisher: Any) -> bool:
+    """``publisher`` (of ``node``) has matched every compatible subscriber the graph shows,
+    and at least one. A volatile writer's sample never reaches a reader it matches later:
+    a controller whose first command went out once the recorder's reader had matched, but
+    before the bridge's had, lost it (the bridge waited its whole timeout, then fell back).
+    """
+    subscribers = compatible_subscribers(node, publisher.topic_name)
+    return subscribers is not None and every_discovered_matched(
+        publisher.get_subscription_count(), len(subscribers)
+    )
 
 
 def wait_until_acknowledged(publishers: list[Any], timeout_s: float) -> list[str]:

@@ -54,7 +54,7 @@ from cf_common.cdr import (
 from cf_common.input_checks import LOG_EVERY_S, MALFORMED, NON_FINITE, DroppedInputs, state_problem
 from cf_common.parameters import declare_from_specs, declare_plain
 from cf_common.process import limit_teardown, run_node, spin_events, stop_on_signals
-from cf_common.publishing import publish
+from cf_common.publishing import publish, reaches_every_subscriber
 from cf_common.qos import (
     CONTROL_QOS,
     CONTROL_WRITE_QOS,
@@ -80,8 +80,10 @@ if TYPE_CHECKING:
     from rclpy.publisher import Publisher
     from rclpy.timer import Timer
 
-# First command: wait up to this long for our publisher to match the bridge's command
-# subscription (the wait ends as soon as it does). The bridge starts once *its* side has
+# First command: wait up to this long for our publisher to match every subscriber the graph
+# shows on the command topic, the bridge's among them (the wait ends as soon as it has):
+# matching only the recorder's (which bags commands) once let the first command miss the
+# bridge. The bridge starts once *its* side has
 # matched us; DDS matches each side on its own, and under load ours can lag by seconds: with
 # 2 s, beside two CPU burners, a first command went out unmatched and was lost (step 0 fell
 # back). It waits the whole time only for states from a source that takes no commands.
@@ -462,7 +464,9 @@ class ControllerNode(Node):
         assert self.publisher is not None  # _offer_commands made it
         if not self._matched:
             deadline = time.monotonic() + MATCH_WAIT_S
-            while self.publisher.get_subscription_count() == 0 and time.monotonic() < deadline:
+            while not reaches_every_subscriber(self, self.publisher):
+                if time.monotonic() >= deadline:
+                    break
                 time.sleep(0.005)
             self._matched = True
         sec, nanosec = time_parts(state.time_s)  # the state's stamp and step, echoed
