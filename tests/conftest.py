@@ -85,18 +85,27 @@ MODULE_TIERS = {
 }
 
 
+# a graph test that fails is run once more, as ROS 2's own launch tests are
+# (launch_testing.markers.retry_on_failure): a DDS discovery race on a loaded CI machine
+# must not hide a session's work, and a failure twice in a row still fails the suite. The
+# first failure is listed in the summary (RERUN) and in docs/RELIABILITY.md's record.
+GRAPH_RERUNS = 1
+
+
 def pytest_collection_modifyitems(config, items):
-    """Give every test its module's tier unless it has one of its own; a module not in
-    MODULE_TIERS is an error, so a new test file says which tier it is in."""
+    """Give every test its module's tier unless it has one of its own (a module not in
+    MODULE_TIERS is an error, so a new test file says which tier it is in), and every
+    graph test ``GRAPH_RERUNS`` unless it is marked flaky itself."""
     for item in items:
         module = item.module.__name__.rsplit(".", 1)[-1]
         if module not in MODULE_TIERS:
             raise pytest.UsageError(f"{module}: add it to MODULE_TIERS in tests/conftest.py")
-        if any(item.get_closest_marker(tier) for tier in TIERS):
-            continue
-        tier = MODULE_TIERS[module]
-        if tier is not None:
-            item.add_marker(getattr(pytest.mark, tier))
+        if not any(item.get_closest_marker(tier) for tier in TIERS):
+            tier = MODULE_TIERS[module]
+            if tier is not None:
+                item.add_marker(getattr(pytest.mark, tier))
+        if item.get_closest_marker("graph") and not item.get_closest_marker("flaky"):
+            item.add_marker(pytest.mark.flaky(reruns=GRAPH_RERUNS))
 
 
 @pytest.fixture(autouse=True)

@@ -27,7 +27,7 @@ def test_a_graph_through_its_own_discovery_server_equals_the_in_process_run(tmp_
         ),
     )
     assert_same_figures(ros, run_direct(experiment))
-    assert ros["fallback_steps"] == 0 and ros["node_failures"] == []
+    assert ros["fallback_steps"] == 0 and ros["node_failures"] == [], ros.get("fallback_events")
     assert ros["controlled"]["samples"] == 900  # the recorder saw every step
     host, port = discovery.parse_address(ros["discovery_server"])
     assert host == "127.0.0.1" and port > 0
@@ -61,7 +61,7 @@ def test_controllers_on_another_host_without_multicast(two_hosts_unicast, tmp_pa
     assert_same_figures(ros, direct)
     for key in ("headway_mean_s", "jerk_abs_mean", "speed_mean"):
         assert ros["controlled"][key] == pytest.approx(direct["controlled"][key], abs=1e-9)
-    assert ros["fallback_steps"] == 0 and ros["node_failures"] == []
+    assert ros["fallback_steps"] == 0 and ros["node_failures"] == [], ros.get("fallback_events")
     assert ros["discovery_server"] == address
     # the same two hosts with simple discovery: no multicast, so no controller ever attaches
     alone = run_graph(

@@ -181,7 +181,9 @@ def test_a_recorder_stalled_for_600_steps_still_bags_every_state_and_command(tmp
         stop_all([bridge, recorder])
         fake.close()
     summary = json.loads(summary_path.read_text())
-    assert summary["steps_recorded"] == steps and summary["fallback_steps"] == 0
+    assert summary["steps_recorded"] == steps and summary["fallback_steps"] == 0, summary.get(
+        "fallback_events"
+    )
     topics = read_bag(bag)
     assert [s.step for s in topics["/traffic/snapshot"]] == list(range(steps))
     assert [m.step for m in topics["/vehicles/av_0/state"]] == list(range(steps))
@@ -245,6 +247,7 @@ def test_a_late_answer_is_never_applied_to_a_later_step(tmp_path):
     summary, bag = run_with_fake_controller(tmp_path, 40, 5.0, answer)
     assert summary["steps_recorded"] == 40
     assert summary["fallback_steps"] == 3
+    assert summary["fallback_events"] == [[5, "av_0"], [10, "av_0"], [15, "av_0"]]
     assert summary["late_commands"] == 3
     topics = read_bag(bag)
     for snapshot in topics["/traffic/snapshot"]:
@@ -337,7 +340,9 @@ def test_two_graphs_on_different_domains_do_not_see_each_other():
     assert str(results[0]["ros_domain_id"]) != os.environ["ROS_DOMAIN_ID"]
     for experiment, ros in zip(experiments, results, strict=True):
         direct = run_direct(experiment)
-        assert ros["fallback_steps"] == 0 and ros["rejected_commands"] == 0
+        assert ros["fallback_steps"] == 0 and ros["rejected_commands"] == 0, ros.get(
+            "fallback_events"
+        )
         assert ros["late_commands"] == 0
         for key in FIGURE_KEYS:
             if key in direct:

@@ -497,7 +497,7 @@ def test_learned_controllers_through_the_graph_equal_direct(tiny_policies, agent
         GraphOptions(command_timeout_s=PATIENT_S),
     )
     direct = run_direct(experiment)
-    assert ros["fallback_steps"] == 0
+    assert ros["fallback_steps"] == 0, ros.get("fallback_events")
     assert_same_figures(ros, direct)
 
 
@@ -730,7 +730,7 @@ def test_shield_through_the_graph_behind_a_leader_braking_at_the_physical_limit(
     }
     experiment = make_experiment("platoon", {f"av_{i}": m for i, m in enumerate(models)}, values)
     ros = run_graph(experiment, {}, GraphOptions(command_timeout_s=PATIENT_S))
-    assert ros["fallback_steps"] == 0
+    assert ros["fallback_steps"] == 0, ros.get("fallback_events")
     if shielded:
         assert ros["collisions"] == 0 and ros["shield_interventions"] > 0
     else:

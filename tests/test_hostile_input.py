@@ -853,7 +853,7 @@ def test_a_flood_on_three_vehicles_topics_displaces_no_real_message():
     assert report["sent"] > 10_000 and min(report["matched"].values()) >= 1, report
     direct = run_direct(experiment)
     assert ros["steps_recorded"] == STEPS_UNDER_FLOOD
-    assert ros["fallback_steps"] == 0, ros["fallback_steps"]
+    assert ros["fallback_steps"] == 0, ros.get("fallback_events")
     # the driving equals its twin; the rejected count is the flood's misaddressed commands
     assert_same_figures(ros, {**direct, "rejected_commands": ros["rejected_commands"]})
     # the flood reached every kind of reader, and each counted what it dropped

@@ -64,7 +64,7 @@ def test_three_graphs_at_once_each_equal_their_own_direct_run(tmp_path):
     for index, (model, count) in enumerate(RUNS):
         ros = json.loads((tmp_path / f"{index}.json").read_text())
         assert_same_figures(ros, direct_summary(model, count))
-        assert ros["fallback_steps"] == 0 and ros["late_commands"] == 0
+        assert ros["fallback_steps"] == 0 and ros["late_commands"] == 0, ros.get("fallback_events")
         assert ros["node_failures"] == []
         domains.add(ros["ros_domain_id"])
     assert len(domains) == 3
@@ -82,7 +82,9 @@ def test_commands_of_another_episode_are_rejected_and_counted(tmp_path):
 
     summary, bag = run_with_fake_controller(tmp_path, 200, PATIENT_S, answer)
     assert summary["foreign_commands"] == 200
-    assert summary["rejected_commands"] == 0 and summary["fallback_steps"] == 0
+    assert summary["rejected_commands"] == 0 and summary["fallback_steps"] == 0, summary.get(
+        "fallback_events"
+    )
     for snapshot in read_bag(bag)["/traffic/snapshot"]:
         index = [v.vehicle_id for v in snapshot.vehicles].index("av_0")
         assert snapshot.commanded_accel[index] == pytest.approx(0.01 * snapshot.step)
@@ -313,5 +315,7 @@ def test_probes_started_first_neither_start_the_bridge_nor_count_as_its_controll
         executor.shutdown()
         rclpy.shutdown(context=context)
     summary = json.loads(summary_path.read_text())
-    assert summary["steps_recorded"] == 40 and summary["fallback_steps"] == 0
+    assert summary["steps_recorded"] == 40 and summary["fallback_steps"] == 0, summary.get(
+        "fallback_events"
+    )
     assert summary["late_commands"] == 0

@@ -245,7 +245,9 @@ def test_bagged_markers_put_every_vehicle_where_sumo_has_it(
         {},
         GraphOptions(bag=str(bag), command_timeout_s=PATIENT_S, marker_period_steps=period),
     )
-    assert summary["fallback_steps"] == 0  # else the in-process run is not this run
+    assert summary["fallback_steps"] == 0, summary.get(
+        "fallback_events"
+    )  # else the in-process run is not this run
     sumo = sumo_poses(experiment, monkeypatch)
     road, markers, snapshots = bagged_scene(bag)
     assert len(road) == 1

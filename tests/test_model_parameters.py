@@ -138,6 +138,9 @@ def test_model_parameters_reach_the_graph_typed(model, tmp_path):
         ("launch", launched(model, tmp_path)),
     ):
         assert ros["params"]["controllers"][model] == given, name
-        assert ros["fallback_steps"] == 0, name  # a step SUMO drove would differ anyway
+        assert ros["fallback_steps"] == 0, (
+            name,
+            ros.get("fallback_events"),
+        )  # a step SUMO drove would differ anyway
         assert ros["controlled"] == direct["controlled"], name
         assert ros["collisions"] == direct["collisions"], name

@@ -32,6 +32,6 @@ def test_controllers_on_another_host_equal_the_in_process_run(two_hosts, tmp_pat
     )
     direct = run_direct(experiment)
     assert_same_figures(ros, direct)
-    assert ros["fallback_steps"] == 0 and ros["node_failures"] == []
+    assert ros["fallback_steps"] == 0 and ros["node_failures"] == [], ros.get("fallback_events")
     commands = read_bag(bag)["/vehicles/av_1/cmd_accel"]
     assert len(commands) == 300 and {c.controller for c in commands} == {"bcm"}

@@ -54,7 +54,9 @@ def test_two_runs_on_one_domain_in_two_namespaces_never_see_each_other(tmp_path)
         summaries = dict(zip(runs, pool.map(run, runs), strict=True))
     for namespace, summary in summaries.items():
         assert summary["ros_domain_id"] == domain and summary["namespace"] == namespace
-        assert summary["fallback_steps"] == 0 and summary["node_failures"] == []
+        assert summary["fallback_steps"] == 0 and summary["node_failures"] == [], summary.get(
+            "fallback_events"
+        )
         assert summary["foreign_commands"] == 0
         assert_same_figures(summary, run_direct(runs[namespace]))
         bag = tmp_path / f"bag-{namespace.rsplit('/', 1)[-1]}"

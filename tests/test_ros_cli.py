@@ -154,7 +154,7 @@ def test_launch_ends_by_itself_with_the_summary_of_run_py(
     for key in FIGURE_KEYS:  # params: every value that drove
         if key in direct:  # string_stability: platoons only
             assert ros[key] == direct[key], key
-    assert ros["fallback_steps"] == 0 and ros["foreign_commands"] == 0
+    assert ros["fallback_steps"] == 0 and ros["foreign_commands"] == 0, ros.get("fallback_events")
 
 
 def test_launch_fails_with_status_1_when_the_bridge_fails(tmp_path):

@@ -157,7 +157,7 @@ def test_per_vehicle_controller_mapping(tmp_path):
     assert result.returncode == 0, result.stderr
     assert "av_0=bcm,av_1=gipps" in result.stdout
     summary = json.loads(summary_path.read_text())
-    assert summary["fallback_steps"] == 0
+    assert summary["fallback_steps"] == 0, summary.get("fallback_events")
     topics = read_bag(bag)
     states = {m.step: m for m in topics["/vehicles/av_1/state"]}
     commands = topics["/vehicles/av_1/cmd_accel"]

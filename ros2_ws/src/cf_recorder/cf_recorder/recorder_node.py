@@ -97,6 +97,7 @@ if TYPE_CHECKING:
 # The bag is closed once the recorded topics have been quiet this long (or at the latest).
 FINAL_QUIET_S = 0.25
 FINAL_MAX_WAIT_S = 10.0
+FALLBACK_EVENTS_KEPT = 20  # the summary names the first fallback steps, so a run says where
 
 
 class RecorderNode(Node):
@@ -181,6 +182,7 @@ class RecorderNode(Node):
         }
         self.dropped = DroppedInputs(self.get_logger())
         self.timeline: list[dict] = []
+        self.fallback_events: list[list] = []  # [step, vehicle] of the first fallback steps
         self.current: dict[str, str] = {}
         self.last_step = -1
         self.first_wall: float | None = None
@@ -411,6 +413,8 @@ class RecorderNode(Node):
                 applied[vehicle.vehicle_id] = accel
             if message.controllable[index]:
                 self.counts["fallback_steps"] += message.fallback[index]
+                if message.fallback[index] and len(self.fallback_events) < FALLBACK_EVENTS_KEPT:
+                    self.fallback_events.append([message.step, vehicle.vehicle_id])
                 self.counts["clipped"] += message.clipped[index]
                 self.counts["shield"] += message.shield_active[index]
                 name = message.controller[index]
@@ -519,6 +523,7 @@ class RecorderNode(Node):
         summary["model_errors"] = self.counts["model_errors"]
         summary["episode_id"] = self.episode_id
         summary["controller_timeline"] = self.timeline
+        summary["fallback_events"] = self.fallback_events  # the first [step, vehicle] pairs
         summary["first_snapshot_unix"] = self.first_unix
         if self.bag is not None:
             summary["bag"] = str(Path(self.bag_path).resolve())
