@@ -74,6 +74,7 @@ test-fast: setup
 bench: setup
 	$(SOURCE) $(PY) scripts/bench.py
 	$(SOURCE) $(PY) scripts/bench_markers.py
+	$(SOURCE) $(PY) scripts/bench_training.py
 
 run: setup
 	rm -rf results/make-run

@@ -117,59 +117,25 @@ TRAINING_SETUPS: dict[str, tuple[str, dict[str, Any]]] = {
 def training_rate(setup: str, steps: int = 3000) -> dict:
     """Environment steps and gradient updates per second of one bcm_dlrl TD3 run (128-128,
     batch 128) on ring_ramps, its set-up excluded."""
-    import tempfile
-
-    from cf_harness.training.trainer import TrainConfig, Trainer
+    from cf_harness.training.throughput import training_rate as measure
+    from cf_harness.training.trainer import TrainConfig
     from policies.learning.algorithms import LearnerConfig
 
     note, values = TRAINING_SETUPS[setup]
     values = dict(values)
     learner = LearnerConfig(**values.pop("learner", {}))
-    with tempfile.TemporaryDirectory() as folder:
-        config = TrainConfig(
-            agent="bcm_dlrl",
-            algo="td3",
-            episodes=1,
-            steps=steps,
-            out=folder,
-            warmup_steps=200,
-            eval_every=0,
-            save_every=0,
-            learner=learner,
-            **values,
-        )
-        trainer = Trainer(config)
-        spent = {"update": 0.0, "env": 0.0, "act": 0.0}
-        for name, owner, method in (
-            ("update", trainer.learner, "update"),
-            ("env", trainer.env, "step"),
-            ("act", trainer, "act"),
-        ):
-            setattr(owner, method, timed(getattr(owner, method), spent, name))
-        started = time.perf_counter()
-        trainer.train()
-        wall = time.perf_counter() - started
-    return {
-        "env_steps_per_s": trainer.env_steps / wall,
-        "updates_per_s": trainer.learner.updates / wall,
-        "note": note,
-        # where a step's time goes: gradient updates, the env step (SUMO, observation,
-        # reward), the actor's action; the rest is replay storage and bookkeeping
-        "share": {k: v / wall for k, v in spent.items()},
-    }
-
-
-def timed(function, spent: dict, name: str):
-    """``function``, adding its wall time to ``spent[name]``."""
-
-    def wrapper(*args, **kwargs):
-        started = time.perf_counter()
-        try:
-            return function(*args, **kwargs)
-        finally:
-            spent[name] += time.perf_counter() - started
-
-    return wrapper
+    config = TrainConfig(
+        agent="bcm_dlrl",
+        algo="td3",
+        episodes=1,
+        steps=steps,
+        warmup_steps=200,
+        eval_every=0,
+        save_every=0,
+        learner=learner,
+        **values,
+    )
+    return {**measure(config), "note": note}
 
 
 def progress(message: str) -> None:

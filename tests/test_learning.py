@@ -736,3 +736,64 @@ def test_selection_safer_than_a_reference_only_picks_eligible_evaluations(tmp_pa
     strict_rows = strict.train()
     assert all(not r["eval_eligible"] for r in strict_rows if "eval_return" in r)
     assert strict.best_episode == 0 and not (tmp_path / "strict" / "best_policy.pt").exists()
+
+
+def _strip(rows: list[dict]) -> list[dict]:
+    return [{k: v for k, v in r.items() if k != "wall_s"} for r in rows]
+
+
+def _worker_config(tmp_path, name: str, protocol: bool, **changes) -> TrainConfig:
+    return TrainConfig(
+        **{
+            **TrainConfig(
+                agent="bcm_dlrl",
+                episodes=4,
+                steps=40,
+                seed=2,  # ring_ramps and platoon episodes, either way
+                out=str(tmp_path / name),
+                warmup_steps=40,
+                train_every=2,
+                batch_size=16,
+                eval_every=0,
+                save_every=0,
+                protocol=protocol,
+                platoon_share=0.5,
+                learner=LearnerConfig(hidden=(16, 16)),
+            ).__dict__,
+            **changes,
+        }
+    )
+
+
+@pytest.mark.parametrize("protocol", [True, False], ids=["protocol", "platoon_share"])
+def test_an_env_worker_drives_the_same_episodes_as_the_run_itself(tmp_path, protocol):
+    """With no update (warm-up longer than the run) the worker's run stores exactly the
+    transitions the sequential run stores (protocol episodes, and the standing scenario
+    and platoon envs); with updates it is as reproducible as the sequential run."""
+    warm = 10_000
+    here = Trainer(_worker_config(tmp_path, "here", protocol, warmup_steps=warm))
+    there = Trainer(_worker_config(tmp_path, "there", protocol, warmup_steps=warm, env_worker=True))
+    assert _strip(here.train()) == _strip(there.train())
+    assert {row["scenario"] for row in there.history} == {"ring_ramps", "platoon"}
+    size = here.buffer.size
+    assert size == there.buffer.size > 0
+    for name in ("observations", "actions", "rewards", "next_observations", "dones"):
+        assert np.array_equal(getattr(here.buffer, name)[:size], getattr(there.buffer, name)[:size])
+    first = Trainer(_worker_config(tmp_path, "a", protocol, env_worker=True)).train()
+    second = Trainer(_worker_config(tmp_path, "b", protocol, env_worker=True)).train()
+    assert _strip(first) == _strip(second) and first[-1]["updates"] > 0
+
+
+def test_an_env_worker_that_fails_says_why():
+    from cf_harness.training.env_worker import PLATOON, EnvWorker, EnvWorkerError
+    from policies.learning.agents import AGENTS
+
+    config = TrainConfig(scenario="platoon", steps=20, platoon_share=0.0)
+    worker = EnvWorker(config, AGENTS["bcm_dlrl"], 1)
+    try:
+        with pytest.raises(EnvWorkerError, match="no platoon env in this run"):
+            worker.reset(PLATOON, 0, None)
+        with pytest.raises(EnvWorkerError, match="died"):  # it ends after a failure
+            worker.reset(PLATOON, 0, None)
+    finally:
+        worker.close()

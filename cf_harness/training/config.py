@@ -119,6 +119,12 @@ class TrainConfig:
         "90 % of the reference's; cf_harness/validation.py)",
         choices=SELECTION_RULES,
     )
+    env_worker: bool = option(
+        False,
+        "step the environment in a worker process while the learner updates, so one run "
+        "uses two cores (each update then samples the buffer before the step beside it; "
+        "cf_harness/training/env_worker.py)",
+    )
     imitation: ImitationConfig = field(default_factory=ImitationConfig)  # warm start (off)
     selection_reference: str = option(
         "",

@@ -23,9 +23,10 @@ import numpy as np
 import torch
 
 from cf_harness.env import CarFollowingEnv
-from cf_harness.protocol import TrainingDistribution
+from cf_harness.protocol import Case, TrainingDistribution
 from cf_harness.training import checkpoints, evaluation, warm_start
 from cf_harness.training.config import TrainConfig
+from cf_harness.training.env_worker import MAIN, PLATOON, EnvWorker, step_result
 from cf_harness.training.envs import (
     PLATOON_SHARES,
     episode_env,
@@ -95,6 +96,7 @@ class Trainer:
             )
             most = max(self.agents, len(self.platoon.ids) if self.platoon else 0)
         self.exploration = Exploration(config, self.head, most)
+        self.worker = EnvWorker(config, self.kind, self.agents) if config.env_worker else None
         self.episode = 0
         self.env_steps = 0
         self.train_seconds = 0.0
@@ -158,36 +160,62 @@ class Trainer:
                 observation, action.reshape(n, 1), rewards.reshape(n, 1), next_observation, dones
             )
 
+    def _update(self) -> dict[str, float]:
+        """One gradient update on a batch of the buffer."""
+        return self.learner.update(
+            self.buffer.sample(self.config.batch_size, self.rng),
+            anchor=warm_start.anchor_batch(self),
+        )
+
     def run_episode(self) -> dict[str, Any]:
         config = self.config
         self.acting_layers = None  # views again: a load may have replaced the tensors
         env, options, seed = self.env, None, config.seed * 100_003 + self.episode
+        which: str | Case = MAIN
         if self.distribution is not None:
             case = self.distribution.training_case(config.seed, self.episode, self.rng)
-            env, seed = episode_env(config, self.kind, case), case.values["seed"]
+            which, seed = case, case.values["seed"]
+            if self.worker is None:
+                env = episode_env(config, self.kind, case)
         elif self.platoon is not None and self.rng.random() < config.platoon_share:
             env, options = platoon_episode(self.platoon, self.rng)
-        observation, _ = env.reset(seed=seed, options=options)
+            which = PLATOON
+        if self.worker is not None:
+            observation, scenario = self.worker.reset(which, seed, options)
+        else:
+            observation, _ = env.reset(seed=seed, options=options)
+            scenario = env.built.name
         self.exploration.reset()
         episode_return, losses, collisions, steps = 0.0, {}, 0, 0
         while True:
             action = self.act(observation, explore=True)
-            next_observation, _, terminated, truncated, info = env.step(action)
-            rewards = info["agent_rewards"]
-            self.store(
-                observation, action, rewards, next_observation, terminated, info["agent_terminated"]
+            due = (
+                self.env_steps + 1 > config.warmup_steps
+                and (self.env_steps + 1) % config.train_every == 0
             )
-            episode_return += float(rewards.mean())
-            collisions += len(info["collisions"])
+            if self.worker is not None:  # the update runs while the worker steps
+                self.worker.begin(action)
+                if due:
+                    losses = self._update()
+                result = self.worker.finish()
+            else:
+                result = step_result(env, action)
+            self.store(
+                observation,
+                action,
+                result.agent_rewards,
+                result.observation,
+                result.terminated,
+                result.agent_terminated,
+            )
+            episode_return += float(result.agent_rewards.mean())
+            collisions += len(result.collisions)
             self.env_steps += 1
             steps += 1
-            if self.env_steps > config.warmup_steps and self.env_steps % config.train_every == 0:
-                losses = self.learner.update(
-                    self.buffer.sample(config.batch_size, self.rng),
-                    anchor=warm_start.anchor_batch(self),
-                )
-            observation = next_observation
-            if terminated or truncated:
+            if due and self.worker is None:
+                losses = self._update()
+            observation = result.observation
+            if result.terminated or result.truncated:
                 break
         if env is not self.env and env is not self.platoon:
             env.close()  # an episode's own env (the protocol's)
@@ -199,7 +227,7 @@ class Trainer:
             "updates": self.learner.updates,
             "return": episode_return,
             "collisions": collisions,
-            "scenario": env.built.name,
+            "scenario": scenario,
             **losses,
         }
 
@@ -227,6 +255,8 @@ class Trainer:
         self.env.close()
         if self.platoon is not None:
             self.platoon.close()
+        if self.worker is not None:
+            self.worker.close()
         log.close()
         return self.history
 
