@@ -64,7 +64,7 @@ lint: setup
 # the whole suite, with the in-process coverage (pyproject.toml [tool.coverage]; the table
 # in the log, runs/coverage.xml for tools)
 test: setup
-	$(SOURCE) $(PY) -m pytest -q --cov --cov-report=term:skip-covered \
+	$(SOURCE) $(PY) -m pytest -q --durations=30 --cov --cov-report=term:skip-covered \
 		--cov-report=xml:runs/coverage.xml
 
 # the tiers that start no graph and no other interpreter (pyproject.toml markers)

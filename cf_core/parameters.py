@@ -25,25 +25,34 @@ class ParameterError(ValueError):
 
 @dataclass(frozen=True)
 class Spec:
-    """What a parameter means and which values it admits."""
+    """What a parameter means and which values it admits; where it is a command-line option
+    (``cf_harness.config_cli``), how that is spelled."""
 
     help: str
     minimum: float | None = None
     maximum: float | None = None
     choices: tuple[str, ...] | None = None
     read_only: bool = False
+    flag: str | None = None  # the option's flag (default ``--field-name``)
+    metavar: str | None = None  # the option's value in the help (default the flag's upper case)
 
 
 def parameter(
     default: Any,
-    help: str,
+    help: str,  # noqa: A002 (argparse's and ROS's word)
     minimum: float | None = None,
     maximum: float | None = None,
     choices: tuple[str, ...] | None = None,
     read_only: bool = False,
+    flag: str | None = None,
+    metavar: str | None = None,
 ) -> Any:
-    """A dataclass field carrying its ``Spec``."""
-    spec = Spec(help=help, minimum=minimum, maximum=maximum, choices=choices, read_only=read_only)
+    """A dataclass field carrying its ``Spec``: the one way this project declares a setting
+    with help, whether it becomes a ROS parameter (a model's, a scenario's) or a script's
+    option (``cf_harness.config_cli.add_options``). A dict default is copied per instance."""
+    spec = Spec(help, minimum, maximum, choices, read_only, flag, metavar)
+    if isinstance(default, dict):
+        return field(default_factory=lambda: dict(default), metadata={"spec": spec})
     return field(default=default, metadata={"spec": spec})
 
 

@@ -1,14 +1,15 @@
 """Command-line options generated from config dataclasses, so a script never re-declares them.
 
-Rule: a field whose metadata has a ``help`` is an option, spelled ``--field-name`` (or the
-metadata's ``flag``; its ``metavar`` and ``choices`` too), with the field's default and a
-type read from its annotation: int, float, str; bool is a switch (``store_true``);
-``tuple[int, ...]`` a comma list (``128,128``); ``dict`` a repeated ``NAME:=VALUE``. A
-field holding a dataclass adds that dataclass's options (``dest`` ``learner.actor_lr``).
-``overrides`` (by dotted field name) change the argparse keywords where the command line
-differs from the config: a registry's choices, a required option, a default the script
-computes from other options. ``from_options`` builds the config back from the parsed
-namespace; fields that are not options keep their defaults.
+Rule: a field declared with ``cf_core.parameters.parameter`` (a ``Spec`` in its metadata) is
+an option, spelled ``--field-name`` (or the spec's ``flag``; its ``metavar`` and ``choices``
+too, and its ``minimum`` and ``maximum`` checked), with the field's default and a type read
+from its annotation: int, float, str; bool is a switch (``store_true``); ``tuple[int, ...]``
+a comma list (``128,128``); ``dict`` a repeated ``NAME:=VALUE``. A field holding a
+dataclass adds that dataclass's options (``dest`` ``learner.actor_lr``). ``overrides`` (by
+dotted field name) change the argparse keywords where the command line differs from the
+config: a registry's choices, a required option, a default the script computes from other
+options. ``from_options`` builds the config back from the parsed namespace; fields that are
+not options keep their defaults.
 """
 
 from __future__ import annotations
@@ -16,9 +17,10 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import typing
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import TYPE_CHECKING, Any, TypeVar
 
+from cf_core.parameters import ParameterError, Spec, coerce
 from cf_harness.run_options import parse_assignments
 
 if TYPE_CHECKING:
@@ -27,12 +29,16 @@ if TYPE_CHECKING:
 T = TypeVar("T", bound="DataclassInstance")
 
 
-def option(default: Any, help: str, **metadata: Any) -> Any:  # noqa: A002 (argparse's word)
-    """A dataclass field that is an option: its default (a dict: an empty one), help, and
-    optionally ``flag``, ``metavar``, ``choices``."""
-    if isinstance(default, dict):
-        return dataclasses.field(default_factory=dict, metadata={"help": help, **metadata})
-    return dataclasses.field(default=default, metadata={"help": help, **metadata})
+def _checked(kind: type, spec: Spec, flag: str) -> Callable[[str], Any]:
+    """argparse's type for a ranged number: the text as ``kind``, within the spec's range."""
+
+    def convert(text: str) -> Any:
+        try:
+            return coerce(flag, text, kind, spec)
+        except ParameterError as error:
+            raise argparse.ArgumentTypeError(str(error)) from None
+
+    return convert
 
 
 def _int_list(text: str) -> tuple[int, ...]:
@@ -83,18 +89,22 @@ def add_options(
         if isinstance(kind, type) and dataclasses.is_dataclass(kind):
             add_options(parser, kind, overrides, prefix=f"{dest}.")
             continue
-        if "help" not in field.metadata:
+        spec = field.metadata.get("spec")
+        if spec is None:
             continue
+        flag = spec.flag or "--" + field.name.replace("_", "-")
         # argparse formats help with %: a literal one ("0.5 %") is escaped
         keywords = {
             **_keywords(kind, _default(field)),
             "dest": dest,
-            "help": field.metadata["help"].replace("%", "%%"),
+            "help": spec.help.replace("%", "%%"),
         }
-        keywords.update(
-            {k: field.metadata[k] for k in ("metavar", "choices") if k in field.metadata}
-        )
-        flag = field.metadata.get("flag", "--" + field.name.replace("_", "-"))
+        if kind in (int, float) and (spec.minimum is not None or spec.maximum is not None):
+            keywords["type"] = _checked(kind, spec, flag)
+        if spec.choices is not None:
+            keywords["choices"] = spec.choices
+        if spec.metavar is not None:
+            keywords["metavar"] = spec.metavar
         if kind is not bool:  # argparse's own metavar for the flag, not for the dest
             keywords.setdefault("metavar", flag.lstrip("-").replace("-", "_").upper())
         keywords.update(overrides.get(dest, {}))

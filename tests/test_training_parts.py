@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 import torch
 
-from cf_core.parameters import ParameterError
-from cf_harness.config_cli import add_options, from_options, option
+from cf_core.parameters import ParameterError, parameter
+from cf_harness.config_cli import add_options, from_options
 from cf_harness.recipes import run_recipe
 from cf_harness.run_options import OneLineParser
 from cf_harness.training import checkpoints
@@ -30,17 +30,17 @@ ROOT = Path(__file__).resolve().parents[1]
 
 @dataclass(frozen=True)
 class Inner:
-    rate: float = field(default=0.5, metadata={"help": "a rate", "metavar": "R"})
-    widths: tuple[int, ...] = field(default=(4, 4), metadata={"help": "widths"})
-    hidden_knob: int = 7  # no help: not an option
+    rate: float = parameter(0.5, "a rate", minimum=0.0, maximum=1.0, metavar="R")
+    widths: tuple[int, ...] = parameter((4, 4), "widths")
+    hidden_knob: int = 7  # not declared: not an option
 
 
 @dataclass(frozen=True)
 class Outer:
-    name: str = option("a", "a name", choices=("a", "b"))
-    count: int = option(3, "a count")
-    switch: bool = option(False, "a switch")
-    values: dict = option({}, "a value", flag="-v")
+    name: str = parameter("a", "a name", choices=("a", "b"))
+    count: int = parameter(3, "a count")
+    switch: bool = parameter(False, "a switch")
+    values: dict = parameter({}, "a value", flag="-v")
     inner: Inner = field(default_factory=Inner)
 
 
@@ -86,7 +86,14 @@ def test_options_come_from_the_fields_nested_ones_too():
 
 @pytest.mark.parametrize(
     "argv",
-    [["--count", "x"], ["--widths", "4,a"], ["-v", "novalue"], ["--name", "c"], ["--rate", "fast"]],
+    [
+        ["--count", "x"],
+        ["--widths", "4,a"],
+        ["-v", "novalue"],
+        ["--name", "c"],
+        ["--rate", "fast"],
+        ["--rate", "1.5"],  # above the spec's maximum
+    ],
 )
 def test_a_bad_value_is_one_line_and_exit_2(argv, capsys):
     with pytest.raises(SystemExit) as stopped:

@@ -19,57 +19,47 @@ import numpy as np
 import torch
 from torch import nn
 
-from cf_core.parameters import ParameterError
+from cf_core.parameters import ParameterError, parameter
 from policies.observation import Observation
 
 
 @dataclass(frozen=True)
 class ImitationConfig:
-    """Which controller to clone, and how much (metadata: the options of scripts/train.py)."""
+    """Which controller to clone, and how much (its ``parameter`` fields are train.py options)."""
 
-    model: str = field(
-        default="",
-        metadata={  # "" = no imitation (the paper's)
-            "flag": "--imitate",
-            "metavar": "MODEL",
-            "help": "beyond the paper: before RL, clone "
-            "this classical model (e.g. cfm) into the actor from demonstration episodes, which "
-            "also seed the replay buffer and fit the critics (off: from scratch)",
-        },
+    model: str = parameter(
+        "",
+        "beyond the paper: before RL, clone "
+        "this classical model (e.g. cfm) into the actor from demonstration episodes, which "
+        "also seed the replay buffer and fit the critics (off: from scratch)",
+        flag="--imitate",
+        metavar="MODEL",
+    )  # "" = no imitation (the paper's)
+    parameters: dict[str, Any] = parameter(
+        {},
+        "a parameter of the --imitate model (e.g. "
+        "gap_gain:=0.05); its time_headway defaults to the target",
+        flag="--imitate-param",
     )
-    parameters: dict[str, Any] = field(
-        default_factory=dict,
-        metadata={
-            "flag": "--imitate-param",
-            "help": "a parameter of the --imitate model (e.g. "
-            "gap_gain:=0.05); its time_headway defaults to the target",
-        },
-    )
-    episodes: int = field(
-        default=4,
-        metadata={
-            "flag": "--imitate-episodes",
-            "help": "demonstration episodes (each --steps long; they count toward the budget)",
-        },
+    episodes: int = parameter(
+        4,
+        "demonstration episodes (each --steps long; they count toward the budget)",
+        flag="--imitate-episodes",
     )
     noise: float = 0.1  # Gaussian noise on the applied command, x action bound
-    epochs: int = field(
-        default=30,
-        metadata={
-            "flag": "--clone-epochs",
-            "metavar": "N",
-            "help": "passes of the behaviour-cloning "
-            "fit over the demonstrations (a centralized agent has one joint sample per step, so "
-            "it gets fewer gradient steps per pass)",
-        },
+    epochs: int = parameter(
+        30,
+        "passes of the behaviour-cloning "
+        "fit over the demonstrations (a centralized agent has one joint sample per step, so "
+        "it gets fewer gradient steps per pass)",
+        flag="--clone-epochs",
+        metavar="N",
     )
-    critic_updates: int = field(
-        default=5000,
-        metadata={
-            "flag": "--critic-warmup",
-            "metavar": "N",
-            "help": "critic-only updates on the demonstrations after cloning",
-        },
+    critic_updates: int = parameter(
+        5000,
+        "critic-only updates on the demonstrations after cloning",
+        flag="--critic-warmup",
+        metavar="N",
     )
 
     @property
