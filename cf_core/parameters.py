@@ -49,10 +49,11 @@ def parameter(
 ) -> Any:
     """A dataclass field carrying its ``Spec``: the one way this project declares a setting
     with help, whether it becomes a ROS parameter (a model's, a scenario's) or a script's
-    option (``cf_harness.config_cli.add_options``). A dict default is copied per instance."""
+    option (``cf_harness.config_cli.add_options``). A dict or list default is copied per
+    instance."""
     spec = Spec(help, minimum, maximum, choices, read_only, flag, metavar)
-    if isinstance(default, dict):
-        return field(default_factory=lambda: dict(default), metadata={"spec": spec})
+    if isinstance(default, (dict, list)):
+        return field(default_factory=lambda: type(default)(default), metadata={"spec": spec})
     return field(default=default, metadata={"spec": spec})
 
 

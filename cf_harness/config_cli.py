@@ -3,8 +3,10 @@
 Rule: a field declared with ``cf_core.parameters.parameter`` (a ``Spec`` in its metadata) is
 an option, spelled ``--field-name`` (or the spec's ``flag``; its ``metavar`` and ``choices``
 too, and its ``minimum`` and ``maximum`` checked), with the field's default and a type read
-from its annotation: int, float, str; bool is a switch (``store_true``); ``tuple[int, ...]``
-a comma list (``128,128``); ``dict`` a repeated ``NAME:=VALUE``. A field holding a
+from its annotation: int, float, str; bool is a switch (``store_true``); ``X | None`` an
+option whose default None means "not given" (``bool | None``: ``--flag``/``--no-flag``);
+``tuple[int, ...]`` a comma list (``128,128``); ``list[str]`` a repeatable option; ``dict`` a
+repeated ``NAME:=VALUE``. A field holding a
 dataclass adds that dataclass's options (``dest`` ``learner.actor_lr``). ``overrides`` (by
 dotted field name) change the argparse keywords where the command line differs from the
 config: a registry's choices, a required option, a default the script computes from other
@@ -16,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import types
 import typing
 from collections.abc import Callable, Mapping
 from typing import TYPE_CHECKING, Any, TypeVar
@@ -35,8 +38,8 @@ def _checked(kind: type, spec: Spec, flag: str) -> Callable[[str], Any]:
     def convert(text: str) -> Any:
         try:
             return coerce(flag, text, kind, spec)
-        except ParameterError as error:
-            raise argparse.ArgumentTypeError(str(error)) from None
+        except ParameterError as error:  # argparse names the option itself
+            raise argparse.ArgumentTypeError(str(error).split(": ", 1)[1]) from None
 
     return convert
 
@@ -58,14 +61,31 @@ def _assignment(text: str) -> tuple[str, str]:
     return name, value
 
 
+def _optional(kind: Any) -> Any:
+    """``X`` of an annotation ``X | None`` (an option whose default None means "not given");
+    None for any other annotation."""
+    arguments = typing.get_args(kind)
+    if typing.get_origin(kind) in (typing.Union, types.UnionType) and type(None) in arguments:
+        (base,) = (a for a in arguments if a is not type(None))
+        return base
+    return None
+
+
 def _keywords(kind: Any, default: Any) -> dict[str, Any]:
     """argparse keywords for a field annotated ``kind`` whose default is ``default``."""
+    base = _optional(kind)
+    if base is bool:  # --flag / --no-flag, None when neither is given
+        return {"action": argparse.BooleanOptionalAction, "default": default}
+    if base is not None:
+        return {"type": base, "default": default}
     if kind is bool:
         return {"action": "store_true", "default": default}
     if typing.get_origin(kind) is tuple:
         return {"type": _int_list, "default": default}
     if kind is dict or typing.get_origin(kind) is dict:
         return {"type": _assignment, "action": "append", "default": [], "metavar": "NAME:=VALUE"}
+    if typing.get_origin(kind) is list:  # repeatable: every occurrence, in order
+        return {"type": typing.get_args(kind)[0], "action": "append", "default": []}
     return {"type": kind, "default": default}
 
 
@@ -99,13 +119,14 @@ def add_options(
             "dest": dest,
             "help": spec.help.replace("%", "%%"),
         }
-        if kind in (int, float) and (spec.minimum is not None or spec.maximum is not None):
-            keywords["type"] = _checked(kind, spec, flag)
+        number = _optional(kind) or kind
+        if number in (int, float) and (spec.minimum is not None or spec.maximum is not None):
+            keywords["type"] = _checked(number, spec, flag)
         if spec.choices is not None:
             keywords["choices"] = spec.choices
         if spec.metavar is not None:
             keywords["metavar"] = spec.metavar
-        if kind is not bool:  # argparse's own metavar for the flag, not for the dest
+        if kind is not bool and _optional(kind) is not bool:  # the flag's, not the dest's
             keywords.setdefault("metavar", flag.lstrip("-").replace("-", "_").upper())
         keywords.update(overrides.get(dest, {}))
         parser.add_argument(flag, **keywords)
@@ -122,5 +143,9 @@ def from_options(cls: type[T], namespace: argparse.Namespace, prefix: str = "", 
             values[field.name] = from_options(kind, namespace, prefix=f"{dest}.")
         elif dest in options:
             value = options[dest]
-            values[field.name] = dict(value) if isinstance(value, list) else value
+            if kind is dict or typing.get_origin(kind) is dict:
+                value = dict(value)  # the NAME:=VALUE pairs
+            elif typing.get_origin(kind) is list:
+                value = list(value)
+            values[field.name] = value
     return cls(**values)

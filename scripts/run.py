@@ -13,16 +13,19 @@ Parameters: scenario ones by name (``-p inflow_vph:=120``), model ones as
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import signal
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from cf_core.network import host_port
-from cf_core.parameters import ParameterError
+from cf_core.parameters import ParameterError, parameter
 from cf_core.ros_names import run_namespace
+from cf_harness.config_cli import add_options, from_options
 from cf_harness.experiment import (
     format_table,
     make_experiment,
@@ -37,108 +40,87 @@ from policies.swaps import parse_swap
 from policies.trajectory import trace_beside
 
 
-def arguments(argv: list[str] | None = None) -> argparse.Namespace:
+@dataclass(frozen=True)
+class RunOptions:
+    """run.py's command line (``cf_harness.config_cli``: one option per field)."""
+
+    direct: bool = parameter(False, "run in-process over libsumo instead of the ROS graph")
+    scenario: str | None = parameter(None, "ring_ramps, ring or platoon")
+    controller: str | None = parameter(
+        None,
+        "model for every vehicle (idm, gipps, bcm, cfm, sumo) or a "
+        "per-vehicle mapping av_0=bcm,av_1=idm",
+    )
+    params: list[str] = parameter(
+        [], "scenario or MODEL.NAME parameter", flag="-p", metavar="NAME:=VALUE"
+    )
+    params_file: str | None = parameter(None, "YAML of parameters")
+    steps: int | None = parameter(None, "episode length in steps")
+    seed: int | None = parameter(None, "random seed")
+    summary: str | None = parameter(None, "write the summary JSON here")
+    quiet: bool = parameter(False, "no progress bar")
+    container: bool = parameter(False, "ROS graph: all controller nodes in one process")
+    swaps: list[str] = parameter(
+        [],
+        "ROS graph: change model at sim time T",
+        flag="--swap-at",
+        metavar="T:[VEHICLE=]MODEL",
+    )
+    bag: str | None = parameter(None, "ROS graph: record a rosbag2 (MCAP) here")
+    markers: bool | None = parameter(
+        None,
+        "ROS graph: publish the road and every vehicle as visualization_msgs markers "
+        "(/traffic/road, /traffic/markers), bagged with --bag (default: on with --bag)",
+    )
+    foxglove: str | None = parameter(
+        None,
+        "ROS graph: serve the scene live to Foxglove over WebSocket on PORT "
+        "(127.0.0.1 unless HOST is given); turns --markers on",
+        metavar="[HOST:]PORT",
+    )
+    marker_period: int = parameter(
+        1, "ROS graph: with markers, publish the vehicles every STEPS steps", metavar="STEPS"
+    )
+    command_timeout: float = parameter(1.0, "ROS graph: wall-clock wait for each command (s)")
+    domain_id: int | None = parameter(
+        None,
+        "ROS graph: run on ROS_DOMAIN_ID N (to watch it with ros2 "
+        "topic/param); default: a domain allocated for this run alone",
+        metavar="N",
+    )
+    real_time_factor: float | None = parameter(
+        None,
+        "ROS graph: step at X simulated seconds per wall second "
+        "(the bridge's realtime mode) instead of lockstep",
+        metavar="X",
+    )
+    namespace: str | None = parameter(
+        None,
+        "ROS graph: every node, topic and service of the run under "
+        "/NAME (runs that share a domain never see each other's)",
+        metavar="NAME",
+    )
+    discovery_server: str | None = parameter(
+        None,
+        "ROS graph: discovery through a Fast DDS discovery server, one "
+        "started for the run (no value) or the one at HOST:PORT",
+        metavar="HOST:PORT",
+    )
+
+
+# where the command line is more than a field: a flag that may come without its value
+OVERRIDES = {"discovery_server": {"nargs": "?", "const": "start"}}
+
+
+def arguments(argv: list[str] | None = None) -> RunOptions:
     parser = OneLineParser(
         prog="run.py", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument(
-        "--direct", action="store_true", help="run in-process over libsumo instead of the ROS graph"
-    )
-    parser.add_argument("--scenario", default=None, help="ring_ramps, ring or platoon")
-    parser.add_argument(
-        "--controller",
-        default=None,
-        help="model for every vehicle (idm, gipps, bcm, cfm, sumo) or a "
-        "per-vehicle mapping av_0=bcm,av_1=idm",
-    )
-    parser.add_argument(
-        "-p",
-        dest="params",
-        action="append",
-        default=[],
-        metavar="NAME:=VALUE",
-        help="scenario or MODEL.NAME parameter",
-    )
-    parser.add_argument("--params-file", default=None, help="YAML of parameters")
-    parser.add_argument("--steps", type=int, default=None, help="episode length in steps")
-    parser.add_argument("--seed", type=int, default=None, help="random seed")
-    parser.add_argument("--summary", default=None, help="write the summary JSON here")
-    parser.add_argument("--quiet", action="store_true", help="no progress bar")
-    parser.add_argument(
-        "--container", action="store_true", help="ROS graph: all controller nodes in one process"
-    )
-    parser.add_argument(
-        "--swap-at",
-        dest="swaps",
-        action="append",
-        default=[],
-        metavar="T:[VEHICLE=]MODEL",
-        help="ROS graph: change model at sim time T",
-    )
-    parser.add_argument("--bag", default=None, help="ROS graph: record a rosbag2 (MCAP) here")
-    parser.add_argument(
-        "--markers",
-        action=argparse.BooleanOptionalAction,
-        default=None,
-        help="ROS graph: publish the road and every vehicle as visualization_msgs markers "
-        "(/traffic/road, /traffic/markers), bagged with --bag (default: on with --bag)",
-    )
-    parser.add_argument(
-        "--foxglove",
-        default=None,
-        metavar="[HOST:]PORT",
-        help="ROS graph: serve the scene live to Foxglove over WebSocket on PORT "
-        "(127.0.0.1 unless HOST is given); turns --markers on",
-    )
-    parser.add_argument(
-        "--marker-period",
-        type=int,
-        default=1,
-        metavar="STEPS",
-        help="ROS graph: with markers, publish the vehicles every STEPS steps",
-    )
-    parser.add_argument(
-        "--command-timeout",
-        type=float,
-        default=1.0,
-        help="ROS graph: wall-clock wait for each command (s)",
-    )
-    parser.add_argument(
-        "--domain-id",
-        type=int,
-        default=None,
-        metavar="N",
-        help="ROS graph: run on ROS_DOMAIN_ID N (to watch it with ros2 "
-        "topic/param); default: a domain allocated for this run alone",
-    )
-    parser.add_argument(
-        "--real-time-factor",
-        type=float,
-        default=None,
-        metavar="X",
-        help="ROS graph: step at X simulated seconds per wall second "
-        "(the bridge's realtime mode) instead of lockstep",
-    )
-    parser.add_argument(
-        "--namespace",
-        default=None,
-        metavar="NAME",
-        help="ROS graph: every node, topic and service of the run under "
-        "/NAME (runs that share a domain never see each other's)",
-    )
-    parser.add_argument(
-        "--discovery-server",
-        nargs="?",
-        const="start",
-        default=None,
-        metavar="HOST:PORT",
-        help="ROS graph: discovery through a Fast DDS discovery server, one "
-        "started for the run (no value) or the one at HOST:PORT",
-    )
-    return parser.parse_args(argv)
+    add_options(parser, RunOptions, OVERRIDES)
+    return from_options(RunOptions, parser.parse_args(argv))
 
 
-def collect_values(args: argparse.Namespace) -> tuple[str, str, dict]:
+def collect_values(args: RunOptions) -> tuple[str, str, dict]:
     """Scenario name, controller text and parameter values from file, -p and flags."""
     values: dict = load_params_file(args.params_file) if args.params_file else {}
     values.update(parse_assignments(args.params))
@@ -197,7 +179,7 @@ def main(argv: list[str] | None = None) -> int:
             )
         if args.namespace is not None:
             try:
-                args.namespace = run_namespace(args.namespace)
+                args = dataclasses.replace(args, namespace=run_namespace(args.namespace))
             except ValueError as error:
                 raise ParameterError(f"--namespace: {error}") from None
         if args.discovery_server not in (None, "start"):
@@ -253,7 +235,7 @@ def main(argv: list[str] | None = None) -> int:
     summary = run_direct(
         experiment, on_step=(lambda _: progress.update(1)) if progress else None, trajectory=trace
     )
-    if trace is not None and trace.steps:
+    if trace is not None and trace.steps and args.summary:
         summary["trace"] = str(trace.save(trace_beside(args.summary)).resolve())
     if progress is not None:
         progress.close()

@@ -65,3 +65,44 @@ def test_two_runs_on_one_domain_in_two_namespaces_never_see_each_other(tmp_path)
         assert topics and all(t.startswith(namespace + "/") for t in topics), topics
         assert f"{namespace}/vehicles/av_2/state" in topics
         assert len(trajectory_from_bag(bag).steps) == 300
+
+
+def test_run_py_puts_its_graph_under_the_namespace_it_is_given(tmp_path):
+    """``run.py --namespace fleet/c`` (made absolute) runs the graph under /fleet/c: its bag's
+    topics are there, and it drives as the direct run does."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    summary_path, bag = tmp_path / "summary.json", tmp_path / "bag"
+    common = ["--scenario", "platoon", "--controller", "idm", "--steps", "60", "--quiet"]
+    done = subprocess.run(
+        [
+            sys.executable,
+            "scripts/run.py",
+            *common,
+            "--namespace",
+            "fleet/c",
+            "--command-timeout",
+            str(PATIENT_S),
+            "--bag",
+            str(bag),
+            "--summary",
+            str(summary_path),
+        ],
+        cwd=Path(__file__).resolve().parents[1],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    summary = json.loads(summary_path.read_text())
+    assert summary["namespace"] == "/fleet/c"
+    assert summary["fallback_steps"] == 0, summary.get("fallback_events")
+    with Reader(bag) as reader:
+        topics = {c.topic for c in reader.connections}
+    assert "/fleet/c/vehicles/av_0/state" in topics
+    assert all(t.startswith("/fleet/c/") for t in topics), topics
+    experiment = make_experiment("platoon", "idm", {"steps": 60})
+    assert_same_figures(summary, run_direct(experiment))

@@ -246,3 +246,31 @@ def test_the_learning_logs_settings_table_states_the_codes_defaults():
     default = configure(parser.parse_args(agent))
     for flag, value in claims:
         assert configure(parser.parse_args([*agent, flag, value])) == default, (flag, value)
+
+
+@dataclass(frozen=True)
+class Optional_:
+    limit: int | None = parameter(None, "a limit", minimum=1)
+    mode: bool | None = parameter(None, "on, off or not said")
+    tags: list[str] = parameter([], "a tag (repeatable)", flag="--tag")
+
+
+def test_optional_repeatable_and_three_way_options():
+    parser = OneLineParser(prog="prog")
+    add_options(parser, Optional_)
+    assert from_options(Optional_, parser.parse_args([])) == Optional_()
+    given = from_options(
+        Optional_, parser.parse_args(["--limit", "3", "--no-mode", "--tag", "a", "--tag", "b"])
+    )
+    assert given == Optional_(limit=3, mode=False, tags=["a", "b"])
+    assert from_options(Optional_, parser.parse_args(["--mode"])).mode is True
+    assert Optional_().tags is not Optional_().tags  # a list default is copied
+
+
+def test_a_value_outside_its_declared_range_is_refused_in_one_line(capsys):
+    parser = OneLineParser(prog="prog")
+    add_options(parser, Optional_)
+    with pytest.raises(SystemExit) as stopped:
+        parser.parse_args(["--limit", "0"])
+    assert stopped.value.code == 2
+    assert capsys.readouterr().err == ("prog: error: argument --limit: 0 is below the minimum 1\n")
