@@ -149,3 +149,21 @@ def from_options(cls: type[T], namespace: argparse.Namespace, prefix: str = "", 
                 value = list(value)
             values[field.name] = value
     return cls(**values)
+
+
+def parse_options(
+    cls: type[T],
+    argv: list[str] | None,
+    prog: str,
+    description: str | None,
+    overrides: Mapping[str, Mapping[str, Any]] | None = None,
+) -> T:
+    """A script's whole command line: ``cls``'s options, parsed from ``argv`` (None: the
+    process's), errors one line and exit 2, help text ``description`` as written."""
+    from cf_harness.run_options import OneLineParser
+
+    parser = OneLineParser(
+        prog=prog, description=description, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    add_options(parser, cls, overrides)
+    return from_options(cls, parser.parse_args(argv))

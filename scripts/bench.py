@@ -14,11 +14,11 @@ Runs vary by about ±40 % on a 2-core machine: compare figures of one run only.
 
 from __future__ import annotations
 
-import argparse
 import json
 import platform
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -26,8 +26,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import numpy as np
 
-from cf_core.parameters import ParameterError
+from cf_core.parameters import ParameterError, parameter
 from cf_core.vehicle_types import HUMAN_TIME_HEADWAY_S
+from cf_harness.config_cli import parse_options
 from cf_harness.experiment import make_experiment, run_direct
 from cf_harness.overlay import ensure_overlay
 from cf_harness.reporting.documents import replace_generated
@@ -156,17 +157,18 @@ TRAINING_BEFORE: dict[str, Any] = {
 }
 
 
-def main() -> int:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    parser.add_argument("--steps", type=int, default=2000)
-    parser.add_argument(
-        "--ring-steps", type=int, default=150, help="steps of the 50- and 200-vehicle ring graphs"
-    )
-    parser.add_argument("--out", default="docs/PERFORMANCE.md")
-    parser.add_argument("--json", default="results/bench.json")
-    args = parser.parse_args()
+@dataclass(frozen=True)
+class BenchOptions:
+    """The command line."""
+
+    steps: int = parameter(2000, "steps of the in-process and the small graph runs", minimum=1)
+    ring_steps: int = parameter(150, "steps of the 50- and 200-vehicle ring graphs", minimum=1)
+    out: str = parameter("docs/PERFORMANCE.md", "the document to write")
+    json: str = parameter("results/bench.json", "the record of every figure")
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_options(BenchOptions, argv, "bench.py", __doc__)
     ensure_overlay("bench.py")
     from cf_common.graph_runner import GraphOptions, run_graph
 

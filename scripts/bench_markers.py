@@ -13,15 +13,17 @@ period the table shows.
 
 from __future__ import annotations
 
-import argparse
 import json
 import statistics
 import sys
 import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from cf_core.parameters import parameter
+from cf_harness.config_cli import parse_options
 from cf_harness.experiment import make_experiment
 from cf_harness.overlay import ensure_overlay
 from cf_harness.reporting.documents import replace_generated
@@ -38,15 +40,18 @@ CONFIGURATIONS = (  # label, markers, period, bag
 TOLERATED_SLOWDOWN = 0.10
 
 
+@dataclass(frozen=True)
+class BenchOptions:
+    """The command line."""
+
+    steps: int = parameter(300, "steps of each run", minimum=1)
+    repeats: int = parameter(3, "runs of each configuration, interleaved", minimum=1)
+    out: str = parameter("docs/PERFORMANCE.md", "the document whose block is rewritten")
+    json: str = parameter("results/bench_markers.json", "the record of every run")
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    parser.add_argument("--steps", type=int, default=300)
-    parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--out", default="docs/PERFORMANCE.md")
-    parser.add_argument("--json", default="results/bench_markers.json")
-    args = parser.parse_args(argv)
+    args = parse_options(BenchOptions, argv, "bench_markers.py", __doc__)
     ensure_overlay("bench_markers.py")
     from cf_common.graph_runner import GraphOptions, run_graph
 

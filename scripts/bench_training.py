@@ -13,16 +13,18 @@ wall time goes. On 2 idle cores the worker can at best hide the env step behind 
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
 import statistics
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from cf_core.parameters import parameter
 from cf_core.vehicle_types import HUMAN_TIME_HEADWAY_S
+from cf_harness.config_cli import parse_options
 from cf_harness.recipes import LEARNABLE_RECIPE
 from cf_harness.reporting.documents import replace_generated
 from cf_harness.training.cli import recipe_config
@@ -31,17 +33,18 @@ from cf_harness.training.throughput import training_rate
 CONFIGURATIONS = (("env in the run's process", False), ("env in a worker process", True))
 
 
+@dataclass(frozen=True)
+class BenchOptions:
+    """The command line."""
+
+    steps: int = parameter(3000, "steps of each run (200 of them warm-up)", minimum=500)
+    repeats: int = parameter(3, "runs of each configuration, interleaved", minimum=1)
+    out: str = parameter("docs/PERFORMANCE.md", "the document whose block is rewritten")
+    json: str = parameter("results/bench_training.json", "the record of every run")
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    parser.add_argument("--steps", type=int, default=3000)
-    parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--out", default="docs/PERFORMANCE.md")
-    parser.add_argument("--json", default="results/bench_training.json")
-    args = parser.parse_args(argv)
-    if args.steps < 500 or args.repeats < 1:
-        parser.error("--steps must be at least 500 and --repeats at least 1")
+    args = parse_options(BenchOptions, argv, "bench_training.py", __doc__)
     recipe = recipe_config(LEARNABLE_RECIPE, "bcm_dlrl", HUMAN_TIME_HEADWAY_S)
     base = dataclasses.replace(
         recipe,

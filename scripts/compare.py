@@ -10,14 +10,15 @@ Through the ROS graph by default (bridge, a controller process per vehicle, reco
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from cf_core.parameters import ParameterError
+from cf_core.parameters import ParameterError, parameter
+from cf_harness.config_cli import parse_options
 from cf_harness.experiment import make_experiment, run_direct, split_values
 from cf_harness.overlay import ensure_overlay
 from cf_harness.parallel import run_all
@@ -55,26 +56,28 @@ def run_model(
     )
 
 
-def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--direct", action="store_true", help="in-process over libsumo")
-    parser.add_argument(
-        "--container", action="store_true", help="ROS graph: all controller nodes in one process"
+@dataclass(frozen=True)
+class CompareOptions:
+    """The command line."""
+
+    direct: bool = parameter(False, "in-process over libsumo")
+    container: bool = parameter(False, "ROS graph: all controller nodes in one process")
+    scenario: str = parameter("ring_ramps", "the scenario every model drives")
+    models: str | None = parameter(None, "comma-separated models (default: every available one)")
+    params: list[str] = parameter(
+        [], "scenario or MODEL.NAME parameter", flag="-p", metavar="NAME:=VALUE"
     )
-    parser.add_argument("--scenario", default="ring_ramps")
-    parser.add_argument(
-        "--models", default=None, help="comma-separated models (default: every available one)"
+    out: str | None = parameter(None, "folder for one summary JSON per model")
+    jobs: int = parameter(
+        1,
+        "runs side by side, each in its own process (and ROS domain); the figures do not "
+        "depend on it",
+        minimum=1,
     )
-    parser.add_argument("-p", dest="params", action="append", default=[])
-    parser.add_argument("--out", default=None, help="folder for one summary JSON per model")
-    parser.add_argument(
-        "--jobs",
-        type=int,
-        default=1,
-        help="runs side by side, each in its "
-        "own process (and ROS domain); the figures do not depend on it",
-    )
-    args = parser.parse_args()
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_options(CompareOptions, argv, "compare.py", __doc__)
     if not args.direct:
         ensure_overlay("compare.py")
     try:

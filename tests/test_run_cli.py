@@ -387,3 +387,39 @@ def test_bad_input_one_line_exit_2_nothing_written(tmp_path, script, option, out
     assert result.returncode == 2
     assert result.stderr.strip() == f"{script}: error: {message}"
     assert not (tmp_path / output).exists()
+
+
+def test_compare_drives_every_model_asked_and_keeps_each_summary(tmp_path):
+    result = call_main(
+        "compare",
+        "--direct",
+        "--scenario",
+        "platoon",
+        "-p",
+        "steps:=40",
+        "--models",
+        "idm,cfm",
+        "--out",
+        str(tmp_path),
+    )
+    assert result.returncode == 0, result.stderr
+    for model in ("idm", "cfm"):
+        summary = json.loads((tmp_path / f"platoon-{model}.json").read_text())
+        assert summary["steps"] == 40 and summary["controller"] == model
+        assert any(line.startswith(model + " ") for line in result.stdout.splitlines())
+    refused = call_main("compare", "--direct", "--jobs", "0")
+    assert refused.returncode == 2
+    assert refused.stderr == "compare.py: error: argument --jobs: 0 is below the minimum 1\n"
+
+
+@pytest.mark.parametrize(
+    "script, argv, error",
+    [
+        ("bench", ["--ring-steps", "0"], "argument --ring-steps: 0 is below the minimum 1"),
+        ("bench_markers", ["--repeats", "0"], "argument --repeats: 0 is below the minimum 1"),
+        ("bench_training", ["--steps", "100"], "argument --steps: 100 is below the minimum 500"),
+    ],
+)
+def test_a_bench_refuses_a_bad_option_in_one_line(script, argv, error):
+    result = call_main(script, *argv)
+    assert result.returncode == 2 and result.stderr == f"{script}.py: error: {error}\n"
