@@ -6,7 +6,8 @@ too, and its ``minimum`` and ``maximum`` checked), with the field's default and 
 from its annotation: int, float, str; bool is a switch (``store_true``); ``X | None`` an
 option whose default None means "not given" (``bool | None``: ``--flag``/``--no-flag``);
 ``tuple[int, ...]`` a comma list (``128,128``); ``list[str]`` a repeatable option; ``dict`` a
-repeated ``NAME:=VALUE``. A field holding a
+repeated ``NAME:=VALUE``. A ``flag`` without dashes is a positional (a ``list[str]`` one
+takes one or more values). A field holding a
 dataclass adds that dataclass's options (``dest`` ``learner.actor_lr``). ``overrides`` (by
 dotted field name) change the argparse keywords where the command line differs from the
 config: a registry's choices, a required option, a default the script computes from other
@@ -89,6 +90,15 @@ def _keywords(kind: Any, default: Any) -> dict[str, Any]:
     return {"type": kind, "default": default}
 
 
+def _positional(keywords: dict[str, Any], kind: Any) -> dict[str, Any]:
+    """A positional's keywords: its flag is its name (the field's), a list takes one or
+    more values, and argparse's own name for it shows in the help."""
+    kept = {k: v for k, v in keywords.items() if k in ("type", "help", "choices")}
+    if typing.get_origin(kind) is list:
+        kept["nargs"] = "+"
+    return kept
+
+
 def _default(field: dataclasses.Field) -> Any:
     if field.default_factory is not dataclasses.MISSING:
         return field.default_factory()
@@ -128,6 +138,8 @@ def add_options(
             keywords["metavar"] = spec.metavar
         if kind is not bool and _optional(kind) is not bool:  # the flag's, not the dest's
             keywords.setdefault("metavar", flag.lstrip("-").replace("-", "_").upper())
+        if not flag.startswith("-"):  # a positional: argparse names it by its dest
+            keywords = _positional(keywords, kind)
         keywords.update(overrides.get(dest, {}))
         parser.add_argument(flag, **keywords)
 

@@ -6,10 +6,15 @@ scripts/checkpoint_report.py [--out docs/CHECKPOINTS.md]
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
+from dataclasses import dataclass
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from cf_core.parameters import parameter  # noqa: E402
+from cf_harness.config_cli import parse_options  # noqa: E402
 
 FOLDER = Path(__file__).resolve().parent.parent / "policies" / "checkpoints"
 
@@ -55,10 +60,15 @@ def warm_starts() -> list[str]:
     ]
 
 
-def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--out", default=None)
-    args = parser.parse_args()
+@dataclass(frozen=True)
+class ReportOptions:
+    """The command line."""
+
+    out: str | None = parameter(None, "the document to write (default: print it)")
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_options(ReportOptions, argv, "checkpoint_report.py", __doc__)
     lines = [
         "# Shipped policy checkpoints",
         "",

@@ -14,16 +14,17 @@ target headway (10-25 m/s); the median absolute change in brackets.
 
 from __future__ import annotations
 
-import argparse
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import numpy as np
 
-from cf_core.parameters import ParameterError
+from cf_core.parameters import ParameterError, parameter
 from cf_core.vehicle_types import HUMAN_TIME_HEADWAY_S
+from cf_harness.config_cli import parse_options
 from cf_harness.reporting.documents import replace_generated
 from cf_harness.tuned import earlier_default, seed_checkpoints
 from policies.inference.observation_vector import vectorize
@@ -59,18 +60,19 @@ def checkpoints(headway: float, extra: list[str]) -> list[tuple[str, Path]]:
     return out + [(path, Path(path)) for path in extra]
 
 
-def main() -> int:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+@dataclass(frozen=True)
+class SensitivityOptions:
+    """The command line."""
+
+    target_headway: float = parameter(HUMAN_TIME_HEADWAY_S, "the target time headway (s)")
+    checkpoint: list[str] = parameter([], "a checkpoint to probe (repeatable)")
+    doc: str | None = parameter(
+        None, "also write the table into this document's generated block sensitivity_h<T>"
     )
-    parser.add_argument("--target-headway", type=float, default=HUMAN_TIME_HEADWAY_S)
-    parser.add_argument("--checkpoint", action="append", default=[])
-    parser.add_argument(
-        "--doc",
-        default=None,
-        help="also write the table into this document's generated block sensitivity_h<T>",
-    )
-    args = parser.parse_args()
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_options(SensitivityOptions, argv, "follower_sensitivity.py", __doc__)
     points = operating_points(args.target_headway)
     rows = []
     try:

@@ -14,15 +14,17 @@ scores is within one standard deviation of the middle third's).
 
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 import statistics
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from cf_core.parameters import parameter
+from cf_harness.config_cli import parse_options
 from cf_harness.reporting import figures
 
 
@@ -46,16 +48,17 @@ def flattened(rows: list[dict]) -> tuple[bool, float, float]:
     return abs(change) <= spread, change, spread
 
 
-def main() -> int:
-    parser = argparse.ArgumentParser(
-        prog="learning_curves.py",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    parser.add_argument("runs", nargs="+", help="run folders (with log.csv)")
-    parser.add_argument("--out", default=None, help="the figure of all runs")
-    parser.add_argument("--target-headway", type=float, default=None)
-    args = parser.parse_args()
+@dataclass(frozen=True)
+class CurveOptions:
+    """The command line."""
+
+    runs: list[str] = parameter([], "run folders (with log.csv)", flag="runs")
+    out: str | None = parameter(None, "the figure of all runs")
+    target_headway: float | None = parameter(None, "the target time headway (s) drawn")
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_options(CurveOptions, argv, "learning_curves.py", __doc__)
     runs = {}
     for folder in map(Path, args.runs):
         if not (folder / "log.csv").is_file():

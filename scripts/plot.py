@@ -10,14 +10,16 @@ scripted leader, space_time.png (and string_stability.png from summaries that ha
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from cf_core.parameters import parameter
 from cf_core.vehicle_types import HUMAN_TIME_HEADWAY_S
+from cf_harness.config_cli import parse_options
 from cf_harness.reporting import figures
 from cf_harness.reporting.bags import trajectory_from_bag
 from policies.trajectory import Trajectory
@@ -35,14 +37,17 @@ def load(source: Path) -> tuple[str, Trajectory, dict | None]:
     raise ValueError(f"{source} names neither a bag nor a trace to draw from")
 
 
-def main() -> int:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    parser.add_argument("sources", nargs="+", help="bag folders or summary JSON files")
-    parser.add_argument("--out", default="plots")
-    parser.add_argument("--target-headway", type=float, default=HUMAN_TIME_HEADWAY_S)
-    args = parser.parse_args()
+@dataclass(frozen=True)
+class PlotOptions:
+    """The command line."""
+
+    sources: list[str] = parameter([], "bag folders or summary JSON files", flag="sources")
+    out: str = parameter("plots", "folder of the figures")
+    target_headway: float = parameter(HUMAN_TIME_HEADWAY_S, "the target time headway (s)")
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_options(PlotOptions, argv, "plot.py", __doc__)
     traces, summaries = {}, {}
     try:
         for source in map(Path, args.sources):

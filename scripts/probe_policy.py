@@ -14,15 +14,16 @@ or saturates on one input alone, shows here before it shows in a table.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from cf_core.parameters import ParameterError
+from cf_core.parameters import ParameterError, parameter
 from cf_core.vehicle_types import HUMAN_TIME_HEADWAY_S
+from cf_harness.config_cli import parse_options
 from policies.inference.observation_vector import vectorize
 from policies.inference.policy import load_policy
 from policies.observation import Observation
@@ -57,16 +58,19 @@ def probes(speed: float, headway: float) -> dict[str, Observation]:
     return out
 
 
-def main() -> int:
-    parser = argparse.ArgumentParser(
-        prog="probe_policy.py",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+@dataclass(frozen=True)
+class ProbeOptions:
+    """The command line."""
+
+    checkpoint: list[str] = parameter([], "a checkpoint to probe (repeatable)")
+    speed: float = parameter(20.0, "the probed vehicle's speed (m/s)")
+    target_headway: float = parameter(HUMAN_TIME_HEADWAY_S, "the target time headway (s)")
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_options(
+        ProbeOptions, argv, "probe_policy.py", __doc__, {"checkpoint": {"required": True}}
     )
-    parser.add_argument("--checkpoint", action="append", required=True)
-    parser.add_argument("--speed", type=float, default=20.0)
-    parser.add_argument("--target-headway", type=float, default=HUMAN_TIME_HEADWAY_S)
-    args = parser.parse_args()
     cases = probes(args.speed, args.target_headway)
     names = [
         Path(c).parent.name if Path(c).stem in ("best_policy", "policy") else Path(c).stem

@@ -11,22 +11,27 @@ The original folder is left untouched.
 
 from __future__ import annotations
 
-import argparse
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from cf_core.parameters import parameter
+from cf_harness.config_cli import parse_options
 from cf_harness.reporting.bag_recovery import BagRecoveryError, recover_bag
 
 
-def main() -> int:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    parser.add_argument("bag", help="bag folder (or .mcap file) to recover")
-    parser.add_argument("--out", help="folder of the recovered bag (default: BAG_recovered)")
-    args = parser.parse_args()
+@dataclass(frozen=True)
+class ReindexOptions:
+    """The command line."""
+
+    bag: str = parameter("", "bag folder (or .mcap file) to recover", flag="bag")
+    out: str | None = parameter(None, "folder of the recovered bag (default: BAG_recovered)")
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_options(ReindexOptions, argv, "reindex_bag.py", __doc__)
     bag = Path(args.bag)
     out = (
         Path(args.out) if args.out else bag.with_name(bag.name.removesuffix(".mcap") + "_recovered")

@@ -14,16 +14,17 @@ set only to report how well selection works; nothing is selected or tuned on it.
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from cf_core.parameters import parameter
+from cf_harness.config_cli import parse_options
 from cf_harness.protocol import TEST_SUITES, evaluation_seeds
 from cf_harness.training.evaluation import checkpoint_reward
 from cf_harness.validation import policy_actor, validation_score
@@ -63,16 +64,17 @@ def test_cases(headway: float, seeds: int) -> list:
     return cases + list(TEST_SUITES[platoon].cases)
 
 
-def main() -> int:
-    parser = argparse.ArgumentParser(
-        prog="selection_check.py",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    parser.add_argument("run", help="a run folder with evaluated/")
-    parser.add_argument("--seeds", type=int, default=2, help="closed-loop test seeds")
-    parser.add_argument("--out", default=None, help="also write the rows as JSON here")
-    args = parser.parse_args()
+@dataclass(frozen=True)
+class CheckOptions:
+    """The command line."""
+
+    run: str = parameter("", "a run folder with evaluated/", flag="run")
+    seeds: int = parameter(2, "closed-loop test seeds", minimum=1)
+    out: str | None = parameter(None, "also write the rows as JSON here")
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_options(CheckOptions, argv, "selection_check.py", __doc__)
     run = Path(args.run)
     paths = sorted(
         (run / "evaluated").glob("episode_*.pt"), key=lambda p: int(p.stem.split("_")[1])

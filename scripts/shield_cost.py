@@ -16,15 +16,17 @@ With ``--doc`` the tables replace the ``shield`` generated block of that documen
 
 from __future__ import annotations
 
-import argparse
 import sys
 import warnings
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from cf_core.parameters import parameter
 from cf_core.vehicle_types import HUMAN_TIME_HEADWAY_S, PROTOCOL_HEADWAYS_S
+from cf_harness.config_cli import parse_options
 from cf_harness.experiment import make_experiment, run_direct
 from cf_harness.reporting.documents import replace_generated
 from policies.models.rl import shipped_models
@@ -103,13 +105,16 @@ def braking_table() -> list[str]:
     return lines
 
 
-def main() -> int:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    parser.add_argument("--steps", type=int, default=3600, help="steps of the normal cases")
-    parser.add_argument("--doc", default=None, help="document whose 'shield' block to replace")
-    args = parser.parse_args()
+@dataclass(frozen=True)
+class ShieldOptions:
+    """The command line."""
+
+    steps: int = parameter(3600, "steps of the normal cases", minimum=1)
+    doc: str | None = parameter(None, "document whose 'shield' block to replace")
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_options(ShieldOptions, argv, "shield_cost.py", __doc__)
     warnings.simplefilter("ignore", UserWarning)  # headway notes of named checkpoints
     command = f"scripts/shield_cost.py --steps {args.steps}" + (
         f" --doc {args.doc}" if args.doc else ""

@@ -13,8 +13,8 @@ in the fixed frame ``map``.
 
 from __future__ import annotations
 
-import argparse
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 import yaml
@@ -22,6 +22,7 @@ import yaml
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from cf_core.parameters import parameter  # noqa: E402
 from cf_core.ros_names import (  # noqa: E402
     FIGURES_TOPIC,
     MARKER_FRAME,
@@ -29,6 +30,7 @@ from cf_core.ros_names import (  # noqa: E402
     ROAD_TOPIC,
     SNAPSHOT_TOPIC,
 )
+from cf_harness.config_cli import parse_options  # noqa: E402
 from policies.figures import figure  # noqa: E402
 
 FOXGLOVE_LAYOUT = ROOT / "docs" / "viz" / "foxglove_layout.json"
@@ -155,12 +157,15 @@ def rviz_config() -> str:
     return header + yaml.safe_dump(config, sort_keys=False)
 
 
+@dataclass(frozen=True)
+class LayoutOptions:
+    """The command line."""
+
+    check: bool = parameter(False, "only check the files are current")
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    parser.add_argument("--check", action="store_true", help="only check the files are current")
-    args = parser.parse_args(argv)
+    args = parse_options(LayoutOptions, argv, "viewer_layouts.py", __doc__)
     stale = []
     for path, text in ((FOXGLOVE_LAYOUT, foxglove_layout()), (RVIZ_CONFIG, rviz_config())):
         if args.check:
