@@ -136,7 +136,8 @@ def add_options(
             keywords["choices"] = spec.choices
         if spec.metavar is not None:
             keywords["metavar"] = spec.metavar
-        if kind is not bool and _optional(kind) is not bool:  # the flag's, not the dest's
+        # argparse's own metavar for the flag, not for the dest; with choices it shows them
+        if kind is not bool and _optional(kind) is not bool and spec.choices is None:
             keywords.setdefault("metavar", flag.lstrip("-").replace("-", "_").upper())
         if not flag.startswith("-"):  # a positional: argparse names it by its dest
             keywords = _positional(keywords, kind)

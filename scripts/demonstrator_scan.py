@@ -18,14 +18,15 @@ from __future__ import annotations
 import argparse
 import itertools
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from cf_core.parameters import ParameterError
+from cf_core.parameters import ParameterError, parameter
 from cf_core.vehicle_types import HUMAN_TIME_HEADWAY_S
+from cf_harness.config_cli import parse_options
 from cf_harness.experiment import make_experiment, run_direct
-from cf_harness.run_options import OneLineParser
 
 GAP_GAINS = "0.05,0.08,0.1,0.15,0.2"
 SPEED_GAINS = "0.3,0.4,0.5,0.6,0.8"
@@ -72,33 +73,27 @@ def guard_setting(text: str) -> tuple[float, float]:
     return tau, gain
 
 
-def main() -> int:
-    parser = OneLineParser(
-        prog="demonstrator_scan.py",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+@dataclass(frozen=True)
+class ScanOptions:
+    """The command line."""
+
+    target_headway: float = parameter(HUMAN_TIME_HEADWAY_S, "the target time headway (s)")
+    steps: int = parameter(3600, "steps of each episode", minimum=1)
+    gap_gains: list[float] = parameter([], f"k_d values (default {GAP_GAINS})")
+    speed_gains: list[float] = parameter([], f"k_v values (default {SPEED_GAINS})")
+    guard: list[tuple[float, float]] | None = parameter(
+        None, "a TTC guard setting; repeat for several (default 0:0, off)", metavar="TAU:GAIN"
     )
-    parser.add_argument("--target-headway", type=float, default=HUMAN_TIME_HEADWAY_S)
-    parser.add_argument("--steps", type=int, default=3600)
-    parser.add_argument(
-        "--gap-gains", type=number_list, default=GAP_GAINS, help=f"k_d values (default {GAP_GAINS})"
-    )
-    parser.add_argument(
-        "--speed-gains",
-        type=number_list,
-        default=SPEED_GAINS,
-        help=f"k_v values (default {SPEED_GAINS})",
-    )
-    parser.add_argument(
-        "--guard",
-        type=guard_setting,
-        action="append",
-        default=None,
-        metavar="TAU:GAIN",
-        help="a TTC guard setting; repeat for several (default 0:0, off)",
-    )
-    parser.add_argument("--out", default=None, help="also write the Markdown here")
-    args = parser.parse_args()
+    out: str | None = parameter(None, "also write the Markdown here")
+
+
+def main(argv: list[str] | None = None) -> int:
+    overrides = {
+        "gap_gains": {"type": number_list, "action": "store", "default": GAP_GAINS},
+        "speed_gains": {"type": number_list, "action": "store", "default": SPEED_GAINS},
+        "guard": {"type": guard_setting, "action": "append"},
+    }
+    args = parse_options(ScanOptions, argv, "demonstrator_scan.py", __doc__, overrides)
     guards = args.guard or [(0.0, 0.0)]
     base = {"steps": args.steps, "target_headway": args.target_headway}
     try:

@@ -13,45 +13,38 @@ smooth linear model earns more of it. Seed and scenario values as in scripts/run
 
 from __future__ import annotations
 
-import argparse
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from cf_core.parameters import ParameterError
+from cf_core.parameters import ParameterError, parameter
+from cf_harness.config_cli import parse_options
 from cf_harness.rollout import episode_rewards
-from cf_harness.run_options import OneLineParser, parse_assignments
+from cf_harness.run_options import parse_assignments
 from policies.learning.reward import ComfortShaping
 from sumo_bridge.scenarios import SCENARIOS
 
 
-def main() -> int:
-    parser = OneLineParser(
-        prog="episode_reward.py",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+@dataclass(frozen=True)
+class RewardOptions:
+    """The command line."""
+
+    scenario: str = parameter("ring_ramps", "the scenario", choices=tuple(sorted(SCENARIOS)))
+    controller: str = parameter("", "a registry model name")
+    params: list[str] = parameter(
+        [], "scenario or MODEL.NAME parameter", flag="-p", metavar="NAME:=VALUE"
     )
-    parser.add_argument("--scenario", default="ring_ramps", choices=sorted(SCENARIOS))
-    parser.add_argument("--controller", required=True, help="a registry model name")
-    parser.add_argument(
-        "-p",
-        dest="params",
-        action="append",
-        default=[],
-        metavar="NAME:=VALUE",
-        help="scenario or MODEL.NAME parameter",
+    jerk_penalty: float = parameter(
+        0.0, "also subtract this times |jerk| per step (0: the paper's)"
     )
-    parser.add_argument(
-        "--jerk-penalty",
-        type=float,
-        default=0.0,
-        help="also subtract this times |jerk| per step (0: the paper's)",
-    )
-    parser.add_argument(
-        "--unilateral", action="store_true", help="eq. 16 (front view only) instead of eq. 17"
-    )
-    args = parser.parse_args()
+    unilateral: bool = parameter(False, "eq. 16 (front view only) instead of eq. 17")
+
+
+def main(argv: list[str] | None = None) -> int:
+    overrides = {"controller": {"required": True}}
+    args = parse_options(RewardOptions, argv, "episode_reward.py", __doc__, overrides)
     try:
         if not 0.0 <= args.jerk_penalty <= 10.0:
             raise ParameterError("--jerk-penalty must be in [0, 10]")

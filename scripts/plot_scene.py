@@ -9,26 +9,30 @@ centres the view on a vehicle (``--radius`` metres around it); without it the wh
 
 from __future__ import annotations
 
-import argparse
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from cf_core.parameters import parameter
+from cf_harness.config_cli import parse_options
 from cf_harness.reporting.scene_view import CUBE, TEXT, draw_scene, scene_at
-from cf_harness.run_options import OneLineParser
+
+
+@dataclass(frozen=True)
+class SceneOptions:
+    """The command line."""
+
+    bag: Path = parameter(Path(), "a bag folder recorded with markers", flag="bag")
+    step: int = parameter(0, "the step to draw", minimum=0)
+    around: str | None = parameter(None, "centre on it", metavar="VEHICLE")
+    radius: float = parameter(80.0, "with --around (m)", minimum=0.0)
+    out: Path = parameter(Path("scene.png"), "PNG to write")
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = OneLineParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    parser.add_argument("bag", type=Path, help="a bag folder recorded with markers")
-    parser.add_argument("--step", type=int, default=0, help="the step to draw")
-    parser.add_argument("--around", default=None, metavar="VEHICLE", help="centre on it")
-    parser.add_argument("--radius", type=float, default=80.0, help="with --around (m)")
-    parser.add_argument("--out", type=Path, default=Path("scene.png"), help="PNG to write")
-    args = parser.parse_args(argv)
+    args = parse_options(SceneOptions, argv, "plot_scene.py", __doc__)
     try:
         road, vehicles = scene_at(args.bag, args.step)
     except (ValueError, OSError) as error:

@@ -24,12 +24,14 @@ Nothing is run or tuned here; a goal missed is written as MISS with the figures.
 
 from __future__ import annotations
 
-import argparse
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from cf_core.parameters import parameter
+from cf_harness.config_cli import parse_options
 from cf_harness.protocol import TEST_SUITES
 from cf_harness.recipes import PAPER_RECIPE, RECIPES
 from cf_harness.reporting.documents import replace_generated
@@ -141,22 +143,22 @@ def suite_checks(suite: str, table: dict, agent: str) -> list[tuple[str, list[bo
     return checks
 
 
-def main() -> int:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+@dataclass(frozen=True)
+class QualityOptions:
+    """The command line."""
+
+    results: str = parameter("results/evaluation", "the evaluation folder to judge")
+    agents: str = parameter("bcm_dlrl,cfm_dlrl,bcm_clrl", "comma-separated learned agents")
+    recipe: str = parameter(
+        PAPER_RECIPE,
+        "whose seed checkpoints and rows to judge (default paper)",
+        choices=tuple(sorted(RECIPES)),
     )
-    parser.add_argument("--results", default="results/evaluation")
-    parser.add_argument(
-        "--agents", default="bcm_dlrl,cfm_dlrl,bcm_clrl", help="comma-separated learned agents"
-    )
-    parser.add_argument(
-        "--recipe",
-        choices=sorted(RECIPES),
-        default=PAPER_RECIPE,
-        help="whose seed checkpoints and rows to judge (default paper)",
-    )
-    parser.add_argument("--out", default=None, help="also write the Markdown here")
-    args = parser.parse_args()
+    out: str | None = parameter(None, "also write the Markdown here")
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_options(QualityOptions, argv, "quality_check.py", __doc__)
     results = Path(args.results)
     agents = args.agents.split(",")
     lines = [

@@ -12,14 +12,16 @@ in-process twin and the comparison is written too (``graph_check``).
 
 from __future__ import annotations
 
-import argparse
 import json
 import shutil
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from cf_core.parameters import parameter
+from cf_harness.config_cli import parse_options
 from cf_harness.protocol import TEST_SUITES
 from cf_harness.reporting.documents import replace_generated
 from cf_harness.reporting.tables import suite_records
@@ -124,20 +126,22 @@ def readme_summary(results: Path) -> str:
     return "\n".join(parts)
 
 
-def main() -> int:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    parser.add_argument("--results", default="results")
-    parser.add_argument("--doc", default="docs/RESULTS.md")
-    parser.add_argument("--graph", default=None, help="graph runs to check against --results")
-    parser.add_argument(
-        "--readme",
-        default=None,
-        help="also write the summary tables into this document's 'results' "
+@dataclass(frozen=True)
+class ReportOptions:
+    """The command line."""
+
+    results: str = parameter("results", "the results folder")
+    doc: str = parameter("docs/RESULTS.md", "the document to write")
+    graph: str | None = parameter(None, "graph runs to check against --results")
+    readme: str | None = parameter(
+        None,
+        "also write the summary tables into this document's 'results' "
         "block (make reproduce: docs/STATUS.md)",
     )
-    args = parser.parse_args()
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_options(ReportOptions, argv, "results_report.py", __doc__)
     results, doc = Path(args.results), Path(args.doc)
     parts = []
     for suite in SUITES:

@@ -12,7 +12,6 @@ Parameters: scenario ones by name (``-p inflow_vph:=120``), model ones as
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
 import signal
@@ -25,7 +24,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from cf_core.network import host_port
 from cf_core.parameters import ParameterError, parameter
 from cf_core.ros_names import run_namespace
-from cf_harness.config_cli import add_options, from_options
+from cf_harness.config_cli import parse_options
 from cf_harness.experiment import (
     format_table,
     make_experiment,
@@ -35,7 +34,7 @@ from cf_harness.experiment import (
     split_values,
 )
 from cf_harness.overlay import ensure_overlay  # noqa: E402
-from cf_harness.run_options import OneLineParser, load_params_file, parse_assignments
+from cf_harness.run_options import load_params_file, parse_assignments
 from policies.swaps import parse_swap
 from policies.trajectory import trace_beside
 
@@ -113,11 +112,7 @@ OVERRIDES = {"discovery_server": {"nargs": "?", "const": "start"}}
 
 
 def arguments(argv: list[str] | None = None) -> RunOptions:
-    parser = OneLineParser(
-        prog="run.py", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    add_options(parser, RunOptions, OVERRIDES)
-    return from_options(RunOptions, parser.parse_args(argv))
+    return parse_options(RunOptions, argv, "run.py", __doc__, OVERRIDES)
 
 
 def collect_values(args: RunOptions) -> tuple[str, str, dict]:
