@@ -141,7 +141,10 @@ def add_options(
             keywords.setdefault("metavar", flag.lstrip("-").replace("-", "_").upper())
         if not flag.startswith("-"):  # a positional: argparse names it by its dest
             keywords = _positional(keywords, kind)
-        keywords.update(overrides.get(dest, {}))
+        override = overrides.get(dest, {})
+        if "choices" in override and spec.metavar is None and "metavar" not in override:
+            keywords.pop("metavar", None)  # argparse shows the choices
+        keywords.update(override)
         parser.add_argument(flag, **keywords)
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 import yaml
 
@@ -16,12 +16,17 @@ SHARED_SECTION = "/**"
 NODE_ONLY_KEYS = {"vehicle_id", "use_sim_time"}
 
 
+def refuse(prog: str, message: str) -> NoReturn:
+    """A command line refused: one line on stderr, exit 2."""
+    print(f"{prog}: error: {message}", file=sys.stderr)
+    sys.exit(2)
+
+
 class OneLineParser(argparse.ArgumentParser):
     """argparse whose errors are one line and exit 2."""
 
-    def error(self, message: str) -> None:  # type: ignore[override]
-        print(f"{self.prog}: error: {message}", file=sys.stderr)
-        sys.exit(2)
+    def error(self, message: str) -> NoReturn:
+        refuse(self.prog, message)
 
 
 def parse_assignments(items: list[str]) -> dict[str, str]:

@@ -28,7 +28,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import numpy as np
 
-from cf_core.parameters import ParameterError
+from cf_core.parameters import ParameterError, parameter
+from cf_harness.config_cli import parse_options
 from cf_harness.experiment import make_experiment, new_trajectory, run_direct, split_values
 from cf_harness.overlay import ensure_overlay
 from cf_harness.parallel import run_all
@@ -117,7 +118,7 @@ def speed_spread_mean(trace: Trajectory) -> float:
     return float(np.nanmean(np.nanstd(half, axis=1)))
 
 
-def run_one(suite: Suite, case: Case, entry: Entry, seed: int, args, folder: Path):
+def run_one(suite: Suite, case: Case, entry: Entry, seed: int, args: EvaluateOptions, folder: Path):
     values = {**case.values, **args.values, **entry.values, "seed": seed}
     if args.steps:
         values["steps"] = args.steps
@@ -207,11 +208,11 @@ def write_statistics(folder: Path, runs: dict, target: float, recipe: str, prove
     )
 
 
-def evaluate_suite(name: str, args) -> Path:
+def evaluate_suite(name: str, args: EvaluateOptions) -> Path:
     suite = SUITES[name]
     folder = Path(args.out) / name
     folder.mkdir(parents=True, exist_ok=True)
-    entries = entries_for(suite.target_headway, args.models, args.recipe)
+    entries = entries_for(suite.target_headway, args.model_names, args.recipe)
     seeds = evaluation_seeds(args.seeds)
     # label -> training seed (None: not learned) -> that controller's summaries over seeds
     runs: dict[str, dict[int | None, list[dict]]] = {}
@@ -292,53 +293,51 @@ def evaluate_suite(name: str, args) -> Path:
     return folder
 
 
-def main() -> int:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+@dataclass(frozen=True)
+class EvaluateOptions:
+    """The command line."""
+
+    suite: list[str] = parameter([], f"comma-separated, of {', '.join(SUITES)}; or all")
+    direct: bool = parameter(False, "in-process over libsumo instead of the ROS graph")
+    seeds: int = parameter(
+        len(TEST_SEEDS), f"how many of the test seeds {TEST_SEEDS} (default all)"
     )
-    parser.add_argument(
-        "--suite",
-        required=True,
-        type=suite_list,
-        help=f"comma-separated, of {', '.join(SUITES)}; or all",
+    steps: int | None = parameter(None, "override episode length")
+    models: str | None = parameter(None, "comma-separated (default: all)")
+    params: list[str] = parameter(
+        [], "extra scenario parameter for every run", flag="-p", metavar="NAME:=VALUE"
     )
-    parser.add_argument("--direct", action="store_true")
-    parser.add_argument(
-        "--seeds",
-        type=int,
-        default=len(TEST_SEEDS),
-        help=f"how many of the test seeds {TEST_SEEDS} (default all)",
-    )
-    parser.add_argument("--steps", type=int, default=None, help="override episode length")
-    parser.add_argument("--models", default=None, help="comma-separated (default: all)")
-    parser.add_argument(
-        "-p",
-        dest="params",
-        action="append",
-        default=[],
-        metavar="NAME:=VALUE",
-        help="extra scenario parameter for every run",
-    )
-    parser.add_argument("--out", default="results")
-    parser.add_argument(
-        "--recipe",
-        default=PAPER_RECIPE,
-        help="the learned agents' seed checkpoints of this training recipe "
+    out: str = parameter("results", "folder of the tables and summaries")
+    recipe: str = parameter(
+        PAPER_RECIPE,
+        "the learned agents' seed checkpoints of this training recipe "
         "(scripts/train_protocol.py --recipe; paper: the shipped ones)",
     )
-    parser.add_argument(
-        "--jobs",
-        type=int,
-        default=1,
-        help="runs side by side, each in its own process (and ROS domain); "
+    jobs: int = parameter(
+        1,
+        "runs side by side, each in its own process (and ROS domain); "
         "the tables do not depend on it",
     )
-    args = parser.parse_args()
+
+    @property
+    def values(self) -> dict[str, str]:
+        """The ``-p`` parameters (ParameterError for a malformed one)."""
+        return parse_assignments(self.params)
+
+    @property
+    def model_names(self) -> list[str] | None:
+        """``--models`` as a list (None: every model)."""
+        return self.models.split(",") if self.models else None
+
+
+def main(argv: list[str] | None = None) -> int:
+    # --suite is a comma list checked against the suites
+    overrides = {"suite": {"type": suite_list, "action": "store", "required": True}}
+    args = parse_options(EvaluateOptions, argv, "evaluate.py", __doc__, overrides)
     if not args.direct:
         ensure_overlay("evaluate.py")
     try:
-        args.values = parse_assignments(args.params)
-        args.models = args.models.split(",") if args.models else None
+        args.values  # noqa: B018 (a malformed -p is refused here, before any run)
         if not 1 <= args.seeds <= len(TEST_SEEDS):
             raise ParameterError(f"--seeds must be 1 to {len(TEST_SEEDS)}")
         if args.jobs < 1:

@@ -19,16 +19,17 @@ progress line per point on stderr.
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from cf_core.parameters import ParameterError
+from cf_core.parameters import ParameterError, parameter
+from cf_harness.config_cli import parse_options
 from cf_harness.experiment import make_experiment, run_direct
 from cf_harness.overlay import ensure_overlay
 from cf_harness.reporting.documents import replace_generated
@@ -247,28 +248,24 @@ def earlier_rows(path: str, loops: list[str]) -> tuple[dict[str, list[dict]], di
     return rows, {loop: commands.get(loop, earlier["command"]) for loop in rows}
 
 
-def main() -> int:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+@dataclass(frozen=True)
+class ScalingOptions:
+    """The command line."""
+
+    vehicles: str = parameter("10,50,100,200,500,1000", "comma-separated fleet sizes")
+    steps: int = parameter(500, "steps of each run")
+    loops: str = parameter(",".join(LOOPS), "comma-separated loops to run")
+    processes_up_to: int = parameter(200, "largest fleet run with one process per controller")
+    out: str = parameter("docs/PERFORMANCE.md", "the document whose block is rewritten")
+    json: str = parameter("results/scaling.json", "the record of every run")
+    figure: str = parameter("docs/figures/scaling.png", "the figure to write")
+    merge: bool = parameter(
+        False, "keep the rows of the loops not run from --json's earlier record"
     )
-    parser.add_argument("--vehicles", default="10,50,100,200,500,1000")
-    parser.add_argument("--steps", type=int, default=500)
-    parser.add_argument("--loops", default=",".join(LOOPS))
-    parser.add_argument(
-        "--processes-up-to",
-        type=int,
-        default=200,
-        help="largest fleet run with one process per controller",
-    )
-    parser.add_argument("--out", default="docs/PERFORMANCE.md")
-    parser.add_argument("--json", default="results/scaling.json")
-    parser.add_argument("--figure", default="docs/figures/scaling.png")
-    parser.add_argument(
-        "--merge",
-        action="store_true",
-        help="keep the rows of the loops not run from --json's earlier record",
-    )
-    args = parser.parse_args()
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_options(ScalingOptions, argv, "scaling.py", __doc__)
     ensure_overlay("scaling.py")
     sizes = vehicle_counts(args.vehicles)
     loops = args.loops.split(",")

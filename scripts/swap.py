@@ -14,19 +14,20 @@ the node's reason: the old model keeps driving there).
 
 from __future__ import annotations
 
-import argparse
 import os
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from cf_core.parameters import ParameterError  # noqa: E402
+from cf_core.parameters import ParameterError, parameter  # noqa: E402
 from cf_core.ros_names import run_namespace  # noqa: E402
+from cf_harness.config_cli import parse_options  # noqa: E402
 from cf_harness.experiment import split_values  # noqa: E402
 from cf_harness.overlay import ensure_overlay  # noqa: E402
-from cf_harness.run_options import parse_assignments  # noqa: E402
+from cf_harness.run_options import parse_assignments, refuse  # noqa: E402
 
 DISCOVERY_SETTLE_S = 3.0  # without a bridge: --all stops listening this long after a new node
 
@@ -45,36 +46,30 @@ def typed_changes(changes: dict[str, str]) -> dict[str, object]:
     }
 
 
-def arguments(argv: list[str] | None = None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(
-        prog="swap.py", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+@dataclass(frozen=True)
+class SwapOptions:
+    """The command line; one of ``vehicle`` and ``all`` is required."""
+
+    model: str | None = parameter(None, "model to switch to")
+    vehicle: list[str] = parameter([], "vehicle id (repeatable)")
+    all: bool = parameter(False, "every vehicle the bridge controls")
+    params: list[str] = parameter(
+        [], "also set a model parameter", flag="-p", metavar="NAME:=VALUE"
     )
-    parser.add_argument("--model", default=None, help="model to switch to")
-    target = parser.add_mutually_exclusive_group(required=True)
-    target.add_argument("--vehicle", action="append", default=[], help="vehicle id (repeatable)")
-    target.add_argument("--all", action="store_true", help="every vehicle the bridge controls")
-    parser.add_argument(
-        "-p",
-        dest="params",
-        action="append",
-        default=[],
-        metavar="NAME:=VALUE",
-        help="also set a model parameter",
+    namespace: str | None = parameter(
+        None, "the run's namespace (scripts/run.py --namespace NAME)", metavar="NAME"
     )
-    parser.add_argument(
-        "--namespace",
-        default=None,
-        metavar="NAME",
-        help="the run's namespace (scripts/run.py --namespace NAME)",
+    timeout: float | None = parameter(
+        None,
+        "wait for the nodes and their services (s; default 30, enough for a loaded 2-core machine)",
     )
-    parser.add_argument(
-        "--timeout",
-        type=float,
-        default=None,
-        help="wait for the nodes and their services (s; default 30, enough "
-        "for a loaded 2-core machine)",
-    )
-    return parser.parse_args(argv)
+
+
+def arguments(argv: list[str] | None = None) -> SwapOptions:
+    args = parse_options(SwapOptions, argv, "swap.py", __doc__)
+    if bool(args.vehicle) == args.all:
+        refuse("swap.py", "give --vehicle (one or more) or --all, not both")
+    return args
 
 
 def main(argv: list[str] | None = None) -> int:

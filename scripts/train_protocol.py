@@ -28,15 +28,17 @@ training seed with the best validation selection the default ``<agent>_h<T>.pt``
 
 from __future__ import annotations
 
-import argparse
 import json
 import shutil
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from cf_core.parameters import parameter
 from cf_core.vehicle_types import HUMAN_TIME_HEADWAY_S, PROTOCOL_HEADWAYS_S
+from cf_harness.config_cli import parse_options
 from cf_harness.grid import ClusterError, Job, run_grid, split_address
 from cf_harness.recipes import PAPER_RECIPE, RECIPES, recipe_options as options_of, run_recipe
 from cf_harness.tuned import seed_checkpoint, seed_checkpoints
@@ -83,49 +85,41 @@ def selection(path: Path) -> tuple[int, float]:
     return int(evaluation.get("eval_tier", 0)), float(evaluation["eval_return"])
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+@dataclass(frozen=True)
+class ProtocolOptions:
+    """The command line."""
+
+    plan: str = parameter("all", "which runs", choices=tuple(sorted(PLANS)))
+    seeds: str = parameter("0,1,2", "comma-separated training seeds")
+    jobs: int = parameter(2, "runs at a time on this machine (not with Ray)")
+    runs: str | None = parameter(
+        None,
+        "run folders' parent (default runs/protocol, for --recipe learnable runs/learnable)",
     )
-    parser.add_argument("--plan", choices=sorted(PLANS), default="all")
-    parser.add_argument("--seeds", default="0,1,2")
-    parser.add_argument(
-        "--jobs", type=int, default=2, help="runs at a time on this machine (not with Ray)"
-    )
-    parser.add_argument(
-        "--runs",
-        default=None,
-        help="run folders' parent (default runs/protocol, for --recipe learnable runs/learnable)",
-    )
-    parser.add_argument(
-        "--recipe",
-        choices=sorted(RECIPES),
-        default=PAPER_RECIPE,
-        help="paper: the recipe of the shipped seed checkpoints; learnable: "
+    recipe: str = parameter(
+        PAPER_RECIPE,
+        "paper: the recipe of the shipped seed checkpoints; learnable: "
         "the task made learnable (its seeds go to "
         "policies/checkpoints/seeds/learnable/); dropout: learnable with "
         "follower dropout for the bilateral agent",
+        choices=tuple(sorted(RECIPES)),
     )
-    parser.add_argument(
-        "--ship",
-        action="store_true",
-        help="make each headway's best bcm_dlrl seed the default checkpoint",
+    ship: bool = parameter(False, "make each headway's best bcm_dlrl seed the default checkpoint")
+    ship_only: bool = parameter(
+        False, "train nothing: only --ship from the seeds' checkpoints there are"
     )
-    parser.add_argument(
-        "--ship-only",
-        action="store_true",
-        help="train nothing: only --ship from the seeds' checkpoints there are",
-    )
-    parser.add_argument(
-        "--ray-address",
-        metavar="ADDRESS",
-        default=None,
-        help="hand the runs to the running Ray cluster at HOST:PORT (auto: the one on this "
+    ray_address: str | None = parameter(
+        None,
+        "hand the runs to the running Ray cluster at HOST:PORT (auto: the one on this "
         "machine) instead of the local pool, one CPU and one task each, retried from its "
         "checkpoint when its node dies; --runs must then be on storage every node sees at "
         "the same path (NFS). Run it on a node of the cluster",
+        metavar="ADDRESS",
     )
-    args = parser.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_options(ProtocolOptions, argv, "train_protocol.py", __doc__)
     try:
         seeds = [int(s) for s in args.seeds.split(",")]
     except ValueError:

@@ -20,20 +20,21 @@ policies/tuned/[RECIPE/]MODEL_hT.json, which scripts/evaluate.py drives as the r
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import shlex
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from cf_core.network import host_port
-from cf_core.parameters import ParameterError
+from cf_core.parameters import ParameterError, parameter
 from cf_core.vehicle_types import PROTOCOL_HEADWAYS_S
+from cf_harness.config_cli import parse_options
 from cf_harness.recipes import PAPER_RECIPE, RECIPES
-from cf_harness.run_options import OneLineParser
+from cf_harness.run_options import refuse
 from cf_harness.studies import StorageError, open_storage, serve
 from cf_harness.tuned import tuned_path
 
@@ -41,78 +42,64 @@ SAMPLERS = ("tpe", "grid")
 DEFAULT_TRIALS = 40
 
 
-def make_parser() -> OneLineParser:
-    parser = OneLineParser(
-        prog="tune.py", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+@dataclass(frozen=True)
+class TuneOptions:
+    """The command line."""
+
+    model: str | None = parameter(None, "the model to tune", choices=("idm", "gipps", "bcm", "cfm"))
+    target_headway: float | None = parameter(None, "the target time headway (s)")
+    recipe: str = parameter(
+        PAPER_RECIPE,
+        "whose validation set, reward and selection rule (default paper)",
+        choices=tuple(sorted(RECIPES)),
     )
-    parser.add_argument("--model", choices=("idm", "gipps", "bcm", "cfm"))
-    parser.add_argument("--target-headway", type=float, choices=PROTOCOL_HEADWAYS_S)
-    parser.add_argument(
-        "--recipe",
-        choices=sorted(RECIPES),
-        default=PAPER_RECIPE,
-        help="whose validation set, reward and selection rule (default paper)",
-    )
-    parser.add_argument(
-        "--trials",
-        type=int,
-        default=DEFAULT_TRIALS,
-        help="the study's budget of finished trials, over all its workers "
+    trials: int = parameter(
+        DEFAULT_TRIALS,
+        "the study's budget of finished trials, over all its workers "
         f"(default {DEFAULT_TRIALS}; 0: only write the result)",
     )
-    parser.add_argument(
-        "--sampler",
-        choices=SAMPLERS,
-        default="tpe",
-        help="tpe (default) or grid (cf_harness/tuning.py GRIDS)",
+    sampler: str = parameter(
+        "tpe", "tpe (default) or grid (cf_harness/tuning.py GRIDS)", choices=SAMPLERS
     )
-    parser.add_argument(
-        "--storage",
-        default=None,
-        help="a file (default runs/tuning/studies.db; *.journal: a journal "
+    storage: str | None = parameter(
+        None,
+        "a file (default runs/tuning/studies.db; *.journal: a journal "
         "file), sqlite:///, postgresql://, mysql:// or grpc://HOST:PORT",
     )
-    parser.add_argument(
-        "--seed",
-        type=int,
-        default=None,
-        help="the sampler's seed (default: from the process id); give each "
-        "worker of a study its own",
+    seed: int | None = parameter(
+        None,
+        "the sampler's seed (default: from the process id); give each worker of a study its own",
     )
-    parser.add_argument("--out", default=None, help="default policies/tuned/[RECIPE/]MODEL_hT.json")
-    parser.add_argument(
-        "--cases",
-        type=int,
-        default=None,
-        help="only the first N validation cases (a quick look; the study is then named for it)",
+    out: str | None = parameter(None, "default policies/tuned/[RECIPE/]MODEL_hT.json")
+    cases: int | None = parameter(
+        None,
+        "only the first N validation cases (a quick look; the study is then named for it)",
     )
-    parser.add_argument(
-        "--steps",
-        type=int,
-        default=None,
-        help="validation episodes this long (a quick look, like --cases)",
+    steps: int | None = parameter(
+        None, "validation episodes this long (a quick look, like --cases)"
     )
-    parser.add_argument(
-        "--serve",
+    serve: str | None = parameter(
+        None,
+        "serve --storage to workers on other machines (grpc://HOST:PORT)",
         metavar="HOST:PORT",
-        default=None,
-        help="serve --storage to workers on other machines (grpc://HOST:PORT)",
     )
-    return parser
+
+
+# the protocol's headways are the only ones tuned (floats: not a Spec's text choices)
+OVERRIDES = {"target_headway": {"choices": PROTOCOL_HEADWAYS_S}}
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = make_parser()
-    args = parser.parse_args(argv)
+    args = parse_options(TuneOptions, argv, "tune.py", __doc__, OVERRIDES)
     if args.serve:
         return serve_storage(args)
     if args.model is None or args.target_headway is None:
-        parser.error("--model and --target-headway are required (or --serve HOST:PORT)")
+        refuse("tune.py", "--model and --target-headway are required (or --serve HOST:PORT)")
     if args.trials < 0:
-        parser.error("--trials must be non-negative")
+        refuse("tune.py", "--trials must be non-negative")
     for name in ("cases", "steps"):
         if getattr(args, name) is not None and getattr(args, name) < 1:
-            parser.error(f"--{name} must be at least 1")
+            refuse("tune.py", f"--{name} must be at least 1")
     import optuna
 
     from cf_harness import tuning
@@ -179,8 +166,9 @@ def command_line(argv: list[str] | None) -> str:
     return "scripts/tune.py " + " ".join(shlex.quote(a) for a in words)
 
 
-def serve_storage(args: argparse.Namespace) -> int:
+def serve_storage(args: TuneOptions) -> int:
     """--serve: the gRPC storage proxy, until interrupted."""
+    assert args.serve is not None  # main calls it for --serve only
     try:
         host_port(args.serve, "127.0.0.1")
         storage = open_storage(args.storage)

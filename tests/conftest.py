@@ -195,3 +195,24 @@ def two_hosts():
 def two_hosts_unicast():
     """Two "hosts" with no multicast between them, as a cloud VPC has."""
     yield from network_namespaces(multicast=False)
+
+
+_RERUNS: list[tuple[str, list[str]]] = []  # (test, the first failure's error lines)
+
+
+def pytest_runtest_logreport(report):
+    """Keep why a test that is rerun failed the first time (pytest-rerunfailures says only
+    that it was rerun)."""
+    if report.outcome == "rerun":
+        errors = [line for line in report.longreprtext.splitlines() if line.startswith("E ")]
+        _RERUNS.append((report.nodeid, errors[:6] or report.longreprtext.splitlines()[-1:]))
+
+
+def pytest_terminal_summary(terminalreporter):
+    """Each rerun's first failure, so a CI log says what went wrong before the rerun."""
+    if _RERUNS:
+        terminalreporter.section("why each rerun test failed first")
+        for nodeid, lines in _RERUNS:
+            terminalreporter.line(nodeid)
+            for line in lines:
+                terminalreporter.line("    " + line)

@@ -82,13 +82,9 @@ def test_controllers_on_another_host_without_multicast(two_hosts_unicast, tmp_pa
 
 
 def test_a_server_that_is_not_there_stops_the_run_in_one_line(capsys):
-    from importlib import util
+    from in_process import load_script
 
-    spec = util.spec_from_file_location(
-        "run_script", os.path.join(os.path.dirname(__file__), "..", "scripts", "run.py")
-    )
-    run = util.module_from_spec(spec)
-    spec.loader.exec_module(run)
+    run = load_script("run")
     port = discovery.free_udp_port()
     assert (
         run.main(

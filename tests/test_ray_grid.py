@@ -11,7 +11,6 @@ failure.
 
 from __future__ import annotations
 
-import importlib.util
 import os
 import secrets
 import shutil
@@ -51,13 +50,9 @@ LONG = tiny(30, 200, 10)  # about 12 s: a checkpoint at episode 10, long before 
 
 def train_protocol_main(argv: list[str]) -> int:
     """scripts/train_protocol.py's main, in this process."""
-    spec = importlib.util.spec_from_file_location(
-        "train_protocol", ROOT / "scripts" / "train_protocol.py"
-    )
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return int(module.main(argv))
+    from in_process import load_script
+
+    return int(load_script("train_protocol").main(argv))
 
 
 def free_port() -> int:
@@ -323,6 +318,7 @@ def test_ray_is_imported_only_with_the_option():
         "import importlib.util, sys\n"
         "spec = importlib.util.spec_from_file_location('tp', 'scripts/train_protocol.py')\n"
         "module = importlib.util.module_from_spec(spec)\n"
+        "sys.modules['tp'] = module\n"
         "spec.loader.exec_module(module)\n"
         "assert module.main(['--ray-address', 'nope']) == 2\n"
         "print('ray' in sys.modules)\n"

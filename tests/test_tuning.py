@@ -218,11 +218,9 @@ def test_a_worker_on_another_host_joins_a_served_storage(two_hosts_unicast, tmp_
 
 
 def test_an_unreachable_storage_is_one_line_and_exit_2(capsys):
-    spec = __import__("importlib.util").util.spec_from_file_location(
-        "tune_script", ROOT / "scripts" / "tune.py"
-    )
-    module = __import__("importlib.util").util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    from in_process import load_script
+
+    module = load_script("tune")
     assert module.main([*QUICK, "--storage", "grpc://127.0.0.1:9"]) == 2
     error = capsys.readouterr().err
     assert error == "tune.py: error: no storage proxy answers at grpc://127.0.0.1:9 within 5 s\n"

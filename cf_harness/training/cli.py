@@ -5,9 +5,10 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+from dataclasses import dataclass
 from typing import Any
 
-from cf_core.parameters import ParameterError
+from cf_core.parameters import ParameterError, parameter
 from cf_harness.config_cli import add_options, from_options
 from cf_harness.recipes import recipe_options
 from cf_harness.run_options import OneLineParser
@@ -39,6 +40,16 @@ OVERRIDES: dict[str, dict[str, Any]] = {
 }
 
 
+@dataclass(frozen=True)
+class ScriptFlags:
+    """train.py's options beside the run's configuration: what to do after it, how loudly."""
+
+    ship: bool = parameter(
+        False, "copy the evaluation-best policy (else the final one) to policies/checkpoints/"
+    )
+    quiet: bool = parameter(False, "no line per episode")
+
+
 def make_parser(description: str | None = None) -> OneLineParser:
     """train.py's parser (``description``: its help text)."""
     parser = OneLineParser(
@@ -47,12 +58,7 @@ def make_parser(description: str | None = None) -> OneLineParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     add_options(parser, TrainConfig, OVERRIDES)
-    parser.add_argument(
-        "--ship",
-        action="store_true",
-        help="copy the evaluation-best policy (else the final one) to policies/checkpoints/",
-    )
-    parser.add_argument("--quiet", action="store_true")
+    add_options(parser, ScriptFlags)
     return parser
 
 
