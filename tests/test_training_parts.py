@@ -274,3 +274,14 @@ def test_a_value_outside_its_declared_range_is_refused_in_one_line(capsys):
         parser.parse_args(["--limit", "0"])
     assert stopped.value.code == 2
     assert capsys.readouterr().err == ("prog: error: argument --limit: 0 is below the minimum 1\n")
+
+
+def test_no_script_declares_an_option_by_hand():
+    """Every script's command line comes from a dataclass of parameter() fields
+    (config_cli.parse_options): a new option is a new field, with its help and range."""
+    by_hand = [
+        path.name
+        for path in sorted((ROOT / "scripts").glob("*.py"))
+        if "add_argument(" in path.read_text() or "ArgumentParser(" in path.read_text()
+    ]
+    assert by_hand == []
