@@ -25,7 +25,7 @@ from collections.abc import Callable, Mapping
 from typing import TYPE_CHECKING, Any, TypeVar
 
 from cf_core.parameters import ParameterError, Spec, coerce
-from cf_harness.run_options import parse_assignments
+from cf_harness.run_options import OneLineParser, parse_assignments
 
 if TYPE_CHECKING:
     from _typeshed import DataclassInstance
@@ -40,7 +40,8 @@ def _checked(kind: type, spec: Spec, flag: str) -> Callable[[str], Any]:
         try:
             return coerce(flag, text, kind, spec)
         except ParameterError as error:  # argparse names the option itself
-            raise argparse.ArgumentTypeError(str(error).split(": ", 1)[1]) from None
+            reason = str(error).removeprefix(f"parameter '{flag}': ")
+            raise argparse.ArgumentTypeError(reason) from None
 
     return convert
 
@@ -129,21 +130,19 @@ def add_options(
             "dest": dest,
             "help": spec.help.replace("%", "%%"),
         }
-        number = _optional(kind) or kind
-        if number in (int, float) and (spec.minimum is not None or spec.maximum is not None):
-            keywords["type"] = _checked(number, spec, flag)
+        base = _optional(kind) or kind  # the value's type, given or not
+        if base in (int, float) and (spec.minimum is not None or spec.maximum is not None):
+            keywords["type"] = _checked(base, spec, flag)
         if spec.choices is not None:
             keywords["choices"] = spec.choices
+        override = overrides.get(dest, {})
         if spec.metavar is not None:
             keywords["metavar"] = spec.metavar
-        # argparse's own metavar for the flag, not for the dest; with choices it shows them
-        if kind is not bool and _optional(kind) is not bool and spec.choices is None:
+        elif base is not bool and override.get("choices", spec.choices) is None:
+            # the flag's name, not the dest's; an option with choices shows them instead
             keywords.setdefault("metavar", flag.lstrip("-").replace("-", "_").upper())
         if not flag.startswith("-"):  # a positional: argparse names it by its dest
             keywords = _positional(keywords, kind)
-        override = overrides.get(dest, {})
-        if "choices" in override and spec.metavar is None and "metavar" not in override:
-            keywords.pop("metavar", None)  # argparse shows the choices
         keywords.update(override)
         parser.add_argument(flag, **keywords)
 
@@ -167,6 +166,14 @@ def from_options(cls: type[T], namespace: argparse.Namespace, prefix: str = "", 
     return cls(**values)
 
 
+def options_parser(prog: str, description: str | None) -> OneLineParser:
+    """An empty parser for a script: errors one line and exit 2, ``description`` as written
+    (``add_options`` then adds its options)."""
+    return OneLineParser(
+        prog=prog, description=description, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+
+
 def parse_options(
     cls: type[T],
     argv: list[str] | None,
@@ -176,10 +183,6 @@ def parse_options(
 ) -> T:
     """A script's whole command line: ``cls``'s options, parsed from ``argv`` (None: the
     process's), errors one line and exit 2, help text ``description`` as written."""
-    from cf_harness.run_options import OneLineParser
-
-    parser = OneLineParser(
-        prog=prog, description=description, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    parser = options_parser(prog, description)
     add_options(parser, cls, overrides)
     return from_options(cls, parser.parse_args(argv))

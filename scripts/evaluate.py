@@ -337,7 +337,7 @@ def main(argv: list[str] | None = None) -> int:
     if not args.direct:
         ensure_overlay("evaluate.py")
     try:
-        args.values  # noqa: B018 (a malformed -p is refused here, before any run)
+        parse_assignments(args.params)  # a malformed -p is refused here, before any run
         if not 1 <= args.seeds <= len(TEST_SEEDS):
             raise ParameterError(f"--seeds must be 1 to {len(TEST_SEEDS)}")
         if args.jobs < 1:

@@ -125,14 +125,18 @@ def small_config(tmp_path, agent="bcm_dlrl", algo="td3", name="run"):
     )
 
 
+def _strip(rows: list[dict]) -> list[dict]:
+    """Training history rows without their wall times (which differ run to run)."""
+    return [{k: v for k, v in r.items() if k != "wall_s"} for r in rows]
+
+
 @pytest.mark.parametrize(
     "agent, algo", [("bcm_dlrl", "td3"), ("bcm_clrl", "ddpg"), ("cfm_clrl", "td3")]
 )
 def test_seeded_training_is_reproducible(tmp_path, agent, algo):
     first = Trainer(small_config(tmp_path, agent, algo, "a")).train()
     second = Trainer(small_config(tmp_path, agent, algo, "b")).train()
-    strip = lambda rows: [{k: v for k, v in r.items() if k != "wall_s"} for r in rows]  # noqa: E731
-    assert strip(first) == strip(second)
+    assert _strip(first) == _strip(second)
     assert first[-1]["updates"] > 0
     assert (tmp_path / "a" / "log.csv").read_text().count("\n") == 3
 
@@ -158,8 +162,7 @@ def test_training_mixed_with_random_sine_platoons_is_reproducible(tmp_path):
 
     first = Trainer(config("a")).train()
     second = Trainer(config("b")).train()
-    strip = lambda rows: [{k: v for k, v in r.items() if k != "wall_s"} for r in rows]  # noqa: E731
-    assert strip(first) == strip(second)
+    assert _strip(first) == _strip(second)
     assert {row["scenario"] for row in first} == {"ring", "platoon"}
     # A centralized agent trains on a platoon of as many followers as its joint observation.
     central = Trainer(
@@ -736,10 +739,6 @@ def test_selection_safer_than_a_reference_only_picks_eligible_evaluations(tmp_pa
     strict_rows = strict.train()
     assert all(not r["eval_eligible"] for r in strict_rows if "eval_return" in r)
     assert strict.best_episode == 0 and not (tmp_path / "strict" / "best_policy.pt").exists()
-
-
-def _strip(rows: list[dict]) -> list[dict]:
-    return [{k: v for k, v in r.items() if k != "wall_s"} for r in rows]
 
 
 def _worker_config(tmp_path, name: str, protocol: bool, **changes) -> TrainConfig:

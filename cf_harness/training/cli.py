@@ -9,7 +9,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from cf_core.parameters import ParameterError, parameter
-from cf_harness.config_cli import add_options, from_options
+from cf_harness.config_cli import add_options, from_options, options_parser
 from cf_harness.recipes import recipe_options
 from cf_harness.run_options import OneLineParser
 from cf_harness.settings import run_settings
@@ -52,11 +52,7 @@ class ScriptFlags:
 
 def make_parser(description: str | None = None) -> OneLineParser:
     """train.py's parser (``description``: its help text)."""
-    parser = OneLineParser(
-        prog="train.py",
-        description=description,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+    parser = options_parser("train.py", description)
     add_options(parser, TrainConfig, OVERRIDES)
     add_options(parser, ScriptFlags)
     return parser
