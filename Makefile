@@ -61,15 +61,17 @@ lint: setup
 	$(VENV)/bin/ruff format --check .
 	$(VENV)/bin/mypy
 
-# the whole suite, with the in-process coverage (pyproject.toml [tool.coverage]; the table
-# in the log, runs/coverage.xml for tools)
+# the whole suite in TEST_WORKERS processes (pytest-xdist; each its own ROS domain, the
+# slowest tests first), with the in-process coverage (pyproject.toml [tool.coverage]; the
+# table in the log, runs/coverage.xml for tools)
+TEST_WORKERS ?= 2
 test: setup
-	$(SOURCE) $(PY) -m pytest -q --durations=30 --cov --cov-report=term:skip-covered \
-		--cov-report=xml:runs/coverage.xml
+	$(SOURCE) $(PY) -m pytest -q -n $(TEST_WORKERS) --durations=30 --cov \
+		--cov-report=term:skip-covered --cov-report=xml:runs/coverage.xml
 
 # the tiers that start no graph and no other interpreter (pyproject.toml markers)
 test-fast: setup
-	$(SOURCE) $(PY) -m pytest -q -m "not graph and not cli"
+	$(SOURCE) $(PY) -m pytest -q -n $(TEST_WORKERS) -m "not graph and not cli"
 
 bench: setup
 	$(SOURCE) $(PY) scripts/bench.py

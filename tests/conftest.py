@@ -39,8 +39,16 @@ def _reserve_domain() -> str:
 
 
 _RESERVATIONS: list[contextlib.ExitStack] = []
-if "ROS_DOMAIN_ID" not in os.environ:  # a domain chosen by whoever runs the tests wins
-    os.environ["ROS_DOMAIN_ID"] = _reserve_domain()
+# A domain chosen by whoever runs the tests wins. Under pytest-xdist (`make test` runs
+# workers) each worker reserves its own: a worker inherits the domain its controller
+# reserved (SESSION_DOMAIN says it was reserved, not chosen), and two workers' tests on
+# one domain would see each other's nodes.
+SESSION_DOMAIN = "CF_TEST_SESSION_DOMAIN"
+if "ROS_DOMAIN_ID" not in os.environ or (
+    "PYTEST_XDIST_WORKER" in os.environ
+    and os.environ.get(SESSION_DOMAIN) == os.environ["ROS_DOMAIN_ID"]
+):
+    os.environ["ROS_DOMAIN_ID"] = os.environ[SESSION_DOMAIN] = _reserve_domain()
 os.environ.setdefault("AMENT_PREFIX_PATH", sys.prefix)
 
 
@@ -95,7 +103,8 @@ GRAPH_RERUNS = 1
 def pytest_collection_modifyitems(config, items):
     """Give every test its module's tier unless it has one of its own (a module not in
     MODULE_TIERS is an error, so a new test file says which tier it is in), and every
-    graph test ``GRAPH_RERUNS`` unless it is marked flaky itself."""
+    graph test ``GRAPH_RERUNS`` unless it is marked flaky itself; the ``slow`` tests go
+    first."""
     for item in items:
         module = item.module.__name__.rsplit(".", 1)[-1]
         if module not in MODULE_TIERS:
@@ -106,6 +115,9 @@ def pytest_collection_modifyitems(config, items):
                 item.add_marker(getattr(pytest.mark, tier))
         if item.get_closest_marker("graph") and not item.get_closest_marker("flaky"):
             item.add_marker(pytest.mark.flaky(reruns=GRAPH_RERUNS))
+    # the slow tests first (a stable sort): make test's workers then take them at the start
+    # and end together, rather than one worker running the longest test alone at the end
+    items.sort(key=lambda item: item.get_closest_marker("slow") is None)
 
 
 @pytest.fixture(autouse=True)
@@ -113,11 +125,12 @@ def no_stale_shared_memory(request):
     """Before a graph test: remove the Fast DDS shared-memory files no live process holds
     (what an earlier test's killed processes left, ``cf_common.process``). The session's
     tests share one ROS domain, so a new participant would get the ports a killed one held
-    and could stall on them (seen at a participant's creation)."""
+    and could stall on them (seen at a participant's creation). Another worker's domain
+    and its files are left to that worker."""
     if request.node.get_closest_marker("graph"):
         from cf_common.process import remove_stale_shm_files
 
-        remove_stale_shm_files()
+        remove_stale_shm_files(own_domain=int(os.environ["ROS_DOMAIN_ID"]))
     yield
 
 

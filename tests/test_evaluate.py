@@ -20,6 +20,7 @@ def run(script, *args, timeout=600):
     )
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("direct", [True, False])
 def test_evaluate_writes_tables_json_and_figures(tmp_path, direct):
     # the graph's four runs two at a time: each in its own process and ROS domain
@@ -59,6 +60,7 @@ def test_evaluate_writes_tables_json_and_figures(tmp_path, direct):
         assert len(list((folder / "bags").glob("*/metadata.yaml"))) == 4
 
 
+@pytest.mark.slow
 def test_runs_side_by_side_give_the_same_table_in_the_same_order(tmp_path):
     tables = []
     for jobs in ("1", "3"):
@@ -146,6 +148,7 @@ def test_plot_draws_from_a_bag_recorded_here(tmp_path):
     assert bad.returncode == 2 and "does not exist" in bad.stderr
 
 
+@pytest.mark.slow
 def test_learned_rows_span_their_training_seeds_and_the_tuned_cfm_is_a_row(tmp_path):
     from cf_harness.tuned import seed_checkpoints
 

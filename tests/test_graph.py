@@ -392,6 +392,7 @@ def test_node_configuration_error_is_one_line_exit_2():
     assert "unknown scenario 'highway'" in result.stderr
 
 
+@pytest.mark.slow
 def test_swap_script_changes_a_running_graph(tmp_path):
     summary_path = tmp_path / "summary.json"
     run = subprocess.Popen(
@@ -620,6 +621,7 @@ def test_lockstep_trajectories_equal_direct_to_1e9(tmp_path):
         assert np.nanmax(np.abs(recorded.array(field) - trace.array(field))) < 1e-9
 
 
+@pytest.mark.slow
 def test_centralized_policy_equals_direct_when_group_members_leave_the_network(tmp_path):
     """The shipped cfm_clrl (0.8 s) drives av_4 off the end of the platoon road at step 963:
     its group's node learns it from the bridge's departure notice, not from a wall-clock

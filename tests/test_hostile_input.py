@@ -769,6 +769,7 @@ def run_graph_under_fire(folder, items, bad):
 # no shrinking: each example is a whole graph run; a failure prints its example as drawn
 # several whole graph runs (the explicit examples and 3 drawn ones): on a slow machine they
 # took longer than the suite's 300 s per test, so this one gets 900 s
+@pytest.mark.slow
 @pytest.mark.graph
 @pytest.mark.timeout(900)
 @settings(

@@ -187,6 +187,7 @@ def test_a_stopped_run_py_stops_every_node_it_started_before_it_exits(signal_num
     assert left == []  # gone when run.py exited, not later through PR_SET_PDEATHSIG
 
 
+@pytest.mark.slow
 def test_a_controller_that_dies_is_reported_on_the_console_and_in_the_summary(tmp_path):
     summary = tmp_path / "summary.json"
     # on this test's domain, to see its /clock: the controller is killed while the episode

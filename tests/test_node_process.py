@@ -98,3 +98,38 @@ def test_stale_shared_memory_files_are_removed_and_live_ones_kept():
         assert os.path.exists(held)
         assert holder.read() == "x"
     os.unlink(held)
+
+
+def test_port_files_go_only_from_a_domain_nobody_holds_or_the_callers_own():
+    """Beside another session's graphs (make test's workers): a stale port file of a domain
+    someone holds stays, unless it is the caller's own domain; one of a free domain goes;
+    one outside every domain's port range stays."""
+    from cf_common.graph_runner import held_domain
+    from cf_common.process import (
+        DOMAIN_PORT_BASE,
+        DOMAIN_PORT_GAIN,
+        SHM_PREFIX,
+        port_domain,
+        remove_stale_shm_files,
+    )
+
+    def port_file(domain: int) -> str:  # the last port of the domain's range: nobody's
+        return f"{SHM_PREFIX}port{DOMAIN_PORT_BASE + DOMAIN_PORT_GAIN * (domain + 1) - 1}"
+
+    free_domain = 200  # domain_coordinator hands out 1-100 only
+    outside = f"{SHM_PREFIX}port{DOMAIN_PORT_BASE - 1}"
+    with held_domain() as held:
+        files = [port_file(held), port_file(held) + "_el", port_file(free_domain), outside]
+        assert [port_domain(path) for path in files] == [held, held, free_domain, None]
+        try:
+            for path in files:
+                with open(path, "w") as handle:
+                    handle.write("x")
+            remove_stale_shm_files(own_domain=None)
+            assert [os.path.exists(path) for path in files] == [True, True, False, True]
+            remove_stale_shm_files(own_domain=held)
+            assert [os.path.exists(path) for path in files] == [False, False, False, True]
+        finally:
+            for path in files:
+                if os.path.exists(path):
+                    os.unlink(path)

@@ -121,6 +121,7 @@ def wait_for_graph(log: Path, timeout: float = 120.0) -> None:
     pytest.fail(f"the background block's graph did not start:\n{log.read_text()[-3000:]}")
 
 
+@pytest.mark.slow
 def test_the_readme_commands_work_as_written(tmp_path):
     blocks = readme_blocks()
     if any("ros2 " in b.body for b in blocks if b.runnable) and not (

@@ -229,6 +229,7 @@ def wait_for_nodes(expected: set[str], timeout: float = 90.0) -> set[str]:
     return names
 
 
+@pytest.mark.slow
 def test_a_running_graph_through_the_cli(tmp_path):
     """node list, topic info/echo of every message type, param get/set, on one launch."""
     summary_path = tmp_path / "summary.json"
@@ -314,6 +315,7 @@ def test_a_running_graph_through_the_cli(tmp_path):
     assert [e["controller"] for e in timeline if e["vehicle"] == "av_0"] == ["idm"]
 
 
+@pytest.mark.slow
 def test_a_discovery_server_graph_through_the_cli_as_a_super_client(tmp_path):
     """A graph whose nodes are clients of a discovery server: the CLI, a super client of
     the same server, lists its nodes and swaps a controller."""

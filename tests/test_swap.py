@@ -27,6 +27,7 @@ def swap(*arguments: str) -> subprocess.CompletedProcess:
     )
 
 
+@pytest.mark.slow
 def test_swap_all_swaps_every_controller_beside_a_cpu_burner(tmp_path):
     summary = tmp_path / "summary.json"
     burner = subprocess.Popen([sys.executable, "-c", "while True: pass"])

@@ -69,6 +69,7 @@ def stacks(process: subprocess.Popen, log: Path, folder: Path) -> str:
     return f"{log.read_text(errors='replace')[-6000:]}\nnative stacks:\n{native}"
 
 
+@pytest.mark.slow
 def test_ten_controllers_stopped_after_their_bridge_end_with_status_0(tmp_path):
     cut: list[str] = []  # the logs of teardowns ended at the limit
     for round_ in range(ROUNDS):

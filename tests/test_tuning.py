@@ -125,6 +125,7 @@ def test_two_workers_share_one_study_and_its_budget(tmp_path):
     assert record["command"].startswith("scripts/tune.py --model cfm")
 
 
+@pytest.mark.slow
 def test_a_killed_worker_leaves_the_study_usable(tmp_path):
     db = tmp_path / "studies.db"
     long_trials = [*QUICK[:-1], "1800"]  # a trial of several seconds, to be killed in

@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import faulthandler
 import os
 import re
 import signal
+import socket
 import sys
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 
 import rclpy
 import rclpy.parameter
@@ -120,20 +122,71 @@ def shm_files_in_use() -> set[str]:
     return used
 
 
-def remove_stale_shm_files() -> int:
+SHM_PORT = re.compile(r"/dev/shm/fastrtps_port(\d+)(?:_el)?")
+# Fast DDS's port numbers (the RTPS well-known ports, which its shared-memory ports reuse):
+# domain d owns [7400 + 250 d, 7400 + 250 (d + 1))
+DOMAIN_PORT_BASE, DOMAIN_PORT_GAIN = 7400, 250
+
+
+def port_domain(path: str) -> int | None:
+    """The ROS domain a Fast DDS shared-memory port file belongs to (None: not a port
+    file, or a port outside every domain's range)."""
+    match = SHM_PORT.fullmatch(path)
+    if match is None or int(match[1]) < DOMAIN_PORT_BASE:
+        return None
+    return (int(match[1]) - DOMAIN_PORT_BASE) // DOMAIN_PORT_GAIN
+
+
+@contextlib.contextmanager
+def domain_if_free(domain: int) -> Iterator[bool]:
+    """Hold ``domain``'s ``domain_coordinator`` reservation for the block when nobody
+    holds it (True), else do nothing (False): while it is held, no graph can be given the
+    domain, so no participant of it can start."""
+    from domain_coordinator.impl import PORT_BASE
+
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as reservation:
+        try:
+            reservation.bind(("", PORT_BASE + domain))
+        except OSError:
+            yield False
+            return
+        yield True
+
+
+def remove_stale_shm_files(own_domain: int | None = None) -> int:
     """Remove the Fast DDS shared-memory files (segments, ports and their lock files) that
     no live process has open or mapped: what killed processes leave. A new participant
     that gets such a port can stall in its creation (seen: one controller process of 25
-    never came up, until these were gone). Returns how many files were removed."""
+    never came up, until these were gone). Returns how many files were removed.
+
+    Safe beside other sessions (test workers) starting participants: the files are listed
+    before the scan of what is in use, so a file made meanwhile is not touched (a segment
+    is made open, with its participant's random name); a port file goes only while its
+    domain is reserved by nobody (held here while it goes) or is ``own_domain``, the
+    caller's own, where nothing else starts; a port outside every domain's range stays.
+    """
     import glob
 
+    candidates = glob.glob(SHM_PREFIX + "*")  # first: what appears later is not stale
     used = shm_files_in_use()
 
     def in_use(path: str) -> bool:
         base = path.removesuffix("_el")  # a file and its lock file go together
         return base in used or base + "_el" in used
 
-    return unlink_files(path for path in glob.glob(SHM_PREFIX + "*") if not in_use(path))
+    segments: list[str] = []  # random names: nobody else's to take
+    ports: dict[int, list[str]] = {}
+    for path in (path for path in candidates if not in_use(path)):
+        if SHM_PORT.fullmatch(path) is None:
+            segments.append(path)
+        elif (domain := port_domain(path)) is not None:
+            ports.setdefault(domain, []).append(path)
+    removed = unlink_files(segments)
+    for domain, paths in ports.items():
+        with domain_if_free(domain) as free:
+            if free or domain == own_domain:
+                removed += unlink_files(paths)
+    return removed
 
 
 def run_node(
