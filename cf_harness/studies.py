@@ -117,23 +117,8 @@ def grpc_storage(url: str) -> optuna.storages.BaseStorage:
     return optuna.storages.GrpcStorageProxy(host=host, port=port)
 
 
-SERVER_STOP_GRACE_S = 2.0
-
-
 def serve(storage: optuna.storages.BaseStorage, address: str) -> None:
     """Serve ``storage`` to workers on other machines at ``address`` (HOST:PORT) until
-    interrupted (KeyboardInterrupt, re-raised once the server has stopped).
-
-    ``optuna.storages.run_grpc_proxy_server`` does the same but leaves its server running
-    when interrupted, so the process's exit could wait on gRPC's threads (seen: a
-    proxy not gone 30 s after its SIGINT, on a loaded machine); here it is stopped, calls
-    in flight given ``SERVER_STOP_GRACE_S`` (a trial's write is one transaction)."""
-    from optuna.storages._grpc.server import make_server  # the public function's own
-
+    stopped."""
     host, port = host_port(address, "127.0.0.1")
-    server = make_server(storage, host, port)
-    server.start()
-    try:
-        server.wait_for_termination()
-    finally:
-        server.stop(SERVER_STOP_GRACE_S).wait()
+    optuna.storages.run_grpc_proxy_server(storage, host=host, port=port)

@@ -20,9 +20,11 @@ policies/tuned/[RECIPE/]MODEL_hT.json, which scripts/evaluate.py drives as the r
 
 from __future__ import annotations
 
+import faulthandler
 import json
 import os
 import shlex
+import signal
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -175,6 +177,7 @@ def serve_storage(args: TuneOptions) -> int:
     except (StorageError, ValueError) as error:
         print(f"tune.py: error: {error}", file=sys.stderr)
         return 2
+    faulthandler.register(signal.SIGUSR1, all_threads=True)  # `kill -USR1`: its stacks
     print(
         f"serving {args.storage or 'runs/tuning/studies.db'} at grpc://{args.serve}",
         file=sys.stderr,

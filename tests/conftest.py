@@ -211,18 +211,61 @@ def two_hosts_unicast():
 
 
 _RERUNS: list[tuple[str, list[str]]] = []  # (test, the first failure's error lines)
+_CPU: list[tuple[float, str]] = []  # (CPU seconds, test) under CF_TEST_CPU=1
+
+
+def _cpu_seconds() -> float:
+    """User and system CPU of this process and of its children that have ended."""
+    import resource
+
+    return sum(
+        usage.ru_utime + usage.ru_stime
+        for usage in (
+            resource.getrusage(resource.RUSAGE_SELF),
+            resource.getrusage(resource.RUSAGE_CHILDREN),
+        )
+    )
+
+
+def pytest_runtest_setup(item):
+    """CF_TEST_CPU=1: note the CPU used before the test's setup."""
+    if os.environ.get("CF_TEST_CPU") == "1":
+        item.stash[_CPU_START] = _cpu_seconds()
+
+
+_CPU_START = pytest.StashKey[float]()
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_makereport(item, call):
+    """CF_TEST_CPU=1: the CPU a test used, setup to teardown, its own and its ended
+    children's (a test's processes must end with it), reported with its teardown (the
+    suite's time is CPU on two cores: where the CPU goes is what to cut)."""
+    report = yield
+    if call.when == "teardown" and _CPU_START in item.stash:
+        report.user_properties.append(("cpu_s", _cpu_seconds() - item.stash[_CPU_START]))
+    return report
 
 
 def pytest_runtest_logreport(report):
     """Keep why a test that is rerun failed the first time (pytest-rerunfailures says only
     that it was rerun)."""
+    for name, value in report.user_properties:
+        if name == "cpu_s":
+            _CPU.append((value, report.nodeid))
     if report.outcome == "rerun":
         errors = [line for line in report.longreprtext.splitlines() if line.startswith("E ")]
         _RERUNS.append((report.nodeid, errors[:6] or report.longreprtext.splitlines()[-1:]))
 
 
 def pytest_terminal_summary(terminalreporter):
-    """Each rerun's first failure, so a CI log says what went wrong before the rerun."""
+    """Each rerun's first failure, so a CI log says what went wrong before the rerun;
+    under CF_TEST_CPU=1 the 30 tests that used the most CPU."""
+    if _CPU:
+        total = sum(cpu for cpu, _ in _CPU)
+        terminalreporter.section(f"most CPU (of {total:.0f} s in all tests)")
+        for cpu, nodeid in sorted(_CPU, reverse=True)[:30]:
+            terminalreporter.line(f"{cpu:8.1f} s  {nodeid}")
     if _RERUNS:
         terminalreporter.section("why each rerun test failed first")
         for nodeid, lines in _RERUNS:

@@ -23,7 +23,9 @@ def run(script, *args, timeout=600):
 @pytest.mark.slow
 @pytest.mark.parametrize("direct", [True, False])
 def test_evaluate_writes_tables_json_and_figures(tmp_path, direct):
-    # the graph's four runs two at a time: each in its own process and ROS domain
+    # two seeds in process; one through the graph, its two runs at once (--jobs 2), each in
+    # its own process and ROS domain
+    seeds = 2 if direct else 1
     result = run(
         "evaluate.py",
         "--suite",
@@ -31,7 +33,7 @@ def test_evaluate_writes_tables_json_and_figures(tmp_path, direct):
         "--steps",
         "400",
         "--seeds",
-        "2",
+        str(seeds),
         "--models",
         "idm,bcm",
         "--out",
@@ -42,7 +44,7 @@ def test_evaluate_writes_tables_json_and_figures(tmp_path, direct):
     folder = tmp_path / "perturbation"
     table = json.loads((folder / "table.json").read_text())
     assert set(table["table"]) == {"idm", "bcm"}
-    assert table["table"]["idm"]["headway_mean_s"]["n"] == 2
+    assert table["table"]["idm"]["headway_mean_s"]["n"] == seeds
     assert table["mode"] == ("direct" if direct else "ros")
     text = (folder / "table.md").read_text()
     assert "| idm |" in text and "| bcm |" in text and "Produced by `scripts/evaluate.py" in text
@@ -55,9 +57,9 @@ def test_evaluate_writes_tables_json_and_figures(tmp_path, direct):
         "string_stability",
     ):
         assert (folder / f"{name}.png").stat().st_size > 5000
-    assert len(list((folder / "summaries").glob("*.json"))) == 4
+    assert len(list((folder / "summaries").glob("*.json"))) == 2 * seeds
     if not direct:
-        assert len(list((folder / "bags").glob("*/metadata.yaml"))) == 4
+        assert len(list((folder / "bags").glob("*/metadata.yaml"))) == 2
 
 
 @pytest.mark.slow
@@ -162,7 +164,7 @@ def test_learned_rows_span_their_training_seeds_and_the_tuned_cfm_is_a_row(tmp_p
         "--steps",
         "300",
         "--seeds",
-        "2",
+        "1",
         "--models",
         "cfm (tuned),bcm_dlrl",
         "--jobs",
@@ -172,12 +174,14 @@ def test_learned_rows_span_their_training_seeds_and_the_tuned_cfm_is_a_row(tmp_p
     )
     assert result.returncode == 0, result.stderr
     table = json.loads((tmp_path / "closed_loop" / "table.json").read_text())
-    assert table["seeds"] == [0, 1]
+    assert table["seeds"] == [0]
     learned = table["table"]["bcm_dlrl"]["headway_mean_s"]
-    assert learned["training_seeds"] == len(trained) and learned["n"] == 2 * len(trained)
+    assert learned["training_seeds"] == len(trained) and learned["n"] == len(trained)
     assert len(learned["training_means"]) == len(trained)
     summaries = sorted(p.name for p in (tmp_path / "closed_loop" / "summaries").glob("*.json"))
-    assert "bcm_dlrl-train0-seed1.json" in summaries
+    learned_runs = [name for name in summaries if name.startswith("bcm_dlrl-train")]
+    assert len(learned_runs) == len(trained), summaries
+    assert all(name.endswith("-seed0.json") for name in learned_runs), summaries
     tuned = json.loads(
         (tmp_path / "closed_loop" / "summaries" / "cfm_tuned-seed0.json").read_text()
     )

@@ -715,8 +715,9 @@ def test_realtime_mode_runs_at_the_wall_clock_rate(tmp_path):
 )
 def test_shield_through_the_graph_behind_a_leader_braking_at_the_physical_limit(headway, shielded):
     """Every model a node can run, one per vehicle, behind a leader braking at 9 m/s^2 (the
-    simulated vehicles' physical limit) from 30 m/s: no collision with the shield; without
-    it, at least one (the premise)."""
+    simulated vehicles' physical limit) from 30 m/s: no collision with the shield, through
+    the graph as in process; without it, at least one (the premise: in process only, as
+    the graph equals it and every other graph test runs unshielded)."""
     from policies.models.rl import shipped_models
 
     models = ["idm", "gipps", "bcm", "cfm", *shipped_models(headway)]
@@ -731,12 +732,12 @@ def test_shield_through_the_graph_behind_a_leader_braking_at_the_physical_limit(
         "safety_shield": shielded,
     }
     experiment = make_experiment("platoon", {f"av_{i}": m for i, m in enumerate(models)}, values)
+    direct = run_direct(experiment)
+    if not shielded:
+        assert direct["collisions"] >= 1 and direct["shield_interventions"] == 0
+        return
+    assert direct["collisions"] == 0 and direct["shield_interventions"] > 0
     ros = run_graph(experiment, {}, GraphOptions(command_timeout_s=PATIENT_S))
     assert ros["fallback_steps"] == 0, ros.get("fallback_events")
-    if shielded:
-        assert ros["collisions"] == 0 and ros["shield_interventions"] > 0
-    else:
-        assert ros["collisions"] >= 1 and ros["shield_interventions"] == 0
-    direct = run_direct(experiment)
     assert_same_figures(ros, direct)
     assert ros["shield_interventions"] == direct["shield_interventions"]

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import pytest
 
+from child_process import default_sigint
 from test_graph import PATIENT_S
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -113,7 +114,7 @@ def launched(model: str, tmp_path: Path) -> dict:
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         start_new_session=True,
-        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+        preexec_fn=default_sigint,
     )
     try:
         output, _ = process.communicate(timeout=300)

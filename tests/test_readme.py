@@ -30,6 +30,8 @@ from pathlib import Path
 
 import pytest
 
+from child_process import default_sigint
+
 ROOT = Path(__file__).resolve().parent.parent
 BLOCK = re.compile(
     r"(?:<!-- readme-test: (?P<mark>[^>]*?) -->\n)?"
@@ -105,10 +107,6 @@ def start(block: Block, cwd: Path) -> subprocess.Popen:
         start_new_session=True,
         preexec_fn=default_sigint,
     )
-
-
-def default_sigint() -> None:
-    signal.signal(signal.SIGINT, signal.SIG_DFL)  # `ros2 launch` needs it (docs/GUIDE.md)
 
 
 def wait_for_graph(log: Path, timeout: float = 120.0) -> None:

@@ -19,6 +19,7 @@ from pathlib import Path
 import pytest
 
 from cf_common.qos import FIGURES_TOPIC
+from child_process import default_sigint
 from test_graph import FIGURE_KEYS, PATIENT_S, exit_codes_after_sigint, wait_for_message
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -62,15 +63,6 @@ def ros2(
         timeout=timeout,
         env=None if env is None else {**os.environ, **env},
     )
-
-
-def default_sigint() -> None:
-    """SIGINT back to its default in the child, as a terminal's Ctrl-C finds it. A suite run
-    as a background job of a non-interactive shell (``nohup make test &``) inherits SIGINT
-    ignored, and upstream ``ros2 launch`` then installs no signal handler: it never stops on
-    SIGINT, and SIGTERM kills it without stopping its nodes (seen in a run beside two CPU
-    burners)."""
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def launch(launch_file: str, *arguments: str, log: Path, **popen) -> subprocess.Popen:

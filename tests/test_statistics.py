@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from cf_harness.reporting.statistics import (
+    interval,
     iqm,
     markdown,
     probability_lower,
@@ -36,6 +37,47 @@ def test_the_probability_of_improvement_counts_lower_runs_and_ties_half():
     # pairs (x, y): 1<2 yes, 1<3 yes, 3<2 no, 3=3 half -> 2.5 / 4
     assert probability_lower(x, y) == pytest.approx(0.625)
     assert probability_lower(y, x) == pytest.approx(0.375)
+
+
+def random_matrices(count: int, seed: int = 0):
+    """Runs x tasks matrices of every small shape, half with ties (a figure like collisions
+    takes few values)."""
+    rng = np.random.default_rng(seed)
+    for index in range(count):
+        shape = (int(rng.integers(1, 7)), int(rng.integers(1, 12)))
+        if index % 2:
+            yield rng.choice([0.0, 0.1, 0.25, 1.0, 3.0], size=shape)
+        else:
+            yield rng.normal(size=shape)
+
+
+def test_iqm_and_the_probability_have_the_bits_of_rliable():
+    """The own loops give exactly rliable's numbers (not approximately: the same floats)."""
+    from rliable import metrics
+
+    matrices = list(random_matrices(600))
+    for matrix in matrices:
+        assert iqm(matrix) == float(metrics.aggregate_iqm(matrix))
+    for x, y in zip(matrices[::2], matrices[1::2], strict=True):
+        tasks = min(x.shape[1], y.shape[1])  # the same tasks, any numbers of runs
+        x, y = x[:, :tasks], y[:, :tasks]
+        assert probability_lower(x, y) == float(metrics.probability_of_improvement(-x, -y))
+    x, y = np.array([[0.0, 1.0], [2.0, 1.0]]), np.array([[0.0, 1.0], [2.0, 1.0]])
+    assert probability_lower(x, y) == 0.5 == float(metrics.probability_of_improvement(-x, -y))
+
+
+def test_an_interval_is_the_same_whatever_the_global_generator_holds():
+    """rliable resamples with NumPy's global generator: interval() seeds it, and puts the
+    caller's state back."""
+    runs = {"a": next(random_matrices(1, seed=3)), "b": next(random_matrices(1, seed=4))}
+    np.random.seed(1)
+    first = interval(runs, iqm, reps=200)
+    after = np.random.random()
+    np.random.seed(2)
+    assert interval(runs, iqm, reps=200) == first
+    np.random.seed(1)
+    assert np.random.random() == after  # the caller's stream goes on as if not called
+    assert first["a"][1] < first["a"][0] < first["a"][2]
 
 
 def test_a_score_matrix_is_runs_by_tasks_and_absent_figures_are_none():

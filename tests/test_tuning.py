@@ -19,6 +19,7 @@ from cf_harness.studies import GRACE_PERIOD_S
 from cf_harness.training.cli import recipe_config
 from cf_harness.tuned import TUNED_DIR
 from cf_harness.tuning import TIER_SPAN, best_trial, paper_parameters, selection_value, study_name
+from child_process import default_sigint
 
 ROOT = Path(__file__).resolve().parent.parent
 TUNE = [sys.executable, str(ROOT / "scripts" / "tune.py")]
@@ -177,6 +178,20 @@ def test_a_killed_worker_leaves_the_study_usable(tmp_path):
     assert record["chosen"]["number"] == by_rule(load(db, name)).number
 
 
+def stop(server: subprocess.Popen) -> None:
+    """Ctrl-C the storage proxy; one not gone within 30 s fails the test with its threads'
+    stacks (tune.py --serve prints them on SIGUSR1)."""
+    server.send_signal(signal.SIGINT)
+    try:
+        server.wait(timeout=30)
+    except subprocess.TimeoutExpired:
+        server.send_signal(signal.SIGUSR1)
+        time.sleep(2)
+        server.kill()
+        _, stderr = server.communicate()
+        pytest.fail(f"the storage proxy did not stop on SIGINT within 30 s:\n{stderr[-6000:]}")
+
+
 def test_a_worker_on_another_host_joins_a_served_storage(two_hosts_unicast, tmp_path):
     host_a, host_b = (["ip", "netns", "exec", host] for host in two_hosts_unicast)
     db = tmp_path / "studies.db"
@@ -185,6 +200,7 @@ def test_a_worker_on_another_host_joins_a_served_storage(two_hosts_unicast, tmp_
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
         text=True,
+        preexec_fn=default_sigint,
     )
     try:
         out = tmp_path / "result.json"
@@ -211,8 +227,7 @@ def test_a_worker_on_another_host_joins_a_served_storage(two_hosts_unicast, tmp_
                 break
         assert worker.returncode == 0, worker.stderr
     finally:
-        server.send_signal(signal.SIGINT)
-        server.wait(timeout=30)
+        stop(server)
     study = load(db)  # the trials are in host A's file
     assert [t.state.name for t in study.trials] == ["COMPLETE"] * 3
     assert json.loads(out.read_text())["chosen"]["number"] == by_rule(study).number

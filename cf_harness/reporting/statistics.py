@@ -69,28 +69,47 @@ def score_matrix(
     return np.asarray(rows, dtype=float)
 
 
-def iqm(matrix: np.ndarray) -> float:
-    """The interquartile mean of every run on every task."""
-    from rliable import metrics
+IQM_CUT = 0.25  # the share cut off at each end (rliable's aggregate_iqm)
 
-    return float(metrics.aggregate_iqm(matrix))
+
+def iqm(matrix: np.ndarray) -> float:
+    """The interquartile mean of every run on every task.
+
+    rliable's ``aggregate_iqm`` (scipy's ``trim_mean`` at 25 % over all entries) computed
+    the way scipy computes it, the same partition and mean, so the same bits
+    (tests/test_statistics.py), without scipy's argument handling on every call: that was
+    97 % of a suite's bootstrap (2000 replications per row and figure)."""
+    scores = np.asarray(matrix, dtype=float).ravel()
+    low = int(IQM_CUT * scores.size)
+    high = scores.size - low
+    return float(np.mean(np.partition(scores, (low, high - 1))[low:high]))
 
 
 def interval(
     matrices: Mapping[str, Any], func: Callable[..., float], reps: int = REPS
 ) -> dict[str, tuple]:
-    """Point estimate and 95 % stratified bootstrap interval of ``func`` per key."""
+    """Point estimate and 95 % stratified bootstrap interval of ``func`` per key.
+
+    rliable's ``StratifiedBootstrap`` draws its resamples from NumPy's global generator
+    (``np.random.choice``), not from the ``random_state`` it is given, so the global one is
+    seeded with ``BOOTSTRAP_SEED`` for the call (and put back after): the same runs give
+    the same interval in every process (before, each process drew its own)."""
     from rliable import library
 
-    with warnings.catch_warnings():  # arch's note on RandomState, which rliable passes
-        warnings.simplefilter("ignore", FutureWarning)
-        points, intervals = library.get_interval_estimates(
-            dict(matrices),
-            lambda *m: np.array([func(*m)]),
-            reps=reps,
-            confidence_interval_size=CONFIDENCE,
-            random_state=np.random.RandomState(BOOTSTRAP_SEED),
-        )
+    state = np.random.get_state()
+    np.random.seed(BOOTSTRAP_SEED)
+    try:
+        with warnings.catch_warnings():  # arch's note on RandomState, which rliable passes
+            warnings.simplefilter("ignore", FutureWarning)
+            points, intervals = library.get_interval_estimates(
+                dict(matrices),
+                lambda *m: np.array([func(*m)]),
+                reps=reps,
+                confidence_interval_size=CONFIDENCE,
+                random_state=np.random.RandomState(BOOTSTRAP_SEED),
+            )
+    finally:
+        np.random.set_state(state)
     return {
         key: (float(points[key][0]), float(intervals[key][0, 0]), float(intervals[key][1, 0]))
         for key in matrices
@@ -98,10 +117,22 @@ def interval(
 
 
 def probability_lower(x: np.ndarray, y: np.ndarray) -> float:
-    """P(a run of x has a lower figure than a run of y on the same task), ties half."""
-    from rliable import metrics
+    """P(a run of x has a lower figure than a run of y on the same task), ties half.
 
-    return float(metrics.probability_of_improvement(-x, -y))
+    rliable's ``probability_of_improvement(-x, -y)``: per task the Mann-Whitney U of x
+    below y over the number of pairs (0.5 where the columns are equal), averaged over the
+    tasks. U is counted pair by pair here, where scipy sums ranks: both are exact
+    half-integers, so the result has the same bits (tests/test_statistics.py)."""
+    probabilities = []
+    for task in range(x.shape[1]):
+        a, b = x[:, task], y[:, task]
+        if np.array_equal(a, b):
+            probabilities.append(0.5)
+            continue
+        below, tied = a[:, None] < b[None, :], a[:, None] == b[None, :]
+        u = float(below.sum()) + 0.5 * float(tied.sum())
+        probabilities.append(u / (len(a) * len(b)))
+    return float(np.mean(probabilities))
 
 
 def suite_statistics(
