@@ -227,13 +227,13 @@ def _cpu_seconds() -> float:
     )
 
 
+_CPU_START = pytest.StashKey[float]()
+
+
 def pytest_runtest_setup(item):
     """CF_TEST_CPU=1: note the CPU used before the test's setup."""
     if os.environ.get("CF_TEST_CPU") == "1":
         item.stash[_CPU_START] = _cpu_seconds()
-
-
-_CPU_START = pytest.StashKey[float]()
 
 
 @pytest.hookimpl(wrapper=True)
@@ -249,7 +249,7 @@ def pytest_runtest_makereport(item, call):
 
 def pytest_runtest_logreport(report):
     """Keep why a test that is rerun failed the first time (pytest-rerunfailures says only
-    that it was rerun)."""
+    that it was rerun), and each test's CPU under CF_TEST_CPU=1 (from its worker)."""
     for name, value in report.user_properties:
         if name == "cpu_s":
             _CPU.append((value, report.nodeid))

@@ -24,10 +24,10 @@ from cf_common.graph_runner import (  # noqa: E402
 from cf_common.qos import CONTROL_QOS, CONTROL_WRITE_QOS, FIGURES_TOPIC  # noqa: E402
 from cf_harness.experiment import make_experiment, run_direct  # noqa: E402
 from cf_msgs.msg import AccelCommand, VehicleState  # noqa: E402
+from child_process import exit_codes_after_sigint  # noqa: E402
 from test_graph import (  # noqa: E402
     FIGURE_KEYS,
     PATIENT_S,
-    exit_codes_after_sigint,
     read_bag,
     start,
     start_long_platoon,

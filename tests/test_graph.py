@@ -20,6 +20,7 @@ from cf_common.graph_runner import (
     stop_process,
 )
 from cf_harness.experiment import make_experiment, run_direct
+from child_process import exit_codes_after_sigint
 
 # Lockstep's wait for each step's commands in every test that expects none to be missed (s).
 # A controller answers within milliseconds of a state; a loaded machine may stretch that,
@@ -186,24 +187,6 @@ def gipps_by_hand(
 
 def start(command, log):
     return subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT)
-
-
-def exit_codes_after_sigint(processes, grace_s=30.0):
-    """SIGINT each process and wait up to ``grace_s`` for all; a process still running then
-    gets SIGUSR1 (its Python stacks go to its log, cf_common.process) and SIGKILL, and its
-    code is reported as "hung". Nothing is left running into the next test."""
-    for process in processes:
-        process.send_signal(signal.SIGINT)
-    deadline = time.monotonic() + grace_s
-    while time.monotonic() < deadline and any(p.poll() is None for p in processes):
-        time.sleep(0.1)
-    hung = [p for p in processes if p.poll() is None]
-    for process in hung:
-        process.send_signal(signal.SIGUSR1)
-    time.sleep(1.0 if hung else 0.0)
-    for process in hung:
-        stop_process(process, 0.0)
-    return ["hung" if p in hung else p.returncode for p in processes]
 
 
 def stop_all(processes, grace_s=10.0):

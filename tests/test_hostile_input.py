@@ -708,7 +708,8 @@ def run_graph_under_fire(folder, items, bad):
 
     from cf_common.graph_runner import GraphOptions, executable, params_document
     from cf_harness.experiment import make_experiment
-    from test_graph import exit_codes_after_sigint, start, stop_all
+    from child_process import exit_codes_after_sigint
+    from test_graph import start, stop_all
 
     experiment = make_experiment("platoon", "idm", {"steps": STEPS, "num_controlled": 3})
     params = folder / "params.yaml"

@@ -19,8 +19,8 @@ from pathlib import Path
 import pytest
 
 from cf_common.qos import FIGURES_TOPIC
-from child_process import default_sigint
-from test_graph import FIGURE_KEYS, PATIENT_S, exit_codes_after_sigint, wait_for_message
+from child_process import default_sigint, exit_codes_after_sigint
+from test_graph import FIGURE_KEYS, PATIENT_S, wait_for_message
 
 ROOT = Path(__file__).resolve().parent.parent
 

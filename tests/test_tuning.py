@@ -19,7 +19,7 @@ from cf_harness.studies import GRACE_PERIOD_S
 from cf_harness.training.cli import recipe_config
 from cf_harness.tuned import TUNED_DIR
 from cf_harness.tuning import TIER_SPAN, best_trial, paper_parameters, selection_value, study_name
-from child_process import default_sigint
+from child_process import default_sigint, exit_codes_after_sigint
 
 ROOT = Path(__file__).resolve().parent.parent
 TUNE = [sys.executable, str(ROOT / "scripts" / "tune.py")]
@@ -178,20 +178,6 @@ def test_a_killed_worker_leaves_the_study_usable(tmp_path):
     assert record["chosen"]["number"] == by_rule(load(db, name)).number
 
 
-def stop(server: subprocess.Popen) -> None:
-    """Ctrl-C the storage proxy; one not gone within 30 s fails the test with its threads'
-    stacks (tune.py --serve prints them on SIGUSR1)."""
-    server.send_signal(signal.SIGINT)
-    try:
-        server.wait(timeout=30)
-    except subprocess.TimeoutExpired:
-        server.send_signal(signal.SIGUSR1)
-        time.sleep(2)
-        server.kill()
-        _, stderr = server.communicate()
-        pytest.fail(f"the storage proxy did not stop on SIGINT within 30 s:\n{stderr[-6000:]}")
-
-
 def test_a_worker_on_another_host_joins_a_served_storage(two_hosts_unicast, tmp_path):
     host_a, host_b = (["ip", "netns", "exec", host] for host in two_hosts_unicast)
     db = tmp_path / "studies.db"
@@ -226,8 +212,11 @@ def test_a_worker_on_another_host_joins_a_served_storage(two_hosts_unicast, tmp_
             if "no storage proxy answers" not in worker.stderr:
                 break
         assert worker.returncode == 0, worker.stderr
-    finally:
-        stop(server)
+    finally:  # Ctrl-C; still running after 30 s: its stacks (SIGUSR1), then SIGKILL
+        (code,) = exit_codes_after_sigint([server])
+    if code == "hung":
+        stacks = server.communicate()[1][-6000:]
+        pytest.fail(f"the storage proxy did not stop on SIGINT within 30 s:\n{stacks}")
     study = load(db)  # the trials are in host A's file
     assert [t.state.name for t in study.trials] == ["COMPLETE"] * 3
     assert json.loads(out.read_text())["chosen"]["number"] == by_rule(study).number
