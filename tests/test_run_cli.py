@@ -373,6 +373,20 @@ REFUSING_SCRIPTS = [
         ["--steps", "3"],
         "--steps must be at least 10, got 3",
     ),
+    (
+        "discovery_limit.py",
+        "--json",
+        "limit.json",
+        ["--processes", "99,x"],
+        "--processes wants numbers like 99,102, got '99,x'",
+    ),
+    (
+        "discovery_limit.py",
+        "--json",
+        "limit.json",
+        ["--profile", "client,fast"],
+        "--profile takes default, client, got 'client,fast'",
+    ),
 ]
 
 

@@ -135,9 +135,32 @@ def stop_server(process: subprocess.Popen) -> None:
         process.stdout.close()
 
 
+# Fast DDS participant profile of the server's clients (its comment says why)
+CLIENT_PROFILE = Path(__file__).with_name("fastdds_client.xml")
+PROFILE_VARIABLE = "FASTRTPS_DEFAULT_PROFILES_FILE"
+
+
 def node_environment(role: str, address: str) -> dict[str, str]:
-    """What a node of ``role`` needs in its environment to use the server at ``address``."""
-    env = {"ROS_DISCOVERY_SERVER": address}
+    """What a node of ``role`` needs in its environment to use the server at ``address``.
+
+    Besides the server's address:
+    - UDP is the only transport (``FASTDDS_BUILTIN_TRANSPORTS``; rmw_fastrtps adds its own
+      shared-memory transport under the LOCALHOST discovery range, hence SUBNET, which
+      under a server changes nothing else: a client announces itself to the server only).
+      With a hundred client processes on two cores, shared memory stalled: a sender
+      regenerating a port it found unhealthy waited on that port's interprocess mutex
+      while holding its writer's lock, and the process's receive threads queued behind it
+      (gdb); over UDP the same graphs ran with no fallback step.
+    - ``CLIENT_PROFILE`` (unless the user names a profile file): more participants per
+      host and domain than Fast DDS's default 100.
+    """
+    env = {
+        "ROS_DISCOVERY_SERVER": address,
+        "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET",
+        "FASTDDS_BUILTIN_TRANSPORTS": "UDPv4",
+    }
+    if PROFILE_VARIABLE not in os.environ:
+        env[PROFILE_VARIABLE] = str(CLIENT_PROFILE)
     if role in SUPER_CLIENT_ROLES:
         env["ROS_SUPER_CLIENT"] = "TRUE"
     return env

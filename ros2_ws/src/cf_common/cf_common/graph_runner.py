@@ -155,10 +155,20 @@ def running_cpu(
 
 def stop_process(process: subprocess.Popen, grace_s: float = 5.0) -> None:
     """SIGINT a process still running; SIGKILL it if it does not exit within ``grace_s``."""
-    if process.poll() is None:
+    stop_processes([process], grace_s)
+
+
+def stop_processes(processes: list[subprocess.Popen], grace_s: float = 5.0) -> None:
+    """SIGINT every process still running, at once; SIGKILL those that have not exited
+    ``grace_s`` later. All together: one after the other, a hundred controllers stuck in
+    their teardown took 5 s each (docs/PERFORMANCE.md, scaling)."""
+    running = [p for p in processes if p.poll() is None]
+    for process in running:
         process.send_signal(signal.SIGINT)
+    deadline = time.monotonic() + grace_s
+    for process in running:
         try:
-            process.wait(timeout=grace_s)
+            process.wait(timeout=max(0.0, deadline - time.monotonic()))
         except subprocess.TimeoutExpired:
             process.kill()
             process.wait()
@@ -365,8 +375,7 @@ def _run_graph(
                 if p.returncode not in (0, None)
             ]
         finally:
-            for _, process in reversed(processes):
-                stop_process(process)
+            stop_processes([process for _, process in reversed(processes)])
         if failed or not summary_path.exists():
             tails = []
             for label, _ in failed or processes[-1:]:

@@ -1,0 +1,148 @@
+#!/usr/bin/env python3
+"""How many plain rclpy processes one discovery server lets discover each other on one host.
+
+  scripts/discovery_limit.py [--processes 99,102,110] [--profile default,client]
+                             [--wait 60] [--json results/discovery_limit.json]
+
+For each count N and each profile: a Fast DDS discovery server, N processes that each make
+one rclpy node (no code of this stack), and after ``--wait`` seconds the ``ros2`` CLI as a
+super client of the server lists the nodes it sees (twice, 10 s apart). ``default`` runs
+the processes with Fast DDS's defaults; ``client`` with the environment every node of a
+discovery-server graph gets (``cf_common.discovery.node_environment``: its participant
+profile raises ``mutation_tries`` above Fast DDS's 100). The ``ros2`` CLI uses the same
+profile as the processes. Writes the JSON record; one line per point on stderr.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from cf_core.parameters import parameter
+from cf_harness.config_cli import parse_options
+from cf_harness.overlay import ensure_overlay
+
+PROFILES = ("default", "client")
+ROS2 = str(Path(sys.prefix) / "bin" / "ros2")
+# one participant: a node that spins until SIGINT (fixed code, never input)
+PARTICIPANT = (
+    "import sys, rclpy\n"
+    "rclpy.init()\n"
+    "node = rclpy.create_node(sys.argv[1])\n"
+    "try:\n"
+    "    rclpy.spin(node)\n"
+    "except BaseException:\n"
+    "    pass\n"
+)
+
+
+@dataclass(frozen=True)
+class LimitOptions:
+    """The command line."""
+
+    processes: str = parameter("99,102,110", "comma-separated process counts")
+    profile: str = parameter(",".join(PROFILES), "comma-separated: default, client")
+    wait: float = parameter(60.0, "seconds between the last start and the first listing")
+    json: str = parameter("results/discovery_limit.json", "the record to write")
+
+
+def refuse(message: str) -> None:
+    """Bad input: one line on stderr, exit status 2 (as argparse does)."""
+    print(f"discovery_limit.py: error: {message}", file=sys.stderr)
+    sys.exit(2)
+
+
+def environment(profile: str, address: str, domain: int, role: str) -> dict[str, str]:
+    """A participant's environment under ``profile`` (role ``recorder``: a super client)."""
+    from cf_common import discovery
+
+    env = {**os.environ, **discovery.node_environment(role, address)}
+    env["ROS_DOMAIN_ID"] = str(domain)
+    if profile == "default":
+        env.pop(discovery.PROFILE_VARIABLE, None)
+    return env
+
+
+def listed(env: dict[str, str]) -> int:
+    """How many nodes the ``ros2`` CLI, as a super client, lists."""
+    result = subprocess.run(
+        [ROS2, "node", "list", "--no-daemon", "--spin-time", "10"],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    return len(result.stdout.split())
+
+
+def measure(count: int, profile: str, wait_s: float) -> dict:
+    """One point: start the server and ``count`` processes, list twice, stop them all."""
+    from cf_common import discovery
+    from cf_common.graph_runner import held_domain, stop_processes
+
+    with held_domain() as domain:
+        server, address = discovery.start_server(domain=domain)
+        env = environment(profile, address, domain, "participant")
+        processes = []
+        try:
+            for index in range(count):
+                processes.append(
+                    subprocess.Popen(
+                        [sys.executable, "-c", PARTICIPANT, f"participant_{index}"],
+                        env=env,
+                        stdout=subprocess.DEVNULL,
+                        stderr=subprocess.DEVNULL,
+                    )
+                )
+            time.sleep(wait_s)
+            cli = environment(profile, address, domain, "recorder")
+            first = listed(cli)
+            time.sleep(10.0)
+            second = listed(cli)
+        finally:
+            stop_processes(processes)
+            discovery.stop_server(server)
+    return {"processes": count, "profile": profile, "listed": [first, second]}
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_options(LimitOptions, argv, "discovery_limit.py", __doc__)
+    ensure_overlay("discovery_limit.py")
+    try:
+        counts = [int(v) for v in args.processes.split(",")]
+    except ValueError:
+        refuse(f"--processes wants numbers like 99,102, got '{args.processes}'")
+    if any(c < 1 or c > 400 for c in counts):
+        refuse(f"--processes takes 1 to 400 processes per point, got '{args.processes}'")
+    profiles = args.profile.split(",")
+    if any(p not in PROFILES for p in profiles):
+        refuse(f"--profile takes {', '.join(PROFILES)}, got '{args.profile}'")
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    command = "scripts/discovery_limit.py " + " ".join(sys.argv[1:] if argv is None else argv)
+    rows = []
+    for profile in profiles:
+        for count in counts:
+            row = measure(count, profile, args.wait)
+            rows.append(row)
+            print(
+                f"{profile}, {count} processes: the CLI listed {row['listed']}",
+                file=sys.stderr,
+                flush=True,
+            )
+            Path(args.json).write_text(
+                json.dumps({"command": command.strip(), "rows": rows}, indent=1) + "\n"
+            )
+    print(f"wrote {args.json}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
