@@ -8,7 +8,6 @@ selection rule from the same options (``cf_harness.training.cli.recipe_config``)
 
 from __future__ import annotations
 
-from policies.inference.observation_vector import BILATERAL
 from policies.learning.agents import AgentKind
 
 PAPER_RECIPE = "paper"
@@ -90,16 +89,18 @@ LEARNABLE = (
     "--quiet",
 )
 # the learnable recipe with follower dropout (docs/reference/learning.md): a decentralized
-# bilateral agent's vehicles each miss their follower in 30 % of the training episodes, so
-# the policy learns to drive without one; every other agent's run is the learnable one
+# agent's vehicles each miss their follower in 30 % of the training episodes (unseen and
+# unrewarded), so the policy learns to drive without one; for an agent whose task has no
+# follower in it (cfm_dlrl, the centralized ones) the run is the learnable one
 RECIPES = {PAPER_RECIPE: PAPER, LEARNABLE_RECIPE: LEARNABLE, DROPOUT_RECIPE: LEARNABLE}
 # options of a recipe that only a decentralized agent takes
 DECENTRALIZED_ONLY = {
     LEARNABLE_RECIPE: ("--per-vehicle-termination",),
     DROPOUT_RECIPE: ("--per-vehicle-termination",),
 }
-# options of a recipe that only a decentralized agent with a follower in view takes
-BILATERAL_ONLY = {DROPOUT_RECIPE: ("--follower-dropout", "0.3")}
+# options of a recipe that only a decentralized agent with a follower in its task (its
+# inputs or its reward, AgentKind.follower_in_task) takes
+FOLLOWER_ONLY = {DROPOUT_RECIPE: ("--follower-dropout", "0.3")}
 # the recipe whose validation-set choices (the tuned classical baselines) another one reads:
 # they share validation set, reward and selection rule, and differ in training only
 VALIDATION_RECIPE = {DROPOUT_RECIPE: LEARNABLE_RECIPE}
@@ -112,8 +113,8 @@ def recipe_options(recipe: str, agent: AgentKind) -> tuple[str, ...]:
     if agent.centralized:
         return RECIPES[recipe]
     options = RECIPES[recipe] + DECENTRALIZED_ONLY.get(recipe, ())
-    if agent.observation == BILATERAL:
-        options += BILATERAL_ONLY.get(recipe, ())
+    if agent.follower_in_task:
+        options += FOLLOWER_ONLY.get(recipe, ())
     return options
 
 

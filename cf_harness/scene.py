@@ -28,6 +28,8 @@ DRIVER_COLOURS: dict[str, RGBA] = {
     "cfm_dlrl": (0.55, 0.34, 0.29, 1.0),
     "bcm_clrl": (0.89, 0.47, 0.76, 1.0),
     "cfm_clrl": (0.09, 0.75, 0.81, 1.0),
+    "bcm_dlrl_eq16": (0.74, 0.74, 0.13, 1.0),
+    "cfm_dlrl_eq17": (0.5, 0.0, 0.25, 1.0),
 }
 UNKNOWN_DRIVER_COLOUR: RGBA = (1.0, 1.0, 1.0, 1.0)  # a model registered after this table
 

@@ -79,6 +79,22 @@ MODELS: dict[str, ModelSpec] = {
         None,
         learned=True,
     ),
+    "bcm_dlrl_eq16": ModelSpec(
+        "bcm_dlrl_eq16",
+        "bilateral deep-RL, decentralized shared policy on the unilateral reward "
+        "(eq. 16; the ablation's follower inputs without the follower's terms)",
+        RLParameters,
+        None,
+        learned=True,
+    ),
+    "cfm_dlrl_eq17": ModelSpec(
+        "cfm_dlrl_eq17",
+        "unilateral deep-RL, decentralized shared policy on the bilateral reward "
+        "(eq. 17; the ablation's follower terms without the follower inputs)",
+        RLParameters,
+        None,
+        learned=True,
+    ),
 }
 
 

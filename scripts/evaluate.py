@@ -45,6 +45,7 @@ from cf_harness.tuned import (
     tuned_label,
     tuned_values,
 )
+from policies.learning.agents import ABLATION_CELLS
 from policies.models.rl import LEARNED_MODELS, shipped_models
 from policies.registry import CLASSICAL_MODELS
 from policies.trajectory import Trajectory
@@ -193,11 +194,21 @@ def commit() -> str:
 def write_statistics(folder: Path, runs: dict, target: float, recipe: str, provenance: str) -> None:
     """statistics.json and .md beside the table: IQM with 95 % bootstrap intervals per row
     and figure, and the bilateral agent's probability of improvement over its unilateral
-    ablation and over every tuned classical model."""
+    ablation (and the 2 x 2 ablation's other cells, where trained) and over every tuned
+    classical model."""
     from cf_harness.reporting import statistics
 
     focus = recipe_label("bcm_dlrl", recipe)
-    rivals = [recipe_label("cfm_dlrl", recipe), *(tuned_label(m) for m in CLASSICAL_MODELS)]
+    # the 2 x 2 ablation's other cells: neither follower part, the inputs only, the reward only
+    ablation = [
+        ABLATION_CELLS[False, False],
+        ABLATION_CELLS[True, False],
+        ABLATION_CELLS[False, True],
+    ]
+    rivals = [
+        *(recipe_label(agent, recipe) for agent in ablation),
+        *(tuned_label(m) for m in CLASSICAL_MODELS),
+    ]
     result = statistics.suite_statistics(runs, target, focus, rivals)
     (folder / "statistics.json").write_text(json.dumps(result, indent=2) + "\n")
     (folder / "statistics.md").write_text(

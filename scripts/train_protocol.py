@@ -1,8 +1,9 @@
 #!/usr/bin/env python3
 """Train the protocol's policies: every agent, target headway and training seed, one recipe.
 
-  scripts/train_protocol.py [--plan main|ablations|all] [--seeds 0,1,2] [--jobs 2]
-      [--runs runs/protocol] [--recipe paper|learnable] [--ship] [--ray-address HOST:PORT]
+  scripts/train_protocol.py [--plan main|headline|ablations|ablation2x2|all] [--seeds 0,1,2]
+      [--jobs 2] [--runs runs/protocol] [--recipe paper|learnable|dropout] [--ship]
+      [--ray-address HOST:PORT]
 
 Each run is ``scripts/train.py --protocol`` with the same recipe (``cf_harness.recipes``:
 TD3 from
@@ -15,7 +16,11 @@ folders must then be on storage every node sees at the same path). The plans:
 - ``main``: ``bcm_dlrl`` at 1.26 s and 0.8 s;
 - ``ablations`` (1.26 s): ``unilateral``, ``cfm_dlrl`` (the same recipe without the
   follower's inputs and reward terms), and ``centralized``, ``bcm_clrl`` (over 5 vehicles;
-  the same environment steps and gradient updates).
+  the same environment steps and gradient updates);
+- ``headline``: ``bcm_dlrl`` and ``cfm_dlrl`` at 1.26 s;
+- ``ablation2x2`` (1.26 s): follower inputs x follower reward, ``bcm_dlrl``,
+  ``bcm_dlrl_eq16`` (inputs only), ``cfm_dlrl_eq17`` (reward only), ``cfm_dlrl``; a cell
+  whose run another recipe's is (``cfm_dlrl`` under ``dropout``) is trained there.
 
 A finished run's selected policy is copied to
 ``policies/checkpoints/seeds/<agent>_h<T>_s<seed>.pt`` (and .json), where
@@ -42,7 +47,7 @@ from cf_harness.config_cli import parse_options
 from cf_harness.grid import ClusterError, Job, run_grid, split_address
 from cf_harness.recipes import PAPER_RECIPE, RECIPES, recipe_options as options_of, run_recipe
 from cf_harness.tuned import seed_checkpoint, seed_checkpoints
-from policies.learning.agents import AGENTS
+from policies.learning.agents import ABLATION_CELLS, AGENTS
 from policies.models.rl import default_checkpoint_path
 
 PLANS = {
@@ -54,6 +59,8 @@ PLANS["ablations"] = PLANS["unilateral"] + PLANS["centralized"]
 # the headline comparison: the bilateral policy against its unilateral ablation
 PLANS["headline"] = (("bcm_dlrl", HUMAN_TIME_HEADWAY_S), ("cfm_dlrl", HUMAN_TIME_HEADWAY_S))
 PLANS["all"] = PLANS["main"] + PLANS["ablations"]
+# the 2 x 2 ablation at 1.26 s: follower inputs x follower reward (AGENTS' ABLATION_CELLS)
+PLANS["ablation2x2"] = tuple((agent, HUMAN_TIME_HEADWAY_S) for agent in ABLATION_CELLS.values())
 
 
 def run_folder(runs: Path, agent: str, headway: float, seed: int) -> Path:

@@ -305,6 +305,36 @@ def test_checkpoint_round_trip_and_registry(tmp_path):
         make_controller("bcm_dlrl", {"checkpoint": str(path)}, target_headway=0.8)
 
 
+@pytest.mark.parametrize("agent, size", [("bcm_dlrl_eq16", 7), ("cfm_dlrl_eq17", 5)])
+def test_an_ablation_cell_trains_and_drives_as_its_registered_controller(tmp_path, agent, size):
+    """The 2 x 2 ablation's new cells train, save and drive like any learned agent; the
+    reward-only cell's command ignores the follower (it has no follower input)."""
+    trainer = Trainer(small_config(tmp_path, agent))
+    trainer.train()
+    path = tmp_path / "policy.pt"
+    trainer.save_policy(path, {"eval_collisions": 0}, "test")
+    policy = load_policy(path)
+    assert policy.metadata["agent"]["name"] == agent
+    assert policy.metadata["observation"]["size"] == size
+    controller = make_controller(agent, {"checkpoint": str(path)})
+    near, far = (
+        Observation(
+            speed=20.0,
+            leader_gap=30.0,
+            leader_relative_speed=-1.0,
+            follower_gap=gap,
+            follower_relative_speed=0.5,
+            target_speed=28.0,
+            previous_accel=0.2,
+            dt=0.1,
+        )
+        for gap in (10.0, 120.0)
+    )
+    commands = controller.command(near), controller.command(far)
+    assert all(math.isfinite(c) and abs(c) <= 3.0 for c in commands)
+    assert (commands[0] == commands[1]) is (size == 5)
+
+
 def test_every_committed_checkpoint_loads_and_says_how_it_was_made():
     """Each file in policies/checkpoints loads safely and records its command and commit;
     the registry's default for (agent, T) is <agent>_h<T>.pt, never another file."""

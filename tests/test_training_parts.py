@@ -22,7 +22,7 @@ from cf_harness.training.cli import configure, make_parser, recipe_config
 from cf_harness.training.run_log import RunLog
 from cf_harness.training.trainer import TrainConfig, Trainer
 from cf_harness.tuned import recipe_label, seed_checkpoint, tuned_path
-from policies.learning.agents import AGENTS
+from policies.learning.agents import ABLATION_CELLS, AGENTS
 from policies.learning.algorithms import LearnerConfig
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -171,6 +171,76 @@ def test_the_dropout_recipe_shares_every_run_but_the_bilateral_agents():
     assert tuned_path("idm", 1.26, "dropout") == tuned_path("idm", 1.26, "learnable")
     with pytest.raises(ParameterError, match="follower-dropout is for"):
         configure(make_parser().parse_args(["--agent", "cfm_dlrl", "--follower-dropout", "0.3"]))
+
+
+def test_the_ablation_cells_split_the_follower_inputs_from_its_reward():
+    from policies.inference.observation_vector import BILATERAL, UNILATERAL
+    from policies.models.rl import LEARNED_MODELS
+    from policies.registry import MODELS
+
+    assert sorted(ABLATION_CELLS) == [(False, False), (False, True), (True, False), (True, True)]
+    for (inputs, follower_reward), agent in ABLATION_CELLS.items():
+        kind = AGENTS[agent]
+        assert kind.observation == (BILATERAL if inputs else UNILATERAL), agent
+        assert kind.bilateral_reward is follower_reward, agent
+        assert not kind.centralized and kind.follower_in_task is (inputs or follower_reward)
+    assert ABLATION_CELLS[True, True] == "bcm_dlrl" and ABLATION_CELLS[False, False] == "cfm_dlrl"
+    # every agent is a registered learned controller, and only those are
+    assert sorted(LEARNED_MODELS) == sorted(AGENTS)
+    assert sorted(n for n, spec in MODELS.items() if spec.learned) == sorted(AGENTS)
+    # under dropout a cell with the follower in its inputs or its reward hides it; the cell
+    # with neither is the learnable run
+    for agent in ("bcm_dlrl_eq16", "cfm_dlrl_eq17"):
+        dropout = recipe_config("dropout", agent, 1.26)
+        assert dropout.follower_dropout == 0.3, agent
+        assert dataclasses.replace(dropout, follower_dropout=0.0) == recipe_config(
+            "learnable", agent, 1.26
+        )
+        assert run_recipe("dropout", AGENTS[agent]) == "dropout"
+        assert recipe_label(agent, "dropout") == f"{agent} (dropout)"
+    assert recipe_config("dropout", "cfm_dlrl_eq17", 1.26).per_vehicle_termination
+
+
+def test_the_reward_only_cell_observes_like_cfm_dlrl_and_is_paid_like_bcm_dlrl():
+    """On one platoon episode with the same actions, cfm_dlrl_eq17's env reads the 5-entry
+    (plus flags) unilateral observation of cfm_dlrl and pays bcm_dlrl's eq. 17 rewards;
+    bcm_dlrl_eq16's reads bcm_dlrl's observation and pays cfm_dlrl's eq. 16 rewards."""
+    from cf_harness.training.envs import make_env
+
+    def episode(agent: str) -> tuple[list[np.ndarray], list[np.ndarray]]:
+        config = dataclasses.replace(
+            recipe_config("learnable", agent, 1.26),
+            scenario="platoon",
+            scenario_values={"num_controlled": 3},
+            steps=30,
+        )
+        env = make_env(config, AGENTS[agent])
+        try:
+            observation, _ = env.reset(seed=3)
+            observations, rewards = [observation], []
+            for step in range(30):
+                action = np.full(3, 0.8 if step < 15 else -1.2)
+                observation, _, terminated, truncated, info = env.step(action)
+                observations.append(observation)
+                rewards.append(info["agent_rewards"])
+                if terminated or truncated:
+                    break
+            return observations, rewards
+        finally:
+            env.close()
+
+    runs = {agent: episode(agent) for agent in ABLATION_CELLS.values()}
+    for agent, observer, payer in (
+        ("cfm_dlrl_eq17", "cfm_dlrl", "bcm_dlrl"),
+        ("bcm_dlrl_eq16", "bcm_dlrl", "cfm_dlrl"),
+    ):
+        observations, rewards = runs[agent]
+        assert len(rewards) == 30
+        np.testing.assert_array_equal(np.stack(observations), np.stack(runs[observer][0]))
+        np.testing.assert_array_equal(np.stack(rewards), np.stack(runs[payer][1]))
+    # and the two rewards differ on this episode, so the comparison could fail
+    assert not np.array_equal(np.stack(runs["bcm_dlrl"][1]), np.stack(runs["cfm_dlrl"][1]))
+    assert runs["bcm_dlrl"][0][0].shape[1] > runs["cfm_dlrl"][0][0].shape[1]
 
 
 def test_run_log_keeps_every_column(tmp_path):

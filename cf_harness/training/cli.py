@@ -15,7 +15,6 @@ from cf_harness.run_options import OneLineParser
 from cf_harness.settings import run_settings
 from cf_harness.training.config import TrainConfig
 from cf_harness.validation import SANE_RULE
-from policies.inference.observation_vector import BILATERAL
 from policies.learning.agents import AGENTS
 from policies.learning.algorithms import LEARNERS
 from policies.learning.imitation import ImitationConfig, make_demonstrator
@@ -143,10 +142,10 @@ def configure(args: argparse.Namespace) -> TrainConfig:
     if not 0.0 <= config.follower_dropout < 1.0:
         raise ParameterError("--follower-dropout must be in [0, 1)")
     kind = AGENTS[config.agent]
-    if config.follower_dropout > 0.0 and (kind.centralized or kind.observation != BILATERAL):
+    if config.follower_dropout > 0.0 and (kind.centralized or not kind.follower_in_task):
         raise ParameterError(
             "--follower-dropout is for a decentralized agent that observes "
-            f"its follower, not {config.agent}"
+            f"or is rewarded for its follower, not {config.agent}"
         )
     if not 0.0 <= config.follower_weight <= 10.0:
         raise ParameterError("--follower-weight must be in [0, 10]")

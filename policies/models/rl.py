@@ -1,5 +1,5 @@
-"""Trained deep-RL controllers (``cfm_clrl``, ``bcm_clrl``, ``bcm_dlrl``, ``cfm_dlrl``) for the
-registry.
+"""Trained deep-RL controllers (``cfm_clrl``, ``bcm_clrl``, ``bcm_dlrl``, ``cfm_dlrl`` and the
+ablation's ``bcm_dlrl_eq16``, ``cfm_dlrl_eq17``) for the registry.
 
 The checkpoint is chosen by the ``checkpoint`` parameter or, when that is empty, the
 shipped one of this agent whose target headway matches ``time_headway`` (the scenario's
@@ -27,7 +27,8 @@ from policies.inference.policy import LoadedPolicy, load_policy
 from policies.observation import Observation
 
 CHECKPOINT_DIR = Path(__file__).resolve().parent.parent / "checkpoints"
-LEARNED_MODELS = ("cfm_clrl", "bcm_clrl", "bcm_dlrl", "cfm_dlrl")
+# the agents of policies.learning.agents.AGENTS (a test keeps the two the same)
+LEARNED_MODELS = ("cfm_clrl", "bcm_clrl", "bcm_dlrl", "cfm_dlrl", "bcm_dlrl_eq16", "cfm_dlrl_eq17")
 
 
 @dataclass(frozen=True)
