@@ -13,6 +13,7 @@ from policies.learning.agents import AgentKind
 PAPER_RECIPE = "paper"
 LEARNABLE_RECIPE = "learnable"
 DROPOUT_RECIPE = "dropout"
+RESIDUAL_RECIPE = "residual"
 
 # the paper's recipe, the shipped seed checkpoints': TD3 from scratch on the paper's
 # reward, eq. 16/17 with unit weights, CAPS smoothness terms on the actor, selection on the
@@ -92,18 +93,34 @@ LEARNABLE = (
 # agent's vehicles each miss their follower in 30 % of the training episodes (unseen and
 # unrewarded), so the policy learns to drive without one; for an agent whose task has no
 # follower in it (cfm_dlrl, the centralized ones) the run is the learnable one
-RECIPES = {PAPER_RECIPE: PAPER, LEARNABLE_RECIPE: LEARNABLE, DROPOUT_RECIPE: LEARNABLE}
+# the dropout recipe with a residual head (issue #24's residual agent, docs/reference/
+# learning.md): the actor corrects the tuned cfm's command by at most 1 m/s^2, about what
+# the learned policies use
+RESIDUAL = LEARNABLE + ("--residual-base", "cfm_tuned", "--residual-bound", "1.0")
+RECIPES = {
+    PAPER_RECIPE: PAPER,
+    LEARNABLE_RECIPE: LEARNABLE,
+    DROPOUT_RECIPE: LEARNABLE,
+    RESIDUAL_RECIPE: RESIDUAL,
+}
 # options of a recipe that only a decentralized agent takes
 DECENTRALIZED_ONLY = {
     LEARNABLE_RECIPE: ("--per-vehicle-termination",),
     DROPOUT_RECIPE: ("--per-vehicle-termination",),
+    RESIDUAL_RECIPE: ("--per-vehicle-termination",),
 }
 # options of a recipe that only a decentralized agent with a follower in its task (its
 # inputs or its reward, AgentKind.follower_in_task) takes
-FOLLOWER_ONLY = {DROPOUT_RECIPE: ("--follower-dropout", "0.3")}
+FOLLOWER_ONLY = {
+    DROPOUT_RECIPE: ("--follower-dropout", "0.3"),
+    RESIDUAL_RECIPE: ("--follower-dropout", "0.3"),
+}
 # the recipe whose validation-set choices (the tuned classical baselines) another one reads:
 # they share validation set, reward and selection rule, and differ in training only
-VALIDATION_RECIPE = {DROPOUT_RECIPE: LEARNABLE_RECIPE}
+VALIDATION_RECIPE = {DROPOUT_RECIPE: LEARNABLE_RECIPE, RESIDUAL_RECIPE: LEARNABLE_RECIPE}
+# whose tuned cfm a residual head's --residual-base cfm_tuned corrects: the recipe whose
+# validation set, reward and selection rule the residual recipe shares
+RESIDUAL_TUNING_RECIPE = LEARNABLE_RECIPE
 
 
 def recipe_options(recipe: str, agent: AgentKind) -> tuple[str, ...]:

@@ -108,7 +108,8 @@ class ProtocolOptions:
         "paper: the recipe of the shipped seed checkpoints; learnable: "
         "the task made learnable (its seeds go to "
         "policies/checkpoints/seeds/learnable/); dropout: learnable with "
-        "follower dropout for the bilateral agent",
+        "follower dropout for the agents with a follower in their task; residual: "
+        "dropout with a residual head on the tuned cfm",
         choices=tuple(sorted(RECIPES)),
     )
     ship: bool = parameter(False, "make each headway's best bcm_dlrl seed the default checkpoint")

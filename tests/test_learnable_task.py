@@ -309,3 +309,175 @@ def test_follower_dropout_hides_the_follower_from_observation_and_reward():
     env.close()
     with pytest.raises(ValueError, match="follower_dropout"):
         CarFollowingEnv("platoon", follower_dropout=1.5)
+
+
+# ------------------------------------------------------------ the residual head (issue #24)
+
+RESIDUAL_GAINS = (0.58, 0.53)  # about the tuned cfm's at 1.26 s
+
+
+def residual_head(spec: ObservationSpec, bound: float = 1.0, free_road_gain: float = 0.0):
+    from cf_harness.training.exploration import action_head
+    from policies.inference.action_head import RESIDUAL
+
+    class Env:  # what action_head reads of an env
+        spec_, dt, target_headway = spec, 0.1, 1.26
+
+    learner = LearnerConfig(
+        residual_bound=bound, residual_gains=RESIDUAL_GAINS, free_road_gain=free_road_gain
+    )
+    head = action_head(learner, Env())  # type: ignore[arg-type]
+    assert head.kind == RESIDUAL
+    return head
+
+
+@pytest.mark.parametrize("flags", [True, False], ids=["flags", "paper_form"])
+def test_a_residual_heads_law_is_the_linear_cfm_and_its_correction_is_bounded(flags):
+    """With the actor's output 0 the residual head commands cfm_accel with the head's gains
+    (the linear law of policies/models/linear, capped by its free-road term, that term alone
+    with no leader), in numpy and torch alike; any output moves it by at most the bound."""
+    from policies.models.linear import LinearParameters, cfm_accel
+
+    spec = ObservationSpec(neighbour_flags=flags)
+    head = residual_head(spec)
+    law = LinearParameters(gap_gain=RESIDUAL_GAINS[0], speed_gain=RESIDUAL_GAINS[1])
+    cases = [
+        observation(),  # on the target gap
+        observation(leader_gap=12.0, leader_relative_speed=-3.0),  # closing fast: brakes
+        observation(leader_gap=60.0, leader_relative_speed=1.0, target_speed=23.0),  # capped
+        observation(speed=30.0, leader_gap=60.0),  # above the limit: the cap brakes
+        observation(leader_gap=0.0, target_speed=24.0, has_leader=False),  # the free road
+        observation(speed=5.0, leader_gap=8.0, leader_relative_speed=0.5, has_follower=False),
+    ]
+    rows = np.stack([vectorize(obs, spec) for obs in cases])
+    expected = np.clip([cfm_accel(obs, law) for obs in cases], -3.0, 3.0)
+    assert len(set(np.round(expected, 6))) == len(cases)  # the cases tell the branches apart
+    zero = np.zeros((len(cases), 1))
+    np.testing.assert_allclose(head.accelerations(zero, rows, np.clip, np.where)[:, 0], expected)
+    as_torch = head.accelerations(
+        torch.zeros(len(cases), 1, dtype=torch.float64),
+        torch.as_tensor(rows),
+        torch.clamp,
+        torch.where,
+    )
+    np.testing.assert_allclose(as_torch.numpy()[:, 0], expected)
+    for squashed in (1.0, -1.0, 0.3):
+        moved = head.accelerations(np.full((len(cases), 1), squashed), rows, np.clip, np.where)
+        step = moved[:, 0] - expected
+        assert np.all(np.abs(step) <= head.residual_bound + 1e-12)
+        inside = np.abs(expected + squashed) <= 3.0  # not clipped by the action bound
+        np.testing.assert_allclose(step[inside], squashed * head.residual_bound)
+
+
+def test_a_residual_heads_exploration_stays_within_its_bound_around_the_law():
+    from cf_harness.training.exploration import Exploration
+
+    spec = ObservationSpec(neighbour_flags=True)
+    head = residual_head(spec, bound=0.5)
+    config = TrainConfig(exploration="gaussian", exploration_sigma=1.0)  # noise of 3 m/s^2
+    exploration = Exploration(config, head, 3)
+    rows = np.stack([vectorize(observation(leader_gap=g), spec) for g in (10.0, 25.2, 40.0)])
+    base = head.base_accels(rows, np.clip, np.where).reshape(3)
+    rng = np.random.default_rng(0)
+    explored = np.stack([exploration.perturb(base.copy(), rows, rng) for _ in range(200)])
+    assert np.all(np.abs(explored - base) <= 0.5 + 1e-12)
+    assert explored.std(axis=0).min() > 0.2  # it still explores
+
+
+def test_a_residual_policy_trains_and_deploys_the_same_law(tmp_path):
+    """A short residual run's checkpoint records its head; the deployed numpy policy and the
+    controller command what the Torch actor does, and a fresh actor's output stays within
+    the bound of the law."""
+    from cf_harness.training.cli import configure, make_parser
+
+    config = configure(
+        make_parser().parse_args(
+            [
+                "--agent",
+                "bcm_dlrl",
+                "--scenario",
+                "platoon",
+                "--episodes",
+                "2",
+                "--steps",
+                "80",
+                "--seed",
+                "3",
+                "--eval-every",
+                "0",
+                "--neighbour-flags",
+                "--residual-base",
+                "cfm",
+                "--residual-bound",
+                "0.8",
+                "--free-road-gain",
+                "0.8",
+                "--out",
+                str(tmp_path / "run"),
+                "-p",
+                "num_controlled:=3",
+            ]
+        )
+    )
+    config = dataclasses.replace(config, warmup_steps=20, batch_size=16)
+    assert config.learner.residual_gains == (0.2, 0.8)  # the paper's cfm
+    trainer = Trainer(config)
+    trainer.train()
+    path = tmp_path / "policy.pt"
+    trainer.save_policy(path, {}, "test")
+    policy = load_policy(path)
+    assert policy.head == trainer.head and policy.head.kind == "residual"
+    assert policy.head.residual_time_headway == 1.26
+    spec = policy.spec
+    cases = [
+        observation(leader_gap=g, leader_relative_speed=r) for g in (8, 25, 70) for r in (-2, 1)
+    ]
+    rows = np.stack([vectorize(obs, spec) for obs in cases])
+    with torch.no_grad():
+        expected = trainer.learner.actor(torch.as_tensor(rows, dtype=torch.float32)).numpy()
+    np.testing.assert_allclose(policy.act(rows), expected, atol=1e-5)
+    base = policy.head.base_accels(rows, np.clip, np.where)
+    assert np.all(np.abs(policy.act(rows) - base) <= 0.8 + 1e-9)
+    controller = make_controller("bcm_dlrl", {"checkpoint": str(path)})
+    assert controller.command(cases[0]) == pytest.approx(float(policy.act(rows[:1])[0, 0]))
+
+
+@pytest.mark.parametrize(
+    "options, message",
+    [
+        (["--residual-bound", "1"], "go together"),
+        (["--residual-base", "cfm"], "go together"),
+        (["--residual-base", "cfm", "--residual-bound", "4"], "at most the action bound"),
+        (
+            ["--residual-base", "cfm", "--residual-bound", "1", "--max-jerk", "5"],
+            "two action heads",
+        ),
+        (
+            ["--residual-base", "cfm_tuned", "--residual-bound", "1", "--target-headway", "2"],
+            "no tuned cfm for 2.00 s",
+        ),
+    ],
+)
+def test_a_residual_head_is_refused_with_its_reason(options, message):
+    from cf_core.parameters import ParameterError
+    from cf_harness.training.cli import configure, make_parser
+
+    with pytest.raises(ParameterError, match=message):
+        configure(make_parser().parse_args(["--agent", "bcm_dlrl", *options]))
+
+
+def test_the_residual_recipe_corrects_the_tuned_cfm_with_dropout():
+    from cf_harness.training.cli import recipe_config
+    from cf_harness.tuned import tuned_values
+
+    config = recipe_config("residual", "bcm_dlrl", 1.26)
+    tuned = tuned_values("cfm", 1.26, "learnable")
+    assert tuned is not None
+    assert config.learner.residual_gains == (tuned["gap_gain"], tuned["speed_gain"])
+    assert config.learner.residual_bound == 1.0 and config.follower_dropout == 0.3
+    assert dataclasses.replace(
+        config,
+        residual_base="none",
+        follower_dropout=0.0,
+        learner=dataclasses.replace(config.learner, residual_bound=0.0, residual_gains=(0, 0)),
+    ) == recipe_config("learnable", "bcm_dlrl", 1.26)

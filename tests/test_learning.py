@@ -1,5 +1,6 @@
 """Learning: environment contract, reward terms, reproducible training, checkpoints."""
 
+import dataclasses
 import math
 import pickle
 from pathlib import Path
@@ -611,6 +612,17 @@ def test_a_run_is_not_initialised_from_an_actor_with_another_action_head(tmp_pat
     source.save_policy(tmp_path / "source" / "policy.pt", {}, "test")
     target = Trainer(jerk_config(tmp_path, "target", max_jerk=0.0))
     with pytest.raises(ValueError, match="max_jerk is 5.0, this run's 0.0"):
+        target.initialise_from(tmp_path / "source")
+
+
+def test_a_run_is_not_initialised_from_an_actor_with_a_residual_head(tmp_path):
+    config = small_config(tmp_path, name="source")
+    residual = dataclasses.replace(config.learner, residual_bound=0.5, residual_gains=(0.2, 0.8))
+    source = Trainer(dataclasses.replace(config, learner=residual, episodes=1))
+    source.train()
+    source.save_policy(tmp_path / "source" / "policy.pt", {}, "test")
+    target = Trainer(small_config(tmp_path, name="target"))
+    with pytest.raises(ValueError, match="residual_bound is 0.5, this run's 0.0"):
         target.initialise_from(tmp_path / "source")
 
 

@@ -10,14 +10,16 @@ from typing import Any
 
 from cf_core.parameters import ParameterError, parameter
 from cf_harness.config_cli import add_options, from_options, options_parser
-from cf_harness.recipes import recipe_options
+from cf_harness.recipes import RESIDUAL_TUNING_RECIPE, recipe_options
 from cf_harness.run_options import OneLineParser
 from cf_harness.settings import run_settings
 from cf_harness.training.config import TrainConfig
+from cf_harness.tuned import tuned_values
 from cf_harness.validation import SANE_RULE
 from policies.learning.agents import AGENTS
 from policies.learning.algorithms import LEARNERS
 from policies.learning.imitation import ImitationConfig, make_demonstrator
+from policies.models.linear import LinearParameters
 from policies.registry import make_controller
 from sumo_bridge.scenarios import SCENARIOS
 
@@ -88,6 +90,7 @@ def configure(args: argparse.Namespace) -> TrainConfig:
         raise ParameterError("--free-road-gain must be in [0, 10] 1/s")
     if not 0.0 <= learner.max_jerk <= 100.0:
         raise ParameterError("--max-jerk must be in [0, 100] m/s^3")
+    config = with_residual_gains(config)
     if imitation.enabled:
         if config.init_from:
             raise ParameterError(
@@ -155,6 +158,45 @@ def configure(args: argparse.Namespace) -> TrainConfig:
     ):
         raise ParameterError("smoothness weights must be non-negative")
     return config
+
+
+def residual_gains(base: str, target_headway: float) -> tuple[float, float]:
+    """(k_d, k_v) of the linear law ``base`` (--residual-base) at ``target_headway``: the
+    paper's cfm, or the cfm that scripts/tune.py tuned on the learnable recipe's validation
+    set (the residual recipe's, cf_harness.recipes.RESIDUAL_TUNING_RECIPE)."""
+    defaults = LinearParameters()
+    if base == "cfm":
+        return defaults.gap_gain, defaults.speed_gain
+    values = tuned_values("cfm", target_headway, RESIDUAL_TUNING_RECIPE)
+    if values is None:
+        raise ParameterError(
+            f"--residual-base cfm_tuned: no tuned cfm for {target_headway:.2f} s; run "
+            f"scripts/tune.py --model cfm --target-headway {target_headway} "
+            f"--recipe {RESIDUAL_TUNING_RECIPE}"
+        )
+    return (
+        float(values.get("gap_gain", defaults.gap_gain)),
+        float(values.get("speed_gain", defaults.speed_gain)),
+    )
+
+
+def with_residual_gains(config: TrainConfig) -> TrainConfig:
+    """``config`` with its residual head's gains set from --residual-base (checked: the
+    bound and the base go together, the bound within the action's, no jerk head)."""
+    learner = config.learner
+    wanted = config.residual_base != "none"
+    if wanted != (learner.residual_bound > 0.0):
+        raise ParameterError("--residual-bound R (> 0) and --residual-base go together")
+    if not wanted:
+        return config
+    if learner.residual_bound > learner.max_action:
+        raise ParameterError(
+            f"--residual-bound must be at most the action bound {learner.max_action} m/s^2"
+        )
+    if learner.max_jerk > 0.0:
+        raise ParameterError("--residual-bound and --max-jerk are two action heads: pick one")
+    gains = residual_gains(config.residual_base, config.target_headway)
+    return dataclasses.replace(config, learner=dataclasses.replace(learner, residual_gains=gains))
 
 
 def recipe_config(recipe: str, agent: str, target_headway: float) -> TrainConfig:

@@ -17,6 +17,9 @@ from policies.learning.algorithms import LearnerConfig
 from policies.learning.imitation import ImitationConfig
 from policies.learning.reward import FOLLOWER_FORMS, FRONT_FORMS, ComfortShaping, RewardForm
 
+# the linear laws a residual head can correct (--residual-base; none: no residual head)
+RESIDUAL_BASES = ("none", "cfm", "cfm_tuned")
+
 
 @dataclass(frozen=True)
 class TrainConfig:
@@ -122,6 +125,13 @@ class TrainConfig:
         "share at most 0.5 %, mean headway within 50 % of the target, mean speed at least "
         "90 % of the reference's; cf_harness/validation.py)",
         choices=SELECTION_RULES,
+    )
+    residual_base: str = parameter(
+        "none",
+        "beyond the paper, with --residual-bound: the linear law the actor corrects: cfm "
+        "(eq. 11 with the paper's gains), cfm_tuned (eq. 11 with the gains tuned on the "
+        "validation set, policies/tuned/learnable/cfm_hT.json), none (no residual head)",
+        choices=RESIDUAL_BASES,
     )
     env_worker: bool = parameter(
         False,

@@ -3,7 +3,8 @@
 Rule: the explored action is the actor's plus Gaussian noise (TD3's, ``exploration_sigma``
 x the action bound per vehicle and step) or Ornstein-Uhlenbeck noise (DDPG's, one process
 per vehicle, reset every episode); a jerk head's exploration stays within its jerk bound
-around the previous acceleration; every action is clipped to the action bound.
+around the previous acceleration, a residual head's within its bound around its linear
+law; every action is clipped to the action bound.
 """
 
 from __future__ import annotations
@@ -12,15 +13,22 @@ import numpy as np
 
 from cf_harness.env import CarFollowingEnv
 from cf_harness.training.config import TrainConfig
-from policies.inference.action_head import ACCELERATION, JERK, ActionHead
+from policies.inference.action_head import ACCELERATION, JERK, RESIDUAL, ActionHead
 from policies.learning.algorithms import LearnerConfig
 from policies.learning.noise import OrnsteinUhlenbeck
 
 
 def action_head(learner: LearnerConfig, env: CarFollowingEnv) -> ActionHead:
-    """The paper's acceleration output, or (``learner.max_jerk`` > 0) the jerk head."""
+    """The paper's acceleration output, or the jerk head (``learner.max_jerk`` > 0), or the
+    residual head (``learner.residual_bound`` > 0) on the run's target headway."""
     spec = env.spec_
-    kind = JERK if learner.max_jerk > 0.0 else ACCELERATION
+    kind = (
+        JERK
+        if learner.max_jerk > 0.0
+        else RESIDUAL
+        if learner.residual_bound > 0.0
+        else ACCELERATION
+    )
     return ActionHead(
         kind,
         learner.max_action,
@@ -35,6 +43,13 @@ def action_head(learner: LearnerConfig, env: CarFollowingEnv) -> ActionHead:
         leader_gap_column=spec.names.index("leader_gap"),
         target_speed_column=spec.names.index("target_speed"),
         leader_flag_column=(spec.names.index("has_leader") if spec.neighbour_flags else -1),
+        residual_bound=learner.residual_bound,
+        residual_gap_gain=learner.residual_gains[0],
+        residual_speed_gain=learner.residual_gains[1],
+        residual_time_headway=env.target_headway if kind == RESIDUAL else 0.0,
+        gap_scale=spec.gap_scale,
+        relative_speed_scale=spec.relative_speed_scale,
+        leader_speed_column=spec.names.index("leader_relative_speed"),
     )
 
 
@@ -63,4 +78,8 @@ class Exploration:
             action = np.clip(
                 action, previous - self.head.step_change, previous + self.head.step_change
             )
+        elif self.head.kind == RESIDUAL:  # and a residual head's within its bound
+            base = self.head.base_accels(observation, np.clip, np.where).reshape(n)
+            bound = self.head.residual_bound
+            action = np.clip(action, base - bound, base + bound)
         return action

@@ -25,6 +25,7 @@ import torch
 from cf_harness.training.checkpoints import load_modules, load_replay
 from cf_harness.training.envs import platoon_episode
 from cf_harness.training.evaluation import evaluate
+from policies.learning.algorithms import LearnerConfig
 from policies.learning.imitation import (
     Demonstrations,
     clone,
@@ -33,6 +34,15 @@ from policies.learning.imitation import (
 )
 from policies.learning.replay import ReplayBuffer
 from policies.learning.reward import PAPER_COMFORT, ComfortShaping, comfort_change
+
+# the learner settings that make its actor's action head (an actor taken over keeps them)
+HEAD_SETTINGS = ("max_jerk", "residual_bound", "residual_gains")
+
+
+def _plain(value: object) -> object:
+    """A setting as its JSON record holds it (tuples as lists)."""
+    return list(value) if isinstance(value, tuple | list) else value
+
 
 if TYPE_CHECKING:
     from cf_harness.training.trainer import Trainer
@@ -135,12 +145,16 @@ def initialise_from(trainer: Trainer, path: str | Path) -> None:
     earlier = next((p for p in records if p.exists()), None)
     record = json.loads(earlier.read_text()) if earlier is not None else {}
     training = record.get("training", {})
-    source_jerk = float(training.get("learner", {}).get("max_jerk", 0.0))
-    if source_jerk != config.learner.max_jerk:
-        raise ValueError(
-            f"cannot initialise from {path.parent}: its actor's max_jerk is "
-            f"{source_jerk}, this run's {config.learner.max_jerk}"
-        )
+    # the action head's settings: an actor is only taken over by a run with the same head
+    source, mine = training.get("learner", {}), config.learner.to_dict()
+    defaults = LearnerConfig().to_dict()
+    for name in HEAD_SETTINGS:
+        theirs, ours = _plain(source.get(name, defaults[name])), _plain(mine[name])
+        if theirs != ours:
+            raise ValueError(
+                f"cannot initialise from {path.parent}: its actor's {name} is "
+                f"{theirs}, this run's {ours}"
+            )
     replay_comfort = ComfortShaping(
         training.get("comfort_weight", PAPER_COMFORT.comfort_weight),
         training.get("jerk_penalty", PAPER_COMFORT.jerk_penalty),

@@ -1,4 +1,5 @@
-"""How the actor's output becomes an acceleration: directly (the paper's) or as a jerk.
+"""How the actor's output becomes an acceleration: directly (the paper's), as a jerk, or as a
+bounded correction to a linear car-following law.
 
 ``acceleration`` (the paper's): a = max_action * tanh(z). ``jerk``: the actor outputs a
 rate, a = clip(a_prev + dt * max_jerk * tanh(z), -max_action, max_action), with a_prev the
@@ -6,6 +7,13 @@ previous_accel entry of the vehicle's own observation. The jerk head bounds |jer
 ``max_jerk`` by construction and starts (z near 0) from holding the acceleration, so a
 fresh policy absorbs a leader's swings rather than tracking them; it stays a function of
 the observation alone, so controllers and the direct path need no extra state.
+
+``residual`` (beyond the paper, issue #24's residual agent): the actor outputs a correction
+of at most ``residual_bound`` added to the linear unilateral law of ``policies/models/linear``
+(eq. 11 with gains k_d, k_v and headway T, capped by its free-road term k_v (v_t - v), and
+that term alone with no leader), a = clip(base + residual_bound * tanh(z), -max_action,
+max_action). A fresh policy (z near 0) drives as the linear law does; what it learns is only
+how to improve on it, within a bound that keeps it near a law known to be safe.
 
 Free road (``free_road_gain`` k > 0, beyond the paper): a vehicle that senses no leader
 (its leader-gap entry at the sensing edge, or its ``has_leader`` entry 0 when the
@@ -25,6 +33,8 @@ from typing import Any
 
 ACCELERATION = "acceleration"
 JERK = "jerk"
+RESIDUAL = "residual"
+KINDS = (ACCELERATION, JERK, RESIDUAL)
 
 
 @dataclass(frozen=True)
@@ -44,12 +54,21 @@ class ActionHead:
     leader_gap_column: int = 1
     target_speed_column: int = 5
     leader_flag_column: int = -1  # >= 0: the has_leader entry says "no leader" (0)
+    residual_bound: float = 0.0  # residual head: |correction| bound (m/s^2)
+    residual_gap_gain: float = 0.0  # residual head: the linear law's k_d (1/s^2)
+    residual_speed_gain: float = 0.0  # residual head: its k_v (1/s)
+    residual_time_headway: float = 0.0  # residual head: its T (s)
+    gap_scale: float = 100.0  # gap entries = gap / gap_scale
+    relative_speed_scale: float = 10.0  # relative speed entries = (v_lead - v) / scale
+    leader_speed_column: int = 2  # where v_lead - v sits in a vehicle's block
 
     def __post_init__(self) -> None:
-        if self.kind not in (ACCELERATION, JERK):
-            raise ValueError(f"action head must be {ACCELERATION!r} or {JERK!r}, not {self.kind!r}")
+        if self.kind not in KINDS:
+            raise ValueError(f"action head must be one of {', '.join(KINDS)}, not {self.kind!r}")
         if self.kind == JERK and not (self.max_jerk > 0.0 and self.dt > 0.0):
             raise ValueError("a jerk action head needs max_jerk > 0 and dt > 0")
+        if self.kind == RESIDUAL and not 0.0 < self.residual_bound <= self.max_action:
+            raise ValueError("a residual action head needs 0 < residual_bound <= max_action")
         if self.free_road_gain < 0.0:
             raise ValueError("free_road_gain must be >= 0")
 
@@ -64,27 +83,59 @@ class ActionHead:
         array library's (numpy or torch; ``where`` only for the free-road rule)."""
         if self.kind == ACCELERATION:
             out = self.max_action * squashed
-        else:
+        elif self.kind == JERK:
             out = clip(
                 self.previous_accels(observation) + self.step_change * squashed,
                 -self.max_action,
                 self.max_action,
             )
+        else:
+            out = clip(
+                self.base_accels(observation, clip, where) + self.residual_bound * squashed,
+                -self.max_action,
+                self.max_action,
+            )
         if self.free_road_gain <= 0.0:
             return out
-        rows = observation.reshape(observation.shape[0], -1, self.block_size)
-        speed_error = (rows[:, :, self.target_speed_column] - rows[:, :, 0]) * self.speed_scale
-        free = clip(self.free_road_gain * speed_error, -self.max_action, self.max_action)
+        rows = self._rows(observation)
+        free = clip(
+            self.free_road_gain * self._speed_error(rows), -self.max_action, self.max_action
+        )
+        return where(self._no_leader(rows), free, out)
+
+    def base_accels(self, observation: Any, clip: Any, where: Any) -> Any:
+        """The residual head's linear law (rows x vehicles), ``cfm_accel`` of
+        ``policies/models/linear`` with the head's gains, clipped to the action bound:
+        k_d (s_lead - v T) + k_v (v_lead - v), at most k_v (v_t - v); k_v (v_t - v) alone
+        with no leader sensed."""
+        rows = self._rows(observation)
+        speed = rows[:, :, 0] * self.speed_scale
+        gap = rows[:, :, self.leader_gap_column] * self.gap_scale
+        closing = rows[:, :, self.leader_speed_column] * self.relative_speed_scale
+        following = (
+            self.residual_gap_gain * (gap - speed * self.residual_time_headway)
+            + self.residual_speed_gain * closing
+        )
+        free = self.residual_speed_gain * self._speed_error(rows)
+        law = where(self._no_leader(rows), free, where(following < free, following, free))
+        return clip(law, -self.max_action, self.max_action)
+
+    def _rows(self, observation: Any) -> Any:
+        return observation.reshape(observation.shape[0], -1, self.block_size)
+
+    def _speed_error(self, rows: Any) -> Any:
+        """v_t - v (m/s) of observation rows."""
+        return (rows[:, :, self.target_speed_column] - rows[:, :, 0]) * self.speed_scale
+
+    def _no_leader(self, rows: Any) -> Any:
+        """Whether each vehicle of observation rows senses no leader."""
         if self.leader_flag_column >= 0:
-            no_leader = rows[:, :, self.leader_flag_column] < 0.5
-        else:
-            no_leader = rows[:, :, self.leader_gap_column] >= self.no_leader_gap - 1e-9
-        return where(no_leader, free, out)
+            return rows[:, :, self.leader_flag_column] < 0.5
+        return rows[:, :, self.leader_gap_column] >= self.no_leader_gap - 1e-9
 
     def previous_accels(self, observation: Any) -> Any:
         """Each vehicle's previous acceleration (rows x vehicles) from observation rows."""
-        rows = observation.reshape(observation.shape[0], -1, self.block_size)
-        return rows[:, :, self.previous_accel_column] * self.accel_scale
+        return self._rows(observation)[:, :, self.previous_accel_column] * self.accel_scale
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)

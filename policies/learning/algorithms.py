@@ -81,6 +81,14 @@ class LearnerConfig:
         "the paper's)",
         metavar="J",
     )
+    residual_bound: float = parameter(
+        0.0,
+        "beyond the paper: the actor outputs a correction of at most R m/s^2 added to "
+        "the linear law of --residual-base (policies/inference/action_head.py; 0: off)",
+        metavar="R",
+    )
+    # the residual head's linear law (k_d, k_v), set from --residual-base, not an option
+    residual_gains: tuple[float, float] = (0.0, 0.0)
     imitation_weight: float = parameter(
         0.0,
         "with --imitate: keep the actor near the demonstrator during RL (TD3+BC's term, "
@@ -89,7 +97,11 @@ class LearnerConfig:
     )
 
     def to_dict(self) -> dict[str, Any]:
-        return {**asdict(self), "hidden": list(self.hidden)}
+        return {
+            **asdict(self),
+            "hidden": list(self.hidden),
+            "residual_gains": list(self.residual_gains),
+        }
 
 
 def soft_update(target: nn.Module, source: nn.Module, tau: float) -> None:
