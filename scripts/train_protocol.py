@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Train the protocol's policies: every agent, target headway and training seed, one recipe.
 
-  scripts/train_protocol.py [--plan main|headline|ablations|ablation2x2|all] [--seeds 0,1,2]
+  scripts/train_protocol.py [--plan main|bilateral|headline|ablation2x2|all|...] [--seeds 0,1,2]
       [--jobs 2] [--runs runs/protocol] [--recipe paper|learnable|dropout] [--ship]
       [--ray-address HOST:PORT]
 
@@ -13,7 +13,7 @@ time on this machine; with ``--ray-address`` each run is a task of one CPU on th
 cluster, retried from its checkpoint when its node dies (``cf_harness.grid``; the run
 folders must then be on storage every node sees at the same path). The plans:
 
-- ``main``: ``bcm_dlrl`` at 1.26 s and 0.8 s;
+- ``main``: ``bcm_dlrl`` at 1.26 s and 0.8 s; ``bilateral``: ``bcm_dlrl`` at 1.26 s;
 - ``ablations`` (1.26 s): ``unilateral``, ``cfm_dlrl`` (the same recipe without the
   follower's inputs and reward terms), and ``centralized``, ``bcm_clrl`` (over 5 vehicles;
   the same environment steps and gradient updates);
@@ -52,6 +52,7 @@ from policies.models.rl import default_checkpoint_path
 
 PLANS = {
     "main": tuple(("bcm_dlrl", headway) for headway in PROTOCOL_HEADWAYS_S),
+    "bilateral": (("bcm_dlrl", HUMAN_TIME_HEADWAY_S),),
     "unilateral": (("cfm_dlrl", HUMAN_TIME_HEADWAY_S),),
     "centralized": (("bcm_clrl", HUMAN_TIME_HEADWAY_S),),
 }
