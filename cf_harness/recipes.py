@@ -89,14 +89,14 @@ LEARNABLE = (
     "idm",
     "--quiet",
 )
-# the learnable recipe with follower dropout (docs/reference/learning.md): a decentralized
-# agent's vehicles each miss their follower in 30 % of the training episodes (unseen and
-# unrewarded), so the policy learns to drive without one; for an agent whose task has no
-# follower in it (cfm_dlrl, the centralized ones) the run is the learnable one
 # the dropout recipe with a residual head (issue #24's residual agent, docs/reference/
 # learning.md): the actor corrects the tuned cfm's command by at most 1 m/s^2, about what
 # the learned policies use
 RESIDUAL = LEARNABLE + ("--residual-base", "cfm_tuned", "--residual-bound", "1.0")
+# the learnable recipe with follower dropout (docs/reference/learning.md): a decentralized
+# agent's vehicles each miss their follower in 30 % of the training episodes (unseen and
+# unrewarded), so the policy learns to drive without one; for an agent whose task has no
+# follower in it (cfm_dlrl, the centralized ones) the run is the learnable one
 RECIPES = {
     PAPER_RECIPE: PAPER,
     LEARNABLE_RECIPE: LEARNABLE,
@@ -105,22 +105,17 @@ RECIPES = {
 }
 # options of a recipe that only a decentralized agent takes
 DECENTRALIZED_ONLY = {
-    LEARNABLE_RECIPE: ("--per-vehicle-termination",),
-    DROPOUT_RECIPE: ("--per-vehicle-termination",),
-    RESIDUAL_RECIPE: ("--per-vehicle-termination",),
+    recipe: ("--per-vehicle-termination",)
+    for recipe in (LEARNABLE_RECIPE, DROPOUT_RECIPE, RESIDUAL_RECIPE)
 }
 # options of a recipe that only a decentralized agent with a follower in its task (its
 # inputs or its reward, AgentKind.follower_in_task) takes
 FOLLOWER_ONLY = {
-    DROPOUT_RECIPE: ("--follower-dropout", "0.3"),
-    RESIDUAL_RECIPE: ("--follower-dropout", "0.3"),
+    recipe: ("--follower-dropout", "0.3") for recipe in (DROPOUT_RECIPE, RESIDUAL_RECIPE)
 }
 # the recipe whose validation-set choices (the tuned classical baselines) another one reads:
 # they share validation set, reward and selection rule, and differ in training only
 VALIDATION_RECIPE = {DROPOUT_RECIPE: LEARNABLE_RECIPE, RESIDUAL_RECIPE: LEARNABLE_RECIPE}
-# whose tuned cfm a residual head's --residual-base cfm_tuned corrects: the recipe whose
-# validation set, reward and selection rule the residual recipe shares
-RESIDUAL_TUNING_RECIPE = LEARNABLE_RECIPE
 
 
 def recipe_options(recipe: str, agent: AgentKind) -> tuple[str, ...]:

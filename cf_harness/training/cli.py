@@ -10,7 +10,7 @@ from typing import Any
 
 from cf_core.parameters import ParameterError, parameter
 from cf_harness.config_cli import add_options, from_options, options_parser
-from cf_harness.recipes import RESIDUAL_TUNING_RECIPE, recipe_options
+from cf_harness.recipes import RESIDUAL_RECIPE, recipe_options, validation_recipe
 from cf_harness.run_options import OneLineParser
 from cf_harness.settings import run_settings
 from cf_harness.training.config import TrainConfig
@@ -163,16 +163,17 @@ def configure(args: argparse.Namespace) -> TrainConfig:
 def residual_gains(base: str, target_headway: float) -> tuple[float, float]:
     """(k_d, k_v) of the linear law ``base`` (--residual-base) at ``target_headway``: the
     paper's cfm, or the cfm that scripts/tune.py tuned on the learnable recipe's validation
-    set (the residual recipe's, cf_harness.recipes.RESIDUAL_TUNING_RECIPE)."""
+    set (the residual recipe's validation recipe, cf_harness.recipes.validation_recipe)."""
     defaults = LinearParameters()
     if base == "cfm":
         return defaults.gap_gain, defaults.speed_gain
-    values = tuned_values("cfm", target_headway, RESIDUAL_TUNING_RECIPE)
+    tuning = validation_recipe(RESIDUAL_RECIPE)
+    values = tuned_values("cfm", target_headway, tuning)
     if values is None:
         raise ParameterError(
             f"--residual-base cfm_tuned: no tuned cfm for {target_headway:.2f} s; run "
             f"scripts/tune.py --model cfm --target-headway {target_headway} "
-            f"--recipe {RESIDUAL_TUNING_RECIPE}"
+            f"--recipe {tuning}"
         )
     return (
         float(values.get("gap_gain", defaults.gap_gain)),

@@ -39,11 +39,6 @@ from policies.learning.reward import PAPER_COMFORT, ComfortShaping, comfort_chan
 HEAD_SETTINGS = ("max_jerk", "residual_bound", "residual_gains")
 
 
-def _plain(value: object) -> object:
-    """A setting as its JSON record holds it (tuples as lists)."""
-    return list(value) if isinstance(value, tuple | list) else value
-
-
 if TYPE_CHECKING:
     from cf_harness.training.trainer import Trainer
 
@@ -149,7 +144,8 @@ def initialise_from(trainer: Trainer, path: str | Path) -> None:
     source, mine = training.get("learner", {}), config.learner.to_dict()
     defaults = LearnerConfig().to_dict()
     for name in HEAD_SETTINGS:
-        theirs, ours = _plain(source.get(name, defaults[name])), _plain(mine[name])
+        # LearnerConfig.to_dict holds them as the JSON record does (tuples as lists)
+        theirs, ours = source.get(name, defaults[name]), mine[name]
         if theirs != ours:
             raise ValueError(
                 f"cannot initialise from {path.parent}: its actor's {name} is "

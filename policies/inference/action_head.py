@@ -80,7 +80,8 @@ class ActionHead:
     def accelerations(self, squashed: Any, observation: Any, clip: Any, where: Any = None) -> Any:
         """Accelerations from tanh outputs ``squashed`` (rows x vehicles) and the rows'
         observation vectors; ``clip(x, low, high)`` and ``where(condition, x, y)`` are the
-        array library's (numpy or torch; ``where`` only for the free-road rule)."""
+        array library's (numpy or torch; ``where`` only for the free-road rule and the
+        residual head)."""
         if self.kind == ACCELERATION:
             out = self.max_action * squashed
         elif self.kind == JERK:
