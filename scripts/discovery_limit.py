@@ -23,10 +23,12 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NoReturn
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from cf_core.parameters import parameter
+from cf_harness import run_options
 from cf_harness.config_cli import parse_options
 from cf_harness.overlay import ensure_overlay
 
@@ -54,10 +56,9 @@ class LimitOptions:
     json: str = parameter("results/discovery_limit.json", "the record to write")
 
 
-def refuse(message: str) -> None:
-    """Bad input: one line on stderr, exit status 2 (as argparse does)."""
-    print(f"discovery_limit.py: error: {message}", file=sys.stderr)
-    sys.exit(2)
+def refuse(message: str) -> NoReturn:
+    """Bad input: one line on stderr, exit status 2 (``cf_harness.run_options.refuse``)."""
+    run_options.refuse("discovery_limit.py", message)
 
 
 def environment(profile: str, address: str, domain: int, role: str) -> dict[str, str]:
