@@ -45,7 +45,7 @@ from cf_harness.tuned import (
     tuned_label,
     tuned_values,
 )
-from policies.learning.agents import ABLATION_CELLS
+from policies.learning.agents import ABLATION_CELLS, ABLATION_FACTORS
 from policies.models.rl import LEARNED_MODELS, shipped_models
 from policies.registry import CLASSICAL_MODELS
 from policies.trajectory import Trajectory
@@ -210,12 +210,21 @@ def write_statistics(folder: Path, runs: dict, target: float, recipe: str, prove
         *(tuned_label(m) for m in CLASSICAL_MODELS),
     ]
     result = statistics.suite_statistics(runs, target, focus, rivals)
+    text = statistics.markdown(result, focus)
+    cells = {levels: recipe_label(agent, recipe) for levels, agent in ABLATION_CELLS.items()}
+    contrasts = statistics.ablation_contrasts(cells, ABLATION_FACTORS)
+    if effects := statistics.contrast_statistics(runs, target, contrasts):
+        result["ablation"] = effects
+        text += (
+            "\nThe 2 × 2 ablation, one factor at a time (the rows that differ in it alone):\n\n"
+            + statistics.contrast_markdown(effects, contrasts)
+        )
     (folder / "statistics.json").write_text(json.dumps(result, indent=2) + "\n")
     (folder / "statistics.md").write_text(
         provenance + ". Interquartile mean [95 % stratified bootstrap "
         f"CI, {statistics.REPS} replications] over runs (training seeds) × tasks (test "
         "seeds); lower is better for every figure (cf_harness/reporting/statistics.py)."
-        "\n\n" + statistics.markdown(result, focus)
+        "\n\n" + text
     )
 
 

@@ -6,6 +6,9 @@ import numpy as np
 import pytest
 
 from cf_harness.reporting.statistics import (
+    ablation_contrasts,
+    contrast_markdown,
+    contrast_statistics,
     interval,
     iqm,
     markdown,
@@ -106,3 +109,50 @@ def test_suite_statistics_give_intervals_that_hold_the_point_and_a_comparison():
     assert result["figures"]["collisions"]["improvement"]["rival"]["p"] == 0.5  # all tie
     text = markdown(result, "agent")
     assert "| agent | 5 × 4 |" in text and "P(agent lower than the row)" in text
+
+
+CELLS = {
+    (True, True): "both",
+    (True, False): "inputs",
+    (False, True): "reward",
+    (False, False): "neither",
+}
+
+
+def test_the_ablation_isolates_one_factor_per_contrast():
+    contrasts = ablation_contrasts(CELLS, ("inputs", "reward"))
+    assert contrasts == [
+        ("inputs", "reward off", "inputs", "neither"),
+        ("inputs", "reward on", "both", "reward"),
+        ("reward", "inputs off", "reward", "neither"),
+        ("reward", "inputs on", "both", "inputs"),
+    ]
+    # headway errors 0.5 / 0.1 / 0.3 / 0.2 and jerks 0.1 / 0.3 / 0.2 / 0.4: the inputs help
+    # the headway without the reward and hurt it with it; both parts smooth every pairing
+    values = {
+        "both": (1.76, 0.1),
+        "inputs": (1.36, 0.3),
+        "reward": (1.56, 0.2),
+        "neither": (1.46, 0.4),
+    }
+    runs = {name: {seed: [summary(*values[name])] * 3 for seed in range(3)} for name in values}
+    effects = contrast_statistics(runs, 1.26, contrasts, reps=50)
+    headway = {key: cell["p"] for key, cell in effects["headway_error_s"]["contrasts"].items()}
+    assert headway == {
+        "inputs | reward off | inputs | neither": 1.0,
+        "inputs | reward on | both | reward": 0.0,
+        "reward | inputs off | reward | neither": 0.0,
+        "reward | inputs on | both | inputs": 0.0,
+    }
+    assert {c["p"] for c in effects["jerk_abs_mean"]["contrasts"].values()} == {1.0}
+    assert "worst_pairwise" not in effects  # no platoon in these runs
+    text = contrast_markdown(effects, contrasts)
+    assert "| inputs | reward on | both | reward | 0.00 [0.00, 0.00] | 1.00 [1.00, 1.00] |" in text
+    # a cell not trained drops the two contrasts it is in, and nothing else
+    del runs["reward"]
+    left = contrast_statistics(runs, 1.26, contrasts, reps=50)["jerk_abs_mean"]["contrasts"]
+    assert sorted(left) == [
+        "inputs | reward off | inputs | neither",
+        "reward | inputs on | both | inputs",
+    ]
+    assert contrast_statistics({"both": runs["both"]}, 1.26, contrasts, reps=50) == {}

@@ -210,3 +210,69 @@ def markdown(statistics: Mapping[str, Any], focus: str) -> str:
             cells = [interval_cell(f["improvement"].get(rival), "p", 2) for f in figures.values()]
             lines.append(f"| {rival} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
+
+
+# one factor of a 2 x 2 ablation switched on against off, the other held: (factor, the
+# level held, the row with the factor, the row without it)
+Contrast = tuple[str, str, str, str]
+
+
+def ablation_contrasts(
+    cells: Mapping[tuple[bool, bool], str], factors: tuple[str, str]
+) -> list[Contrast]:
+    """The four single-factor contrasts of a 2 x 2 ablation, ``cells`` mapping (first
+    factor on, second factor on) to a row's label: each factor on against off, once with
+    the other factor off and once with it on. Only these pairs isolate one factor; the
+    diagonal (both against neither) does not."""
+    contrasts = []
+    for index, factor in enumerate(factors):
+        other = factors[1 - index]
+        for held in (False, True):
+            on, off = ((True, held), (False, held)) if index == 0 else ((held, True), (held, False))
+            contrasts.append((factor, f"{other} {'on' if held else 'off'}", cells[on], cells[off]))
+    return contrasts
+
+
+def contrast_statistics(
+    runs: Runs, target: float, contrasts: Sequence[Contrast], reps: int = REPS
+) -> dict[str, Any]:
+    """Per figure, each contrast whose two rows ``runs`` has: P(the row with the factor
+    lower than the row without it) with its interval; empty when no contrast has both."""
+    out: dict[str, Any] = {}
+    for figure, label, _ in FIGURES:
+        pairs = {}
+        for contrast in contrasts:
+            _, _, with_, without = contrast
+            if with_ in runs and without in runs:
+                x = score_matrix(runs[with_], figure, target)
+                y = score_matrix(runs[without], figure, target)
+                if x is not None and y is not None:
+                    pairs[" | ".join(contrast)] = (x, y)
+        if pairs:
+            estimates = interval(pairs, probability_lower, reps)
+            out[figure] = {
+                "label": label,
+                "contrasts": {
+                    key: dict(zip(("p", "low", "high"), estimates[key], strict=True))
+                    for key in pairs
+                },
+            }
+    return out
+
+
+def contrast_markdown(statistics: Mapping[str, Any], contrasts: Sequence[Contrast]) -> str:
+    """The ablation's contrasts as one table: a row per contrast, a column per figure."""
+    figures = list(statistics.values())
+    lines = [
+        "P(the row with the factor lower than the row without it) [95 % CI]; above 0.5 "
+        "the factor helps on that figure:",
+        "",
+        "| factor | held | with | without | " + " | ".join(f["label"] for f in figures) + " |",
+        "|---|---|---|---|" + "---|" * len(figures),
+    ]
+    for contrast in contrasts:
+        key = " | ".join(contrast)
+        if any(key in f["contrasts"] for f in figures):
+            cells = [interval_cell(f["contrasts"].get(key), "p", 2) for f in figures]
+            lines.append(f"| {key} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"

@@ -40,6 +40,7 @@ AGENTS = {
     "cfm_dlrl_eq17": AgentKind("cfm_dlrl_eq17", UNILATERAL, True, False),
 }
 # the 2 x 2 ablation at one target headway: (follower inputs, follower reward) -> agent
+ABLATION_FACTORS = ("follower inputs", "follower reward")
 ABLATION_CELLS = {
     (True, True): "bcm_dlrl",
     (True, False): "bcm_dlrl_eq16",
