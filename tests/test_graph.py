@@ -389,7 +389,7 @@ def test_swap_script_changes_a_running_graph(tmp_path):
             "-p",
             "num_controlled:=2",
             "--steps",
-            "6000",
+            "3000",
             "-p",
             "road_length:=20000.0",
             "--real-time-factor",
@@ -408,7 +408,8 @@ def test_swap_script_changes_a_running_graph(tmp_path):
     )
     try:
         wait_for_sim_time(10.0)
-        # 590 simulated s (59 wall s at 10x) are left for the two swap.py calls below
+        # 290 simulated s (29 wall s at 10x) are left for the two swap.py calls below, each
+        # a few seconds (an interpreter, discovery and one service call per controller)
         rejected = subprocess.run(
             [sys.executable, "scripts/swap.py", "--all", "--model", "pid", "--timeout", "30"],
             capture_output=True,

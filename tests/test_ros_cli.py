@@ -333,24 +333,15 @@ def test_a_discovery_server_graph_through_the_cli_as_a_super_client(tmp_path):
         names: set[str] = set()
         while not graph <= names and time.monotonic() < deadline:
             names = set(
-                ros2("node", "list", "--no-daemon", "--spin-time", "5", env=cli).stdout.split()
+                ros2("node", "list", "--no-daemon", "--spin-time", "2", env=cli).stdout.split()
             )
         assert graph <= names, (tmp_path / "launch.log").read_text()[-3000:]
-        swapped = ros2(
-            "param",
-            "set",
-            "--no-daemon",
-            "--spin-time",
-            "10",
-            "/controller_av_1",
-            "model",
-            "bcm",
-            env=cli,
-        )
+        # without the daemon, param set/get spin for --spin-time twice whatever they find
+        # (ros2cli's DirectNode): a short spin, and --timeout waits for the node by events
+        patient = ("--no-daemon", "--spin-time", "1", "--timeout", "30")
+        swapped = ros2("param", "set", *patient, "/controller_av_1", "model", "bcm", env=cli)
         assert "Set parameter successful" in swapped.stdout, swapped.stdout + swapped.stderr
-        got = ros2(
-            "param", "get", "--no-daemon", "--spin-time", "10", "/controller_av_1", "model", env=cli
-        )
+        got = ros2("param", "get", *patient, "/controller_av_1", "model", env=cli)
         assert got.stdout.split()[-1] == "bcm"
         assert process.poll() is None, (tmp_path / "launch.log").read_text()[-3000:]
     finally:
