@@ -2,8 +2,8 @@
 """Train the protocol's policies: every agent, target headway and training seed, one recipe.
 
   scripts/train_protocol.py [--plan main|bilateral|headline|ablation2x2|all|...] [--seeds 0,1,2]
-      [--jobs 2] [--runs runs/protocol] [--recipe paper|learnable|dropout|residual] [--ship]
-      [--ray-address HOST:PORT]
+      [--agents A,B] [--jobs 2] [--runs runs/protocol] [--recipe paper|learnable|dropout|residual]
+      [--ship] [--ray-address HOST:PORT]
 
 Each run is ``scripts/train.py --protocol`` with the same recipe (``cf_harness.recipes``:
 TD3 from
@@ -81,6 +81,32 @@ def train_job(agent: str, headway: float, seed: int, runs: Path, recipe: str) ->
     )
 
 
+def plan_cells(plan: str, recipe: str, agents: str | None = None) -> list[tuple[str, float]]:
+    """The (agent, headway) cells of ``plan`` this recipe trains: those of ``agents``
+    (comma-separated; all when None), less those another recipe's runs are (said on
+    stdout). ValueError names an agent the plan does not have."""
+    planned = PLANS[plan]
+    names = sorted({agent for agent, _ in planned})
+    chosen = set(names) if agents is None else set(agents.split(","))
+    if unknown := sorted(chosen - set(names)):
+        raise ValueError(
+            f"--agents: {', '.join(unknown)} not in the plan {plan} ({', '.join(names)})"
+        )
+    cells = []
+    for agent, headway in planned:
+        if agent not in chosen:
+            continue
+        shared = run_recipe(recipe, AGENTS[agent])
+        if shared != recipe:  # the same options: that recipe's runs are this one's
+            print(
+                f"{agent} {headway:.2f} s: the {recipe} recipe trains it as the "
+                f"{shared} recipe does; its seeds are that recipe's (train them there)"
+            )
+        else:
+            cells.append((agent, headway))
+    return cells
+
+
 def copy_policy(source: Path, target: Path) -> None:
     target.parent.mkdir(parents=True, exist_ok=True)
     shutil.copy2(source, target)
@@ -99,6 +125,11 @@ class ProtocolOptions:
 
     plan: str = parameter("all", "which runs", choices=tuple(sorted(PLANS)))
     seeds: str = parameter("0,1,2", "comma-separated training seeds")
+    agents: str | None = parameter(
+        None,
+        "comma-separated: only these of the plan's agents (e.g. the cells of a plan not "
+        "trained yet)",
+    )
     jobs: int = parameter(2, "runs at a time on this machine (not with Ray)")
     runs: str | None = parameter(
         None,
@@ -156,16 +187,11 @@ def main(argv: list[str] | None = None) -> int:
     )
     if args.ray_address is not None:  # the same path on every node, wherever its checkout is
         runs = runs.absolute()
-    cells = []
-    for agent, headway in PLANS[args.plan]:
-        shared = run_recipe(args.recipe, AGENTS[agent])
-        if shared != args.recipe:  # the same options: that recipe's runs are this one's
-            print(
-                f"{agent} {headway:.2f} s: the {args.recipe} recipe trains it as the "
-                f"{shared} recipe does; its seeds are that recipe's (train them there)"
-            )
-        else:
-            cells.append((agent, headway))
+    try:
+        cells = plan_cells(args.plan, args.recipe, args.agents)
+    except ValueError as error:
+        print(f"train_protocol.py: error: {error}", file=sys.stderr)
+        return 2
     jobs = (
         []
         if args.ship_only

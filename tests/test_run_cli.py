@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from in_process import call_main
+from in_process import call_main, load_script
 from policies.figures import CONTROLLED, FIGURES as REGISTRY
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -346,6 +346,14 @@ REFUSING_SCRIPTS = [
     ),
     ("train_protocol.py", "--runs", "runs", ["--jobs", "0"], "--jobs must be at least 1"),
     (
+        "train_protocol.py",
+        "--runs",
+        "runs",
+        ["--plan", "ablation2x2", "--agents", "bcm_dlrl_eq16,bcm_clrl"],
+        "--agents: bcm_clrl not in the plan ablation2x2 "
+        "(bcm_dlrl, bcm_dlrl_eq16, cfm_dlrl, cfm_dlrl_eq17)",
+    ),
+    (
         "scaling.py",
         "--out",
         "PERFORMANCE.md",
@@ -437,3 +445,21 @@ def test_compare_drives_every_model_asked_and_keeps_each_summary(tmp_path):
 def test_a_bench_refuses_a_bad_option_in_one_line(script, argv, error):
     result = call_main(script, *argv)
     assert result.returncode == 2 and result.stderr == f"{script}.py: error: {error}\n"
+
+
+def test_agents_picks_the_plan_cells_to_train_and_shared_cells_stay_out(capsys):
+    plan_cells = load_script("train_protocol").plan_cells
+    both_new = plan_cells("ablation2x2", "dropout", "bcm_dlrl_eq16,cfm_dlrl_eq17")
+    assert both_new == [("bcm_dlrl_eq16", 1.26), ("cfm_dlrl_eq17", 1.26)]
+    # cfm_dlrl has no follower to drop: under dropout it is the learnable recipe's run
+    assert plan_cells("ablation2x2", "dropout") == [
+        ("bcm_dlrl", 1.26),
+        ("bcm_dlrl_eq16", 1.26),
+        ("cfm_dlrl_eq17", 1.26),
+    ]
+    assert "cfm_dlrl 1.26 s: the dropout recipe trains it as the learnable recipe does" in (
+        capsys.readouterr().out
+    )
+    assert plan_cells("main", "paper", "bcm_dlrl") == [("bcm_dlrl", 1.26), ("bcm_dlrl", 0.8)]
+    with pytest.raises(ValueError, match="--agents: cfm_dlrl not in the plan main"):
+        plan_cells("main", "paper", "cfm_dlrl")
