@@ -23,6 +23,10 @@ JOBS         ?= 2
 # the runs make reproduce repeats through the ROS graph (the rest run in-process)
 GRAPH_SUITES ?= closed_loop,perturbation
 GRAPH_MODELS ?= idm,gipps,bcm,cfm,bcm_dlrl
+# the recipes beyond the paper's (docs/reference/learning.md): their test suites at 1.26 s with
+# every classical model paper-default and tuned, and each learned cell trained under the recipe
+RECIPES       ?= learnable dropout residual
+RECIPE_MODELS ?= idm,gipps,bcm,cfm,idm (tuned),gipps (tuned),bcm (tuned),cfm (tuned),bcm_dlrl,cfm_dlrl,bcm_dlrl_eq16,cfm_dlrl_eq17
 
 .PHONY: setup ros2-tools lint test run reproduce bench scene clean
 
@@ -108,6 +112,12 @@ reproduce: setup
 	for headway in $$($(PY) -c "from cf_core.vehicle_types import PROTOCOL_HEADWAYS_S as h; print(*h)"); do \
 	    $(SOURCE) $(PY) scripts/follower_sensitivity.py --target-headway $$headway \
 	        --doc docs/RESULTS.md || exit 1; done
+	for recipe in $(RECIPES); do \
+	    $(SOURCE) $(PY) scripts/evaluate.py --suite closed_loop,perturbation --direct \
+	        --recipe $$recipe --models '$(RECIPE_MODELS)' --jobs $(JOBS) --out results/$$recipe \
+	    && $(SOURCE) $(PY) scripts/quality_check.py --results results/$$recipe \
+	        --agents bcm_dlrl,cfm_dlrl,bcm_dlrl_eq16,cfm_dlrl_eq17 --recipe $$recipe \
+	        --out docs/QUALITY.md || exit 1; done
 	$(SOURCE) $(PY) scripts/checkpoint_report.py --out docs/CHECKPOINTS.md
 
 clean:

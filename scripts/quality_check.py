@@ -2,7 +2,7 @@
 """Check the learned policy against the paper's goals, on the test tables, per training seed.
 
   scripts/quality_check.py [--results results/evaluation] [--agents bcm_dlrl,cfm_dlrl,bcm_clrl]
-      [--recipe paper|learnable] [--out docs/QUALITY.md]
+      [--recipe paper|learnable|dropout|residual] [--out docs/QUALITY.md]
 
 Reads the tables that ``scripts/evaluate.py`` wrote (``make reproduce``: every test suite
 over its test seeds) and checks, for every training seed of each agent on its own (its mean
@@ -17,7 +17,9 @@ held to the same):
 - on ``ring_waves`` (each case): zero collisions and a speed spread no larger than idm's.
 
 ``--recipe``: the recipe whose seed checkpoints and rows (``bcm_dlrl (learnable)``) are
-judged. Each recipe's verdicts are one generated block of ``--out``.
+judged; an agent whose runs are another recipe's (``cfm_dlrl`` under ``dropout`` is the
+``learnable`` run) is left to that recipe's block. Each recipe's verdicts are one generated
+block of ``--out``.
 
 Nothing is run or tuned here; a goal missed is written as MISS with the figures.
 """
@@ -33,10 +35,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from cf_core.parameters import parameter
 from cf_harness.config_cli import parse_options
 from cf_harness.protocol import TEST_SUITES
-from cf_harness.recipes import PAPER_RECIPE, RECIPES
+from cf_harness.recipes import PAPER_RECIPE, RECIPES, run_recipe
 from cf_harness.reporting.documents import replace_generated
 from cf_harness.reporting.tables import suite_records
 from cf_harness.tuned import recipe_label, seed_checkpoints, tuned_label
+from policies.learning.agents import AGENTS
 from policies.registry import CLASSICAL_MODELS
 
 SUITES = ("closed_loop", "closed_loop_080", "perturbation", "perturbation_080", "ring_waves")
@@ -174,6 +177,8 @@ def main(argv: list[str] | None = None) -> int:
     found = False
     records = list(suite_records(results, SUITES))
     for agent in agents:
+        if agent in AGENTS and run_recipe(args.recipe, AGENTS[agent]) != args.recipe:
+            continue  # another recipe's run (cfm_dlrl under dropout): judged in its block
         label = recipe_label(agent, args.recipe)
         for suite, record in records:
             table = record["table"]
