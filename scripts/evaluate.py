@@ -221,9 +221,9 @@ def write_statistics(folder: Path, runs: dict, target: float, recipe: str, prove
         )
     (folder / "statistics.json").write_text(json.dumps(result, indent=2) + "\n")
     (folder / "statistics.md").write_text(
-        provenance + ". Interquartile mean [95 % stratified bootstrap "
-        f"CI, {statistics.REPS} replications] over runs (training seeds) × tasks (test "
-        "seeds); lower is better for every figure (cf_harness/reporting/statistics.py)."
+        provenance + ". Interquartile mean (collisions: the mean) [95 % stratified "
+        f"bootstrap CI, {statistics.REPS} replications] over runs (training seeds) × tasks "
+        "(test seeds); lower is better for every figure (cf_harness/reporting/statistics.py)."
         "\n\n" + text
     )
 

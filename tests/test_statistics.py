@@ -101,14 +101,26 @@ def test_suite_statistics_give_intervals_that_hold_the_point_and_a_comparison():
     rival = {None: [summary(1.5, 0.3) for _ in range(4)]}
     result = suite_statistics({"agent": agent, "rival": rival}, 1.26, "agent", ["rival"], reps=200)
     jerk = result["figures"]["jerk_abs_mean"]
-    cell = jerk["iqm"]["agent"]
-    assert cell["low"] <= cell["iqm"] <= cell["high"] and cell["low"] < cell["high"]
+    cell = jerk["rows"]["agent"]
+    assert cell["low"] <= cell["value"] <= cell["high"] and cell["low"] < cell["high"]
     assert (cell["runs"], cell["tasks"]) == (5, 4)
-    assert jerk["iqm"]["rival"]["low"] == jerk["iqm"]["rival"]["high"] == pytest.approx(0.3)
+    assert jerk["rows"]["rival"]["low"] == jerk["rows"]["rival"]["high"] == pytest.approx(0.3)
     assert jerk["improvement"]["rival"]["p"] == 1.0  # every agent run is smoother
     assert result["figures"]["collisions"]["improvement"]["rival"]["p"] == 0.5  # all tie
     text = markdown(result, "agent")
     assert "| agent | 5 × 4 |" in text and "P(agent lower than the row)" in text
+    assert (
+        "| collisions (mean) |" in text and result["figures"]["collisions"]["aggregate"] == "mean"
+    )
+
+
+def test_one_collision_in_five_episodes_is_a_mean_of_0_2_not_an_iqm_of_0():
+    runs = {"model": {None: [summary(1.26, 0.1, collisions=c) for c in (0, 0, 1, 0, 0)]}}
+    result = suite_statistics(runs, 1.26, "model", [], reps=50)
+    assert result["figures"]["collisions"]["rows"]["model"]["value"] == pytest.approx(0.2)
+    assert result["figures"]["jerk_abs_mean"]["aggregate"] == "iqm"
+    matrix = score_matrix(runs["model"], "collisions", 1.26)
+    assert iqm(matrix) == 0.0  # what the table showed before
 
 
 CELLS = {

@@ -3,8 +3,9 @@ confidence intervals, and the probability of improvement (rliable; Agarwal et al
 
 A suite's result for one row is a score matrix per figure: one row per training seed (a
 classical model is one "run"), one column per task, a task being one test case and test
-seed. The interquartile mean (IQM) pools the matrix; its 95 % interval comes from the
-stratified bootstrap over runs within each task. ``P(A < B)``, the probability of
+seed. The interquartile mean (IQM) pools the matrix (the mean for collisions, rare events a
+trimmed mean would hide: ``AGGREGATES``); its 95 % interval comes from the stratified
+bootstrap over runs within each task. ``P(A < B)``, the probability of
 improvement, is the chance that a run of A has a lower (better) figure than a run of B on
 the same task, averaged over tasks (ties count half); its interval is bootstrapped the same
 way. Every figure here is lower-is-better; the headway error is |mean headway - target|.
@@ -85,6 +86,21 @@ def iqm(matrix: np.ndarray) -> float:
     return float(np.mean(np.partition(scores, (low, high - 1))[low:high]))
 
 
+def mean(matrix: np.ndarray) -> float:
+    """The mean of every run on every task."""
+    return float(np.mean(matrix))
+
+
+# collisions are rare events whose count is itself a goal (zero): the IQM would trim them away
+# (one collision in five episodes has an IQM of 0), so their aggregate is the mean
+AGGREGATES: dict[str, Callable[[np.ndarray], float]] = {"collisions": mean}
+
+
+def aggregate_name(figure: str) -> str:
+    """'mean' or 'iqm': how ``figure``'s scores are pooled."""
+    return AGGREGATES.get(figure, iqm).__name__
+
+
 def interval(
     matrices: Mapping[str, Any], func: Callable[..., float], reps: int = REPS
 ) -> dict[str, tuple]:
@@ -138,7 +154,7 @@ def probability_lower(x: np.ndarray, y: np.ndarray) -> float:
 def suite_statistics(
     runs: Runs, target: float, focus: str, rivals: Sequence[str], reps: int = REPS
 ) -> dict[str, Any]:
-    """Per figure: every row's IQM with its interval, and ``focus``'s probability of
+    """Per figure: every row's IQM (or mean) with its interval, and ``focus``'s probability of
     improvement over each of ``rivals`` that the suite has (``reps`` replications)."""
     out: dict[str, Any] = {"reps": reps, "confidence": CONFIDENCE, "figures": {}}
     for figure, label, _ in FIGURES:
@@ -149,10 +165,17 @@ def suite_statistics(
         }
         if not matrices:
             continue
-        entry: dict[str, Any] = {"label": label, "iqm": {}, "improvement": {}}
-        for name, (point, low, high) in interval(matrices, iqm, reps).items():
-            entry["iqm"][name] = {
-                "iqm": point,
+        entry: dict[str, Any] = {
+            "label": label,
+            "aggregate": aggregate_name(figure),
+            "rows": {},
+            "improvement": {},
+        }
+        for name, (point, low, high) in interval(
+            matrices, AGGREGATES.get(figure, iqm), reps
+        ).items():
+            entry["rows"][name] = {
+                "value": point,
                 "low": low,
                 "high": high,
                 "runs": int(matrices[name].shape[0]),
@@ -179,23 +202,28 @@ def interval_cell(cell: Mapping[str, float] | None, point: str, digits: int) -> 
 
 
 def markdown(statistics: Mapping[str, Any], focus: str) -> str:
-    """The statistics as tables: IQM [95 % CI] per row and figure, then P(improve)."""
+    """The statistics as tables: IQM (or mean) [95 % CI] per row and figure, then
+    P(improve)."""
     figures = statistics["figures"]
-    names = sorted({n for f in figures.values() for n in f["iqm"]})
+    names = sorted({n for f in figures.values() for n in f["rows"]})
+    heads = [
+        f["label"] + (f" ({f['aggregate']})" if f["aggregate"] != "iqm" else "")
+        for f in figures.values()
+    ]
     lines = [
-        "| row | runs × tasks | " + " | ".join(f["label"] for f in figures.values()) + " |",
+        "| row | runs × tasks | " + " | ".join(heads) + " |",
         "|---|---|" + "---|" * len(figures),
     ]
     for name in names:
         shape = next(
             (
-                f"{f['iqm'][name]['runs']} × {f['iqm'][name]['tasks']}"
+                f"{f['rows'][name]['runs']} × {f['rows'][name]['tasks']}"
                 for f in figures.values()
-                if name in f["iqm"]
+                if name in f["rows"]
             ),
             "-",
         )
-        cells = [interval_cell(f["iqm"].get(name), "iqm", 3) for f in figures.values()]
+        cells = [interval_cell(f["rows"].get(name), "value", 3) for f in figures.values()]
         lines.append(f"| {name} | {shape} | " + " | ".join(cells) + " |")
     rivals = sorted({r for f in figures.values() for r in f["improvement"]})
     if rivals:
