@@ -28,7 +28,7 @@ GRAPH_MODELS ?= idm,gipps,bcm,cfm,bcm_dlrl
 RECIPES       ?= learnable dropout residual
 RECIPE_MODELS ?= idm,gipps,bcm,cfm,idm (tuned),gipps (tuned),bcm (tuned),cfm (tuned),bcm_dlrl,cfm_dlrl,bcm_dlrl_eq16,cfm_dlrl_eq17
 
-.PHONY: setup ros2-tools lint test run reproduce bench scene clean
+.PHONY: setup ros2-tools lint test run reproduce recipes bench scene clean
 
 setup: $(OVERLAY)
 
@@ -112,13 +112,18 @@ reproduce: setup
 	for headway in $$($(PY) -c "from cf_core.vehicle_types import PROTOCOL_HEADWAYS_S as h; print(*h)"); do \
 	    $(SOURCE) $(PY) scripts/follower_sensitivity.py --target-headway $$headway \
 	        --doc docs/RESULTS.md || exit 1; done
+	$(SOURCE) $(PY) scripts/checkpoint_report.py --out docs/CHECKPOINTS.md
+	$(MAKE) --no-print-directory recipes
+
+# the recipes' tables (results/<recipe>/) and their blocks of docs/QUALITY.md (make reproduce
+# ends with it; RECIPES=dropout for one)
+recipes: setup
 	for recipe in $(RECIPES); do \
 	    $(SOURCE) $(PY) scripts/evaluate.py --suite closed_loop,perturbation --direct \
 	        --recipe $$recipe --models '$(RECIPE_MODELS)' --jobs $(JOBS) --out results/$$recipe \
 	    && $(SOURCE) $(PY) scripts/quality_check.py --results results/$$recipe \
 	        --agents bcm_dlrl,cfm_dlrl,bcm_dlrl_eq16,cfm_dlrl_eq17 --recipe $$recipe \
 	        --out docs/QUALITY.md || exit 1; done
-	$(SOURCE) $(PY) scripts/checkpoint_report.py --out docs/CHECKPOINTS.md
 
 clean:
 	rm -rf build $(VENV) $(WS)/build $(WS)/install $(WS)/log
