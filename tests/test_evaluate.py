@@ -248,25 +248,15 @@ def test_quality_check_gives_a_verdict_per_training_seed(tmp_path):
 def test_quality_check_leaves_another_recipes_run_to_that_recipe():
     """cfm_dlrl has no follower to drop: its row in the dropout tables is the learnable run,
     judged in the learnable block, not again in the dropout one."""
-    shared = run(
-        "quality_check.py",
-        "--results",
-        str(ROOT / "results" / "dropout"),
-        "--agents",
-        "cfm_dlrl",
-        "--recipe",
-        "dropout",
+    shared, own = (
+        run(
+            "quality_check.py",
+            *("--results", str(ROOT / "results" / "dropout"), "--agents", "cfm_dlrl"),
+            *("--recipe", recipe),
+        )
+        for recipe in ("dropout", "learnable")
     )
     assert shared.returncode == 2 and "no test table" in shared.stderr
-    own = run(
-        "quality_check.py",
-        "--results",
-        str(ROOT / "results" / "dropout"),
-        "--agents",
-        "cfm_dlrl",
-        "--recipe",
-        "learnable",
-    )
     assert own.returncode == 0, own.stderr
     assert "### cfm_dlrl (learnable), closed_loop:" in own.stdout
 
