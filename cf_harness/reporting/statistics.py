@@ -96,9 +96,9 @@ def mean(matrix: np.ndarray) -> float:
 AGGREGATES: dict[str, Callable[[np.ndarray], float]] = {"collisions": mean}
 
 
-def aggregate_name(figure: str) -> str:
-    """'mean' or 'iqm': how ``figure``'s scores are pooled."""
-    return AGGREGATES.get(figure, iqm).__name__
+def aggregate(figure: str) -> Callable[[np.ndarray], float]:
+    """How ``figure``'s scores are pooled: ``iqm`` unless ``AGGREGATES`` says otherwise."""
+    return AGGREGATES.get(figure, iqm)
 
 
 def interval(
@@ -167,13 +167,11 @@ def suite_statistics(
             continue
         entry: dict[str, Any] = {
             "label": label,
-            "aggregate": aggregate_name(figure),
+            "aggregate": aggregate(figure).__name__,
             "rows": {},
             "improvement": {},
         }
-        for name, (point, low, high) in interval(
-            matrices, AGGREGATES.get(figure, iqm), reps
-        ).items():
+        for name, (point, low, high) in interval(matrices, aggregate(figure), reps).items():
             entry["rows"][name] = {
                 "value": point,
                 "low": low,
