@@ -131,6 +131,7 @@ def test_params_file_values_drive_the_run(tmp_path):
     assert both[2] != default_start[2] and both[0] != default_start[0]
 
 
+@pytest.mark.graph  # a whole graph (run.py without --direct): the graph tier's reruns
 def test_per_vehicle_controller_mapping(tmp_path):
     """av_0=bcm,av_1=gipps: av_1's recorded commands are Gipps's (the paper's eq. 7 written
     out in test_graph.gipps_by_hand) for the state it was sent, and not IDM's."""
