@@ -26,7 +26,8 @@ GRAPH_MODELS ?= idm,gipps,bcm,cfm,bcm_dlrl
 # the recipes beyond the paper's (docs/reference/learning.md): their test suites at 1.26 s with
 # every classical model paper-default and tuned, and each learned cell trained under the recipe
 RECIPES       ?= learnable dropout residual
-RECIPE_MODELS ?= idm,gipps,bcm,cfm,idm (tuned),gipps (tuned),bcm (tuned),cfm (tuned),bcm_dlrl,cfm_dlrl,bcm_dlrl_eq16,cfm_dlrl_eq17
+RECIPE_AGENTS ?= bcm_dlrl,cfm_dlrl,bcm_dlrl_eq16,cfm_dlrl_eq17
+RECIPE_MODELS ?= idm,gipps,bcm,cfm,idm (tuned),gipps (tuned),bcm (tuned),cfm (tuned),$(RECIPE_AGENTS)
 
 .PHONY: setup ros2-tools lint test run reproduce recipes bench scene clean
 
@@ -122,7 +123,7 @@ recipes: setup
 	    $(SOURCE) $(PY) scripts/evaluate.py --suite closed_loop,perturbation --direct \
 	        --recipe $$recipe --models '$(RECIPE_MODELS)' --jobs $(JOBS) --out results/$$recipe \
 	    && $(SOURCE) $(PY) scripts/quality_check.py --results results/$$recipe \
-	        --agents bcm_dlrl,cfm_dlrl,bcm_dlrl_eq16,cfm_dlrl_eq17 --recipe $$recipe \
+	        --agents $(RECIPE_AGENTS) --recipe $$recipe \
 	        --out docs/QUALITY.md || exit 1; done
 
 clean:
