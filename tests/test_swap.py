@@ -13,6 +13,8 @@ import pytest
 
 pytest.importorskip("rclpy")
 
+from test_graph import wait_for_sim_time  # noqa: E402
+
 ROOT = Path(__file__).resolve().parent.parent
 SWAPS = 10
 
@@ -56,6 +58,9 @@ def test_swap_all_swaps_every_controller_beside_a_cpu_burner(tmp_path):
         start_new_session=True,
     )
     try:
+        # the graph is up (the bridge steps) before the first swap: a bridge still loading
+        # SUMO beside the burner is not there to name its vehicles, and swap.py says so
+        wait_for_sim_time(1.0)
         outcomes = []
         for index in range(SWAPS):
             model = ("bcm", "gipps")[index % 2]
