@@ -190,6 +190,98 @@ def test_a_recorder_stalled_for_600_steps_still_bags_every_state_and_command(tmp
     assert sorted(c.step for c in topics["/vehicles/av_0/cmd_accel"]) == list(range(steps))
 
 
+def test_controllers_stay_until_a_stalled_recorder_has_their_last_commands(tmp_path):
+    """The recorder stopped (SIGSTOP) from av_0's state of step 500 on and continued 3 s
+    after the episode's end reached this test: the controller processes stay until it has
+    acknowledged their commands (``flush_commands``), so the bag holds every step's
+    command. Before, a
+    controller exited on the bridge's episode end and took its unacknowledged commands with
+    it (a bag without the last step's command, seen once under load; here 500 were lost).
+    Both moments are tied to messages, not to delays: the controllers start only once
+    this test's probe has discovered the bridge, so it sees every step. (Stopped in the
+    first steps, a recorder may not have matched a controller's command writer yet, which
+    is made once the bridge is there: what it then misses, Fast DDS does not resend.)"""
+    from std_msgs.msg import UInt64
+
+    from cf_common.qos import EPISODE_END_QOS, EPISODE_END_TOPIC, state_topic
+
+    steps = 1000  # the last 500 fit in the writers' history (CONTROL_WRITE_QOS: 1000)
+    experiment = make_experiment("platoon", "idm", {"steps": steps, "num_controlled": 2})
+    params = tmp_path / "params.yaml"
+    params.write_text(
+        yaml.safe_dump(params_document(experiment, {}, GraphOptions(command_timeout_s=PATIENT_S)))
+    )
+    common = ["--ros-args", "--params-file", str(params)]
+    summary_path, bag = tmp_path / "summary.json", tmp_path / "bag"
+    log = open(tmp_path / "graph.log", "w")
+    recorder = start(
+        [
+            executable("cf_recorder", "recorder_node"),
+            *common,
+            "-p",
+            f"summary_path:={summary_path}",
+            "-p",
+            f"bag_path:={bag}",
+        ],
+        log,
+    )
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    probe = rclpy.create_node("stall_probe", context=context)
+    stalled, ended = [], []
+
+    def on_state(message):
+        if not stalled and message.step >= steps // 2:
+            recorder.send_signal(signal.SIGSTOP)
+            stalled.append(message.step)
+
+    av_0_states = state_topic("av_0")
+    probe.create_subscription(VehicleState, av_0_states, on_state, CONTROL_QOS)
+    probe.create_subscription(UInt64, EPISODE_END_TOPIC, ended.append, EPISODE_END_QOS)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(probe)
+    bridge = start([executable("cf_bridge", "bridge_node"), *common], log)
+    controllers = []
+    try:
+        deadline = time.monotonic() + 120.0
+        while not probe.count_publishers(av_0_states) and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.01)
+        vehicles = ("av_0", "av_1")
+        controllers = [
+            start(
+                [
+                    executable("cf_controller", "controller_node"),
+                    *common,
+                    "-r",
+                    f"__node:=controller_{v}",
+                    "-p",
+                    f"vehicle_id:={v}",
+                ],
+                log,
+            )
+            for v in vehicles
+        ]
+        while not ended and bridge.poll() is None and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.01)
+        assert stalled and ended, (
+            f"stalled at {stalled}, end {ended}, bridge {bridge.poll()}: "
+            + (tmp_path / "graph.log").read_text()[-2000:]
+        )
+        time.sleep(3.0)  # the episode's end has reached the controllers too
+        recorder.send_signal(signal.SIGCONT)
+        codes = [p.wait(timeout=60) for p in (bridge, recorder, *controllers)]
+    finally:
+        recorder.send_signal(signal.SIGCONT)
+        stop_all([bridge, *controllers, recorder])
+        probe.destroy_node()
+        rclpy.shutdown(context=context)
+    assert codes == [0] * 4, (tmp_path / "graph.log").read_text()[-3000:]
+    topics = read_bag(bag)
+    assert [s.step for s in topics["/traffic/snapshot"]] == list(range(steps))
+    for v in vehicles:
+        assert sorted(c.step for c in topics[f"/vehicles/{v}/cmd_accel"]) == list(range(steps)), v
+
+
 def test_bad_commands_are_rejected_clipped_or_discarded_and_counted(tmp_path):
     def answer(fake, step):
         kind = step % 5

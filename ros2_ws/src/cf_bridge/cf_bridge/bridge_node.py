@@ -69,6 +69,7 @@ from cf_common.process import (
     run_node,
 )
 from cf_common.publishing import (
+    ACKNOWLEDGE_WAIT_S,
     compatible_subscribers,
     endpoint_nodes,
     every_discovered_matched,
@@ -99,9 +100,6 @@ from sumo_bridge.scenarios import build_scenario
 from sumo_bridge.world import World
 
 MODES = ("lockstep", "realtime")
-# after the last step, how long the bridge waits for its snapshots and states to be
-# acknowledged before it exits (a reader that fell behind gets its resends meanwhile)
-ACKNOWLEDGE_WAIT_S = 10.0
 
 
 def write_step_stats(path: str, step_times: list[float], wait_times: list[float]) -> None:

@@ -20,6 +20,9 @@ except ImportError:  # pragma: no cover - other rclpy builds
 
 RETRIES = 3
 RETRY_PAUSE_S = 0.01
+# after its last publish, how long a node waits for its samples to be acknowledged before
+# it exits (a reader that fell behind gets its resends meanwhile)
+ACKNOWLEDGE_WAIT_S = 10.0
 
 
 def publish(publisher: Any, message: Any, logger: Any) -> bool:

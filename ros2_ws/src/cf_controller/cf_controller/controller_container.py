@@ -14,7 +14,7 @@ from rclpy.parameter import Parameter
 from cf_common.node_plan import CONTROLLER_HOST_NODE
 from cf_common.parameters import declare_plain
 from cf_common.process import limit_teardown, run_node, spin_events, stop_on_signals
-from cf_controller.controller_node import ControllerNode
+from cf_controller.controller_node import ControllerNode, flush_commands
 from cf_core.parameters import ParameterError
 
 
@@ -50,6 +50,7 @@ def main() -> int:
             spin_events(
                 *nodes, holder, until=lambda: stopped() or all(n.episode_over for n in nodes)
             )
+            flush_commands(nodes)
         finally:
             limit_teardown()
             for node in nodes:

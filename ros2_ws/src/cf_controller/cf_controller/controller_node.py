@@ -54,7 +54,12 @@ from cf_common.cdr import (
 from cf_common.input_checks import LOG_EVERY_S, MALFORMED, NON_FINITE, DroppedInputs, state_problem
 from cf_common.parameters import declare_from_specs, declare_plain
 from cf_common.process import limit_teardown, run_node, spin_events, stop_on_signals
-from cf_common.publishing import publish, reaches_every_subscriber
+from cf_common.publishing import (
+    ACKNOWLEDGE_WAIT_S,
+    publish,
+    reaches_every_subscriber,
+    wait_until_acknowledged,
+)
 from cf_common.qos import (
     CONTROL_QOS,
     CONTROL_WRITE_QOS,
@@ -490,12 +495,29 @@ class ControllerNode(Node):
         )
 
 
+def flush_commands(nodes: list[ControllerNode]) -> None:
+    """At the episode's end, before the nodes go: wait (``ACKNOWLEDGE_WAIT_S`` at most, for
+    all) until every reliable reader has acknowledged their commands. A writer resends a
+    lost sample only while it exists: a controller that exited as soon as the bridge ended
+    the episode took the last step's command with it from a recorder that had not yet
+    acknowledged it (a bag without its last command, seen once under load)."""
+    publishers = [n.publisher for n in nodes if n.episode_over and n.publisher is not None]
+    late = wait_until_acknowledged(publishers, ACKNOWLEDGE_WAIT_S) if publishers else []
+    if late:
+        nodes[0].get_logger().warning(
+            f"{len(late)} command topics not acknowledged by every subscriber within "
+            f"{ACKNOWLEDGE_WAIT_S:.0f} s of the episode's end (first: {late[0]}): a reader "
+            "that fell behind may miss the last commands"
+        )
+
+
 def main() -> int:
     def spin() -> None:
         node = ControllerNode()
         stopped = stop_on_signals()
         try:
             spin_events(node, until=lambda: stopped() or node.episode_over)
+            flush_commands([node])
         finally:
             limit_teardown()
             node.report_dropped()
