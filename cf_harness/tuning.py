@@ -1,15 +1,17 @@
 """Tuning a classical model on the validation set, as an Optuna study, by selection's rule.
 
-A trial is one set of the model's parameters (drawn from ``SEARCH_SPACES``; the time
-headway stays the target's). It drives the recipe's validation cases (never a test suite)
-and is scored exactly as a learned checkpoint of that recipe is selected
-(``cf_harness.validation.selection_key`` with the recipe's rule, reward and reference model,
-read from the recipe's configuration of ``bcm_dlrl``, the method the baselines face): its
-value is the tier, then the score (``selection_value``), so the study's best trial is the
-one the rule picks. A trial that collides cannot be picked once a collision-free trial
-exists; it is pruned at the case it collides on (an exact pruning: the result is the one a
-full evaluation of every trial gives). The paper's parameters are the study's first trial,
-so the tuned model is never worse on validation than the paper-default one.
+A trial is one set of the model's parameters (drawn from ``SEARCH_SPACES``; a model's own
+time headway ``T`` is among them: it sets the bumper-to-bumper gap ``v T``, while the target
+is front to front, eq. 5, so ``T`` = target holds one vehicle length too much). It drives
+the recipe's validation cases (never a test suite) and is scored exactly as a learned
+checkpoint of that recipe is selected (``cf_harness.validation.selection_key`` with the
+recipe's rule, reward and reference model, read from the recipe's configuration of
+``bcm_dlrl``, the method the baselines face): its value is the tier, then the score
+(``selection_value``), so the study's best trial is the one the rule picks. A trial that
+collides cannot be picked once a collision-free trial exists; it is pruned at the case it
+collides on (an exact pruning: the result is the one a full evaluation of every trial
+gives). The paper's parameters are the study's first trial, so the tuned model is never
+worse on validation than the paper-default one.
 """
 
 from __future__ import annotations
@@ -52,6 +54,9 @@ class Range:
     log: bool = False
 
 
+# a model's own time headway T (s): its bumper-to-bumper gap is v T (idm: s0 + v T), the
+# target front to front (gap + L) / v, so the T that holds the target is below it
+TIME_HEADWAY = Range(0.3, 2.5)
 # plausible human-driver ranges around the paper's values (docs/reference/tuning.md)
 SEARCH_SPACES: dict[str, dict[str, Range]] = {
     "idm": {
@@ -59,6 +64,7 @@ SEARCH_SPACES: dict[str, dict[str, Range]] = {
         "comfortable_decel": Range(0.5, 4.0),
         "min_gap": Range(0.5, 5.0),
         "delta": Range(1.0, 8.0),
+        "time_headway": TIME_HEADWAY,
     },
     "gipps": {
         "max_accel": Range(0.3, 3.0, log=True),
@@ -68,9 +74,14 @@ SEARCH_SPACES: dict[str, dict[str, Range]] = {
         "min_gap": Range(0.5, 5.0),
     },
     "bcm": {"gap_gain": Range(0.01, 1.0, log=True), "speed_gain": Range(0.05, 2.0, log=True)},
-    "cfm": {"gap_gain": Range(0.01, 1.0, log=True), "speed_gain": Range(0.05, 2.0, log=True)},
+    "cfm": {
+        "gap_gain": Range(0.01, 1.0, log=True),
+        "speed_gain": Range(0.05, 2.0, log=True),
+        "time_headway": TIME_HEADWAY,
+    },
 }
-# the grid sampler's points (cfm's and bcm's: the 5 x 5 grid the CFM was first tuned on)
+# the grid sampler's points (cfm's and bcm's: the 5 x 5 grid the CFM was first tuned on); a
+# parameter a grid has no points for stays the paper's (the paper recipe's cfm: T = target)
 LINEAR_GRID: dict[str, tuple[float, ...]] = {
     "gap_gain": (0.05, 0.1, 0.2, 0.3, 0.5),
     "speed_gain": (0.2, 0.4, 0.6, 0.8, 1.2),
@@ -99,12 +110,21 @@ def grid_size(model: str) -> int:
     return int(np.prod([len(values) for values in GRIDS[model].values()]))
 
 
-def paper_parameters(model: str) -> dict[str, float]:
-    """The model's declared (the paper's) values of its searched parameters."""
+def search_space(model: str, grid: bool = False) -> dict[str, Range]:
+    """The parameters a study of ``model`` searches (``grid``: only those the grid has)."""
+    return {n: r for n, r in SEARCH_SPACES[model].items() if not grid or n in GRIDS[model]}
+
+
+def paper_parameters(model: str, headway: float, grid: bool = False) -> dict[str, float]:
+    """The paper's values of the searched parameters at target ``headway``: the declared
+    defaults, and ``T`` = the target (as ``make_controller`` sets it)."""
     parameters = get_model(model).parameters
     assert parameters is not None, f"{model} has no parameters"
     declared = specs(parameters)
-    return {name: float(declared[name][1]) for name in SEARCH_SPACES[model]}
+    return {
+        name: headway if name == "time_headway" else float(declared[name][1])
+        for name in search_space(model, grid)
+    }
 
 
 def selection_value(tier: int, score: float) -> float:
@@ -127,6 +147,7 @@ class TuningTask:
     rule: str
     reference_model: str
     reference: dict[str, Any]
+    space: dict[str, Range]
 
     @property
     def study_name(self) -> str:
@@ -139,10 +160,16 @@ def study_name(recipe: str, model: str, headway: float) -> str:
 
 
 def tuning_task(
-    model: str, headway: float, recipe: str, cases: int | None = None, steps: int | None = None
+    model: str,
+    headway: float,
+    recipe: str,
+    cases: int | None = None,
+    steps: int | None = None,
+    grid: bool = False,
 ) -> TuningTask:
     """The task of tuning ``model`` at ``headway`` by ``recipe``'s selection rule
-    (``cases``/``steps``: only the first cases, shorter; for a quick look or a test)."""
+    (``cases``/``steps``: only the first cases, shorter; for a quick look or a test;
+    ``grid``: searching only the grid's parameters)."""
     if model not in TUNED_MODELS:
         raise ValueError(f"cannot tune '{model}' (tunable: {', '.join(TUNED_MODELS)})")
     config = recipe_config(recipe, RULE_AGENT, headway)
@@ -156,16 +183,21 @@ def tuning_task(
     reference_model = config.selection_reference or "idm"
     reference = validation_score(chosen, classical_actor(reference_model), reward)
     return TuningTask(
-        model, headway, recipe, chosen, reward, config.selection_rule, reference_model, reference
+        model,
+        headway,
+        recipe,
+        chosen,
+        reward,
+        config.selection_rule,
+        reference_model,
+        reference,
+        search_space(model, grid),
     )
 
 
-def suggest(trial: optuna.Trial, model: str) -> dict[str, float]:
-    """The trial's parameters for ``model`` from its search space."""
-    return {
-        name: trial.suggest_float(name, r.low, r.high, log=r.log)
-        for name, r in SEARCH_SPACES[model].items()
-    }
+def suggest(trial: optuna.Trial, space: dict[str, Range]) -> dict[str, float]:
+    """The trial's parameters from the study's search space."""
+    return {name: trial.suggest_float(name, r.low, r.high, log=r.log) for name, r in space.items()}
 
 
 def collision_free_exists(study: optuna.Study) -> bool:
@@ -180,7 +212,7 @@ def objective(task: TuningTask) -> Callable[[optuna.Trial], float]:
     """The study's objective: the trial's selection value on the validation cases."""
 
     def evaluate(trial: optuna.Trial) -> float:
-        values = suggest(trial, task.model)
+        values = suggest(trial, task.space)
 
         def after_case(index: int, parts: list[dict[str, Any]]) -> None:
             collisions = sum(p["collisions"] for p in parts)
@@ -221,6 +253,18 @@ def open_study(
         ), True
     except optuna.exceptions.DuplicatedStudyError:
         return optuna.load_study(study_name=name, storage=storage, sampler=sampler), False
+
+
+def other_space(study: optuna.Study, space: dict[str, Range]) -> str | None:
+    """Why ``study`` cannot go on over ``space`` (its trials searched other parameters, e.g.
+    a study made before T was searched), or None."""
+    for trial in study.get_trials(deepcopy=False):
+        if trial.params and set(trial.params) != set(space):
+            return (
+                f"study '{study.study_name}' searched {', '.join(sorted(trial.params))}, "
+                f"not {', '.join(sorted(space))}: give another --storage"
+            )
+    return None
 
 
 def run_budget(
@@ -288,7 +332,9 @@ def record(
         "sampler": sampler,
         "budget": budget,
         "parameters": dict(best.params),
-        "paper_parameters": paper_parameters(task.model),
+        "paper_parameters": paper_parameters(
+            task.model, task.target_headway, grid=sampler == "grid"
+        ),
         "rule": rule_text(task),
         "selection_rule": task.rule,
         "reference": {"model": task.reference_model, **reference},

@@ -109,7 +109,12 @@ def main(argv: list[str] | None = None) -> int:
     try:
         storage = open_storage(args.storage)
         task = tuning.tuning_task(
-            args.model, args.target_headway, args.recipe, args.cases, args.steps
+            args.model,
+            args.target_headway,
+            args.recipe,
+            args.cases,
+            args.steps,
+            grid=args.sampler == "grid",
         )
     except (StorageError, ParameterError, ValueError) as error:
         print(f"tune.py: error: {error}", file=sys.stderr)
@@ -127,11 +132,15 @@ def main(argv: list[str] | None = None) -> int:
     )
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     study, created = tuning.open_study(name, storage, sampler)
+    mismatch = None if created else tuning.other_space(study, task.space)
+    if mismatch:
+        print(f"tune.py: error: {mismatch}", file=sys.stderr)
+        return 2
     budget = args.trials
     if args.sampler == "grid":  # the grid's points only (the paper's values are among them)
         budget = min(budget, tuning.grid_size(args.model))
     elif created:  # the paper's parameters are the first trial (once, by its creator)
-        study.enqueue_trial(tuning.paper_parameters(args.model))
+        study.enqueue_trial(tuning.paper_parameters(args.model, args.target_headway))
     tuning.run_budget(study, tuning.objective(task), budget, report=report)
     try:
         record = tuning.record(study, task, args.sampler, budget, command_line(argv))

@@ -474,10 +474,14 @@ def test_the_residual_recipe_corrects_the_tuned_cfm_with_dropout():
     tuned = tuned_values("cfm", 1.26, "learnable")
     assert tuned is not None
     assert config.learner.residual_gains == (tuned["gap_gain"], tuned["speed_gain"])
+    # the tuned cfm's own T, or the target where the study did not search it
+    assert config.learner.residual_time_headway == tuned.get("time_headway", 1.26)
     assert config.learner.residual_bound == 1.0 and config.follower_dropout == 0.3
     assert dataclasses.replace(
         config,
         residual_base="none",
         follower_dropout=0.0,
-        learner=dataclasses.replace(config.learner, residual_bound=0.0, residual_gains=(0, 0)),
+        learner=dataclasses.replace(
+            config.learner, residual_bound=0.0, residual_gains=(0, 0), residual_time_headway=0.0
+        ),
     ) == recipe_config("learnable", "bcm_dlrl", 1.26)

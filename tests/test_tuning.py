@@ -18,7 +18,14 @@ from cf_harness.protocol import TrainingDistribution
 from cf_harness.studies import GRACE_PERIOD_S
 from cf_harness.training.cli import recipe_config
 from cf_harness.tuned import TUNED_DIR
-from cf_harness.tuning import TIER_SPAN, best_trial, paper_parameters, selection_value, study_name
+from cf_harness.tuning import (
+    TIER_SPAN,
+    best_trial,
+    paper_parameters,
+    search_space,
+    selection_value,
+    study_name,
+)
 from child_process import default_sigint, exit_codes_after_sigint
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -66,12 +73,44 @@ def test_the_objective_orders_trials_as_selection_does():
             )
         )
     assert best_trial(study).number == study.best_trial.number == 2
-    assert paper_parameters("idm") == {
+    # the paper's values, and the model's own T the target (as make_controller sets it)
+    assert paper_parameters("idm", 0.8) == {
         "max_accel": 3.0,
         "comfortable_decel": 2.0,
         "min_gap": 2.0,
         "delta": 4.0,
+        "time_headway": 0.8,
     }
+    # the grid has no points for T: a grid study keeps it the target's
+    assert paper_parameters("cfm", 1.26, grid=True) == {"gap_gain": 0.2, "speed_gain": 0.8}
+
+
+def test_a_tuned_time_headway_is_the_one_the_model_drives_with():
+    """T is the model's bumper-to-bumper headway; the target is front to front (eq. 5):
+    the cfm with T = the target, in steady following at the target (gap = v H - L),
+    brakes by k_d L; with T = H - L / v it holds the gap. A tuned T overrides the target."""
+    from policies.observation import Observation
+    from policies.registry import make_controller
+
+    speed, target, length = 20.0, 1.26, 5.0
+    steady = Observation(
+        speed=speed,
+        leader_gap=speed * target - length,
+        leader_relative_speed=0.0,
+        follower_gap=0.0,
+        follower_relative_speed=0.0,
+        target_speed=30.0,
+        previous_accel=0.0,
+        dt=0.1,
+        has_follower=False,
+        leader_length=length,
+    )
+    paper = make_controller("cfm", {}, target_headway=target)
+    assert paper.parameters.time_headway == target
+    assert paper.command(steady) == pytest.approx(-0.2 * length)
+    holding = make_controller("cfm", {"time_headway": target - length / speed}, target)
+    assert holding.parameters.time_headway == pytest.approx(1.01)
+    assert holding.command(steady) == pytest.approx(0.0, abs=1e-12)
 
 
 def test_two_workers_share_one_study_and_its_budget(tmp_path):
@@ -105,7 +144,7 @@ def test_two_workers_share_one_study_and_its_budget(tmp_path):
     assert 8 <= len(trials) <= 9  # the budget, plus at most one per extra worker
     params = [tuple(sorted(t.params.items())) for t in trials]
     assert len(set(params)) == len(params)  # none evaluated twice
-    assert params.count(tuple(sorted(paper_parameters("cfm").items()))) == 1
+    assert params.count(tuple(sorted(paper_parameters("cfm", 1.26).items()))) == 1
     # both workers ran trials
     assert all("trial " in output for output in outputs)
     # a rerun after the budget evaluates nothing and writes the rule's pick
@@ -233,6 +272,33 @@ def test_an_unreachable_storage_is_one_line_and_exit_2(capsys):
     assert capsys.readouterr().err.startswith("tune.py: error: unknown storage 'ftp://x'")
 
 
+def test_a_study_of_another_search_space_is_refused(tmp_path, capsys):
+    """A study made before T was searched cannot go on over the new space (its pick would
+    lack T): one line, exit 2, nothing written."""
+    from in_process import load_script
+
+    db = tmp_path / "studies.db"
+    old = optuna.create_study(
+        study_name=QUICK_STUDY, storage=f"sqlite:///{db}", direction="maximize"
+    )
+    distribution = optuna.distributions.FloatDistribution(0.01, 1.0)
+    old.add_trial(
+        optuna.trial.create_trial(
+            params={"gap_gain": 0.2, "speed_gain": 0.8},
+            distributions={"gap_gain": distribution, "speed_gain": distribution},
+            value=1.0,
+        )
+    )
+    out = tmp_path / "cfm.json"
+    module = load_script("tune")
+    assert module.main([*QUICK, "--storage", str(db), "--out", str(out)]) == 2
+    assert capsys.readouterr().err == (
+        f"tune.py: error: study '{QUICK_STUDY}' searched gap_gain, speed_gain, not gap_gain, "
+        "speed_gain, time_headway: give another --storage\n"
+    )
+    assert not out.exists()
+
+
 @pytest.mark.parametrize(
     "path", sorted(TUNED_DIR.rglob("*.json")), ids=lambda p: str(p.relative_to(TUNED_DIR))
 )
@@ -242,6 +308,8 @@ def test_a_committed_tuned_model_is_its_study_s_pick_by_the_rule(path):
     chosen = max(complete, key=lambda t: (t["tier"], t["score"]))
     assert record["chosen"]["number"] == chosen["number"]
     assert record["parameters"] == chosen["params"]
+    grid = record["sampler"] == "grid"
+    assert set(record["parameters"]) == set(search_space(record["model"], grid))
     assert record["command"].startswith(f"scripts/tune.py --model {record['model']} ")
     config = recipe_config(record["recipe"], "bcm_dlrl", record["target_headway"])
     cases = TrainingDistribution(record["target_headway"]).validation_cases(

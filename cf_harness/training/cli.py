@@ -160,13 +160,14 @@ def configure(args: argparse.Namespace) -> TrainConfig:
     return config
 
 
-def residual_gains(base: str, target_headway: float) -> tuple[float, float]:
-    """(k_d, k_v) of the linear law ``base`` (--residual-base) at ``target_headway``: the
-    paper's cfm, or the cfm that scripts/tune.py tuned on the learnable recipe's validation
-    set (the residual recipe's validation recipe, cf_harness.recipes.validation_recipe)."""
+def residual_law(base: str, target_headway: float) -> tuple[float, float, float]:
+    """(k_d, k_v, T) of the linear law ``base`` (--residual-base) at ``target_headway``: the
+    paper's cfm (T the target), or the cfm that scripts/tune.py tuned on the learnable
+    recipe's validation set (the residual recipe's validation recipe,
+    cf_harness.recipes.validation_recipe; T the target if the study did not search it)."""
     defaults = LinearParameters()
     if base == "cfm":
-        return defaults.gap_gain, defaults.speed_gain
+        return defaults.gap_gain, defaults.speed_gain, target_headway
     tuning = validation_recipe(RESIDUAL_RECIPE)
     values = tuned_values("cfm", target_headway, tuning)
     if values is None:
@@ -178,6 +179,7 @@ def residual_gains(base: str, target_headway: float) -> tuple[float, float]:
     return (
         float(values.get("gap_gain", defaults.gap_gain)),
         float(values.get("speed_gain", defaults.speed_gain)),
+        float(values.get("time_headway", target_headway)),
     )
 
 
@@ -196,8 +198,11 @@ def with_residual_gains(config: TrainConfig) -> TrainConfig:
         )
     if learner.max_jerk > 0.0:
         raise ParameterError("--residual-bound and --max-jerk are two action heads: pick one")
-    gains = residual_gains(config.residual_base, config.target_headway)
-    return dataclasses.replace(config, learner=dataclasses.replace(learner, residual_gains=gains))
+    gap_gain, speed_gain, time_headway = residual_law(config.residual_base, config.target_headway)
+    law = dataclasses.replace(
+        learner, residual_gains=(gap_gain, speed_gain), residual_time_headway=time_headway
+    )
+    return dataclasses.replace(config, learner=law)
 
 
 def recipe_config(recipe: str, agent: str, target_headway: float) -> TrainConfig:

@@ -46,7 +46,9 @@ def action_head(learner: LearnerConfig, env: CarFollowingEnv) -> ActionHead:
         residual_bound=learner.residual_bound,
         residual_gap_gain=learner.residual_gains[0],
         residual_speed_gain=learner.residual_gains[1],
-        residual_time_headway=env.target_headway if kind == RESIDUAL else 0.0,
+        residual_time_headway=(
+            (learner.residual_time_headway or env.target_headway) if kind == RESIDUAL else 0.0
+        ),
         gap_scale=spec.gap_scale,
         relative_speed_scale=spec.relative_speed_scale,
         leader_speed_column=spec.names.index("leader_relative_speed"),

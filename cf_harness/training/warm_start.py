@@ -36,7 +36,7 @@ from policies.learning.replay import ReplayBuffer
 from policies.learning.reward import PAPER_COMFORT, ComfortShaping, comfort_change
 
 # the learner settings that make its actor's action head (an actor taken over keeps them)
-HEAD_SETTINGS = ("max_jerk", "residual_bound", "residual_gains")
+HEAD_SETTINGS = ("max_jerk", "residual_bound", "residual_gains", "residual_time_headway")
 
 
 if TYPE_CHECKING:

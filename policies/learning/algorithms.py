@@ -87,8 +87,10 @@ class LearnerConfig:
         "the linear law of --residual-base (policies/inference/action_head.py; 0: off)",
         metavar="R",
     )
-    # the residual head's linear law (k_d, k_v), set from --residual-base, not an option
+    # the residual head's linear law (k_d, k_v) and its own T (0: the target headway), set
+    # from --residual-base (a tuned cfm's T is tuned too), not options
     residual_gains: tuple[float, float] = (0.0, 0.0)
+    residual_time_headway: float = 0.0
     imitation_weight: float = parameter(
         0.0,
         "with --imitate: keep the actor near the demonstrator during RL (TD3+BC's term, "
