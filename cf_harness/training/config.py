@@ -129,8 +129,9 @@ class TrainConfig:
     residual_base: str = parameter(
         "none",
         "beyond the paper, with --residual-bound: the linear law the actor corrects: cfm "
-        "(eq. 11 with the paper's gains), cfm_tuned (eq. 11 with the gains tuned on the "
-        "validation set, policies/tuned/learnable/cfm_hT.json), none (no residual head)",
+        "(eq. 11 with the paper's gains, T the target), cfm_tuned (eq. 11 with the gains "
+        "and T tuned on the validation set, policies/tuned/learnable/cfm_hT.json), none "
+        "(no residual head)",
         choices=RESIDUAL_BASES,
     )
     env_worker: bool = parameter(
