@@ -241,21 +241,26 @@ def test_a_running_graph_through_the_cli(tmp_path):
     try:
         graph = {"/sumo_bridge", "/recorder", "/controller_av_0", "/controller_av_1"}
         assert graph <= wait_for_nodes(graph), (tmp_path / "launch.log").read_text()[-3000:]
-        # no node takes /clock: none reads sim time
-        info = ros2("topic", "info", "/clock").stdout
-        assert "Publisher count: 1" in info and "Subscription count: 0" in info, info
-        # without a bag the recorder takes only the snapshot: a state has one reader (its
-        # controller), a command one (the bridge). Asked until the graph shows that, for up
-        # to 60 s: the previous test's nodes on these topics exited cleanly, but under load
-        # the CLI's graph can still list one of their endpoints for a while (seen beside two
-        # CPU burners: 2 readers of a state); a recorder that subscribed never leaves
-        for topic in ("/vehicles/av_0/state", "/vehicles/av_0/cmd_accel"):
+        # no node takes /clock: none reads sim time. Without a bag the recorder takes only
+        # the snapshot: a state has one reader (its controller), a command one (the bridge).
+        # Each asked until the graph shows it, for up to 60 s: the CLI's daemon can lag the
+        # graph by seconds under load (an unknown /clock just after the nodes were listed;
+        # a controller's command writer, made once its states are matched, not yet seen),
+        # and the previous test's nodes on these topics exited cleanly, but the CLI's graph
+        # can still list one of their endpoints for a while (seen beside two CPU burners: 2
+        # readers of a state); a recorder that subscribed never leaves
+        for topic, readers in (
+            ("/clock", 0),
+            ("/vehicles/av_0/state", 1),
+            ("/vehicles/av_0/cmd_accel", 1),
+        ):
+            wanted = ("Publisher count: 1", f"Subscription count: {readers}")
             deadline = time.monotonic() + 60.0
             info = ros2("topic", "info", topic).stdout
-            while "Subscription count: 1" not in info and time.monotonic() < deadline:
+            while not all(w in info for w in wanted) and time.monotonic() < deadline:
                 time.sleep(0.5)
                 info = ros2("topic", "info", topic).stdout
-            assert "Publisher count: 1" in info and "Subscription count: 1" in info, info
+            assert all(w in info for w in wanted), (topic, info)
         for topic, field in (
             ("/vehicles/av_0/state", "episode_id:"),
             ("/vehicles/av_0/cmd_accel", "controller: idm"),
