@@ -30,7 +30,9 @@ from test_graph import (  # noqa: E402
     PATIENT_S,
     read_bag,
     start,
+    start_controller,
     start_long_platoon,
+    start_recorder,
     stop_all,
     wait_for_message,
 )
@@ -121,17 +123,7 @@ def graph_without_controllers(tmp_path, steps, timeout):
     common = ["--ros-args", "--params-file", str(params), "-p", f"episode_id:={EPISODE}"]
     log = open(tmp_path / "graph.log", "w")
     summary, bag = tmp_path / "summary.json", tmp_path / "bag"
-    recorder = start(
-        [
-            executable("cf_recorder", "recorder_node"),
-            *common,
-            "-p",
-            f"summary_path:={summary}",
-            "-p",
-            f"bag_path:={bag}",
-        ],
-        log,
-    )
+    recorder = start_recorder(common, log, f"summary_path:={summary}", f"bag_path:={bag}")
     return common, log, recorder, summary, bag
 
 
@@ -214,17 +206,7 @@ def test_controllers_stay_until_a_stalled_recorder_has_their_last_commands(tmp_p
     common = ["--ros-args", "--params-file", str(params)]
     summary_path, bag = tmp_path / "summary.json", tmp_path / "bag"
     log = open(tmp_path / "graph.log", "w")
-    recorder = start(
-        [
-            executable("cf_recorder", "recorder_node"),
-            *common,
-            "-p",
-            f"summary_path:={summary_path}",
-            "-p",
-            f"bag_path:={bag}",
-        ],
-        log,
-    )
+    recorder = start_recorder(common, log, f"summary_path:={summary_path}", f"bag_path:={bag}")
     context = rclpy.Context()
     rclpy.init(context=context)
     probe = rclpy.create_node("stall_probe", context=context)
@@ -247,20 +229,7 @@ def test_controllers_stay_until_a_stalled_recorder_has_their_last_commands(tmp_p
         while not probe.count_publishers(av_0_states) and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.01)
         vehicles = ("av_0", "av_1")
-        controllers = [
-            start(
-                [
-                    executable("cf_controller", "controller_node"),
-                    *common,
-                    "-r",
-                    f"__node:=controller_{v}",
-                    "-p",
-                    f"vehicle_id:={v}",
-                ],
-                log,
-            )
-            for v in vehicles
-        ]
+        controllers = [start_controller(common, v, log) for v in vehicles]
         while not ended and bridge.poll() is None and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.01)
         assert stalled and ended, (

@@ -189,6 +189,29 @@ def start(command, log):
     return subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT)
 
 
+def start_recorder(common, log, *params):
+    """A recorder node process (``common``: its ``--ros-args ...``; ``params``: more
+    ``NAME:=VALUE`` settings, e.g. its summary and bag paths)."""
+    settings = [part for value in params for part in ("-p", value)]
+    return start([executable("cf_recorder", "recorder_node"), *common, *settings], log)
+
+
+def start_controller(common, vehicle_id, log, *params):
+    """A controller node process for ``vehicle_id`` (``common``: its ``--ros-args ...``;
+    ``params``: more ``NAME:=VALUE`` settings), named as the graph runner names it."""
+    settings = [part for value in (f"vehicle_id:={vehicle_id}", *params) for part in ("-p", value)]
+    return start(
+        [
+            executable("cf_controller", "controller_node"),
+            *common,
+            "-r",
+            f"__node:=controller_{vehicle_id}",
+            *settings,
+        ],
+        log,
+    )
+
+
 def stop_all(processes, grace_s=10.0):
     """SIGINT every process still running; SIGKILL what does not exit in time."""
     for process in processes:
@@ -247,34 +270,9 @@ def test_killed_controller_falls_back_and_a_restarted_one_reattaches(tmp_path):
     summary_path = tmp_path / "summary.json"
     bag = tmp_path / "bag"
     log = open(tmp_path / "graph.log", "w")
-    processes = [
-        start(
-            [
-                executable("cf_recorder", "recorder_node"),
-                *common,
-                "-p",
-                f"summary_path:={summary_path}",
-                "-p",
-                f"bag_path:={bag}",
-            ],
-            log,
-        )
-    ]
+    processes = [start_recorder(common, log, f"summary_path:={summary_path}", f"bag_path:={bag}")]
 
-    def controller(vehicle_id):
-        return start(
-            [
-                executable("cf_controller", "controller_node"),
-                *common,
-                "-r",
-                f"__node:=controller_{vehicle_id}",
-                "-p",
-                f"vehicle_id:={vehicle_id}",
-            ],
-            log,
-        )
-
-    controllers = {v: controller(v) for v in ("av_0", "av_1")}
+    controllers = {v: start_controller(common, v, log) for v in ("av_0", "av_1")}
     processes += controllers.values()
     try:
         bridge = start([executable("cf_bridge", "bridge_node"), *common], log)
@@ -286,7 +284,7 @@ def test_killed_controller_falls_back_and_a_restarted_one_reattaches(tmp_path):
         wait_for_message(
             SNAPSHOT_TOPIC, TrafficSnapshot, lambda m: m.fallback[vehicle_index(m, "av_1")], 120.0
         )
-        processes.append(controller("av_1"))
+        processes.append(start_controller(common, "av_1", log))
         # the new controller starts, attaches and drives: then 20 simulated seconds more
         wait_for_message("/vehicles/av_1/cmd_accel", AccelCommand, lambda m: True, 120.0)
         now = wait_for_message("/clock", Clock, lambda m: True).clock.sec
@@ -499,28 +497,8 @@ def start_long_platoon(tmp_path, *recorder_params):
     )
     common = ["--ros-args", "--params-file", str(params)]
     log = open(tmp_path / "graph.log", "w")
-    recorder = start(
-        [
-            executable("cf_recorder", "recorder_node"),
-            *common,
-            *[part for value in recorder_params for part in ("-p", value)],
-        ],
-        log,
-    )
-    controllers = [
-        start(
-            [
-                executable("cf_controller", "controller_node"),
-                *common,
-                "-r",
-                f"__node:=controller_{v}",
-                "-p",
-                f"vehicle_id:={v}",
-            ],
-            log,
-        )
-        for v in ("av_0", "av_1")
-    ]
+    recorder = start_recorder(common, log, *recorder_params)
+    controllers = [start_controller(common, v, log) for v in ("av_0", "av_1")]
     return recorder, controllers, [executable("cf_bridge", "bridge_node"), *common], log
 
 
@@ -650,31 +628,8 @@ def test_realtime_mode_runs_at_the_wall_clock_rate(tmp_path):
     common = ["--ros-args", "--params-file", str(params)]
     summary_path = tmp_path / "summary.json"
     log = open(tmp_path / "graph.log", "w")
-    processes = [
-        start(
-            [
-                executable("cf_recorder", "recorder_node"),
-                *common,
-                "-p",
-                f"summary_path:={summary_path}",
-            ],
-            log,
-        )
-    ]
-    processes += [
-        start(
-            [
-                executable("cf_controller", "controller_node"),
-                *common,
-                "-r",
-                f"__node:=controller_{v}",
-                "-p",
-                f"vehicle_id:={v}",
-            ],
-            log,
-        )
-        for v in ("av_0", "av_1")
-    ]
+    processes = [start_recorder(common, log, f"summary_path:={summary_path}")]
+    processes += [start_controller(common, v, log) for v in ("av_0", "av_1")]
     try:
         bridge = start([executable("cf_bridge", "bridge_node"), *common], log)
         processes.append(bridge)

@@ -709,7 +709,7 @@ def run_graph_under_fire(folder, items, bad):
     from cf_common.graph_runner import GraphOptions, executable, params_document
     from cf_harness.experiment import make_experiment
     from child_process import exit_codes_after_sigint
-    from test_graph import start, stop_all
+    from test_graph import start, start_controller, start_recorder, stop_all
 
     experiment = make_experiment("platoon", "idm", {"steps": STEPS, "num_controlled": 3})
     params = folder / "params.yaml"
@@ -720,31 +720,11 @@ def run_graph_under_fire(folder, items, bad):
     log_path = folder / "graph.log"
     log = open(log_path, "w")
     summary_path = folder / "summary.json"
-    recorder = start(
-        [
-            executable("cf_recorder", "recorder_node"),
-            *common,
-            "-p",
-            f"summary_path:={summary_path}",
-            "-p",
-            f"bag_path:={folder / 'bag'}",
-        ],
-        log,
+    recorder = start_recorder(
+        common, log, f"summary_path:={summary_path}", f"bag_path:={folder / 'bag'}"
     )
     controllers = [
-        start(
-            [
-                executable("cf_controller", "controller_node"),
-                *common,
-                "-r",
-                f"__node:=controller_{v}",
-                "-p",
-                f"vehicle_id:={v}",
-                "-p",
-                f"model:={model}",
-            ],
-            log,
-        )
+        start_controller(common, v, log, f"model:={model}")
         for v, model in (("av_1", "idm"), ("av_2", "bcm_clrl"))
     ]
     peer = HostilePeer(items, bad)

@@ -239,7 +239,7 @@ def test_probes_started_first_neither_start_the_bridge_nor_count_as_its_controll
     from cf_common.graph_runner import executable, params_document
     from cf_common.qos import CONTROL_QOS, SNAPSHOT_QOS, SNAPSHOT_TOPIC
     from cf_msgs.msg import AccelCommand, TrafficSnapshot, VehicleState
-    from test_graph import start, stop_all
+    from test_graph import start, start_controller, start_recorder, stop_all
 
     vehicles = ("av_0", "av_1")
     experiment = make_experiment("platoon", "idm", {"steps": 40, "num_controlled": 2})
@@ -284,31 +284,8 @@ def test_probes_started_first_neither_start_the_bridge_nor_count_as_its_controll
             executor.spin_once(timeout_sec=0.05)
         assert states == [] and snapshots == [] and processes[0].poll() is None
         summary_path = tmp_path / "summary.json"
-        processes.append(
-            start(
-                [
-                    executable("cf_recorder", "recorder_node"),
-                    *common,
-                    "-p",
-                    f"summary_path:={summary_path}",
-                ],
-                log,
-            )
-        )
-        processes += [
-            start(
-                [
-                    executable("cf_controller", "controller_node"),
-                    *common,
-                    "-r",
-                    f"__node:=controller_{v}",
-                    "-p",
-                    f"vehicle_id:={v}",
-                ],
-                log,
-            )
-            for v in vehicles
-        ]
+        processes.append(start_recorder(common, log, f"summary_path:={summary_path}"))
+        processes += [start_controller(common, v, log) for v in vehicles]
         assert processes[0].wait(timeout=240) == 0
         assert processes[1].wait(timeout=60) == 0
     finally:

@@ -144,3 +144,24 @@ def test_registry_binds_target_headway_and_rejects_bad_values():
     with pytest.raises(ParameterError, match="expected true or false"):
         make_controller("bcm", {"respect_speed_limit": "maybe"})
     assert set(MODELS) >= {"idm", "gipps", "bcm", "cfm", "sumo"}
+
+
+def test_a_tuned_time_headway_is_the_one_the_model_drives_with():
+    """T is the model's bumper-to-bumper headway; the target is front to front (eq. 5):
+    the cfm with T = the target, in steady following at the target (gap = v H - L),
+    brakes by k_d L; with T = H - L / v it holds the gap. A given T (the tuner's, issue #24)
+    overrides the target's."""
+    speed, target, length = 20.0, 1.26, 5.0
+    steady = obs(
+        leader_gap=speed * target - length,
+        leader_relative_speed=0.0,
+        target_speed=30.0,
+        has_follower=False,
+        leader_length=length,
+    )
+    paper = make_controller("cfm", {}, target_headway=target)
+    assert paper.parameters.time_headway == target
+    assert paper.command(steady) == pytest.approx(-0.2 * length)
+    holding = make_controller("cfm", {"time_headway": target - length / speed}, target)
+    assert holding.parameters.time_headway == pytest.approx(1.01)
+    assert holding.command(steady) == pytest.approx(0.0, abs=1e-12)

@@ -85,34 +85,6 @@ def test_the_objective_orders_trials_as_selection_does():
     assert paper_parameters("cfm", 1.26, grid=True) == {"gap_gain": 0.2, "speed_gain": 0.8}
 
 
-def test_a_tuned_time_headway_is_the_one_the_model_drives_with():
-    """T is the model's bumper-to-bumper headway; the target is front to front (eq. 5):
-    the cfm with T = the target, in steady following at the target (gap = v H - L),
-    brakes by k_d L; with T = H - L / v it holds the gap. A tuned T overrides the target."""
-    from policies.observation import Observation
-    from policies.registry import make_controller
-
-    speed, target, length = 20.0, 1.26, 5.0
-    steady = Observation(
-        speed=speed,
-        leader_gap=speed * target - length,
-        leader_relative_speed=0.0,
-        follower_gap=0.0,
-        follower_relative_speed=0.0,
-        target_speed=30.0,
-        previous_accel=0.0,
-        dt=0.1,
-        has_follower=False,
-        leader_length=length,
-    )
-    paper = make_controller("cfm", {}, target_headway=target)
-    assert paper.parameters.time_headway == target
-    assert paper.command(steady) == pytest.approx(-0.2 * length)
-    holding = make_controller("cfm", {"time_headway": target - length / speed}, target)
-    assert holding.parameters.time_headway == pytest.approx(1.01)
-    assert holding.command(steady) == pytest.approx(0.0, abs=1e-12)
-
-
 def test_two_workers_share_one_study_and_its_budget(tmp_path):
     db = tmp_path / "studies.db"
     workers = [
