@@ -258,7 +258,9 @@ def open_study(
 def other_space(study: optuna.Study, space: dict[str, Range]) -> str | None:
     """Why ``study`` cannot go on over ``space`` (its trials searched other parameters, e.g.
     a study made before T was searched), or None."""
-    for trial in study.get_trials(deepcopy=False):
+    finished = (optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.PRUNED)
+    # a running trial of another worker may not have drawn every parameter yet
+    for trial in study.get_trials(deepcopy=False, states=finished):
         if trial.params and set(trial.params) != set(space):
             return (
                 f"study '{study.study_name}' searched {', '.join(sorted(trial.params))}, "
