@@ -24,7 +24,6 @@ from typing import Any
 import numpy as np
 import optuna
 
-from cf_core.parameters import specs
 from cf_harness.protocol import Case, TrainingDistribution
 from cf_harness.training.cli import recipe_config
 from cf_harness.training.evaluation import training_reward
@@ -36,7 +35,7 @@ from cf_harness.validation import (
     validation_score,
 )
 from policies.learning.agents import AGENTS
-from policies.registry import get_model
+from policies.registry import make_controller
 
 TUNED_MODELS = ("idm", "gipps", "bcm", "cfm")
 # whose validation rule a baseline is tuned by: the bilateral policy it is compared with
@@ -116,15 +115,10 @@ def search_space(model: str, grid: bool = False) -> dict[str, Range]:
 
 
 def paper_parameters(model: str, headway: float, grid: bool = False) -> dict[str, float]:
-    """The paper's values of the searched parameters at target ``headway``: the declared
-    defaults, and ``T`` = the target (as ``make_controller`` sets it)."""
-    parameters = get_model(model).parameters
-    assert parameters is not None, f"{model} has no parameters"
-    declared = specs(parameters)
-    return {
-        name: headway if name == "time_headway" else float(declared[name][1])
-        for name in search_space(model, grid)
-    }
+    """The paper's values of the searched parameters at target ``headway``: the model as
+    ``make_controller`` binds it (the declared defaults, ``T`` = the target)."""
+    parameters = make_controller(model, target_headway=headway).parameters
+    return {name: float(getattr(parameters, name)) for name in search_space(model, grid)}
 
 
 def selection_value(tier: int, score: float) -> float:
