@@ -90,7 +90,7 @@ def configure(args: argparse.Namespace) -> TrainConfig:
         raise ParameterError("--free-road-gain must be in [0, 10] 1/s")
     if not 0.0 <= learner.max_jerk <= 100.0:
         raise ParameterError("--max-jerk must be in [0, 100] m/s^3")
-    config = with_residual_gains(config)
+    config = with_residual_law(config)
     if imitation.enabled:
         if config.init_from:
             raise ParameterError(
@@ -183,9 +183,10 @@ def residual_law(base: str, target_headway: float) -> tuple[float, float, float]
     )
 
 
-def with_residual_gains(config: TrainConfig) -> TrainConfig:
-    """``config`` with its residual head's gains set from --residual-base (checked: the
-    bound and the base go together, the bound within the action's, no jerk head)."""
+def with_residual_law(config: TrainConfig) -> TrainConfig:
+    """``config`` with its residual head's law (gains and time headway) set from
+    --residual-base (checked: the bound and the base go together, the bound within the
+    action's, no jerk head)."""
     learner = config.learner
     wanted = config.residual_base != "none"
     if wanted != (learner.residual_bound > 0.0):

@@ -69,12 +69,11 @@ from cf_common.process import (
     run_node,
 )
 from cf_common.publishing import (
-    ACKNOWLEDGE_WAIT_S,
+    acknowledge_before_exit,
     compatible_subscribers,
     endpoint_nodes,
     every_discovered_matched,
     publish,
-    wait_until_acknowledged,
 )
 from cf_common.qos import (
     CLOCK_QOS,
@@ -538,16 +537,11 @@ class BridgeNode(Node):
                 publish(self.snapshot_publisher, encode_snapshot(snapshot), self.get_logger())
             # the episode is over: controllers started by hand end with it
             publish(self.end_publisher, UInt64(data=self.episode_id), self.get_logger())
-            late = wait_until_acknowledged(
+            acknowledge_before_exit(
                 [self.snapshot_publisher, *self.state_publishers.values(), self.end_publisher],
-                ACKNOWLEDGE_WAIT_S,
+                self.get_logger(),
+                "the last step",
             )
-            if late:
-                self.get_logger().warning(
-                    f"{len(late)} topics not acknowledged by every subscriber within "
-                    f"{ACKNOWLEDGE_WAIT_S:.0f} s of the last step (first: {late[0]}): a reader "
-                    "that fell behind may miss their last samples"
-                )
             counters = self.world.counters
             self.get_logger().info(
                 f"done: {self.world.step_index} steps, {counters.collisions} collisions, "

@@ -100,3 +100,17 @@ def wait_until_acknowledged(publishers: list[Any], timeout_s: float) -> list[str
         if not publisher.wait_for_all_acked(Duration(nanoseconds=int(remaining * 1e9))):
             late.append(publisher.topic_name)
     return late
+
+
+def acknowledge_before_exit(publishers: list[Any], logger: Any, moment: str) -> list[str]:
+    """Before a node goes: wait (``ACKNOWLEDGE_WAIT_S`` at most, for all) until every
+    reliable reader has acknowledged ``publishers``' samples, and warn once, naming the
+    ``moment`` waited from, if some are still unacknowledged then. Returns those topics."""
+    late = wait_until_acknowledged(publishers, ACKNOWLEDGE_WAIT_S) if publishers else []
+    if late:
+        logger.warning(
+            f"{len(late)} topics not acknowledged by every subscriber within "
+            f"{ACKNOWLEDGE_WAIT_S:.0f} s of {moment} (first: {late[0]}): a reader that fell "
+            "behind may miss their last samples"
+        )
+    return late

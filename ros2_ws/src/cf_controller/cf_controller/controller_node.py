@@ -55,10 +55,9 @@ from cf_common.input_checks import LOG_EVERY_S, MALFORMED, NON_FINITE, DroppedIn
 from cf_common.parameters import declare_from_specs, declare_plain
 from cf_common.process import limit_teardown, run_node, spin_events, stop_on_signals
 from cf_common.publishing import (
-    ACKNOWLEDGE_WAIT_S,
+    acknowledge_before_exit,
     publish,
     reaches_every_subscriber,
-    wait_until_acknowledged,
 )
 from cf_common.qos import (
     CONTROL_QOS,
@@ -502,13 +501,8 @@ def flush_commands(nodes: list[ControllerNode]) -> None:
     the episode took the last step's command with it from a recorder that had not yet
     acknowledged it (a bag without its last command, seen once under load)."""
     publishers = [n.publisher for n in nodes if n.episode_over and n.publisher is not None]
-    late = wait_until_acknowledged(publishers, ACKNOWLEDGE_WAIT_S) if publishers else []
-    if late:
-        nodes[0].get_logger().warning(
-            f"{len(late)} command topics not acknowledged by every subscriber within "
-            f"{ACKNOWLEDGE_WAIT_S:.0f} s of the episode's end (first: {late[0]}): a reader "
-            "that fell behind may miss the last commands"
-        )
+    if publishers:
+        acknowledge_before_exit(publishers, nodes[0].get_logger(), "the episode's end")
 
 
 def main() -> int:
