@@ -6,7 +6,11 @@
 
 For each count N and each profile: a Fast DDS discovery server, N processes that each make
 one rclpy node (no code of this stack), and after ``--wait`` seconds the ``ros2`` CLI as a
-super client of the server lists the nodes it sees (twice, 10 s apart). ``default`` runs
+super client of the server lists the nodes it sees (twice, 10 s apart). During the wait,
+every 10 s, the host's UDP datagrams sent and dropped for a full receive buffer per second
+(``/proc/net/snmp``: ``OutDatagrams``, ``RcvbufErrors``) and the share of both cores busy
+(``/proc/stat``): a graph whose discovery has settled sends a few dozen a second and drops
+none. ``default`` runs
 the processes with Fast DDS's defaults; ``client`` with the environment every node of a
 discovery-server graph gets (``cf_common.discovery.node_environment``: its participant
 profile raises ``mutation_tries`` above Fast DDS's 100). The ``ros2`` CLI uses the same
@@ -84,6 +88,45 @@ def listed(env: dict[str, str]) -> int:
     return len(result.stdout.split())
 
 
+TRAFFIC_WINDOW_S = 10.0
+
+
+def udp_counters() -> tuple[int, int]:
+    """The host's UDP datagrams sent and dropped for a full receive buffer, so far."""
+    lines = [line.split() for line in Path("/proc/net/snmp").read_text().splitlines()]
+    names, values = [line for line in lines if line[0] == "Udp:"][:2]
+    return int(values[names.index("OutDatagrams")]), int(values[names.index("RcvbufErrors")])
+
+
+def cpu_times() -> tuple[int, int]:
+    """(busy, total) CPU time of every core, in clock ticks, so far."""
+    ticks = [int(v) for v in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
+    return sum(ticks) - ticks[3] - ticks[4], sum(ticks)  # idle and iowait are not busy
+
+
+def traffic(wait_s: float) -> list[dict]:
+    """Sleep ``wait_s``, noting per ``TRAFFIC_WINDOW_S`` window the datagrams sent and
+    dropped per second and the busy share of the CPU."""
+    windows = []
+    start = time.monotonic()
+    while (left := wait_s - (time.monotonic() - start)) > 0:
+        span = min(TRAFFIC_WINDOW_S, left)
+        (sent, dropped), (busy, total) = udp_counters(), cpu_times()
+        began = time.monotonic()
+        time.sleep(span)
+        (sent2, dropped2), (busy2, total2) = udp_counters(), cpu_times()
+        took = time.monotonic() - began
+        windows.append(
+            {
+                "t_s": round(time.monotonic() - start, 1),
+                "datagrams_per_s": round((sent2 - sent) / took),
+                "drops_per_s": round((dropped2 - dropped) / took),
+                "cpu_busy": round((busy2 - busy) / max(total2 - total, 1), 2),
+            }
+        )
+    return windows
+
+
 def measure(count: int, profile: str, wait_s: float) -> dict:
     """One point: start the server and ``count`` processes, list twice, stop them all."""
     from cf_common import discovery
@@ -103,7 +146,7 @@ def measure(count: int, profile: str, wait_s: float) -> dict:
                         stderr=subprocess.DEVNULL,
                     )
                 )
-            time.sleep(wait_s)
+            windows = traffic(wait_s)
             cli = environment(profile, address, domain, "recorder")
             first = listed(cli)
             time.sleep(10.0)
@@ -111,7 +154,7 @@ def measure(count: int, profile: str, wait_s: float) -> dict:
         finally:
             stop_processes(processes)
             discovery.stop_server(server)
-    return {"processes": count, "profile": profile, "listed": [first, second]}
+    return {"processes": count, "profile": profile, "listed": [first, second], "traffic": windows}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -133,8 +176,11 @@ def main(argv: list[str] | None = None) -> int:
         for count in counts:
             row = measure(count, profile, args.wait)
             rows.append(row)
+            last = row["traffic"][-1] if row["traffic"] else {}
             print(
-                f"{profile}, {count} processes: the CLI listed {row['listed']}",
+                f"{profile}, {count} processes: the CLI listed {row['listed']}; the wait's "
+                f"last {TRAFFIC_WINDOW_S:g} s: {last.get('datagrams_per_s')} datagrams/s, "
+                f"{last.get('drops_per_s')} dropped/s, CPU {last.get('cpu_busy')} busy",
                 file=sys.stderr,
                 flush=True,
             )
