@@ -464,3 +464,34 @@ def test_agents_picks_the_plan_cells_to_train_and_shared_cells_stay_out(capsys):
     assert plan_cells("main", "paper", "bcm_dlrl") == [("bcm_dlrl", 1.26), ("bcm_dlrl", 0.8)]
     with pytest.raises(ValueError, match="--agents: cfm_dlrl not in the plan main"):
         plan_cells("main", "paper", "cfm_dlrl")
+
+
+def test_discovery_limit_counts_the_datagrams_sent_and_dropped_in_a_window():
+    """scripts/discovery_limit.py's traffic trace: 300 datagrams sent in a 0.5 s window to a
+    socket that never reads, its receive buffer at the kernel's minimum, all show as sent
+    and some as dropped for a full buffer (the host's counters: other traffic only adds)."""
+    import socket
+    import threading
+
+    limit = load_script("discovery_limit")
+    receiver = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    receiver.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1)
+    receiver.bind(("127.0.0.1", 0))
+    sender = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+
+    def flood() -> None:
+        for _ in range(300):
+            sender.sendto(b"x" * 1000, receiver.getsockname())
+
+    timer = threading.Timer(0.1, flood)
+    timer.start()
+    try:
+        windows = limit.traffic(0.5)
+    finally:
+        timer.join()
+        sender.close()
+        receiver.close()
+    assert len(windows) == 1
+    assert windows[0]["datagrams_per_s"] * 0.5 >= 300 * 0.95  # the window is ~0.5 s long
+    assert windows[0]["drops_per_s"] > 0
+    assert 0.0 <= windows[0]["cpu_busy"] <= 1.0
