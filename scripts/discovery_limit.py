@@ -108,22 +108,21 @@ def traffic(wait_s: float) -> list[dict]:
     """Sleep ``wait_s``, noting per ``TRAFFIC_WINDOW_S`` window the datagrams sent and
     dropped per second and the busy share of the CPU."""
     windows = []
-    start = time.monotonic()
-    while (left := wait_s - (time.monotonic() - start)) > 0:
-        span = min(TRAFFIC_WINDOW_S, left)
-        (sent, dropped), (busy, total) = udp_counters(), cpu_times()
-        began = time.monotonic()
-        time.sleep(span)
+    start = began = time.monotonic()
+    (sent, dropped), (busy, total) = udp_counters(), cpu_times()
+    while (left := wait_s - (began - start)) > 0:
+        time.sleep(min(TRAFFIC_WINDOW_S, left))
+        ended = time.monotonic()
         (sent2, dropped2), (busy2, total2) = udp_counters(), cpu_times()
-        took = time.monotonic() - began
         windows.append(
             {
-                "t_s": round(time.monotonic() - start, 1),
-                "datagrams_per_s": round((sent2 - sent) / took),
-                "drops_per_s": round((dropped2 - dropped) / took),
+                "t_s": round(ended - start, 1),
+                "datagrams_per_s": round((sent2 - sent) / (ended - began)),
+                "drops_per_s": round((dropped2 - dropped) / (ended - began)),
                 "cpu_busy": round((busy2 - busy) / max(total2 - total, 1), 2),
             }
         )
+        began, sent, dropped, busy, total = ended, sent2, dropped2, busy2, total2
     return windows
 
 

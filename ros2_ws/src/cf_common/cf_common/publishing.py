@@ -106,7 +106,7 @@ def acknowledge_before_exit(publishers: list[Any], logger: Any, moment: str) -> 
     """Before a node goes: wait (``ACKNOWLEDGE_WAIT_S`` at most, for all) until every
     reliable reader has acknowledged ``publishers``' samples, and warn once, naming the
     ``moment`` waited from, if some are still unacknowledged then. Returns those topics."""
-    late = wait_until_acknowledged(publishers, ACKNOWLEDGE_WAIT_S) if publishers else []
+    late = wait_until_acknowledged(publishers, ACKNOWLEDGE_WAIT_S)
     if late:
         logger.warning(
             f"{len(late)} topics not acknowledged by every subscriber within "
