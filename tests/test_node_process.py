@@ -13,24 +13,42 @@ import pytest
 
 pytest.importorskip("rclpy")
 
-# A node whose DDS teardown hangs in C++ with the GIL held, as a controller once did in
-# rcl_node_fini: ctypes.PyDLL keeps the GIL through the foreign call, so no Python thread
-# or signal handler can run while it sleeps.
+# A node whose DDS teardown hangs: in C++ with the GIL held, as a controller once did in
+# rcl_node_fini (ctypes.PyDLL keeps the GIL through the foreign call, so no Python thread or
+# signal handler can run while it sleeps), or running Python (a loop of calls, whose frames
+# change all the time: faulthandler's native dump of them could segfault CPython 3.11).
 HANGING_TEARDOWN = """
-import ctypes, sys
+import ctypes, sys, time
 import cf_common.process as process
 process.TEARDOWN_LIMIT_S = 1.0
+
+def busy(until):
+    while time.monotonic() < until:
+        sum(abs(x) for x in range(50))
 
 def make_and_spin():
     try:
         {work}                                 # the node's work
     finally:
         process.limit_teardown()
-        ctypes.PyDLL(None).sleep({sleep_s})   # the teardown
+        {teardown}                             # the teardown
 
 code = process.run_node(make_and_spin, "hanging_node", own_signals=True, exit_process=False)
 print("run_node returned", code, flush=True)
 """
+GIL_HELD = "ctypes.PyDLL(None).sleep({sleep_s})"
+PYTHON_LOOP = "busy(time.monotonic() + {sleep_s})"
+WORKS = [
+    ("pass", 0),
+    ("raise KeyboardInterrupt", 0),
+    ("raise process.NodeFailure('no swap')", 1),
+    ("raise process.ParameterError('bad')", 2),
+    ("raise RuntimeError('bug')", 1),
+]
+
+
+def hanging(work: str, teardown: str, sleep_s: float) -> str:
+    return HANGING_TEARDOWN.format(work=work, teardown=teardown.format(sleep_s=sleep_s))
 
 
 def run_script(source: str) -> subprocess.CompletedProcess:
@@ -43,42 +61,62 @@ def run_script(source: str) -> subprocess.CompletedProcess:
     )
 
 
-@pytest.mark.parametrize(
-    ("work", "status"),
-    [
-        ("pass", 0),
-        ("raise KeyboardInterrupt", 0),
-        ("raise process.NodeFailure('no swap')", 1),
-        ("raise process.ParameterError('bad')", 2),
-        ("raise RuntimeError('bug')", 1),
-    ],
-)
+@pytest.mark.parametrize(("work", "status"), WORKS)
 def test_a_teardown_that_hangs_with_the_gil_held_ends_with_its_stacks_and_status(work, status):
+    # the Python watchdog never gets the GIL: faulthandler's native dump and the exit timer
+    # end it, TEARDOWN_GIL_GRACE_S (2 s) after the 1 s limit
     started = time.monotonic()
-    result = run_script(HANGING_TEARDOWN.format(sleep_s=100, work=work))
+    result = run_script(hanging(work, GIL_HELD, sleep_s=100))
     took = time.monotonic() - started
     assert result.returncode == status, result.stdout + result.stderr
-    assert "Timeout (0:00:01)!" in result.stderr
+    assert "Timeout (0:00:03)!" in result.stderr
+    assert "the teardown is still running" not in result.stderr
     assert "make_and_spin" in result.stderr  # the stack shows where it hung
     assert "run_node returned" not in result.stdout
     assert took < 30, took  # ended by the limit, not by the 100 s sleep
 
 
+@pytest.mark.parametrize(("work", "status"), [WORKS[0], WORKS[2], WORKS[3]])
+def test_a_teardown_running_python_past_the_limit_ends_at_it_with_its_stacks(work, status):
+    # a loop of calls: the Python watchdog reads its frames under the GIL at 1 s and ends
+    # the process with the work's status, before the native dump (3 s) could read them
+    started = time.monotonic()
+    result = run_script(hanging(work, PYTHON_LOOP, sleep_s=100))
+    took = time.monotonic() - started
+    assert result.returncode == status, result.stdout + result.stderr
+    assert "Timeout (0:00:01)! the teardown is still running" in result.stderr
+    assert "Timeout (0:00:03)!" not in result.stderr
+    assert "in busy" in result.stderr and "make_and_spin" in result.stderr
+    assert "run_node returned" not in result.stdout
+    assert took < 30, took
+
+
 def test_a_teardown_within_the_limit_is_not_cut_short_and_the_limit_ends_with_it():
-    # an instant teardown under a 1 s limit, then 2 s of life after run_node returned: the
-    # watchdog and the exit timer were cancelled, or the process would have ended with
+    # an instant teardown under a 1 s limit, then 4 s of life after run_node returned: both
+    # watchdogs and the exit timer were cancelled, or the process would have ended with
     # its stacks and code 0, not with the 3 it exits with
     result = run_script(
-        HANGING_TEARDOWN.format(sleep_s=0, work="pass")
+        hanging("pass", PYTHON_LOOP, sleep_s=0)
         + textwrap.dedent("""
-        import time
-        time.sleep(2.0)
+        time.sleep(4.0)
         sys.exit(3)
     """)
     )
     assert result.returncode == 3, result.stdout + result.stderr
     assert "run_node returned 0" in result.stdout
     assert "Timeout" not in result.stderr
+
+
+def test_the_timeout_banner_reads_like_faulthandlers():
+    from cf_common.process import timeout_banner
+
+    assert [timeout_banner(s) for s in (1.0, 5.0, 7.5, 65.0, 3725.0)] == [
+        "Timeout (0:00:01)!",
+        "Timeout (0:00:05)!",
+        "Timeout (0:00:07)!",
+        "Timeout (0:01:05)!",
+        "Timeout (1:02:05)!",
+    ]
 
 
 def test_stale_shared_memory_files_are_removed_and_live_ones_kept():

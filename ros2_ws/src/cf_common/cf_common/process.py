@@ -10,6 +10,8 @@ import re
 import signal
 import socket
 import sys
+import threading
+import traceback
 from collections.abc import Callable, Iterable, Iterator
 
 import rclpy
@@ -24,7 +26,10 @@ from cf_core.parameters import ParameterError
 # and 30), where no Python code can run again, and a bridge with ~250 endpoints under load
 # took longer than 15 s (docs/PERFORMANCE.md). Past the limit the process ends without it.
 TEARDOWN_LIMIT_S = 5.0
-# after the limit's stack dump, the time its lines get to reach stderr before the exit
+# A teardown stuck in C with the GIL held leaves the Python watchdog no way to run; the
+# native dump and exit come this much later, when no Python frame can change any more.
+TEARDOWN_GIL_GRACE_S = 2.0
+# after the native stack dump, the time its lines get to reach stderr before the exit
 TEARDOWN_EXIT_AFTER_DUMP_S = 0.5
 
 
@@ -273,28 +278,93 @@ def exit_status(error: BaseException | None) -> int:
 def limit_teardown(status: int | None = None) -> None:
     """From now on the process ends within ``TEARDOWN_LIMIT_S``: call it when a node's work
     is done, before ``destroy_node``. A teardown still running at the limit prints every
-    thread's stack ("Timeout (0:00:05)!") and the process ends half a second later with the
-    work's status (``status``; by default ``exit_status`` of the exception being handled,
-    so call it in the ``finally`` after the work), without finishing the teardown. Its
-    peers then drop its endpoints when its lease expires.
+    thread's stack ("Timeout (0:00:05)! ...") and the process ends with the work's status
+    (``status``; by default ``exit_status`` of the exception being handled, so call it in
+    the ``finally`` after the work), without finishing the teardown. Its peers then drop its
+    endpoints when its lease expires.
 
-    Both are native: a hang inside rclpy's C++ code holds the GIL, so no Python thread or
-    signal handler could act on it. The stacks come from faulthandler's watchdog thread, the
-    exit from a POSIX timer that calls ``_exit(status)`` on a thread of its own
-    (``ExitTimer``). Calling it again restarts the limit; ``cancel_teardown_limit`` ends it.
+    Two watchdogs. A Python thread (``TeardownWatchdog``) acts at the limit while the
+    teardown runs Python or waits in C without the GIL: it reads the frames under the GIL,
+    so they cannot change under it. faulthandler's native ``dump_traceback_later`` must not
+    do that job: its thread reads the frames without the GIL, and CPython 3.11 segfaults
+    when they change meanwhile (a bridge whose teardown ran past the limit on a loaded CI
+    machine died of SIGSEGV). A hang in C with the GIL held (seen in ``rcl_node_fini``)
+    leaves the Python thread no turn; there the native dump runs ``TEARDOWN_GIL_GRACE_S``
+    later, when no frame can change, and a POSIX timer calls ``_exit(status)`` on a thread
+    of its own (``ExitTimer``). Calling it again restarts the limit;
+    ``cancel_teardown_limit`` ends it.
     """
     if status is None:
         status = exit_status(sys.exc_info()[1])
     sys.stdout.flush()  # what the node printed survives an exit that skips Python's
     sys.stderr.flush()
-    faulthandler.dump_traceback_later(TEARDOWN_LIMIT_S, exit=False)
-    EXIT_TIMER.arm(TEARDOWN_LIMIT_S + TEARDOWN_EXIT_AFTER_DUMP_S, status)
+    TEARDOWN_WATCHDOG.arm(TEARDOWN_LIMIT_S, status)
+    native_after = TEARDOWN_LIMIT_S + TEARDOWN_GIL_GRACE_S
+    faulthandler.dump_traceback_later(native_after, exit=False)
+    EXIT_TIMER.arm(native_after + TEARDOWN_EXIT_AFTER_DUMP_S, status)
 
 
 def cancel_teardown_limit() -> None:
-    """The teardown is over: neither its stack dump nor its exit will happen."""
+    """The teardown is over: none of its stack dumps nor its exit will happen."""
+    TEARDOWN_WATCHDOG.disarm()
     faulthandler.cancel_dump_traceback_later()
     EXIT_TIMER.disarm()
+
+
+def timeout_banner(after_s: float) -> str:
+    """faulthandler's first line of a timed-out dump ("Timeout (0:00:05)!"), which the logs
+    of either watchdog start with."""
+    whole = int(after_s)
+    return f"Timeout ({whole // 3600}:{whole // 60 % 60:02d}:{whole % 60:02d})!"
+
+
+class TeardownWatchdog:
+    """A Python thread that, unless disarmed first, prints every thread's stack and ends
+    the process with ``os._exit(status)`` ``after_s`` seconds after ``arm``.
+
+    The stacks are read with ``sys._current_frames`` while this thread holds the GIL, the
+    safe way; it cannot act while another thread holds the GIL (``limit_teardown``)."""
+
+    def __init__(self) -> None:
+        self._cancel: threading.Event | None = None
+
+    def arm(self, after_s: float, status: int) -> None:
+        """Start (or restart) the limit."""
+        self.disarm()
+        cancel = self._cancel = threading.Event()
+        threading.Thread(
+            target=self._watch,
+            args=(cancel, after_s, status),
+            name="cf_teardown_watchdog",
+            daemon=True,
+        ).start()
+
+    def disarm(self) -> None:
+        if self._cancel is not None:
+            self._cancel.set()
+            self._cancel = None
+
+    @staticmethod
+    def _watch(cancel: threading.Event, after_s: float, status: int) -> None:
+        if cancel.wait(after_s):
+            return
+        me = threading.get_ident()
+        names = {thread.ident: thread.name for thread in threading.enumerate()}
+        lines = [f"{timeout_banner(after_s)} the teardown is still running; every thread:\n"]
+        for ident, frame in sys._current_frames().items():
+            if ident == me:
+                continue
+            lines.append(f"\nThread 0x{ident:x} ({names.get(ident, '?')}), most recent last:\n")
+            lines.extend(traceback.format_stack(frame))
+        try:
+            sys.stderr.write("".join(lines))
+            sys.stdout.flush()
+            sys.stderr.flush()
+        finally:
+            os._exit(status)
+
+
+TEARDOWN_WATCHDOG = TeardownWatchdog()
 
 
 class _SigEvent(ctypes.Structure):
