@@ -171,3 +171,20 @@ def test_port_files_go_only_from_a_domain_nobody_holds_or_the_callers_own():
             for path in files:
                 if os.path.exists(path):
                     os.unlink(path)
+
+
+@pytest.mark.parametrize(
+    ("code", "text"),
+    [
+        (0, "0"),
+        (2, "2"),
+        (None, "None"),
+        (-11, "-11 (SIGSEGV)"),
+        (-9, "-9 (SIGKILL)"),
+        (-99, "-99"),
+    ],
+)
+def test_a_graph_names_the_signal_that_ended_a_node(code, text):
+    from cf_common.graph_runner import status_text
+
+    assert status_text(code) == text

@@ -174,6 +174,16 @@ def stop_processes(processes: list[subprocess.Popen], grace_s: float = 5.0) -> N
             process.wait()
 
 
+def status_text(code: int | None) -> str:
+    """A child's exit status as a log reads it: ``-11 (SIGSEGV)`` for one a signal ended."""
+    if code is None or code >= 0:
+        return str(code)
+    try:
+        return f"{code} ({signal.Signals(-code).name})"
+    except ValueError:
+        return str(code)
+
+
 def _die_with_parent() -> None:
     """In the child before exec: SIGTERM when the runner dies, even by SIGKILL."""
     _LIBC.prctl(PR_SET_PDEATHSIG, signal.SIGTERM)  # nothing that could take a lock
@@ -323,7 +333,7 @@ def _run_graph(
                     }
                 )
                 print(
-                    f"graph: {label} exited with status {code} while the episode ran",
+                    f"graph: {label} exited with status {status_text(code)} while the episode ran",
                     file=sys.stderr,
                     flush=True,
                 )
@@ -381,7 +391,9 @@ def _run_graph(
             for label, _ in failed or processes[-1:]:
                 lines = (logs / f"{label}.log").read_text().strip().splitlines()
                 tails.append(f"{label}: {lines[-1] if lines else 'no output'}")
-            codes = ", ".join(f"{label} exited {p.returncode}" for label, p in processes)
+            codes = ", ".join(
+                f"{label} exited {status_text(p.returncode)}" for label, p in processes
+            )
             raise RuntimeError("the ROS graph failed: " + "; ".join(tails) + f" ({codes})")
         summary = json.loads(summary_path.read_text())
         summary["ros_domain_id"] = domain
