@@ -4,7 +4,8 @@ Every table, report, validation score and test names a figure by its key here an
 its label, unit and digits from here, so a figure is spelt once. The figures themselves
 are computed where they are defined: the pooled per-vehicle ones in
 ``policies.episode_metrics`` (typed as ``PooledFigures``), string stability in
-``policies.metrics.string_stability``, the ring's speed spread by the evaluation.
+``policies.metrics.string_stability``, the ring's speed spread in
+``policies.metrics.speed_spread_mean``.
 """
 
 from __future__ import annotations
@@ -20,6 +21,8 @@ TARGET = "target"  # closest to the target headway is best
 CONTROLLED = "controlled"  # summary["controlled"][key]: pooled over vehicles
 SUMMARY = "summary"  # summary[key]
 STRING_STABILITY = "string_stability"  # summary["string_stability"][key] (a platoon)
+
+EVAL_PREFIX = "eval_"  # a training run's evaluation rows: eval_<key> (cf_harness.training)
 
 
 @dataclass(frozen=True)
@@ -44,24 +47,44 @@ class Figure:
             value = summary.get(self.key)
         return None if value is None else float(value)
 
+    @property
+    def eval_key(self) -> str:
+        """The figure's column in a training run's evaluation rows (``eval_<key>``)."""
+        return EVAL_PREFIX + self.key
+
     def cell(self, value: float | None) -> str:
         """The value as the documents print it."""
         return "-" if value is None else f"{value:.{self.digits}f}"
 
 
+HEADWAY = Figure("headway_mean_s", "headway s", "headway s", "s", TARGET)
+JERK = Figure("jerk_abs_mean", "mean abs jerk m/s³", "|jerk|", "m/s³", LOWER)
+TTC_MIN = Figure("ttc_min_s", "TTC min s", "TTC min s", "s", HIGHER)
+TTC_P5 = Figure("ttc_p5_s", "TTC p5 s", "TTC p5 s", "s", HIGHER)
+TTC_MEDIAN = Figure("ttc_median_s", "TTC median s", "TTC med s", "s", HIGHER)
+UNSAFE_TTC = Figure("unsafe_ttc_share", "share TTC<4 s", "TTC<4 share", "", LOWER, digits=4)
+SAFETY = Figure("safety_mean", "mean f_safety", "safety", "", HIGHER)
+SPEED = Figure("speed_mean", "speed m/s", "speed m/s", "m/s", HIGHER)
+COLLISIONS = Figure("collisions", "collisions", "collisions", "", LOWER, SUMMARY)
+HEAD_TO_TAIL = Figure("head_to_tail", "head-to-tail", "head-tail", "", LOWER, STRING_STABILITY)
+WORST_PAIRWISE = Figure(
+    "worst_pairwise", "worst pairwise", "worst pair", "", LOWER, STRING_STABILITY
+)
+SPEED_SPREAD = Figure("speed_spread_mean", "speed spread m/s", "spread m/s", "m/s", LOWER, SUMMARY)
+
 _ALL = (
-    Figure("headway_mean_s", "headway s", "headway s", "s", TARGET),
-    Figure("jerk_abs_mean", "mean abs jerk m/s³", "|jerk|", "m/s³", LOWER),
-    Figure("ttc_min_s", "TTC min s", "TTC min s", "s", HIGHER),
-    Figure("ttc_p5_s", "TTC p5 s", "TTC p5 s", "s", HIGHER),
-    Figure("ttc_median_s", "TTC median s", "TTC med s", "s", HIGHER),
-    Figure("unsafe_ttc_share", "share TTC<4 s", "TTC<4 share", "", LOWER, digits=4),
-    Figure("safety_mean", "mean f_safety", "safety", "", HIGHER),
-    Figure("speed_mean", "speed m/s", "speed m/s", "m/s", HIGHER),
-    Figure("collisions", "collisions", "collisions", "", LOWER, SUMMARY),
-    Figure("head_to_tail", "head-to-tail", "head-tail", "", LOWER, STRING_STABILITY),
-    Figure("worst_pairwise", "worst pairwise", "worst pair", "", LOWER, STRING_STABILITY),
-    Figure("speed_spread_mean", "speed spread m/s", "spread m/s", "m/s", LOWER, SUMMARY),
+    HEADWAY,
+    JERK,
+    TTC_MIN,
+    TTC_P5,
+    TTC_MEDIAN,
+    UNSAFE_TTC,
+    SAFETY,
+    SPEED,
+    COLLISIONS,
+    HEAD_TO_TAIL,
+    WORST_PAIRWISE,
+    SPEED_SPREAD,
 )
 FIGURES: dict[str, Figure] = {figure.key: figure for figure in _ALL}
 

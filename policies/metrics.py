@@ -15,6 +15,7 @@ import numpy as np
 import numpy.typing as npt
 
 from cf_core.vehicle_types import HUMAN_TIME_HEADWAY_S
+from policies.figures import HEAD_TO_TAIL, WORST_PAIRWISE
 
 TTC_SAFETY_THRESHOLD_S = 4.0  # eq. 13: TTC at or below this is penalised
 HEADWAY_MIN_SPEED = 1.0  # headway is defined only from this speed (m/s)
@@ -121,14 +122,22 @@ def string_stability(
     """
     amplitudes = [perturbation_amplitude(s) for s in platoon_speeds]
     if len(amplitudes) < 2 or amplitudes[0] <= 0.0:
-        return {"head_to_tail": None, "worst_pairwise": None, "amplification": []}
+        return {HEAD_TO_TAIL.key: None, WORST_PAIRWISE.key: None, "amplification": []}
     ratios = [
         amplitudes[i] / amplitudes[i - 1] if amplitudes[i - 1] > 0.0 else math.inf
         for i in range(1, len(amplitudes))
     ]
     amplification = [a / amplitudes[0] for a in amplitudes[1:]]
     return {
-        "head_to_tail": amplification[-1],
-        "worst_pairwise": max(ratios),
+        HEAD_TO_TAIL.key: amplification[-1],
+        WORST_PAIRWISE.key: max(ratios),
         "amplification": amplification,
     }
+
+
+def speed_spread_mean(speeds: npt.NDArray[np.float64]) -> float:
+    """The ring's speed spread (``policies.figures.SPEED_SPREAD``): the mean over the second
+    half of the run of the speed std across all vehicles (``speeds``: steps x vehicles, NaN
+    where a vehicle is absent)."""
+    half = speeds[len(speeds) // 2 :]
+    return float(np.nanmean(np.nanstd(half, axis=1)))

@@ -26,8 +26,6 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-import numpy as np
-
 from cf_core.parameters import ParameterError, parameter
 from cf_harness.config_cli import parse_options
 from cf_harness.experiment import make_experiment, new_trajectory, run_direct, split_values
@@ -45,7 +43,9 @@ from cf_harness.tuned import (
     tuned_label,
     tuned_values,
 )
+from policies.figures import COLLISIONS, HEADWAY, SPEED_SPREAD
 from policies.learning.agents import ABLATION_CELLS, ABLATION_FACTORS
+from policies.metrics import speed_spread_mean
 from policies.models.rl import LEARNED_MODELS, shipped_models
 from policies.registry import CLASSICAL_MODELS
 from policies.trajectory import Trajectory
@@ -112,13 +112,6 @@ def entries_for(
     return out
 
 
-def speed_spread_mean(trace: Trajectory) -> float:
-    """Mean over the second half of the run of the speed std across all vehicles."""
-    speeds = trace.array("speed")
-    half = speeds[len(speeds) // 2 :]
-    return float(np.nanmean(np.nanstd(half, axis=1)))
-
-
 def run_one(suite: Suite, case: Case, entry: Entry, seed: int, args: EvaluateOptions, folder: Path):
     values = {**case.values, **args.values, **entry.values, "seed": seed}
     if args.steps:
@@ -155,7 +148,7 @@ def run_one(suite: Suite, case: Case, entry: Entry, seed: int, args: EvaluateOpt
         summary["bag"] = str(bag)
         trace = trajectory_from_bag(bag, all_vehicles=suite.waves)
     if suite.waves:
-        summary["speed_spread_mean"] = speed_spread_mean(trace)
+        summary[SPEED_SPREAD.key] = speed_spread_mean(trace.array("speed"))
     path = folder / "summaries" / f"{stem}.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(summary, indent=2) + "\n")
@@ -254,7 +247,7 @@ def evaluate_suite(name: str, args: EvaluateOptions) -> Path:
         )
         print(
             f"{name} [{done}/{len(calls)}]: {label}{trained} seed {seed}: collisions "
-            f"{summary['collisions']}, headway {summary['controlled']['headway_mean_s']}",
+            f"{summary[COLLISIONS.key]}, headway {summary['controlled'][HEADWAY.key]}",
             file=sys.stderr,
             flush=True,
         )

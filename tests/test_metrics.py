@@ -3,12 +3,13 @@
 import math
 import sys
 
+import numpy as np
 import pytest
 
 from cf_core.vehicle_state import VehicleState
-from policies import metrics
+from policies import figures as registry, metrics
 from policies.episode_metrics import EpisodeMetrics
-from policies.figures import CONTROLLED, FIGURES, PooledFigures, figure
+from policies.figures import CONTROLLED, FIGURES, Figure, PooledFigures, figure
 
 
 def test_time_to_collision_closing_and_not_closing():
@@ -55,8 +56,15 @@ def test_string_stability_ratios():
     second = [0.0, 1.5, 0.0, 1.5]  # 1.5
     result = metrics.string_stability([leader, first, second])
     assert result["amplification"] == pytest.approx([0.5, 0.75])
-    assert result["head_to_tail"] == pytest.approx(0.75)
-    assert result["worst_pairwise"] == pytest.approx(1.5)
+    assert result[registry.HEAD_TO_TAIL.key] == pytest.approx(0.75)
+    assert result[registry.WORST_PAIRWISE.key] == pytest.approx(1.5)
+
+
+def test_speed_spread_is_the_second_half_mean_of_the_speed_std_across_vehicles():
+    nan = math.nan
+    speeds = np.array([[9.0, 1.0], [5.0, 5.0], [4.0, 6.0], [3.0, nan], [2.0, 4.0]])
+    # second half: rows 2-4, stds 1, 0 (one vehicle), 1
+    assert metrics.speed_spread_mean(speeds) == pytest.approx(2 / 3)
 
 
 def state(vehicle_id, step, speed, leader=True, gap=20.0, leader_speed=10.0):
@@ -85,13 +93,13 @@ def test_episode_metrics_by_hand():
     m.add_step(3, {"a": state("a", 3, 8.0, leader=False)}, {"a": 0.0})  # no leader
     figures = m.summary()["controlled"]
     assert figures["samples"] == 4
-    assert figures["headway_mean_s"] == pytest.approx((25 / 15 + 9 / 12 + 25 / 8) / 3)
-    assert figures["jerk_abs_mean"] == pytest.approx((5.0 + 0.0 + 5.0) / 3)
-    assert figures["ttc_min_s"] == pytest.approx(2.0)
-    assert figures["ttc_median_s"] == pytest.approx(3.0)
-    assert figures["unsafe_ttc_share"] == pytest.approx(1 / 4)
-    assert figures["safety_mean"] == pytest.approx(math.log(0.5) / 4)
-    assert figures["speed_mean"] == pytest.approx((15 + 12 + 8 + 8) / 4)
+    assert figures[registry.HEADWAY.key] == pytest.approx((25 / 15 + 9 / 12 + 25 / 8) / 3)
+    assert figures[registry.JERK.key] == pytest.approx((5.0 + 0.0 + 5.0) / 3)
+    assert figures[registry.TTC_MIN.key] == pytest.approx(2.0)
+    assert figures[registry.TTC_MEDIAN.key] == pytest.approx(3.0)
+    assert figures[registry.UNSAFE_TTC.key] == pytest.approx(1 / 4)
+    assert figures[registry.SAFETY.key] == pytest.approx(math.log(0.5) / 4)
+    assert figures[registry.SPEED.key] == pytest.approx((15 + 12 + 8 + 8) / 4)
 
 
 def test_the_safety_term_of_a_vanishing_ttc_is_finite():
@@ -100,19 +108,41 @@ def test_the_safety_term_of_a_vanishing_ttc_is_finite():
     assert metrics.safety_term(2.0) == math.log(0.5)
 
 
+def test_the_registry_spells_each_figure_key_once():
+    # the summaries' and tables' spelling on disk (results/, runs/): everything else reads it
+    named = {name: v.key for name, v in vars(registry).items() if isinstance(v, Figure)}
+    assert named == {
+        "HEADWAY": "headway_mean_s",
+        "JERK": "jerk_abs_mean",
+        "TTC_MIN": "ttc_min_s",
+        "TTC_P5": "ttc_p5_s",
+        "TTC_MEDIAN": "ttc_median_s",
+        "UNSAFE_TTC": "unsafe_ttc_share",
+        "SAFETY": "safety_mean",
+        "SPEED": "speed_mean",
+        "COLLISIONS": "collisions",
+        "HEAD_TO_TAIL": "head_to_tail",
+        "WORST_PAIRWISE": "worst_pairwise",
+        "SPEED_SPREAD": "speed_spread_mean",
+    }
+    assert registry.HEADWAY.eval_key == "eval_headway_mean_s"  # a training run's rows
+
+
 def test_the_figure_registry_names_every_pooled_figure_and_reads_each_source():
     m = EpisodeMetrics(0.1, ["a"], platoon_order=["a"])
     m.add_step(0, {"a": state("a", 0, 15.0)}, {"a": 1.0})
-    summary = {**m.summary(), "collisions": 2, "speed_spread_mean": 0.5}
+    summary = {**m.summary(), registry.COLLISIONS.key: 2, registry.SPEED_SPREAD.key: 0.5}
     pooled = set(summary["controlled"])
     assert pooled == set(PooledFigures.__annotations__)
     assert {f.key for f in FIGURES.values() if f.source == CONTROLLED} == pooled - {"samples"}
-    assert figure("collisions").value(summary) == 2.0
-    assert figure("speed_spread_mean").value(summary) == 0.5
-    assert figure("headway_mean_s").value(summary) == pytest.approx(25 / 15)
-    assert figure("worst_pairwise").value(summary) == summary["string_stability"]["worst_pairwise"]
-    assert figure("worst_pairwise").value({"controlled": {}}) is None
-    assert figure("unsafe_ttc_share").cell(0.00012) == "0.0001"
+    assert registry.COLLISIONS.value(summary) == 2.0
+    assert registry.SPEED_SPREAD.value(summary) == 0.5
+    assert registry.HEADWAY.value(summary) == pytest.approx(25 / 15)
+    pairwise = registry.WORST_PAIRWISE
+    assert pairwise.value(summary) == summary["string_stability"][pairwise.key]
+    assert pairwise.value({"controlled": {}}) is None
+    assert registry.UNSAFE_TTC.cell(0.00012) == "0.0001"
+    assert figure(pairwise.key) is pairwise and FIGURES[pairwise.key] is pairwise
     assert all(len(f.short) <= 11 for f in FIGURES.values())  # the terminal table's width
     with pytest.raises(KeyError, match="unknown figure 'jerk'"):
         figure("jerk")
