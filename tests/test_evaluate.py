@@ -8,6 +8,8 @@ from pathlib import Path
 
 import pytest
 
+from in_process import call_main
+
 ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -93,7 +95,7 @@ def test_runs_side_by_side_give_the_same_table_in_the_same_order(tmp_path):
         ]
     assert list(tables[0]) == list(tables[1]) == ["bcm", "idm", "cfm"]
     assert tables[0] == tables[1]
-    bad = run("evaluate.py", "--suite", "perturbation", "--jobs", "0")
+    bad = call_main("evaluate", "--suite", "perturbation", "--jobs", "0")
     assert bad.returncode == 2
     assert bad.stderr.strip() == "evaluate.py: error: --jobs must be at least 1"
 
@@ -146,7 +148,7 @@ def test_plot_draws_from_a_bag_recorded_here(tmp_path):
     assert result.returncode == 0, result.stderr
     for name in ("ttc_distribution", "headway_over_time", "accel_over_time", "space_time"):
         assert (tmp_path / "plots" / f"{name}.png").stat().st_size > 5000
-    bad = run("plot.py", str(tmp_path / "missing"))
+    bad = call_main("plot", str(tmp_path / "missing"))
     assert bad.returncode == 2 and "does not exist" in bad.stderr
 
 
@@ -241,7 +243,7 @@ def test_quality_check_gives_a_verdict_per_training_seed(tmp_path):
     assert rows["mean abs jerk below every classical model's (best: idm 0.300)"] == ["MISS", "✓ ✗"]
     assert rows["worst pairwise amplification below 1"] == ["PASS", "✓ ✓"]
     assert rows["TTC < 4 s share no larger than idm's (0.0010)"] == ["PASS", "✓ ✓"]
-    missing = run("quality_check.py", "--results", str(tmp_path / "nothing"))
+    missing = call_main("quality_check", "--results", str(tmp_path / "nothing"))
     assert missing.returncode == 2 and "no test table" in missing.stderr
 
 
@@ -249,8 +251,8 @@ def test_quality_check_leaves_another_recipes_run_to_that_recipe():
     """cfm_dlrl has no follower to drop: its row in the dropout tables is the learnable run,
     judged in the learnable block, not again in the dropout one."""
     shared, own = (
-        run(
-            "quality_check.py",
+        call_main(
+            "quality_check",
             *("--results", str(ROOT / "results" / "dropout"), "--agents", "cfm_dlrl"),
             *("--recipe", recipe),
         )

@@ -284,31 +284,14 @@ def test_train_bad_input_one_line_exit_2(tmp_path, args, message):
 
 
 def test_episode_reward_refuses_a_model_without_commands():
-    result = subprocess.run(
-        [
-            sys.executable,
-            str(ROOT / "scripts" / "episode_reward.py"),
-            "--scenario",
-            "ring",
-            "--controller",
-            "sumo",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    result = call_main("episode_reward", "--scenario", "ring", "--controller", "sumo")
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and "needs a model that commands each vehicle" in lines[0]
 
 
 def test_demonstrator_scan_bad_headway_one_line_exit_2():
-    result = subprocess.run(
-        [sys.executable, str(ROOT / "scripts" / "demonstrator_scan.py"), "--target-headway", "9"],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    result = call_main("demonstrator_scan", "--target-headway", "9")
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and "target_headway" in lines[0]
@@ -324,12 +307,7 @@ def test_demonstrator_scan_bad_headway_one_line_exit_2():
     ],
 )
 def test_demonstrator_scan_bad_grid_one_line_exit_2(option, value, message):
-    result = subprocess.run(
-        [sys.executable, str(ROOT / "scripts" / "demonstrator_scan.py"), f"{option}={value}"],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    result = call_main("demonstrator_scan", f"{option}={value}")
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0], lines
@@ -401,12 +379,7 @@ REFUSING_SCRIPTS = [
 
 @pytest.mark.parametrize("script, option, output, args, message", REFUSING_SCRIPTS)
 def test_bad_input_one_line_exit_2_nothing_written(tmp_path, script, option, output, args, message):
-    result = subprocess.run(
-        [sys.executable, str(ROOT / "scripts" / script), option, str(tmp_path / output), *args],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    result = call_main(script.removesuffix(".py"), option, str(tmp_path / output), *args)
     assert result.returncode == 2
     assert result.stderr.strip() == f"{script}: error: {message}"
     assert not (tmp_path / output).exists()

@@ -13,6 +13,7 @@ import pytest
 
 pytest.importorskip("rclpy")
 
+from in_process import call_main  # noqa: E402
 from test_graph import wait_for_sim_time  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -82,7 +83,9 @@ def test_swap_all_swaps_every_controller_beside_a_cpu_burner(tmp_path):
 
 
 def test_a_refused_value_is_its_range_error_before_any_node_is_asked():
-    done = swap("--vehicle", "av_3", "--model", "gipps", "-p", "gipps.reaction_time:=-5")
+    done = call_main(
+        "swap", "--vehicle", "av_3", "--model", "gipps", "-p", "gipps.reaction_time:=-5"
+    )
     assert done.returncode == 2
     assert done.stderr.strip() == (
         "swap.py: error: parameter 'gipps.reaction_time': -5.0 is below the minimum 0.01"
