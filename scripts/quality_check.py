@@ -39,6 +39,15 @@ from cf_harness.recipes import PAPER_RECIPE, RECIPES, run_recipe
 from cf_harness.reporting.documents import replace_generated
 from cf_harness.reporting.tables import suite_records
 from cf_harness.tuned import recipe_label, seed_checkpoints, tuned_label
+from policies.figures import (
+    COLLISIONS,
+    HEAD_TO_TAIL,
+    HEADWAY,
+    JERK,
+    SPEED_SPREAD,
+    UNSAFE_TTC,
+    WORST_PAIRWISE,
+)
 from policies.learning.agents import AGENTS
 from policies.registry import CLASSICAL_MODELS
 
@@ -54,10 +63,6 @@ def per_seed(cell: dict) -> list[float]:
     return list(cell.get("training_means") or [cell["mean"]])
 
 
-def fmt(value: float | None) -> str:
-    return "-" if value is None else f"{value:.3f}"
-
-
 def wave_checks(table: dict, agent: str) -> list[tuple[str, list[bool], str]]:
     """ring_waves' goals per case: no collision, a speed spread no larger than idm's."""
     checks = []
@@ -65,21 +70,22 @@ def wave_checks(table: dict, agent: str) -> list[tuple[str, list[bool], str]]:
         row, idm = table.get(f"{agent} ({case})"), table.get(f"idm ({case})")
         if row is None or idm is None:
             continue
-        collisions = per_seed(row["collisions"])
+        collisions = per_seed(row[COLLISIONS.key])
         checks.append(
             (
                 f"{case}: zero collisions",
                 [c == 0 for c in collisions],
-                "mean collisions per test seed " + ", ".join(fmt(c) for c in collisions),
+                "mean collisions per test seed "
+                + ", ".join(COLLISIONS.cell(c) for c in collisions),
             )
         )
-        spreads = per_seed(row["speed_spread_mean"])
-        reference = idm["speed_spread_mean"]["mean"]
+        spreads = per_seed(row[SPEED_SPREAD.key])
+        reference = idm[SPEED_SPREAD.key]["mean"]
         checks.append(
             (
-                f"{case}: speed spread no larger than idm's ({reference:.3f} m/s)",
+                f"{case}: speed spread no larger than idm's ({reference:.3f} {SPEED_SPREAD.unit})",
                 [s <= reference for s in spreads],
-                "speed spread " + ", ".join(fmt(s) for s in spreads),
+                "speed spread " + ", ".join(SPEED_SPREAD.cell(s) for s in spreads),
             )
         )
     return checks
@@ -93,54 +99,54 @@ def suite_checks(suite: str, table: dict, agent: str) -> list[tuple[str, list[bo
     row = table[agent]
     baselines = [m for m in (*CLASSICAL_MODELS, *map(tuned_label, CLASSICAL_MODELS)) if m in table]
     checks = []
-    collisions = per_seed(row["collisions"])
+    collisions = per_seed(row[COLLISIONS.key])
     checks.append(
         (
             "zero collisions",
             [c == 0 for c in collisions],
-            "mean collisions per test seed " + ", ".join(fmt(c) for c in collisions),
+            "mean collisions per test seed " + ", ".join(COLLISIONS.cell(c) for c in collisions),
         )
     )
-    headways = per_seed(row["headway_mean_s"])
+    headways = per_seed(row[HEADWAY.key])
     low, high = target * (1 - HEADWAY_TOLERANCE), target * (1 + HEADWAY_TOLERANCE)
     checks.append(
         (
             f"headway within 10 % of {target} s ({low:.3f}-{high:.3f})",
             [low <= h <= high for h in headways],
-            "headway " + ", ".join(fmt(h) for h in headways),
+            "headway " + ", ".join(HEADWAY.cell(h) for h in headways),
         )
     )
-    jerks = per_seed(row["jerk_abs_mean"])
-    best = min(baselines, key=lambda m: table[m]["jerk_abs_mean"]["mean"])
-    best_jerk = table[best]["jerk_abs_mean"]["mean"]
+    jerks = per_seed(row[JERK.key])
+    best = min(baselines, key=lambda m: table[m][JERK.key]["mean"])
+    best_jerk = table[best][JERK.key]["mean"]
     checks.append(
         (
             f"mean abs jerk below every classical model's (best: {best} {best_jerk:.3f})",
             [j < best_jerk for j in jerks],
-            "jerk " + ", ".join(fmt(j) for j in jerks),
+            "jerk " + ", ".join(JERK.cell(j) for j in jerks),
         )
     )
     if TEST_SUITES[suite].platoon:
-        pairwise = per_seed(row["worst_pairwise"])
-        tail = per_seed(row["head_to_tail"])
+        pairwise = per_seed(row[WORST_PAIRWISE.key])
+        tail = per_seed(row[HEAD_TO_TAIL.key])
         checks.append(
             (
-                "worst pairwise amplification below 1",
+                f"{WORST_PAIRWISE.label} amplification below 1",
                 [p < 1.0 for p in pairwise],
-                "worst pairwise "
-                + ", ".join(fmt(p) for p in pairwise)
-                + "; head-to-tail "
-                + ", ".join(fmt(t) for t in tail),
+                f"{WORST_PAIRWISE.label} "
+                + ", ".join(WORST_PAIRWISE.cell(p) for p in pairwise)
+                + f"; {HEAD_TO_TAIL.label} "
+                + ", ".join(HEAD_TO_TAIL.cell(t) for t in tail),
             )
         )
-    unsafe = per_seed(row["unsafe_ttc_share"])
+    unsafe = per_seed(row[UNSAFE_TTC.key])
     reference = tuned_label("idm") if tuned_label("idm") in table else "idm"
-    idm = table[reference]["unsafe_ttc_share"]["mean"]
+    idm = table[reference][UNSAFE_TTC.key]["mean"]
     checks.append(
         (
-            f"TTC < 4 s share no larger than {reference}'s ({idm:.4f})",
+            f"TTC < 4 s share no larger than {reference}'s ({UNSAFE_TTC.cell(idm)})",
             [u <= idm for u in unsafe],
-            "share " + ", ".join(f"{u:.4f}" for u in unsafe),
+            "share " + ", ".join(UNSAFE_TTC.cell(u) for u in unsafe),
         )
     )
     return checks
