@@ -21,10 +21,13 @@ import sys
 import tempfile
 import threading
 import time
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 from pathlib import Path
+
+from cf_harness.training.config import TrainConfig
+from cf_harness.training.curves import Flatness, run_flatness
 
 ROOT = Path(__file__).resolve().parent.parent
 TRAIN = ROOT / "scripts" / "train.py"
@@ -32,6 +35,9 @@ TRAIN = ROOT / "scripts" / "train.py"
 MAX_RETRIES = 3
 # how long connecting to a cluster may take before the command gives up
 CONNECT_TIMEOUT_S = 20.0
+# ``until_flat``: a run whose validation curve has not flattened goes on this many episodes
+# (of 3600 steps: 108k environment steps and, one update per step, 108k updates) at a time
+CONTINUE_EPISODES = 30
 
 
 @dataclass(frozen=True)
@@ -48,6 +54,22 @@ class Job:
     @property
     def name(self) -> str:
         return f"{self.agent} {self.headway:.2f} s seed {self.seed}"
+
+    def option(self, flag: str, default: int) -> int:
+        """The last value of the integer train.py option ``flag`` (``default`` without)."""
+        values = [self.options[i + 1] for i, o in enumerate(self.options[:-1]) if o == flag]
+        return int(values[-1]) if values else default
+
+    def with_episodes(self, episodes: int) -> Job:
+        """The same run with a budget of ``episodes`` (train.py continues its folder)."""
+        kept: list[str] = []
+        options = iter(self.options)
+        for option in options:
+            if option == "--episodes":
+                next(options, None)
+            else:
+                kept.append(option)
+        return replace(self, options=(*kept, "--episodes", str(episodes)))
 
     def command(self) -> list[str]:
         """The train.py command line, with this interpreter."""
@@ -205,3 +227,52 @@ def run_grid(
         return run_local(jobs, workers)
     connect_ray(ray_address)
     return run_ray(jobs)
+
+
+def until_flat(
+    jobs: Sequence[Job],
+    run: Callable[[Sequence[Job]], Iterable[Result]],
+    max_episodes: int,
+    flatness: Callable[[Path], Flatness | None] = run_flatness,
+    step_episodes: int = CONTINUE_EPISODES,
+    say: Callable[[str], None] = print,
+) -> list[Result]:
+    """Run ``jobs`` with ``run`` (``run_grid``'s pool or cluster), then continue every run
+    that finished but whose validation curve has not flattened (``flatness``, the rule of
+    ``cf_harness.training.curves``) by ``step_episodes`` episodes at a time, until it is flat
+    or its budget is ``max_episodes``; each continuation resumes its folder. A run already
+    trained past its options' budget (by an earlier call) goes on from where it is. One
+    result per job, in the jobs' order, its wall time summed over the rounds; ``say``
+    reports each verdict."""
+    current = list(jobs)
+    final: dict[int, Result] = {}
+    pending = list(range(len(jobs)))
+    while pending:
+        results = list(run([current[i] for i in pending]))
+        still: list[int] = []
+        for i, result in zip(pending, results, strict=True):
+            before = final.get(i)
+            final[i] = replace(result, wall_s=result.wall_s + (before.wall_s if before else 0.0))
+            if result.code != 0:
+                continue
+            job = current[i]
+            steps = job.option("--steps", TrainConfig.steps)
+            verdict = flatness(job.folder)
+            if verdict is None:
+                continue
+            budget = max(job.option("--episodes", TrainConfig.episodes), verdict.env_steps // steps)
+            state = (
+                f"{job.name}: {verdict.updates} updates, {verdict.env_steps} environment steps; "
+                f"last third {verdict.change:+.3f} against spread {verdict.spread:.3f}"
+            )
+            if verdict.flat:
+                say(f"{state}: flat")
+            elif budget >= max_episodes:
+                say(f"{state}: not flat at the cap of {max_episodes} episodes")
+            else:
+                more = min(max_episodes, budget + step_episodes)
+                say(f"{state}: not flat, continued to {more} episodes")
+                current[i] = job.with_episodes(more)
+                still.append(i)
+        pending = still
+    return [final[i] for i in range(len(jobs))]

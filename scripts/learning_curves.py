@@ -9,14 +9,12 @@ best_policy.json (the selected episode), writes the figure (also
 ``<run>/learning_curve.png`` for each run alone) and prints, per run: evaluations, gradient
 updates, the selected evaluation, and the change of the validation score over the last
 third of the run against its spread there (``flat`` when the mean of the last third's
-scores is within one standard deviation of the middle third's).
+scores is within one standard deviation of the middle third's:
+``cf_harness.training.curves``, the rule ``train_protocol.py --until-flat`` follows).
 """
 
 from __future__ import annotations
 
-import csv
-import json
-import statistics
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,26 +24,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from cf_core.parameters import parameter
 from cf_harness.config_cli import parse_options
 from cf_harness.reporting import figures
-
-
-def evaluations(run: Path) -> list[dict]:
-    """The run's evaluated rows, the selected one flagged ``selected``."""
-    rows = [r for r in csv.DictReader(open(run / "log.csv")) if r.get("eval_return")]
-    best = run / "best_policy.json"
-    selected = json.loads(best.read_text())["selected_at_episode"] if best.exists() else None
-    for row in rows:
-        row["selected"] = selected is not None and int(row["episode"]) == selected
-    return rows
-
-
-def flattened(rows: list[dict]) -> tuple[bool, float, float]:
-    """(flat, last third's mean score minus the middle third's, the middle third's spread)."""
-    scores = [float(r["eval_return"]) for r in rows]
-    third = max(1, len(scores) // 3)
-    middle, last = scores[-2 * third : -third] or scores[:third], scores[-third:]
-    spread = statistics.pstdev(middle) if len(middle) > 1 else 0.0
-    change = statistics.fmean(last) - statistics.fmean(middle)
-    return abs(change) <= spread, change, spread
+from cf_harness.training.curves import evaluations, flattened
 
 
 @dataclass(frozen=True)

@@ -3,7 +3,7 @@
 
   scripts/train_protocol.py [--plan main|bilateral|headline|ablation2x2|all|...] [--seeds 0,1,2]
       [--agents A,B] [--jobs 2] [--runs runs/protocol] [--recipe paper|learnable|dropout|residual]
-      [--ship] [--ray-address HOST:PORT]
+      [--until-flat MAX_EPISODES] [--ship] [--ray-address HOST:PORT]
 
 Each run is ``scripts/train.py --protocol`` with the same recipe (``cf_harness.recipes``:
 TD3 from
@@ -27,7 +27,9 @@ A finished run's selected policy is copied to
 ``scripts/evaluate.py`` finds one checkpoint per training seed. ``--ship`` also makes the
 training seed with the best validation selection the default ``<agent>_h<T>.pt`` of
 ``bcm_dlrl`` (``--ship-only``: without training). A run folder that exists is resumed
-(``train.py`` continues it). Every run commands the free-road law when no leader is sensed
+(``train.py`` continues it); with ``--until-flat`` a finished run whose validation curve
+has not flattened is continued, 30 episodes at a time, up to that many episodes
+(``cf_harness.grid.until_flat``). Every run commands the free-road law when no leader is sensed
 (``--free-road-gain``, docs/reference/learning.md).
 """
 
@@ -44,7 +46,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from cf_core.parameters import parameter
 from cf_core.vehicle_types import HUMAN_TIME_HEADWAY_S, PROTOCOL_HEADWAYS_S
 from cf_harness.config_cli import parse_options
-from cf_harness.grid import ClusterError, Job, run_grid, split_address
+from cf_harness.grid import (
+    CONTINUE_EPISODES,
+    ClusterError,
+    Job,
+    run_grid,
+    split_address,
+    until_flat,
+)
 from cf_harness.recipes import PAPER_RECIPE, RECIPES, recipe_options as options_of, run_recipe
 from cf_harness.tuned import seed_checkpoint, seed_checkpoints
 from policies.learning.agents import ABLATION_CELLS, AGENTS
@@ -148,6 +157,13 @@ class ProtocolOptions:
     ship_only: bool = parameter(
         False, "train nothing: only --ship from the seeds' checkpoints there are"
     )
+    until_flat: int | None = parameter(
+        None,
+        f"continue each run whose validation curve has not flattened "
+        f"(cf_harness.training.curves) by {CONTINUE_EPISODES} episodes at a time, until it "
+        "has or its budget is MAX_EPISODES episodes",
+        metavar="MAX_EPISODES",
+    )
     ray_address: str | None = parameter(
         None,
         "hand the runs to the running Ray cluster at HOST:PORT (auto: the one on this "
@@ -170,6 +186,9 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if args.jobs < 1:
         print("train_protocol.py: error: --jobs must be at least 1", file=sys.stderr)
+        return 2
+    if args.until_flat is not None and args.until_flat < 1:
+        print("train_protocol.py: error: --until-flat must be at least 1", file=sys.stderr)
         return 2
     if args.recipe != PAPER_RECIPE and (args.ship or args.ship_only):
         print(
@@ -202,7 +221,14 @@ def main(argv: list[str] | None = None) -> int:
         ]
     )  # seed-major: cells abreast
     try:
-        results = run_grid(jobs, args.jobs, args.ray_address) if jobs else []
+        if not jobs:
+            results = []
+        elif args.until_flat is None:
+            results = list(run_grid(jobs, args.jobs, args.ray_address))
+        else:
+            results = until_flat(
+                jobs, lambda some: run_grid(some, args.jobs, args.ray_address), args.until_flat
+            )
     except ClusterError as error:
         print(f"train_protocol.py: error: {error}", file=sys.stderr)
         return 2

@@ -355,3 +355,126 @@ def test_no_script_declares_an_option_by_hand():
         if "add_argument(" in path.read_text() or "ArgumentParser(" in path.read_text()
     ]
     assert by_hand == []
+
+
+def curve(scores: list[float]) -> list[dict]:
+    """log.csv's evaluated rows with these validation scores."""
+    return [{"eval_return": str(s)} for s in scores]
+
+
+def test_a_curve_is_flat_when_its_last_third_stays_within_the_middle_thirds_spread():
+    from cf_harness.training.curves import flattened
+
+    # middle third 1, 3 (mean 2, spread 1); last third 2.5, 3.5 (mean 3): change +1, flat
+    assert flattened(curve([0, 0, 1, 3, 2.5, 3.5])) == (True, 1.0, 1.0)
+    # still rising: last third mean 5 against the middle third's 2 +- 1
+    assert flattened(curve([0, 0, 1, 3, 4, 6])) == (False, 3.0, 1.0)
+    # falling counts as well: the curve has not settled
+    assert flattened(curve([0, 0, 1, 3, -1, -1])) == (False, -3.0, 1.0)
+
+
+def test_until_flat_continues_each_unflat_run_by_its_step_to_the_cap():
+    """Hand verdicts: a flat run is left, a failed one too; an unflat one goes on 30 episodes
+    at a time until flat, another until the cap; a run already past its options' budget
+    goes on from where it is; wall times add up over the rounds."""
+    from cf_harness.grid import Job, Result, until_flat
+    from cf_harness.training.curves import Flatness
+
+    def job(name: str, episodes: int = 120) -> Job:
+        return Job(
+            "bcm_dlrl", 1.26, 0, Path(name), ("--steps", "3600", "--episodes", str(episodes))
+        )
+
+    # each folder's verdicts, round by round: (flat, episodes trained)
+    verdicts = {
+        "flat": [(True, 120)],
+        "slow": [(False, 120), (False, 150), (True, 180)],
+        "never": [(False, 120), (False, 150), (False, 170)],
+        "failed": [],
+        "ahead": [(False, 150), (True, 180)],  # an earlier call took it to 150
+    }
+    rounds: list[list[tuple[str, int]]] = []
+
+    def run(jobs):
+        rounds.append([(str(j.folder), j.option("--episodes", 0)) for j in jobs])
+        return [Result(j.name, 1 if str(j.folder) == "failed" else 0, 10.0, "", 0) for j in jobs]
+
+    def flatness(folder: Path) -> Flatness:
+        flat, episodes = verdicts[str(folder)].pop(0)
+        return Flatness(flat, 0.5, 0.1, 12, episodes * 3600 + 17, episodes * 3600)
+
+    said: list[str] = []
+    results = until_flat(
+        [job("flat"), job("slow"), job("never"), job("failed"), job("ahead")],
+        run,
+        max_episodes=170,
+        flatness=flatness,
+        say=said.append,
+    )
+    assert rounds == [
+        [("flat", 120), ("slow", 120), ("never", 120), ("failed", 120), ("ahead", 120)],
+        [("slow", 150), ("never", 150), ("ahead", 170)],
+        [("slow", 170), ("never", 170)],
+    ]
+    assert [r.code for r in results] == [0, 0, 0, 1, 0]
+    assert [r.wall_s for r in results] == [10.0, 30.0, 30.0, 10.0, 20.0]
+    assert said[0] == (
+        "bcm_dlrl 1.26 s seed 0: 432000 updates, 432017 environment steps; "
+        "last third +0.500 against spread 0.100: flat"
+    )
+    assert sum("not flat at the cap of 170 episodes" in line for line in said) == 1
+    assert all(not verdict for verdict in verdicts.values())  # every verdict was asked for
+
+
+def test_a_job_with_a_new_budget_keeps_its_other_options():
+    from cf_harness.grid import Job
+
+    job = Job("cfm_dlrl", 0.8, 3, Path("r"), ("--episodes", "120", "--quiet", "--episodes", "9"))
+    assert job.option("--episodes", 1) == 9 and job.option("--steps", 3600) == 3600
+    longer = job.with_episodes(150)
+    assert longer.options == ("--quiet", "--episodes", "150")
+    assert longer.command()[-4:] == ["r", "--quiet", "--episodes", "150"]
+
+
+def test_until_flat_resumes_a_real_train_py_run_from_its_end(tmp_path, capsys):
+    """train.py in this process, three episodes, then continued one episode at a time to
+    five (the verdict read from the run's own log.csv, its 'flat' overridden): each
+    continuation resumes from the end of the last (the trainer saves its resumable state
+    there), so the run is the same, row for row, as five episodes in one go."""
+    from cf_harness.grid import Job, Result, until_flat
+    from cf_harness.training.curves import run_flatness
+    from in_process import load_script
+
+    train_main = load_script("train").main
+    options = (
+        *("--scenario", "platoon", "--steps", "100", "--eval-every", "1"),
+        *("--hidden", "16,16", "--batch-size", "32", "--train-every", "4", "--quiet"),
+    )
+
+    def run(jobs):
+        return [Result(j.name, int(train_main(j.command()[2:])), 0.0, "", 0) for j in jobs]
+
+    def never_flat(folder: Path):
+        verdict = run_flatness(folder)
+        assert verdict is not None
+        return dataclasses.replace(verdict, flat=False)
+
+    continued = Job("bcm_dlrl", 1.26, 4, tmp_path / "continued", (*options, "--episodes", "3"))
+    straight = Job("bcm_dlrl", 1.26, 4, tmp_path / "straight", (*options, "--episodes", "5"))
+    said: list[str] = []
+    results = until_flat([continued], run, 5, flatness=never_flat, step_episodes=1, say=said.append)
+    assert [r.code for r in results] == [0]
+    assert [line.rsplit(": ", 1)[1] for line in said] == [
+        "not flat, continued to 4 episodes",
+        "not flat, continued to 5 episodes",
+        "not flat at the cap of 5 episodes",
+    ]
+    assert capsys.readouterr().err.count("resuming") == 2
+    assert run([straight])[0].code == 0
+
+    def rows(folder: Path) -> list[dict]:
+        with open(folder / "log.csv") as handle:
+            return [{k: v for k, v in r.items() if k != "wall_s"} for r in csv.DictReader(handle)]
+
+    assert [r["episode"] for r in rows(continued.folder)] == ["1", "2", "3", "4", "5"]
+    assert rows(continued.folder) == rows(straight.folder)

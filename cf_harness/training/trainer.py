@@ -238,6 +238,7 @@ class Trainer:
         budget = config.episodes * config.steps
         if config.imitation.enabled and self.env_steps == 0 and self.initialised_from is None:
             warm_start.imitate(self)
+        unsaved = False  # episodes run since the last resumable checkpoint
         while self.env_steps < budget:
             started = time.perf_counter()
             row = self.run_episode()
@@ -248,10 +249,16 @@ class Trainer:
             row["wall_s"] = self.train_seconds
             self.history.append(row)
             log.write(self.history, self.env_steps)
+            unsaved = True
             if config.save_every and self.episode % config.save_every == 0:
                 checkpoints.save_resume(self)
+                unsaved = False
             if on_episode is not None:
                 on_episode(row)
+        if config.save_every and unsaved:
+            # the end of the run too, so a larger budget continues it from here
+            # (train_protocol.py --until-flat), not from its last periodic checkpoint
+            checkpoints.save_resume(self)
         self.env.close()
         if self.platoon is not None:
             self.platoon.close()
