@@ -12,6 +12,8 @@ from pathlib import Path
 
 import pytest
 
+import hypothesis_profiles
+
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
@@ -50,6 +52,10 @@ if "ROS_DOMAIN_ID" not in os.environ or (
 ):
     os.environ["ROS_DOMAIN_ID"] = os.environ[SESSION_DOMAIN] = _reserve_domain()
 os.environ.setdefault("AMENT_PREFIX_PATH", sys.prefix)
+
+# Hypothesis profiles: "default", and "soak" (--hypothesis-profile soak or
+# HYPOTHESIS_PROFILE=soak) for more examples of each whole-graph property test
+hypothesis_profiles.register()
 
 
 # each module's tier (pyproject.toml markers); a test marked itself keeps its own

@@ -46,6 +46,7 @@ from cf_common.input_checks import (  # noqa: E402
     state_problem,
 )
 from cf_core.vehicle_state import VehicleState  # noqa: E402
+from hypothesis_profiles import graph_examples  # noqa: E402
 from test_faults import DdsPeer  # noqa: E402
 
 EPISODE = 777
@@ -748,13 +749,14 @@ def run_graph_under_fire(folder, items, bad):
 
 
 # no shrinking: each example is a whole graph run; a failure prints its example as drawn
-# several whole graph runs (the explicit examples and 3 drawn ones): on a slow machine they
-# took longer than the suite's 300 s per test, so this one gets 900 s
+# several whole graph runs (the explicit examples and the profile's drawn ones, 3 by
+# default, tests/hypothesis_profiles.py): on a slow machine 3 took longer than the suite's
+# 300 s per test, so this one gets 300 s per drawn example (900 s by default)
 @pytest.mark.slow
 @pytest.mark.graph
-@pytest.mark.timeout(900)
+@pytest.mark.timeout(300 * graph_examples())
 @settings(
-    max_examples=3,
+    max_examples=graph_examples(),
     deadline=None,
     suppress_health_check=list(HealthCheck),
     phases=[Phase.explicit, Phase.reuse, Phase.generate],
