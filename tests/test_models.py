@@ -1,10 +1,13 @@
 """Each model against values computed by hand from its equation in the paper."""
 
 import math
+from pathlib import Path
 
 import pytest
+import yaml
 
 from cf_core.parameters import ParameterError
+from cf_core.vehicle_types import HUMAN_TIME_HEADWAY_S
 from policies.models.gipps import GippsParameters, gipps_accel, safe_speed
 from policies.models.idm import IDMParameters, desired_gap, idm_accel
 from policies.models.linear import LinearParameters, bcm_accel, cfm_accel
@@ -144,6 +147,17 @@ def test_registry_binds_target_headway_and_rejects_bad_values():
     with pytest.raises(ParameterError, match="expected true or false"):
         make_controller("bcm", {"respect_speed_limit": "maybe"})
     assert set(MODELS) >= {"idm", "gipps", "bcm", "cfm", "sumo"}
+
+
+BRINGUP_CONFIG = Path(__file__).resolve().parent.parent / "ros2_ws/src/cf_bringup/config"
+
+
+@pytest.mark.parametrize("scenario", ["platoon", "ring", "ring_ramps"])
+def test_a_bringup_params_file_targets_the_protocols_human_headway(scenario):
+    """A bring-up file spells its target headway out (ros2 launch reads no Python): it is
+    the protocol's human headway, so the two cannot drift apart."""
+    shared = yaml.safe_load((BRINGUP_CONFIG / f"{scenario}.yaml").read_text())["/**"]
+    assert shared["ros__parameters"]["target_headway"] == HUMAN_TIME_HEADWAY_S
 
 
 def test_a_tuned_time_headway_is_the_one_the_model_drives_with():
