@@ -102,7 +102,7 @@ MODULE_TIERS = {
 # a graph test that fails is run once more, as ROS 2's own launch tests are
 # (launch_testing.markers.retry_on_failure): a DDS discovery race on a loaded CI machine
 # must not hide a session's work, and a failure twice in a row still fails the suite. The
-# first failure is listed in the summary (RERUN) and in docs/RELIABILITY.md's record.
+# first failure is listed in the summary (RERUN) and in docs/logs/RELIABILITY_LOG.md.
 GRAPH_RERUNS = 1
 
 
