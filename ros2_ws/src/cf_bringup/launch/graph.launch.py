@@ -93,7 +93,7 @@ def nodes(context):
     namespace = run_namespace(given["namespace"]) if "namespace" in given else None
     scene_server = foxglove_parameters(given["foxglove"]) if "foxglove" in given else None
     if scene_server is not None:
-        shared.setdefault("markers", True)
+        shared.setdefault("markers", "true")  # YAML text, as every -p value
     plan = graph_plan(
         {f"av_{i}": model for i in range(count)},
         episode,
