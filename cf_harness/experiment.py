@@ -16,7 +16,19 @@ from cf_core.control_settings import ControlSettings
 from cf_core.parameters import ParameterError, as_dict
 from cf_harness.settings import RunSettings, run_settings, shield_assumption_warning
 from policies.episode_metrics import EpisodeMetrics
-from policies.figures import figures
+from policies.figures import (
+    COLLISIONS,
+    HEAD_TO_TAIL,
+    HEADWAY,
+    JERK,
+    SAFETY,
+    SPEED,
+    TTC_MEDIAN,
+    TTC_MIN,
+    TTC_P5,
+    UNSAFE_TTC,
+    WORST_PAIRWISE,
+)
 from policies.observation import Observation
 from policies.registry import Controller, compute_commands, make_controller, model_parameter
 from policies.safety import shield, shield_parameters
@@ -262,16 +274,7 @@ def build_summary(
 
 
 # the per-vehicle table's figures (policies.figures)
-TABLE_FIGURES = figures(
-    "headway_mean_s",
-    "jerk_abs_mean",
-    "ttc_min_s",
-    "ttc_p5_s",
-    "ttc_median_s",
-    "unsafe_ttc_share",
-    "safety_mean",
-    "speed_mean",
-)
+TABLE_FIGURES = (HEADWAY, JERK, TTC_MIN, TTC_P5, TTC_MEDIAN, UNSAFE_TTC, SAFETY, SPEED)
 
 
 def _cell(value: Any) -> str:
@@ -296,7 +299,7 @@ def format_table(summary: Mapping[str, Any]) -> str:
             + "  ".join(f"{_cell(values[f.key]):>11}" for f in TABLE_FIGURES)
         )
     lines.append(
-        f"collisions {summary['collisions']}  fallback steps "
+        f"{COLLISIONS.label} {summary[COLLISIONS.key]}  fallback steps "
         f"{summary['fallback_steps']}  clipped {summary['clipped_commands']}  "
         f"rejected {summary['rejected_commands']}  wall {summary['wall_s']:.2f} s  "
         f"({_cell(summary['steps_per_s'])} steps/s)"
@@ -313,10 +316,11 @@ def format_table(summary: Mapping[str, Any]) -> str:
             + ", ".join(f"{role} {count}" for role, count in dropped.items())
             + f"  model errors {summary.get('model_errors', 0)}"
         )
-    stability = summary.get("string_stability")
-    if stability and stability.get("head_to_tail") is not None:
+    tail = HEAD_TO_TAIL.value(summary)
+    if tail is not None:
         lines.append(
-            f"string stability: head-to-tail {stability['head_to_tail']:.3f}, "
-            f"worst pairwise {stability['worst_pairwise']:.3f} (<1 is stable)"
+            f"string stability: {HEAD_TO_TAIL.label} {HEAD_TO_TAIL.cell(tail)}, "
+            f"{WORST_PAIRWISE.label} {WORST_PAIRWISE.cell(WORST_PAIRWISE.value(summary))} "
+            "(<1 is stable)"
         )
     return "\n".join(lines)

@@ -23,7 +23,7 @@ import numpy as np
 from cf_harness.env import CarFollowingEnv
 from cf_harness.experiment import new_metrics, split_values
 from cf_harness.protocol import Case
-from policies.figures import figures
+from policies.figures import COLLISIONS, HEADWAY, JERK, SPEED, UNSAFE_TTC
 from policies.inference.policy import LoadedPolicy
 from policies.learning.reward import PAPER_COMFORT, PAPER_FORM, ComfortShaping, RewardForm
 from policies.registry import make_controller
@@ -31,9 +31,7 @@ from policies.registry import make_controller
 # actions of every controllable vehicle of ``env`` from its observation array
 Actor = Callable[[CarFollowingEnv, np.ndarray], np.ndarray]
 # the recorder's figures a validation score carries (policies.figures)
-FIGURES = tuple(
-    f.key for f in figures("headway_mean_s", "jerk_abs_mean", "unsafe_ttc_share", "speed_mean")
-)
+FIGURES = tuple(f.key for f in (HEADWAY, JERK, UNSAFE_TTC, SPEED))
 
 
 @dataclass(frozen=True)
@@ -79,7 +77,7 @@ def case_score(case: Case, actor: Actor, reward: RewardSettings) -> dict[str, An
     return {
         "label": case.label,
         "score": total / env.parameters.steps,
-        "collisions": collisions,
+        COLLISIONS.key: collisions,
         **{name: figures[name] for name in FIGURES},
     }
 
@@ -99,7 +97,7 @@ def validation_score(
             after_case(index, parts)
     out: dict[str, Any] = {
         "score": float(np.mean([p["score"] for p in parts])),
-        "collisions": sum(p["collisions"] for p in parts),
+        COLLISIONS.key: sum(p[COLLISIONS.key] for p in parts),
     }
     for name in FIGURES:
         values = [p[name] for p in parts if p[name] is not None]
@@ -110,8 +108,8 @@ def validation_score(
 
 def eligible(candidate: dict[str, Any], reference: dict[str, Any]) -> bool:
     """No collision, and no larger a TTC < 4 s share than the reference on the same cases."""
-    return candidate["collisions"] == 0 and (candidate["unsafe_ttc_share"] or 0.0) <= (
-        reference["unsafe_ttc_share"] or 0.0
+    return candidate[COLLISIONS.key] == 0 and (candidate[UNSAFE_TTC.key] or 0.0) <= (
+        reference[UNSAFE_TTC.key] or 0.0
     )
 
 
@@ -132,15 +130,15 @@ def sane(
     ``SANE_UNSAFE_TTC_SHARE``, a mean headway within ``SANE_HEADWAY_TOLERANCE`` of the
     target (neither timid nor tailgating) and a mean speed at least ``SANE_SPEED_SHARE`` of
     the reference model's on the same cases (no reference: no speed check)."""
-    headway = candidate["headway_mean_s"]
+    headway = candidate[HEADWAY.key]
     speed_ok = (
         reference is None
-        or reference.get("speed_mean") is None
-        or ((candidate["speed_mean"] or 0.0) >= SANE_SPEED_SHARE * reference["speed_mean"])
+        or reference.get(SPEED.key) is None
+        or ((candidate[SPEED.key] or 0.0) >= SANE_SPEED_SHARE * reference[SPEED.key])
     )
     return (
-        candidate["collisions"] == 0
-        and (candidate["unsafe_ttc_share"] or 0.0) <= SANE_UNSAFE_TTC_SHARE
+        candidate[COLLISIONS.key] == 0
+        and (candidate[UNSAFE_TTC.key] or 0.0) <= SANE_UNSAFE_TTC_SHARE
         and headway is not None
         and abs(headway - target_headway) <= SANE_HEADWAY_TOLERANCE * target_headway
         and speed_ok
@@ -158,7 +156,7 @@ def selection_key(
     eligible candidate wins, and when none is eligible the best collision-free one (its
     record says which tier it reached). ``rule`` "sane" makes eligibility ``sane`` (absolute
     thresholds at ``target_headway``) instead of ``eligible`` against the reference."""
-    if candidate["collisions"] > 0:
+    if candidate[COLLISIONS.key] > 0:
         tier = 0
     elif rule == SANE_RULE:
         if target_headway is None:

@@ -23,7 +23,7 @@ from cf_harness.experiment import make_experiment, run_direct, split_values
 from cf_harness.overlay import ensure_overlay
 from cf_harness.parallel import run_all
 from cf_harness.run_options import parse_assignments
-from policies.figures import figures
+from policies.figures import COLLISIONS, HEADWAY, JERK, SPEED, TTC_MEDIAN, TTC_MIN, UNSAFE_TTC
 from policies.models.rl import shipped_models
 from policies.registry import CLASSICAL_MODELS, SUMO_MODEL
 
@@ -35,9 +35,7 @@ def available_models(target_headway: float) -> list[str]:
     return [*CLASSICAL, *shipped_models(target_headway)]
 
 
-COLUMNS = figures(
-    "headway_mean_s", "jerk_abs_mean", "ttc_median_s", "ttc_min_s", "unsafe_ttc_share", "speed_mean"
-)
+COLUMNS = (HEADWAY, JERK, TTC_MEDIAN, TTC_MIN, UNSAFE_TTC, SPEED)
 
 
 def run_model(
@@ -93,7 +91,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"compare.py: error: {error}", file=sys.stderr)
         return 2
     header = (
-        f"{'controller':<10}" + "".join(f"{f.short:>13}" for f in COLUMNS) + f"{'collisions':>12}"
+        f"{'controller':<10}"
+        + "".join(f"{f.short:>13}" for f in COLUMNS)
+        + f"{COLLISIONS.short:>12}"
     )
     mode = "in-process" if args.direct else "ROS graph"
     print(
@@ -121,7 +121,7 @@ def main(argv: list[str] | None = None) -> int:
             "{:>13}".format("-" if figures[f.key] is None else f"{figures[f.key]:.3f}")
             for f in COLUMNS
         )
-        print(f"{experiment.controller_label:<10}{cells}{summary['collisions']:>12}", flush=True)
+        print(f"{experiment.controller_label:<10}{cells}{summary[COLLISIONS.key]:>12}", flush=True)
         if args.out:
             Path(args.out).mkdir(parents=True, exist_ok=True)
             (Path(args.out) / f"{args.scenario}-{experiment.controller_label}.json").write_text(

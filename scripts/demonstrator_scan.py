@@ -27,6 +27,7 @@ from cf_core.parameters import ParameterError, parameter
 from cf_core.vehicle_types import HUMAN_TIME_HEADWAY_S
 from cf_harness.config_cli import parse_options
 from cf_harness.experiment import make_experiment, run_direct
+from policies.figures import COLLISIONS, HEADWAY, JERK, UNSAFE_TTC
 
 GAP_GAINS = "0.05,0.08,0.1,0.15,0.2"
 SPEED_GAINS = "0.3,0.4,0.5,0.6,0.8"
@@ -42,10 +43,10 @@ def figures(scenario: str, model: str, values: dict) -> dict:
     summary = run_direct(make_experiment(scenario, model, values))
     controlled = summary["controlled"]
     return {
-        "collisions": summary["collisions"],
-        "jerk": controlled["jerk_abs_mean"],
-        "unsafe": controlled["unsafe_ttc_share"],
-        "headway": controlled["headway_mean_s"],
+        "collisions": summary[COLLISIONS.key],
+        "jerk": controlled[JERK.key],
+        "unsafe": controlled[UNSAFE_TTC.key],
+        "headway": controlled[HEADWAY.key],
     }
 
 

@@ -25,16 +25,11 @@ from cf_harness.config_cli import parse_options
 from cf_harness.protocol import TEST_SUITES
 from cf_harness.reporting.documents import replace_generated
 from cf_harness.reporting.tables import suite_records
-from policies.figures import figures
+from policies.figures import COLLISIONS, HEADWAY, JERK, SPEED, TTC_MIN, UNSAFE_TTC, WORST_PAIRWISE
 
 SUITES = tuple(TEST_SUITES)
 # the figures a graph run must repeat exactly (to 1e-9) from its in-process twin
-COMPARED = tuple(
-    f.key
-    for f in figures(
-        "headway_mean_s", "jerk_abs_mean", "ttc_min_s", "unsafe_ttc_share", "speed_mean"
-    )
-)
+COMPARED = tuple(f.key for f in (HEADWAY, JERK, TTC_MIN, UNSAFE_TTC, SPEED))
 FIGURES = {
     "ttc_distribution": "TTC distribution (paper Fig. 3)",
     "headway_over_time": "Headway over time (Fig. 4)",
@@ -65,11 +60,13 @@ def graph_check(graph: Path, direct: Path) -> tuple[str, int]:
         twin = direct / suite / "summaries" / path.name
         ran = json.loads(path.read_text())
         if not twin.exists():
-            lines.append(f"| {suite} | {path.stem} | {ran['collisions']} | - | no in-process run |")
+            lines.append(
+                f"| {suite} | {path.stem} | {ran[COLLISIONS.key]} | - | no in-process run |"
+            )
             differ += 1
             continue
         other = json.loads(twin.read_text())
-        same = ran["collisions"] == other["collisions"] and all(
+        same = ran[COLLISIONS.key] == other[COLLISIONS.key] and all(
             (ran["controlled"][k] is None and other["controlled"][k] is None)
             or (
                 ran["controlled"][k] is not None
@@ -79,9 +76,9 @@ def graph_check(graph: Path, direct: Path) -> tuple[str, int]:
             for k in COMPARED
         )
         differ += not same
-        headway = ran["controlled"]["headway_mean_s"]
+        headway = ran["controlled"][HEADWAY.key]
         lines.append(
-            f"| {suite} | {path.stem} | {ran['collisions']} | "
+            f"| {suite} | {path.stem} | {ran[COLLISIONS.key]} | "
             f"{headway:.3f} | {'yes' if same else 'NO'} |"
         )
     return "\n".join(lines) + "\n", differ
@@ -89,9 +86,7 @@ def graph_check(graph: Path, direct: Path) -> tuple[str, int]:
 
 # the README's summary: these suites, these figures
 README_SUITES = ("closed_loop", "perturbation", "closed_loop_080", "perturbation_080")
-README_FIGURES = figures(
-    "headway_mean_s", "jerk_abs_mean", "unsafe_ttc_share", "collisions", "worst_pairwise"
-)
+README_FIGURES = (HEADWAY, JERK, UNSAFE_TTC, COLLISIONS, WORST_PAIRWISE)
 
 
 def readme_summary(results: Path) -> str:

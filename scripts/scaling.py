@@ -41,6 +41,7 @@ from cf_harness.reporting.scaling import (
     messages_per_step,
     scaling_figure,
 )
+from policies.figures import HEADWAY, JERK, SPEED
 
 METRES_PER_VEHICLE = 12.0
 # what a graph needs besides its controllers (bridge, recorder, the runner), MB
@@ -129,10 +130,7 @@ def measure_graph(
             f"fallback steps of {vehicle_steps}: not attached in time)"
         )
     twin = run_direct(experiment)["controlled"]  # the same episode in process
-    equal = all(
-        summary["controlled"][key] == twin[key]
-        for key in ("headway_mean_s", "jerk_abs_mean", "speed_mean")
-    )
+    equal = all(summary["controlled"][f.key] == twin[f.key] for f in (HEADWAY, JERK, SPEED))
     if not equal:
         raise RuntimeError("the graph's figures differ from its in-process twin's")
     stats = summary["graph_stats"]

@@ -28,6 +28,7 @@ from cf_harness.config_cli import parse_options
 from cf_harness.protocol import TEST_SUITES, evaluation_seeds
 from cf_harness.training.evaluation import checkpoint_reward
 from cf_harness.validation import policy_actor, validation_score
+from policies.figures import COLLISIONS, HEADWAY, JERK
 from policies.inference.policy import load_policy
 
 
@@ -99,17 +100,15 @@ def main(argv: list[str] | None = None) -> int:
             "validation": metadata["evaluation"]["eval_return"],
             "validation_tier": metadata["evaluation"].get("eval_tier"),
             "test": result["score"],
-            "test_collisions": result["collisions"],
-            "test_headway_mean_s": result["headway_mean_s"],
-            "test_jerk_abs_mean": result["jerk_abs_mean"],
+            **{f"test_{f.key}": result[f.key] for f in (COLLISIONS, HEADWAY, JERK)},
             "selected": episode == best,
         }
         rows.append(row)
         print(
             f"episode {episode:4d} ({row['env_steps']:7d} steps): validation "
             f"{row['validation']:.3f} (tier {row['validation_tier']}), test {row['test']:.3f}, "
-            f"{row['test_collisions']} collisions, headway {row['test_headway_mean_s']:.2f} s, "
-            f"jerk {row['test_jerk_abs_mean']:.3f}" + ("  <- selected" if row["selected"] else ""),
+            f"{result[COLLISIONS.key]} collisions, headway {result[HEADWAY.key]:.2f} s, "
+            f"jerk {result[JERK.key]:.3f}" + ("  <- selected" if row["selected"] else ""),
             flush=True,
         )
     rho = spearman([r["validation"] for r in rows], [r["test"] for r in rows])

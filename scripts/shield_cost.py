@@ -29,6 +29,7 @@ from cf_core.vehicle_types import HUMAN_TIME_HEADWAY_S, PROTOCOL_HEADWAYS_S
 from cf_harness.config_cli import parse_options
 from cf_harness.experiment import make_experiment, run_direct
 from cf_harness.reporting.documents import replace_generated
+from policies.figures import COLLISIONS, HEADWAY, SPEED
 from policies.models.rl import shipped_models
 from policies.registry import CLASSICAL_MODELS
 
@@ -57,14 +58,10 @@ def pair(scenario: str, model: str, values: dict) -> tuple[dict, dict]:
     return off, on
 
 
-def fmt(value) -> str:
-    return "-" if value is None else f"{value:.3f}"
-
-
 def cost_table(steps: int) -> list[str]:
     lines = [
-        "| case | target s | model | headway s off → on | speed m/s off → on | "
-        "interventions (share of commands) | collisions off → on |",
+        f"| case | target s | model | {HEADWAY.label} off → on | {SPEED.label} off → on | "
+        f"interventions (share of commands) | {COLLISIONS.label} off → on |",
         "|---|---|---|---|---|---|---|",
     ]
     for label, scenario, headway, extra in NORMAL:
@@ -73,18 +70,19 @@ def cost_table(steps: int) -> list[str]:
             a, b = off["controlled"], on["controlled"]
             commands = sum(f["samples"] for v, f in on["vehicles"].items()) or 1
             lines.append(
-                f"| {label} | {headway} | {model} | {fmt(a['headway_mean_s'])} → "
-                f"{fmt(b['headway_mean_s'])} | {fmt(a['speed_mean'])} → {fmt(b['speed_mean'])} "
+                f"| {label} | {headway} | {model} | {HEADWAY.cell(a[HEADWAY.key])} → "
+                f"{HEADWAY.cell(b[HEADWAY.key])} | {SPEED.cell(a[SPEED.key])} → "
+                f"{SPEED.cell(b[SPEED.key])} "
                 f"| {on['shield_interventions']} ({on['shield_interventions'] / commands:.3f}) "
-                f"| {off['collisions']} → {on['collisions']} |"
+                f"| {off[COLLISIONS.key]} → {on[COLLISIONS.key]} |"
             )
     return lines
 
 
 def braking_table() -> list[str]:
     lines = [
-        "| target s | model | collisions off | collisions on | interventions | "
-        "headway s on | collisions on, leader assumed at 6 m/s² |",
+        f"| target s | model | {COLLISIONS.label} off | {COLLISIONS.label} on | interventions | "
+        f"{HEADWAY.label} on | {COLLISIONS.label} on, leader assumed at 6 m/s² |",
         "|---|---|---|---|---|---|---|",
     ]
     for headway in PROTOCOL_HEADWAYS_S:
@@ -97,10 +95,10 @@ def braking_table() -> list[str]:
                 )
             )
             lines.append(
-                f"| {headway} | {model} | {off['collisions']} | {on['collisions']} | "
+                f"| {headway} | {model} | {off[COLLISIONS.key]} | {on[COLLISIONS.key]} | "
                 f"{on['shield_interventions']} | "
-                f"{fmt(on['controlled']['headway_mean_s'])} | "
-                f"{optimistic['collisions']} |"
+                f"{HEADWAY.cell(on['controlled'][HEADWAY.key])} | "
+                f"{optimistic[COLLISIONS.key]} |"
             )
     return lines
 

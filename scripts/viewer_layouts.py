@@ -31,11 +31,11 @@ from cf_core.ros_names import (  # noqa: E402
     SNAPSHOT_TOPIC,
 )
 from cf_harness.config_cli import parse_options  # noqa: E402
-from policies.figures import figure  # noqa: E402
+from policies.figures import HEADWAY, JERK, TTC_MIN  # noqa: E402
 
 FOXGLOVE_LAYOUT = ROOT / "docs" / "viz" / "foxglove_layout.json"
 RVIZ_CONFIG = ROOT / "docs" / "viz" / "traffic.rviz"
-PLOTTED = ("headway_mean_s", "jerk_abs_mean", "ttc_min_s")
+PLOTTED = (HEADWAY, JERK, TTC_MIN)
 
 
 def foxglove_layout() -> str:
@@ -54,12 +54,12 @@ def foxglove_layout() -> str:
     )
     plots = [
         fx.PlotPanel(
-            title=figure(key).label,
+            title=plotted.label,
             config=fx.PlotConfig(
                 paths=[
                     fx.PlotSeries(
-                        value=f"{FIGURES_TOPIC}.{key}",
-                        label=figure(key).label,
+                        value=f"{FIGURES_TOPIC}.{plotted.key}",
+                        label=plotted.label,
                         enabled=True,
                         timestamp_method="receiveTime",
                     )
@@ -67,7 +67,7 @@ def foxglove_layout() -> str:
                 show_legend=False,
             ),
         )
-        for key in PLOTTED
+        for plotted in PLOTTED
     ]
     raw = fx.RawMessagesPanel(
         title="snapshot", config=fx.RawMessagesConfig(topic_path=SNAPSHOT_TOPIC)

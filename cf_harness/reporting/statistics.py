@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from policies.figures import LOWER, figure as registered_figure
+from policies.figures import COLLISIONS, HEADWAY, JERK, LOWER, UNSAFE_TTC, WORST_PAIRWISE, Figure
 
 REPS = 2000  # bootstrap replications (interval ends move by ~1e-3 at 2000)
 CONFIDENCE = 0.95
@@ -29,25 +29,21 @@ BOOTSTRAP_SEED = 0  # the intervals are reproducible
 
 
 def headway_error(summary: Mapping, target: float) -> float | None:
-    headway = summary["controlled"].get("headway_mean_s")
-    return None if headway is None else abs(float(headway) - target)
+    headway = HEADWAY.value(summary)
+    return None if headway is None else abs(headway - target)
 
 
-def _registered(key: str) -> tuple[str, str, Callable[[Mapping, float], float | None]]:
+def _registered(registered: Figure) -> tuple[str, str, Callable[[Mapping, float], float | None]]:
     """A lower-is-better figure of the registry (policies.figures) as a statistic."""
-    registered = registered_figure(key)
-    assert registered.better == LOWER, key
-    return key, registered.label, lambda summary, _target: registered.value(summary)
+    assert registered.better == LOWER, registered.key
+    return registered.key, registered.label, lambda summary, _target: registered.value(summary)
 
 
 # (key, label, value of one summary); lower is better for every one: the headway as its
 # distance to the target, the others as the registry defines them
 FIGURES: tuple[tuple[str, str, Callable[[Mapping, float], float | None]], ...] = (
     ("headway_error_s", "headway error s", headway_error),
-    *(
-        _registered(key)
-        for key in ("jerk_abs_mean", "unsafe_ttc_share", "collisions", "worst_pairwise")
-    ),
+    *(_registered(f) for f in (JERK, UNSAFE_TTC, COLLISIONS, WORST_PAIRWISE)),
 )
 
 # label -> training seed (None: a classical model) -> its summaries over the suite's tasks
@@ -93,7 +89,7 @@ def mean(matrix: np.ndarray) -> float:
 
 # collisions are rare events whose count is itself a goal (zero): the IQM would trim them away
 # (one collision in five episodes has an IQM of 0), so their aggregate is the mean
-AGGREGATES: dict[str, Callable[[np.ndarray], float]] = {"collisions": mean}
+AGGREGATES: dict[str, Callable[[np.ndarray], float]] = {COLLISIONS.key: mean}
 
 
 def aggregate(figure: str) -> Callable[[np.ndarray], float]:

@@ -10,7 +10,19 @@ from typing import Any
 
 import numpy as np
 
-from policies.figures import figures
+from policies.figures import (
+    COLLISIONS,
+    HEAD_TO_TAIL,
+    HEADWAY,
+    JERK,
+    SAFETY,
+    SPEED,
+    SPEED_SPREAD,
+    TTC_MEDIAN,
+    TTC_MIN,
+    UNSAFE_TTC,
+    WORST_PAIRWISE,
+)
 
 # Published figures of the paper (Tables II-IV), for side-by-side reading only.
 PAPER: dict[str, dict[str, Any]] = {
@@ -52,18 +64,18 @@ PAPER: dict[str, dict[str, Any]] = {
 }
 
 # the suites' table columns (policies.figures)
-COLUMNS = figures(
-    "headway_mean_s",
-    "jerk_abs_mean",
-    "ttc_median_s",
-    "ttc_min_s",
-    "unsafe_ttc_share",
-    "safety_mean",
-    "speed_mean",
-    "collisions",
-    "head_to_tail",
-    "worst_pairwise",
-    "speed_spread_mean",
+COLUMNS = (
+    HEADWAY,
+    JERK,
+    TTC_MEDIAN,
+    TTC_MIN,
+    UNSAFE_TTC,
+    SAFETY,
+    SPEED,
+    COLLISIONS,
+    HEAD_TO_TAIL,
+    WORST_PAIRWISE,
+    SPEED_SPREAD,
 )
 
 

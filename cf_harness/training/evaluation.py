@@ -30,6 +30,7 @@ from cf_harness.validation import (
     selection_key,
     validation_score,
 )
+from policies.figures import COLLISIONS, HEADWAY, JERK, SAFETY, SPEED, UNSAFE_TTC, figure
 from policies.inference.policy import LoadedPolicy
 from policies.learning.agents import AgentKind
 
@@ -107,8 +108,8 @@ def evaluate_on_validation(trainer: Trainer, policy: LoadedPolicy) -> dict[str, 
     )
     row = {
         "eval_return": result["score"],
-        "eval_collisions": result["collisions"],
-        **{f"eval_{name}": result[name] for name in FIGURES},
+        COLLISIONS.eval_key: result[COLLISIONS.key],
+        **{figure(name).eval_key: result[name] for name in FIGURES},
     }
     if config.selection_reference:
         if trainer.reference is None:
@@ -164,19 +165,14 @@ def evaluate(trainer: Trainer) -> dict[str, Any]:
     figures = summary["controlled"]
     row = {
         "eval_return": score,
-        "eval_collisions": summary["collisions"],
-        "eval_headway_mean_s": figures["headway_mean_s"],
-        "eval_jerk_abs_mean": figures["jerk_abs_mean"],
-        "eval_unsafe_ttc_share": figures["unsafe_ttc_share"],
-        "eval_safety_mean": figures["safety_mean"],
-        "eval_speed_mean": figures["speed_mean"],
+        COLLISIONS.eval_key: summary[COLLISIONS.key],
+        **{f.eval_key: figures[f.key] for f in (HEADWAY, JERK, UNSAFE_TTC, SAFETY, SPEED)},
         **parts,
     }
     if config.selection_reference:
         reference = reference_figures(trainer, values)
         row["eval_eligible"] = (
-            row["eval_collisions"] == 0
-            and row["eval_unsafe_ttc_share"] <= reference["unsafe_ttc_share"]
+            row[COLLISIONS.eval_key] == 0 and row[UNSAFE_TTC.eval_key] <= reference[UNSAFE_TTC.key]
         )
     return row
 
@@ -191,8 +187,8 @@ def reference_figures(trainer: Trainer, values: dict) -> dict:
         summary = run_direct(make_experiment(trainer.config.scenario, model, values))
         trainer.reference = {
             "model": model,
-            "collisions": summary["collisions"],
-            "unsafe_ttc_share": summary["controlled"]["unsafe_ttc_share"],
+            COLLISIONS.key: summary[COLLISIONS.key],
+            UNSAFE_TTC.key: summary["controlled"][UNSAFE_TTC.key],
         }
     return trainer.reference
 
