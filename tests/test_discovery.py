@@ -10,6 +10,7 @@ import pytest
 from cf_common import discovery
 from cf_common.graph_runner import START_SERVER, GraphOptions, run_graph
 from cf_harness.experiment import make_experiment, parse_controller_assignment, run_direct
+from policies.figures import HEADWAY, JERK, SPEED
 from test_graph import PATIENT_S, assert_same_figures
 
 
@@ -59,7 +60,7 @@ def test_controllers_on_another_host_without_multicast(two_hosts_unicast, tmp_pa
         discovery.stop_server(server)
     direct = run_direct(experiment)
     assert_same_figures(ros, direct)
-    for key in ("headway_mean_s", "jerk_abs_mean", "speed_mean"):
+    for key in (HEADWAY.key, JERK.key, SPEED.key):
         assert ros["controlled"][key] == pytest.approx(direct["controlled"][key], abs=1e-9)
     assert ros["fallback_steps"] == 0 and ros["node_failures"] == [], ros.get("fallback_events")
     assert ros["discovery_server"] == address

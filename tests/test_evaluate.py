@@ -9,6 +9,15 @@ from pathlib import Path
 import pytest
 
 from in_process import call_main
+from policies.figures import (
+    COLLISIONS,
+    HEAD_TO_TAIL,
+    HEADWAY,
+    JERK,
+    SPEED_SPREAD,
+    UNSAFE_TTC,
+    WORST_PAIRWISE,
+)
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -46,7 +55,7 @@ def test_evaluate_writes_tables_json_and_figures(tmp_path, direct):
     folder = tmp_path / "perturbation"
     table = json.loads((folder / "table.json").read_text())
     assert set(table["table"]) == {"idm", "bcm"}
-    assert table["table"]["idm"]["headway_mean_s"]["n"] == seeds
+    assert table["table"]["idm"][HEADWAY.key]["n"] == seeds
     assert table["mode"] == ("direct" if direct else "ros")
     text = (folder / "table.md").read_text()
     assert "| idm |" in text and "| bcm |" in text and "Produced by `scripts/evaluate.py" in text
@@ -118,7 +127,7 @@ def test_ring_waves_suite_direct(tmp_path):
     assert result.returncode == 0, result.stderr
     table = json.loads((tmp_path / "ring_waves" / "table.json").read_text())["table"]
     assert set(table) == {"idm (1 AV)", "idm (4 AVs)"}
-    assert table["idm (1 AV)"]["speed_spread_mean"]["mean"] > 0.0
+    assert table["idm (1 AV)"][SPEED_SPREAD.key]["mean"] > 0.0
     assert (tmp_path / "ring_waves" / "speed_spread.png").stat().st_size > 5000
 
 
@@ -177,7 +186,7 @@ def test_learned_rows_span_their_training_seeds_and_the_tuned_cfm_is_a_row(tmp_p
     assert result.returncode == 0, result.stderr
     table = json.loads((tmp_path / "closed_loop" / "table.json").read_text())
     assert table["seeds"] == [0]
-    learned = table["table"]["bcm_dlrl"]["headway_mean_s"]
+    learned = table["table"]["bcm_dlrl"][HEADWAY.key]
     assert learned["training_seeds"] == len(trained) and learned["n"] == len(trained)
     assert len(learned["training_means"]) == len(trained)
     summaries = sorted(p.name for p in (tmp_path / "closed_loop" / "summaries").glob("*.json"))
@@ -189,7 +198,7 @@ def test_learned_rows_span_their_training_seeds_and_the_tuned_cfm_is_a_row(tmp_p
     )
     gains = json.loads((ROOT / "policies" / "tuned" / "cfm_h1.26.json").read_text())
     assert tuned["params"]["controllers"]["cfm"]["gap_gain"] == gains["parameters"]["gap_gain"]
-    assert table["table"]["cfm (tuned)"]["headway_mean_s"]["training_std"] is None
+    assert table["table"]["cfm (tuned)"][HEADWAY.key]["training_std"] is None
 
 
 def test_quality_check_gives_a_verdict_per_training_seed(tmp_path):
@@ -204,12 +213,12 @@ def test_quality_check_gives_a_verdict_per_training_seed(tmp_path):
         }
 
     classical = {
-        "headway_mean_s": cell(2.0),
-        "jerk_abs_mean": cell(0.30),
-        "unsafe_ttc_share": cell(0.001),
-        "collisions": cell(0.0),
-        "worst_pairwise": cell(0.9),
-        "head_to_tail": cell(0.1),
+        HEADWAY.key: cell(2.0),
+        JERK.key: cell(0.30),
+        UNSAFE_TTC.key: cell(0.001),
+        COLLISIONS.key: cell(0.0),
+        WORST_PAIRWISE.key: cell(0.9),
+        HEAD_TO_TAIL.key: cell(0.1),
     }
     table = {
         "idm": classical,
@@ -218,12 +227,12 @@ def test_quality_check_gives_a_verdict_per_training_seed(tmp_path):
         "cfm": classical,
         # seed 0 meets every goal; seed 1 is too slow and jerkier than the classical
         "bcm_dlrl": {
-            "headway_mean_s": cell(1.30, 1.60),
-            "jerk_abs_mean": cell(0.2, 0.4),
-            "unsafe_ttc_share": cell(0.0, 0.0),
-            "collisions": cell(0.0, 0.0),
-            "worst_pairwise": cell(0.8, 0.95),
-            "head_to_tail": cell(0.1, 0.2),
+            HEADWAY.key: cell(1.30, 1.60),
+            JERK.key: cell(0.2, 0.4),
+            UNSAFE_TTC.key: cell(0.0, 0.0),
+            COLLISIONS.key: cell(0.0, 0.0),
+            WORST_PAIRWISE.key: cell(0.8, 0.95),
+            HEAD_TO_TAIL.key: cell(0.1, 0.2),
         },
     }
     folder = tmp_path / "perturbation"

@@ -19,6 +19,7 @@ from cf_harness.protocol import TEST_SEEDS, TrainingDistribution
 from cf_harness.training.trainer import TrainConfig, Trainer
 from cf_harness.validation import SANE_RULE, selection_key
 from policies import metrics
+from policies.figures import COLLISIONS, HEADWAY, SPEED, UNSAFE_TTC
 from policies.inference.action_head import ActionHead
 from policies.inference.observation_vector import ObservationSpec, vectorize
 from policies.inference.policy import load_policy
@@ -236,10 +237,10 @@ def test_the_normalised_actor_objective_does_not_scale_with_the_value():
 
 def figures(**kw) -> dict:
     base = {
-        "collisions": 0,
-        "unsafe_ttc_share": 0.001,
-        "headway_mean_s": 1.4,
-        "speed_mean": 15.0,
+        COLLISIONS.key: 0,
+        UNSAFE_TTC.key: 0.001,
+        HEADWAY.key: 1.4,
+        SPEED.key: 15.0,
         "score": 0.5,
     }
     base.update(kw)
@@ -247,15 +248,15 @@ def figures(**kw) -> dict:
 
 
 def test_the_sane_rule_needs_many_unsafe_steps_a_sane_headway_and_speed():
-    reference = {"unsafe_ttc_share": 0.00006, "speed_mean": 15.0}
+    reference = {UNSAFE_TTC.key: 0.00006, SPEED.key: 15.0}
     key = lambda c: selection_key(c, reference, SANE_RULE, 1.26)  # noqa: E731
     assert key(figures()) == (2, 0.5)  # 0.1 % unsafe: the reference rule would refuse
     assert selection_key(figures(), reference) == (1, 0.5)
-    assert key(figures(unsafe_ttc_share=0.006))[0] == 1
-    assert key(figures(headway_mean_s=5.8))[0] == 1  # timid
-    assert key(figures(headway_mean_s=0.6))[0] == 1  # tailgating
-    assert key(figures(speed_mean=13.0))[0] == 1  # below 90 % of the reference's
-    assert key(figures(collisions=1))[0] == 0
+    assert key(figures(**{UNSAFE_TTC.key: 0.006}))[0] == 1
+    assert key(figures(**{HEADWAY.key: 5.8}))[0] == 1  # timid
+    assert key(figures(**{HEADWAY.key: 0.6}))[0] == 1  # tailgating
+    assert key(figures(**{SPEED.key: 13.0}))[0] == 1  # below 90 % of the reference's
+    assert key(figures(**{COLLISIONS.key: 1}))[0] == 0
 
 
 def test_a_larger_validation_set_keeps_its_first_cases_and_stays_off_the_test_seeds():

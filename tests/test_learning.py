@@ -14,6 +14,7 @@ from cf_core.vehicle_state import VehicleState
 from cf_harness.env import CarFollowingEnv
 from cf_harness.training import warm_start
 from cf_harness.training.trainer import TrainConfig, Trainer
+from policies.figures import COLLISIONS, JERK, UNSAFE_TTC
 from policies.inference.policy import load_policy
 from policies.learning.algorithms import LearnerConfig, imitation_penalty, smoothness_penalty
 from policies.learning.networks import Actor
@@ -745,7 +746,7 @@ def test_the_training_rewards_jerk_is_the_recorders_jerk():
         for v, obs in zip(env.ids, env.observations(), strict=True)
     )
     env.close()
-    recorded = run_direct(experiment)["controlled"]["jerk_abs_mean"] * (steps - 1) * 3
+    recorded = run_direct(experiment)["controlled"][JERK.key] * (steps - 1) * 3
     assert (plain - penalised).sum() / 0.05 == pytest.approx(recorded + first, rel=1e-9)
 
 
@@ -757,13 +758,12 @@ def test_selection_safer_than_a_reference_only_picks_eligible_evaluations(tmp_pa
     trainer = Trainer(config)
     rows = trainer.train()
     reference = trainer.reference
-    assert reference["model"] == "idm" and 0.0 <= reference["unsafe_ttc_share"] <= 1.0
+    assert reference["model"] == "idm" and 0.0 <= reference[UNSAFE_TTC.key] <= 1.0
     evaluated = [r for r in rows if "eval_return" in r]
     assert evaluated
     for row in evaluated:
         assert row["eval_eligible"] == (
-            row["eval_collisions"] == 0
-            and row["eval_unsafe_ttc_share"] <= reference["unsafe_ttc_share"]
+            row[COLLISIONS.eval_key] == 0 and row[UNSAFE_TTC.eval_key] <= reference[UNSAFE_TTC.key]
         )
     eligible = [r for r in evaluated if r["eval_eligible"]]
     if eligible:
@@ -777,7 +777,7 @@ def test_selection_safer_than_a_reference_only_picks_eligible_evaluations(tmp_pa
         assert trainer.best_episode == 0 and not (tmp_path / "safer" / "best_policy.pt").exists()
     # a reference nothing can match: no evaluation is eligible, nothing is selected
     strict = Trainer(TrainConfig(**{**config.__dict__, "out": str(tmp_path / "strict")}))
-    strict.reference = {"model": "idm", "collisions": 0, "unsafe_ttc_share": -1.0}
+    strict.reference = {"model": "idm", COLLISIONS.key: 0, UNSAFE_TTC.key: -1.0}
     strict_rows = strict.train()
     assert all(not r["eval_eligible"] for r in strict_rows if "eval_return" in r)
     assert strict.best_episode == 0 and not (tmp_path / "strict" / "best_policy.pt").exists()

@@ -17,6 +17,7 @@ from cf_harness.reporting.tables import aggregate_over_training
 from cf_harness.training.config import TrainConfig
 from cf_harness.training.trainer import Trainer
 from cf_harness.validation import eligible, selection_key
+from policies.figures import COLLISIONS, HEADWAY, JERK, UNSAFE_TTC
 from policies.learning.algorithms import LearnerConfig
 
 HEADWAYS = (1.26, 0.8)
@@ -82,9 +83,7 @@ def test_the_stochastic_test_suite_differs_by_seed_and_repeats_on_a_seed():
         summary = run_direct(
             make_experiment(case.scenario, "idm", {**case.values, "seed": seed, "steps": 900})
         )
-        figures.append(
-            (summary["controlled"]["headway_mean_s"], summary["controlled"]["jerk_abs_mean"])
-        )
+        figures.append((summary["controlled"][HEADWAY.key], summary["controlled"][JERK.key]))
     assert figures[0] == figures[2]
     assert figures[0] != figures[1]
     assert evaluation_seeds(5) == TEST_SEEDS
@@ -93,10 +92,10 @@ def test_the_stochastic_test_suite_differs_by_seed_and_repeats_on_a_seed():
 
 
 def test_selection_prefers_eligible_then_collision_free_then_score():
-    reference = {"collisions": 0, "unsafe_ttc_share": 0.01}
-    safe = {"score": 0.9, "collisions": 0, "unsafe_ttc_share": 0.005}
-    risky = {"score": 1.2, "collisions": 0, "unsafe_ttc_share": 0.02}
-    crashing = {"score": 1.5, "collisions": 1, "unsafe_ttc_share": 0.0}
+    reference = {COLLISIONS.key: 0, UNSAFE_TTC.key: 0.01}
+    safe = {"score": 0.9, COLLISIONS.key: 0, UNSAFE_TTC.key: 0.005}
+    risky = {"score": 1.2, COLLISIONS.key: 0, UNSAFE_TTC.key: 0.02}
+    crashing = {"score": 1.5, COLLISIONS.key: 1, UNSAFE_TTC.key: 0.0}
     assert eligible(safe, reference) and not eligible(risky, reference)
     assert not eligible(crashing, reference)
     assert selection_key(safe, reference) == (2, 0.9)
@@ -110,16 +109,16 @@ def test_selection_prefers_eligible_then_collision_free_then_score():
 
 def test_tables_give_the_spread_over_training_seeds_and_over_test_seeds():
     def summary(headway):
-        return {"controlled": {"headway_mean_s": headway}, "collisions": 0}
+        return {"controlled": {HEADWAY.key: headway}, COLLISIONS.key: 0}
 
     # training seed 0: test seeds give 1.0 and 1.2; training seed 1: 1.4 and 1.4
     table = aggregate_over_training([[summary(1.0), summary(1.2)], [summary(1.4), summary(1.4)]])
-    cell = table["headway_mean_s"]
+    cell = table[HEADWAY.key]
     assert cell["mean"] == pytest.approx(1.25)  # mean of 1.1 and 1.4
     assert cell["training_std"] == pytest.approx(0.15)  # std of 1.1 and 1.4
     assert cell["std"] == pytest.approx(0.05)  # mean of 0.1 and 0.0
     assert cell["n"] == 4 and cell["training_seeds"] == 2
-    single = aggregate_over_training([[summary(1.0), summary(1.2)]])["headway_mean_s"]
+    single = aggregate_over_training([[summary(1.0), summary(1.2)]])[HEADWAY.key]
     assert single["training_std"] is None and single["std"] == pytest.approx(0.1)
 
 

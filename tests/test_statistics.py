@@ -16,16 +16,17 @@ from cf_harness.reporting.statistics import (
     score_matrix,
     suite_statistics,
 )
+from policies.figures import COLLISIONS, HEAD_TO_TAIL, HEADWAY, JERK, UNSAFE_TTC, WORST_PAIRWISE
 
 
 def summary(
     headway: float, jerk: float, collisions: int = 0, pairwise: float | None = None
 ) -> dict:
-    stability = {} if pairwise is None else {"worst_pairwise": pairwise, "head_to_tail": 0.5}
+    stability = {} if pairwise is None else {WORST_PAIRWISE.key: pairwise, HEAD_TO_TAIL.key: 0.5}
     return {
-        "collisions": collisions,
+        COLLISIONS.key: collisions,
         "string_stability": stability,
-        "controlled": {"headway_mean_s": headway, "jerk_abs_mean": jerk, "unsafe_ttc_share": 0.0},
+        "controlled": {HEADWAY.key: headway, JERK.key: jerk, UNSAFE_TTC.key: 0.0},
     }
 
 
@@ -87,9 +88,9 @@ def test_a_score_matrix_is_runs_by_tasks_and_absent_figures_are_none():
     groups = {1: [summary(1.3, 0.2), summary(1.5, 0.3)], 0: [summary(1.2, 0.1), summary(1.26, 0.4)]}
     matrix = score_matrix(groups, "headway_error_s", 1.26)
     np.testing.assert_allclose(matrix, [[0.06, 0.0], [0.04, 0.24]], atol=1e-12)  # seed 0 first
-    assert score_matrix(groups, "worst_pairwise", 1.26) is None
+    assert score_matrix(groups, WORST_PAIRWISE.key, 1.26) is None
     with pytest.raises(ValueError, match="different numbers of tasks"):
-        score_matrix({0: [summary(1, 1)], 1: [summary(1, 1)] * 2}, "jerk_abs_mean", 1.26)
+        score_matrix({0: [summary(1, 1)], 1: [summary(1, 1)] * 2}, JERK.key, 1.26)
 
 
 def test_suite_statistics_give_intervals_that_hold_the_point_and_a_comparison():
@@ -100,26 +101,26 @@ def test_suite_statistics_give_intervals_that_hold_the_point_and_a_comparison():
     }
     rival = {None: [summary(1.5, 0.3) for _ in range(4)]}
     result = suite_statistics({"agent": agent, "rival": rival}, 1.26, "agent", ["rival"], reps=200)
-    jerk = result["figures"]["jerk_abs_mean"]
+    jerk = result["figures"][JERK.key]
     cell = jerk["rows"]["agent"]
     assert cell["low"] <= cell["value"] <= cell["high"] and cell["low"] < cell["high"]
     assert (cell["runs"], cell["tasks"]) == (5, 4)
     assert jerk["rows"]["rival"]["low"] == jerk["rows"]["rival"]["high"] == pytest.approx(0.3)
     assert jerk["improvement"]["rival"]["p"] == 1.0  # every agent run is smoother
-    assert result["figures"]["collisions"]["improvement"]["rival"]["p"] == 0.5  # all tie
+    assert result["figures"][COLLISIONS.key]["improvement"]["rival"]["p"] == 0.5  # all tie
     text = markdown(result, "agent")
     assert "| agent | 5 × 4 |" in text and "P(agent lower than the row)" in text
     assert (
-        "| collisions (mean) |" in text and result["figures"]["collisions"]["aggregate"] == "mean"
+        "| collisions (mean) |" in text and result["figures"][COLLISIONS.key]["aggregate"] == "mean"
     )
 
 
 def test_one_collision_in_five_episodes_is_a_mean_of_0_2_not_an_iqm_of_0():
     runs = {"model": {None: [summary(1.26, 0.1, collisions=c) for c in (0, 0, 1, 0, 0)]}}
     result = suite_statistics(runs, 1.26, "model", [], reps=50)
-    assert result["figures"]["collisions"]["rows"]["model"]["value"] == pytest.approx(0.2)
-    assert result["figures"]["jerk_abs_mean"]["aggregate"] == "iqm"
-    matrix = score_matrix(runs["model"], "collisions", 1.26)
+    assert result["figures"][COLLISIONS.key]["rows"]["model"]["value"] == pytest.approx(0.2)
+    assert result["figures"][JERK.key]["aggregate"] == "iqm"
+    matrix = score_matrix(runs["model"], COLLISIONS.key, 1.26)
     assert iqm(matrix) == 0.0  # what the table showed before
 
 
@@ -156,13 +157,13 @@ def test_the_ablation_isolates_one_factor_per_contrast():
         "reward | inputs off | reward | neither": 0.0,
         "reward | inputs on | both | inputs": 0.0,
     }
-    assert {c["p"] for c in effects["jerk_abs_mean"]["contrasts"].values()} == {1.0}
-    assert "worst_pairwise" not in effects  # no platoon in these runs
+    assert {c["p"] for c in effects[JERK.key]["contrasts"].values()} == {1.0}
+    assert WORST_PAIRWISE.key not in effects  # no platoon in these runs
     text = contrast_markdown(effects, contrasts)
     assert "| inputs | reward on | both | reward | 0.00 [0.00, 0.00] | 1.00 [1.00, 1.00] |" in text
     # a cell not trained drops the two contrasts it is in, and nothing else
     del runs["reward"]
-    left = contrast_statistics(runs, 1.26, contrasts, reps=50)["jerk_abs_mean"]["contrasts"]
+    left = contrast_statistics(runs, 1.26, contrasts, reps=50)[JERK.key]["contrasts"]
     assert sorted(left) == [
         "inputs | reward off | inputs | neither",
         "reward | inputs on | both | inputs",
