@@ -15,6 +15,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from cf_core.parameters import parameter  # noqa: E402
 from cf_harness.config_cli import parse_options  # noqa: E402
+from policies.figures import COLLISIONS, HEADWAY, JERK, SPEED, UNSAFE_TTC  # noqa: E402
 
 FOLDER = Path(__file__).resolve().parent.parent / "policies" / "checkpoints"
 
@@ -42,9 +43,9 @@ def warm_starts() -> list[str]:
         for label, ev in (("clone, before RL", clone), ("selected", selected)):
             rows.append(
                 f"| {meta_path.with_suffix('.pt').name} | {imitation['model']} ({gains}) "
-                f"| {label} | {ev['eval_return']:.3f} | {ev['eval_collisions']} | "
-                f"{ev['eval_headway_mean_s']:.3f} | {ev['eval_jerk_abs_mean']:.3f} | "
-                f"{ev['eval_unsafe_ttc_share']:.4f} | {ev['eval_speed_mean']:.2f} |"
+                f"| {label} | {ev['eval_return']:.3f} | {ev[COLLISIONS.eval_key]} | "
+                f"{ev[HEADWAY.eval_key]:.3f} | {ev[JERK.eval_key]:.3f} | "
+                f"{ev[UNSAFE_TTC.eval_key]:.4f} | {ev[SPEED.eval_key]:.2f} |"
             )
     if not rows:
         return []
@@ -100,8 +101,8 @@ def main(argv: list[str] | None = None) -> int:
             f"{meta['gradient_updates']} | {wall:.0f} | {rate:.0f} | "
             f"{meta.get('selected_at_episode', '-')} | {fmt(ev.get('eval_tier'))} | "
             f"{fmt(ev.get('eval_return'))} | "
-            f"{fmt(ev.get('eval_collisions'))} | {fmt(ev.get('eval_headway_mean_s'))} | "
-            f"{fmt(ev.get('eval_jerk_abs_mean'))} | {commands(meta)} |"
+            f"{fmt(ev.get(COLLISIONS.eval_key))} | {fmt(ev.get(HEADWAY.eval_key))} | "
+            f"{fmt(ev.get(JERK.eval_key))} | {commands(meta)} |"
         )
     lines += warm_starts()
     text = "\n".join(lines) + "\n"

@@ -24,6 +24,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from cf_harness.training.cli import configure, make_parser
 from cf_harness.training.trainer import Trainer
+from policies.figures import EVAL_PREFIX, JERK
 from policies.models.rl import CHECKPOINT_DIR
 
 
@@ -65,14 +66,14 @@ def main(argv: list[str] | None = None) -> int:
             progress.set_postfix(
                 episode=row["episode"],
                 ret=f"{row['return']:.0f}",
-                jerk=row.get("eval_jerk_abs_mean", "-"),
+                jerk=row.get(JERK.eval_key, "-"),
             )
 
     started = time.perf_counter()
     history = trainer.train(on_episode=report)
     if progress is not None:
         progress.close()
-    evaluation = {k: v for k, v in history[-1].items() if k.startswith("eval_")}
+    evaluation = {k: v for k, v in history[-1].items() if k.startswith(EVAL_PREFIX)}
     if not evaluation:
         evaluation = trainer.evaluate()
     trainer.save_policy(Path(out) / "policy.pt", evaluation, command)

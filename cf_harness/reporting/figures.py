@@ -20,6 +20,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from policies import metrics  # noqa: E402
+from policies.figures import COLLISIONS, HEADWAY, JERK  # noqa: E402
 from policies.trajectory import Trajectory  # noqa: E402
 
 TTC_PLOT_MAX_S = 60.0
@@ -161,9 +162,9 @@ def speed_spread(traces: Mapping[str, Trajectory], path: Path) -> Path:
 
 LEARNING_PANELS = (
     ("eval_return", "validation score (reward per vehicle-step)"),
-    ("eval_headway_mean_s", "validation headway (s)"),
-    ("eval_jerk_abs_mean", "validation mean |jerk| (m/s³)"),
-    ("eval_collisions", "validation collisions"),
+    (HEADWAY.eval_key, "validation headway (s)"),
+    (JERK.eval_key, "validation mean |jerk| (m/s³)"),
+    (COLLISIONS.eval_key, "validation collisions"),
 )
 
 
@@ -195,7 +196,7 @@ def learning_curves(
                     markersize=8,
                     fillstyle="none",
                 )
-        if key == "eval_headway_mean_s" and target_headway is not None:
+        if key == HEADWAY.eval_key and target_headway is not None:
             axis.axhline(target_headway, color="black", linestyle=":", linewidth=0.8)
         axis.set_title(title)
         axis.set_xlabel("environment steps")
