@@ -11,11 +11,9 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-
-from cf_core.parameters import parameter  # noqa: E402
-from cf_harness.config_cli import parse_options  # noqa: E402
-from policies.figures import COLLISIONS, HEADWAY, JERK, SPEED, UNSAFE_TTC  # noqa: E402
+from cf_core.parameters import parameter
+from cf_harness.config_cli import parse_options
+from policies.figures import COLLISIONS, HEADWAY, JERK, SPEED, UNSAFE_TTC
 
 FOLDER = Path(__file__).resolve().parent.parent / "policies" / "checkpoints"
 

@@ -15,8 +15,6 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-
 from cf_core.parameters import ParameterError, parameter
 from cf_harness.config_cli import parse_options
 from cf_harness.experiment import make_experiment, run_direct, split_values

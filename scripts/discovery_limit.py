@@ -29,8 +29,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import NoReturn
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-
 from cf_core.parameters import parameter
 from cf_harness import run_options
 from cf_harness.config_cli import parse_options

@@ -15,9 +15,6 @@ from __future__ import annotations
 
 import sys
 from dataclasses import dataclass
-from pathlib import Path
-
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from cf_core.parameters import ParameterError, parameter
 from cf_harness.config_cli import parse_options

@@ -24,8 +24,6 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-
 from cf_core.parameters import ParameterError, parameter
 from cf_harness.config_cli import parse_options
 from cf_harness.experiment import make_experiment, new_trajectory, run_direct, split_values

@@ -19,8 +19,6 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-
 from cf_core.parameters import parameter
 from cf_harness.config_cli import parse_options
 from cf_harness.reporting import figures

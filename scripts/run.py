@@ -19,8 +19,6 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-
 from cf_core.network import host_port
 from cf_core.parameters import ParameterError, parameter
 from cf_core.ros_names import run_namespace
@@ -33,7 +31,7 @@ from cf_harness.experiment import (
     run_direct,
     split_values,
 )
-from cf_harness.overlay import ensure_overlay  # noqa: E402
+from cf_harness.overlay import ensure_overlay
 from cf_harness.run_options import load_params_file, parse_assignments
 from policies.swaps import parse_swap
 from policies.trajectory import trace_beside

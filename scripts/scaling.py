@@ -26,8 +26,6 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-
 from cf_core.parameters import ParameterError, parameter
 from cf_harness.config_cli import parse_options
 from cf_harness.experiment import make_experiment, run_direct

@@ -21,8 +21,6 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-
 from cf_core.parameters import parameter
 from cf_harness.config_cli import parse_options
 from cf_harness.protocol import TEST_SUITES, evaluation_seeds

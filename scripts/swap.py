@@ -18,16 +18,13 @@ import os
 import sys
 import time
 from dataclasses import dataclass
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-
-from cf_core.parameters import ParameterError, parameter  # noqa: E402
-from cf_core.ros_names import run_namespace  # noqa: E402
-from cf_harness.config_cli import parse_options  # noqa: E402
-from cf_harness.experiment import split_values  # noqa: E402
-from cf_harness.overlay import ensure_overlay  # noqa: E402
-from cf_harness.run_options import parse_assignments, refuse  # noqa: E402
+from cf_core.parameters import ParameterError, parameter
+from cf_core.ros_names import run_namespace
+from cf_harness.config_cli import parse_options
+from cf_harness.experiment import split_values
+from cf_harness.overlay import ensure_overlay
+from cf_harness.run_options import parse_assignments, refuse
 
 DISCOVERY_SETTLE_S = 3.0  # without a bridge: --all stops listening this long after a new node
 

@@ -20,8 +20,6 @@ import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-
 from cf_harness.training.cli import configure, make_parser
 from cf_harness.training.trainer import Trainer
 from policies.figures import EVAL_PREFIX, JERK

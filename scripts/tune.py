@@ -29,8 +29,6 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-
 from cf_core.network import host_port
 from cf_core.parameters import ParameterError, parameter
 from cf_core.vehicle_types import PROTOCOL_HEADWAYS_S

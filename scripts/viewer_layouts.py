@@ -19,20 +19,18 @@ from pathlib import Path
 
 import yaml
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
-
-from cf_core.parameters import parameter  # noqa: E402
-from cf_core.ros_names import (  # noqa: E402
+from cf_core.parameters import parameter
+from cf_core.ros_names import (
     FIGURES_TOPIC,
     MARKER_FRAME,
     MARKERS_TOPIC,
     ROAD_TOPIC,
     SNAPSHOT_TOPIC,
 )
-from cf_harness.config_cli import parse_options  # noqa: E402
-from policies.figures import HEADWAY, JERK, TTC_MIN  # noqa: E402
+from cf_harness.config_cli import parse_options
+from policies.figures import HEADWAY, JERK, TTC_MIN
 
+ROOT = Path(__file__).resolve().parent.parent
 FOXGLOVE_LAYOUT = ROOT / "docs" / "viz" / "foxglove_layout.json"
 RVIZ_CONFIG = ROOT / "docs" / "viz" / "traffic.rviz"
 PLOTTED = (HEADWAY, JERK, TTC_MIN)

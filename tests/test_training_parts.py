@@ -357,6 +357,18 @@ def test_no_script_declares_an_option_by_hand():
     assert by_hand == []
 
 
+def test_no_script_edits_sys_path():
+    """Scripts import the project's packages through the editable install (make setup) and
+    the ROS packages through the sourced overlay, never by putting the checkout on sys.path
+    (issue #26): a script that needs a sibling's code gets it from a package."""
+    editing = [
+        path.name
+        for path in sorted((ROOT / "scripts").glob("*.py"))
+        if re.search(r"\bsys\.path\b", path.read_text())
+    ]
+    assert editing == []
+
+
 def curve(scores: list[float]) -> list[dict]:
     """log.csv's evaluated rows with these validation scores."""
     return [{"eval_return": str(s)} for s in scores]
