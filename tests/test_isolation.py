@@ -222,7 +222,7 @@ def test_a_controller_that_dies_is_reported_on_the_console_and_in_the_summary(tm
         if run.poll() is None:
             run.kill()
     assert run.returncode == 0, errors
-    assert "graph: controller_av_1 exited with status -9 while the episode ran" in errors
+    assert "graph: controller_av_1 exited with status -9 (SIGKILL) while the episode ran" in errors
     failures = json.loads(summary.read_text())["node_failures"]
     assert [(f["node"], f["exit_code"]) for f in failures] == [("controller_av_1", -9)]
 
