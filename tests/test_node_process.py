@@ -61,34 +61,36 @@ def run_script(source: str) -> subprocess.CompletedProcess:
     )
 
 
+def cut_short(work: str, teardown: str, status: int) -> str:
+    """Run a node whose teardown would take 100 s; assert the limit ended it, with the
+    work's status and before run_node returned. Its stderr."""
+    started = time.monotonic()
+    result = run_script(hanging(work, teardown, sleep_s=100))
+    took = time.monotonic() - started
+    assert result.returncode == status, result.stdout + result.stderr
+    assert "make_and_spin" in result.stderr  # the stack shows where it hung
+    assert "run_node returned" not in result.stdout
+    assert took < 30, took  # ended by the limit, not by the 100 s sleep
+    return result.stderr
+
+
 @pytest.mark.parametrize(("work", "status"), WORKS)
 def test_a_teardown_that_hangs_with_the_gil_held_ends_with_its_stacks_and_status(work, status):
     # the Python watchdog never gets the GIL: faulthandler's native dump and the exit timer
     # end it, TEARDOWN_GIL_GRACE_S (2 s) after the 1 s limit
-    started = time.monotonic()
-    result = run_script(hanging(work, GIL_HELD, sleep_s=100))
-    took = time.monotonic() - started
-    assert result.returncode == status, result.stdout + result.stderr
-    assert "Timeout (0:00:03)!" in result.stderr
-    assert "the teardown is still running" not in result.stderr
-    assert "make_and_spin" in result.stderr  # the stack shows where it hung
-    assert "run_node returned" not in result.stdout
-    assert took < 30, took  # ended by the limit, not by the 100 s sleep
+    stderr = cut_short(work, GIL_HELD, status)
+    assert "Timeout (0:00:03)!" in stderr
+    assert "the teardown is still running" not in stderr
 
 
 @pytest.mark.parametrize(("work", "status"), [WORKS[0], WORKS[2], WORKS[3]])
 def test_a_teardown_running_python_past_the_limit_ends_at_it_with_its_stacks(work, status):
     # a loop of calls: the Python watchdog reads its frames under the GIL at 1 s and ends
     # the process with the work's status, before the native dump (3 s) could read them
-    started = time.monotonic()
-    result = run_script(hanging(work, PYTHON_LOOP, sleep_s=100))
-    took = time.monotonic() - started
-    assert result.returncode == status, result.stdout + result.stderr
-    assert "Timeout (0:00:01)! the teardown is still running" in result.stderr
-    assert "Timeout (0:00:03)!" not in result.stderr
-    assert "in busy" in result.stderr and "make_and_spin" in result.stderr
-    assert "run_node returned" not in result.stdout
-    assert took < 30, took
+    stderr = cut_short(work, PYTHON_LOOP, status)
+    assert "Timeout (0:00:01)! the teardown is still running" in stderr
+    assert "Timeout (0:00:03)!" not in stderr
+    assert "in busy" in stderr
 
 
 def test_a_teardown_within_the_limit_is_not_cut_short_and_the_limit_ends_with_it():
