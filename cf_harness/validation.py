@@ -14,7 +14,7 @@ or, when there is none, among the collision-free ones (``selection_key``).
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -73,7 +73,7 @@ def case_score(case: Case, actor: Actor, reward: RewardSettings) -> dict[str, An
                 break
     finally:
         env.close()
-    figures = metrics.summary()["controlled"]
+    figures: Mapping[str, Any] = metrics.summary()["controlled"]
     return {
         "label": case.label,
         "score": total / env.parameters.steps,

@@ -9,13 +9,12 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 
 from cf_core.vehicle_state import VehicleState
 from policies import metrics
-from policies.figures import PooledFigures
+from policies.figures import EpisodeFigures, PooledFigures
 
 
 @dataclass
@@ -110,9 +109,9 @@ class EpisodeMetrics:
                 if state is not None:
                     speeds.append(state.speed)
 
-    def summary(self) -> dict[str, Any]:
+    def summary(self) -> EpisodeFigures:
         """``controlled`` (pooled), ``vehicles`` (per id) and, for a platoon, string stability."""
-        out: dict[str, Any] = {
+        out: EpisodeFigures = {
             "controlled": _figures(self.series.values()),
             "vehicles": {v: _figures([s]) for v, s in self.series.items()},
         }

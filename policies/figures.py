@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, TypedDict
+from typing import Any, NotRequired, TypedDict
 
 LOWER = "lower"
 HIGHER = "higher"
@@ -115,3 +115,23 @@ class PooledFigures(TypedDict):
     unsafe_ttc_share: float | None
     safety_mean: float | None
     speed_mean: float | None
+
+
+class StringStability(TypedDict):
+    """``summary["string_stability"]`` of a platoon (``policies.metrics.string_stability``):
+    ``HEAD_TO_TAIL`` and ``WORST_PAIRWISE`` (None for a platoon with no perturbation), and
+    each follower's amplification, leader first."""
+
+    head_to_tail: float | None
+    worst_pairwise: float | None
+    amplification: list[float]
+
+
+class EpisodeFigures(TypedDict):
+    """What ``policies.episode_metrics.EpisodeMetrics.summary`` gives a run's summary: the
+    pooled figures of the controlled vehicles and of each vehicle and, on a platoon, its
+    string stability."""
+
+    controlled: PooledFigures
+    vehicles: dict[str, PooledFigures]
+    string_stability: NotRequired[StringStability]

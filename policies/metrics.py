@@ -15,7 +15,7 @@ import numpy as np
 import numpy.typing as npt
 
 from cf_core.vehicle_types import HUMAN_TIME_HEADWAY_S
-from policies.figures import HEAD_TO_TAIL, WORST_PAIRWISE
+from policies.figures import StringStability
 
 TTC_SAFETY_THRESHOLD_S = 4.0  # eq. 13: TTC at or below this is penalised
 HEADWAY_MIN_SPEED = 1.0  # headway is defined only from this speed (m/s)
@@ -111,9 +111,7 @@ def perturbation_amplitude(speeds: Sequence[float]) -> float:
     return float(np.linalg.norm(values - values.mean()))
 
 
-def string_stability(
-    platoon_speeds: Sequence[Sequence[float]],
-) -> dict[str, float | list[float] | None]:
+def string_stability(platoon_speeds: Sequence[Sequence[float]]) -> StringStability:
     """Amplification of the speed perturbation along a platoon (leader first).
 
     ``amplification[i]`` = ||v_i - mean||_2 / ||v_leader - mean||_2; ``head_to_tail`` is the
@@ -122,15 +120,16 @@ def string_stability(
     """
     amplitudes = [perturbation_amplitude(s) for s in platoon_speeds]
     if len(amplitudes) < 2 or amplitudes[0] <= 0.0:
-        return {HEAD_TO_TAIL.key: None, WORST_PAIRWISE.key: None, "amplification": []}
+        # the keys are HEAD_TO_TAIL's and WORST_PAIRWISE's (StringStability, checked by mypy)
+        return {"head_to_tail": None, "worst_pairwise": None, "amplification": []}
     ratios = [
         amplitudes[i] / amplitudes[i - 1] if amplitudes[i - 1] > 0.0 else math.inf
         for i in range(1, len(amplitudes))
     ]
     amplification = [a / amplitudes[0] for a in amplitudes[1:]]
     return {
-        HEAD_TO_TAIL.key: amplification[-1],
-        WORST_PAIRWISE.key: max(ratios),
+        "head_to_tail": amplification[-1],
+        "worst_pairwise": max(ratios),
         "amplification": amplification,
     }
 

@@ -9,7 +9,15 @@ import pytest
 from cf_core.vehicle_state import VehicleState
 from policies import figures as registry, metrics
 from policies.episode_metrics import EpisodeMetrics
-from policies.figures import CONTROLLED, FIGURES, Figure, PooledFigures, figure
+from policies.figures import (
+    CONTROLLED,
+    FIGURES,
+    EpisodeFigures,
+    Figure,
+    PooledFigures,
+    StringStability,
+    figure,
+)
 
 
 def test_time_to_collision_closing_and_not_closing():
@@ -146,3 +154,19 @@ def test_the_figure_registry_names_every_pooled_figure_and_reads_each_source():
     assert all(len(f.short) <= 11 for f in FIGURES.values())  # the terminal table's width
     with pytest.raises(KeyError, match="unknown figure 'jerk'"):
         figure("jerk")
+
+
+def test_the_typed_summary_has_the_registrys_keys_and_is_what_a_platoon_gives():
+    """EpisodeFigures and StringStability spell the registry's string-stability keys, and a
+    platoon's summary has exactly the typed keys."""
+    assert {registry.HEAD_TO_TAIL.key, registry.WORST_PAIRWISE.key} == set(
+        StringStability.__annotations__
+    ) - {"amplification"}
+    m = EpisodeMetrics(0.1, ["a", "b"], platoon_order=["a", "b"])
+    for step, speed in enumerate((15.0, 16.0, 14.0, 15.0)):
+        m.add_step(step, {v: state(v, step, speed) for v in "ab"}, {})
+    summary = m.summary()
+    assert set(summary) == set(EpisodeFigures.__annotations__)
+    assert set(summary["string_stability"]) == set(StringStability.__annotations__)
+    assert set(summary["vehicles"]) == {"a", "b"}
+    assert set(EpisodeMetrics(0.1, ["a"]).summary()) == {"controlled", "vehicles"}

@@ -444,8 +444,7 @@ class RecorderNode(Node):
             )
         self.last_step = message.step
         if message.step % max(1, round(1.0 / message.dt)) == 0:
-            figures = self.metrics.summary()["controlled"]
-            figures["step"] = message.step
+            figures = {**self.metrics.summary()["controlled"], "step": message.step}
             publish(self.figures_publisher, String(data=json.dumps(figures)), self.get_logger())
         if message.step + 1 >= self.scenario.steps and self.final_timer is None:
             if self.bag is None:
