@@ -413,7 +413,7 @@ def test_until_flat_continues_each_unflat_run_by_its_step_to_the_cap():
 
     def flatness(folder: Path) -> Flatness:
         flat, episodes = verdicts[str(folder)].pop(0)
-        return Flatness(flat, 0.5, 0.1, 12, episodes * 3600 + 17, episodes * 3600)
+        return Flatness(flat, 0.5, 0.1, episodes * 3600 + 17, episodes * 3600)
 
     said: list[str] = []
     results = until_flat(

@@ -44,7 +44,6 @@ class Flatness:
     flat: bool
     change: float
     spread: float
-    evaluations: int
     env_steps: int
     updates: int
 
@@ -56,4 +55,4 @@ def run_flatness(run: Path) -> Flatness | None:
         return None
     flat, change, spread = flattened(rows)
     last = rows[-1]
-    return Flatness(flat, change, spread, len(rows), int(last["env_steps"]), int(last["updates"]))
+    return Flatness(flat, change, spread, int(last["env_steps"]), int(last["updates"]))
