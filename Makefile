@@ -68,8 +68,9 @@ lint: setup
 
 # the whole suite in TEST_WORKERS processes (pytest-xdist; each its own ROS domain, the
 # slowest tests first), with the in-process coverage (pyproject.toml [tool.coverage]; the
-# table in the log, runs/coverage.xml for tools)
-TEST_WORKERS ?= 2
+# table in the log, runs/coverage.xml for tools). Three on two cores: many graph tests wait
+# on the wall clock, so a third worker fills the idle CPU (docs/PERFORMANCE.md)
+TEST_WORKERS ?= 3
 test: setup
 	$(SOURCE) $(PY) -m pytest -q -n $(TEST_WORKERS) --durations=30 --cov \
 		--cov-report=term:skip-covered --cov-report=xml:runs/coverage.xml
