@@ -23,8 +23,9 @@ JOBS         ?= 2
 # the runs make reproduce repeats through the ROS graph (the rest run in-process)
 GRAPH_SUITES ?= closed_loop,perturbation
 GRAPH_MODELS ?= idm,gipps,bcm,cfm,bcm_dlrl
-# the recipes beyond the paper's (docs/reference/learning.md): their test suites at 1.26 s with
-# every classical model paper-default and tuned, and each learned cell trained under the recipe
+# the recipes beyond the paper's (docs/reference/learning.md): their test suites
+# (cf_harness.recipes.RECIPE_SUITES) with every classical model paper-default and tuned, and
+# each learned cell trained under the recipe
 RECIPES       ?= learnable dropout residual
 RECIPE_AGENTS ?= bcm_dlrl,cfm_dlrl,bcm_dlrl_eq16,cfm_dlrl_eq17
 RECIPE_MODELS ?= idm,gipps,bcm,cfm,idm (tuned),gipps (tuned),bcm (tuned),cfm (tuned),$(RECIPE_AGENTS)
@@ -121,7 +122,8 @@ reproduce: setup
 # ends with it; RECIPES=dropout for one)
 recipes: setup
 	for recipe in $(RECIPES); do \
-	    $(SOURCE) $(PY) scripts/evaluate.py --suite closed_loop,perturbation --direct \
+	    suites=$$($(PY) -c "from cf_harness.recipes import recipe_suites as s; print(s('$$recipe'))") \
+	    && $(SOURCE) $(PY) scripts/evaluate.py --suite $$suites --direct \
 	        --recipe $$recipe --models '$(RECIPE_MODELS)' --jobs $(JOBS) --out results/$$recipe \
 	    && $(SOURCE) $(PY) scripts/quality_check.py --results results/$$recipe \
 	        --agents $(RECIPE_AGENTS) --recipe $$recipe \

@@ -118,6 +118,28 @@ FOLLOWER_ONLY = {
 VALIDATION_RECIPE = {DROPOUT_RECIPE: LEARNABLE_RECIPE, RESIDUAL_RECIPE: LEARNABLE_RECIPE}
 
 
+# the test suites (cf_harness.protocol.TEST_SUITES) of a recipe's tables (make recipes):
+# the learnable recipe, trained at both protocol headways, on every suite its goals name
+# (docs/QUALITY.md); the others at 1.26 s, where their training seeds are
+RECIPE_SUITES = {
+    LEARNABLE_RECIPE: (
+        "closed_loop",
+        "perturbation",
+        "ring_waves",
+        "closed_loop_080",
+        "perturbation_080",
+    ),
+    DROPOUT_RECIPE: ("closed_loop", "perturbation"),
+    RESIDUAL_RECIPE: ("closed_loop", "perturbation"),
+}
+
+
+def recipe_suites(recipe: str) -> str:
+    """``recipe``'s test suites, comma-separated as ``scripts/evaluate.py --suite`` takes
+    them (KeyError: the paper recipe's are ``make reproduce``'s, every suite)."""
+    return ",".join(RECIPE_SUITES[recipe])
+
+
 def recipe_options(recipe: str, agent: AgentKind) -> tuple[str, ...]:
     """The train.py options of ``recipe`` for ``agent``."""
     if recipe not in RECIPES:

@@ -173,6 +173,20 @@ def test_the_dropout_recipe_shares_every_run_but_the_bilateral_agents():
         configure(make_parser().parse_args(["--agent", "cfm_dlrl", "--follower-dropout", "0.3"]))
 
 
+def test_each_recipe_names_the_test_suites_of_its_tables():
+    from cf_harness.protocol import TEST_SUITES
+    from cf_harness.recipes import PAPER_RECIPE, RECIPE_SUITES, RECIPES, recipe_suites
+
+    assert set(RECIPE_SUITES) == set(RECIPES) - {PAPER_RECIPE}
+    for suites in RECIPE_SUITES.values():
+        assert set(suites) <= set(TEST_SUITES) and len(set(suites)) == len(suites)
+    # the learnable recipe is judged on every suite of the goals, both headways
+    assert set(RECIPE_SUITES["learnable"]) == set(TEST_SUITES)
+    assert recipe_suites("dropout") == "closed_loop,perturbation"
+    with pytest.raises(KeyError):
+        recipe_suites(PAPER_RECIPE)
+
+
 def test_the_ablation_cells_split_the_follower_inputs_from_its_reward():
     from policies.inference.observation_vector import BILATERAL, UNILATERAL
     from policies.models.rl import LEARNED_MODELS
