@@ -2,14 +2,15 @@
 """Probe a learned policy's command input by input, around steady following.
 
   scripts/probe_policy.py --checkpoint runs/learnable/bcm_dlrl_h1.26_s0/best_policy.pt \
-      [--checkpoint ...] [--speed 20] [--target-headway 1.26]
+      [--checkpoint ...] [--speed 20] [--target-headway 1.26] [--leader-gap M]
 
 The reference state: SPEED m/s, the leader at the target headway (gap = headway x speed,
-equal speed), a previous acceleration of 0, a 28 m/s speed limit. Printed per checkpoint:
-the command there with the follower 25, 75 and 150 m back (equal speed) and with no
-follower sensed; then with the leader's gap at 0.5x, 2x and 4x the target gap, the leader
-2 m/s faster and slower, and no leader. A command that moves with a placeholder distance,
-or saturates on one input alone, shows here before it shows in a table.
+less its 5 m length; or --leader-gap M), at equal speed, a previous acceleration of 0, a
+28 m/s speed limit. Printed per checkpoint: the command there with the follower 25, 75 and
+150 m back (equal speed) and with no follower sensed; then with the leader's gap at 0.5x,
+2x and 4x the reference gap, the leader 2 m/s faster and slower, and no leader. A command
+that moves with a placeholder distance, or saturates on one input alone, shows here before
+it shows in a table.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from cf_core.parameters import ParameterError, parameter
-from cf_core.vehicle_types import HUMAN_TIME_HEADWAY_S
+from cf_core.vehicle_types import HUMAN_TIME_HEADWAY_S, IDM_DEFAULTS
 from cf_harness.config_cli import parse_options
 from policies.inference.observation_vector import vectorize
 from policies.inference.policy import load_policy
@@ -29,8 +30,12 @@ from policies.observation import Observation
 FOLLOWER_GAPS_M = (25.0, 75.0, 150.0)
 
 
-def probes(speed: float, headway: float) -> dict[str, Observation]:
-    gap = headway * speed - 5.0  # headway is front to front: the leader is 5 m long
+def probes(speed: float, headway: float, leader_gap: float | None = None) -> dict[str, Observation]:
+    """The probed states by name: the reference state (the leader ``leader_gap`` ahead,
+    default on the target headway) and each input changed alone from it."""
+    # headway is front to front (eq. 5) and the leader 5 m long: at 4 m/s a 1.26 s
+    # headway leaves 0.04 m between the bumpers, so slow probes name their gap
+    gap = headway * speed - 5.0 if leader_gap is None else leader_gap
     base = Observation(
         speed=speed,
         leader_gap=gap,
@@ -63,13 +68,33 @@ class ProbeOptions:
     checkpoint: list[str] = parameter([], "a checkpoint to probe (repeatable)")
     speed: float = parameter(20.0, "the probed vehicle's speed (m/s)")
     target_headway: float = parameter(HUMAN_TIME_HEADWAY_S, "the target time headway (s)")
+    leader_gap: float | None = parameter(
+        None,
+        "the reference state's leader gap, bumper to bumper (m); default the target "
+        "headway's (front to front, so nearly 0 at a slow speed)",
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_options(
         ProbeOptions, argv, "probe_policy.py", __doc__, {"checkpoint": {"required": True}}
     )
-    cases = probes(args.speed, args.target_headway)
+    reference_gap = args.target_headway * args.speed - 5.0
+    if args.leader_gap is not None and args.leader_gap <= 0.0:
+        print(
+            f"probe_policy.py: error: --leader-gap must be positive, got {args.leader_gap:g}",
+            file=sys.stderr,
+        )
+        return 2
+    if args.leader_gap is None and reference_gap < IDM_DEFAULTS.min_gap:
+        print(
+            f"probe_policy.py: error: at {args.speed:g} m/s the target headway leaves "
+            f"{reference_gap:.2f} m, less than the jam distance {IDM_DEFAULTS.min_gap:g} m; "
+            "give --leader-gap",
+            file=sys.stderr,
+        )
+        return 2
+    cases = probes(args.speed, args.target_headway, args.leader_gap)
     names = [
         Path(c).parent.name if Path(c).stem in ("best_policy", "policy") else Path(c).stem
         for c in args.checkpoint

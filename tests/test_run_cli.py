@@ -290,6 +290,30 @@ def test_episode_reward_refuses_a_model_without_commands():
     assert len(lines) == 1 and "needs a model that commands each vehicle" in lines[0]
 
 
+PROBED = "policies/checkpoints/seeds/learnable/bcm_dlrl_h1.26_s3.pt"
+
+
+def test_probe_names_its_gap_at_a_slow_speed():
+    # front to front, 1.26 s at 4 m/s leaves 0.04 m behind a 5 m leader: refused (below
+    # the jam distance), not probed
+    slow = call_main("probe_policy", "--checkpoint", PROBED, "--speed", "4")
+    assert slow.returncode == 2 and slow.stdout == ""
+    assert slow.stderr == (
+        "probe_policy.py: error: at 4 m/s the target headway leaves 0.04 m, less than the "
+        "jam distance 2 m; give --leader-gap\n"
+    )
+    bad = call_main("probe_policy", "--checkpoint", PROBED, "--leader-gap", "-1")
+    assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "positive" in bad.stderr
+    cases = load_script("probe_policy").probes(4.0, 1.26, 2.0)
+    assert cases["leader gap x4"].leader_gap == 8.0 and cases["no follower"].leader_gap == 2.0
+    assert load_script("probe_policy").probes(20.0, 1.26)["leader +2 m/s"].leader_gap == 20.2
+    probed = call_main("probe_policy", "--checkpoint", PROBED, "--speed", "4", "--leader-gap", "2")
+    assert probed.returncode == 0, probed.stderr
+    rows = probed.stdout.splitlines()
+    assert rows[0].split() == ["probe", "bcm_dlrl_h1.26_s3"] and len(rows) == 11
+    assert all(abs(float(row.split()[-1])) <= 3.0 for row in rows[1:])
+
+
 def test_demonstrator_scan_bad_headway_one_line_exit_2():
     result = call_main("demonstrator_scan", "--target-headway", "9")
     assert result.returncode == 2
