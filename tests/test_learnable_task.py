@@ -194,6 +194,35 @@ def test_the_follower_and_front_forms_by_hand():
         RewardForm(follower="two_sided")
 
 
+def test_a_jam_gap_moves_the_slow_peak_off_the_bumper():
+    mode = metrics.efficiency_mode(1.26)
+    jam = RewardForm(jam_gap=2.0)
+    gaps = np.linspace(0.01, 12.0, 11991)  # 1 mm apart
+
+    def best_gap(speed: float, form: RewardForm) -> float:
+        terms = [front_terms(state(speed=speed, leader_gap=g), 1.26, form)[1] for g in gaps]
+        return float(gaps[int(np.argmax(terms))])
+
+    # at 4 m/s the paper's term peaks 0.04 m behind the 5 m leader, the jam gap's at 2 m
+    assert best_gap(4.0, RewardForm()) == pytest.approx(mode * 4.0 - 5.0, abs=1e-3)
+    assert best_gap(4.0, jam) == pytest.approx(2.0, abs=1e-3)
+    # by hand: 1 m behind at 4 m/s reads as (1 - (2 - (4 mode - 5)) + 5) / 4 s
+    slow = state(speed=4.0, leader_gap=1.0, leader_speed=4.0)
+    read = (1.0 - (2.0 - (4.0 * mode - 5.0)) + 5.0) / 4.0
+    assert front_terms(slow, 1.26, jam)[1] == pytest.approx(metrics.efficiency_term(read, 1.26))
+    # the follower's term alike: a follower 1 m back at 4 m/s
+    behind = state(speed=4.0, follower_gap=1.0, follower_speed=4.0)
+    assert back_terms(behind, 1.26, jam)[1] == pytest.approx(metrics.efficiency_term(read, 1.26))
+    # where the target's gap exceeds s0 (20 m/s: 20.2 m) the terms are the paper's
+    for gap in (5.0, 20.0, 60.0):
+        fast = state(leader_gap=gap, follower_gap=gap)
+        assert front_terms(fast, 1.26, jam) == front_terms(fast, 1.26)
+        assert back_terms(fast, 1.26, jam) == back_terms(fast, 1.26)
+    assert RewardForm(jam_gap=0.0) == RewardForm()
+    with pytest.raises(ValueError, match="jam gap"):
+        RewardForm(jam_gap=-1.0)
+
+
 def peaks(form: RewardForm, total: float) -> list[float]:
     """Front headways where front + follower efficiency peak, ``total`` s between leader and
     follower (follower headway = total - front headway)."""

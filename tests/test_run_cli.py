@@ -273,6 +273,7 @@ def test_bringup_params_files_drive_the_direct_run(scenario, tmp_path):
             "--imitate-param, --imitation-weight and --clone-epochs need --imitate MODEL",
         ),
         (["--imitate", "cfm", "--clone-epochs", "0"], "--clone-epochs must be at least 1"),
+        (["--jam-gap", "11"], "--jam-gap must be in [0, 10] m"),
     ],
 )
 def test_train_bad_input_one_line_exit_2(tmp_path, args, message):

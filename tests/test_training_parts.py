@@ -24,6 +24,7 @@ from cf_harness.training.trainer import TrainConfig, Trainer
 from cf_harness.tuned import recipe_label, seed_checkpoint, tuned_path
 from policies.learning.agents import ABLATION_CELLS, AGENTS
 from policies.learning.algorithms import LearnerConfig
+from policies.learning.reward import RewardForm
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -146,7 +147,9 @@ def test_a_recipe_config_is_its_command_line():
         4,
     )
     assert config.per_vehicle_termination and config.neighbour_flags
-    assert config.reward_form.follower == "one_sided"
+    assert config.reward_form.follower == "one_sided" and config.reward_form.jam_gap == 0.0
+    jammed = configure(make_parser().parse_args(["--agent", "bcm_dlrl", "--jam-gap", "2"]))
+    assert jammed.reward_form == RewardForm(jam_gap=2.0) and jammed.to_dict()["jam_gap"] == 2.0
     centralized = recipe_config("learnable", "bcm_clrl", 1.26)
     assert not centralized.per_vehicle_termination  # a decentralized-only option
     assert recipe_config("paper", "bcm_dlrl", 0.8).selection_rule == "reference"

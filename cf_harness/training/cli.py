@@ -152,6 +152,8 @@ def configure(args: argparse.Namespace) -> TrainConfig:
         )
     if not 0.0 <= config.follower_weight <= 10.0:
         raise ParameterError("--follower-weight must be in [0, 10]")
+    if not 0.0 <= config.jam_gap <= 10.0:
+        raise ParameterError("--jam-gap must be in [0, 10] m")
     if (
         min(learner.temporal_smoothness, learner.spatial_smoothness, learner.jacobian_smoothness)
         < 0

@@ -114,6 +114,12 @@ class TrainConfig:
         "peak x mode / headway, for closing a large gap)",
         choices=FRONT_FORMS,
     )
+    jam_gap: float = parameter(
+        0.0,
+        "beyond the paper: the least gap (m) the efficiency terms pay most for; eq. 5's "
+        "front-to-front target leaves almost none at a slow speed (0: the paper's terms)",
+        metavar="M",
+    )
     validation_road: int = parameter(2, "ring_ramps episodes in the validation set (--protocol)")
     validation_platoons: int = parameter(
         2, "sine-platoon episodes in the validation set (--protocol)"
@@ -156,7 +162,9 @@ class TrainConfig:
 
     @property
     def reward_form(self) -> RewardForm:
-        return RewardForm(self.follower_reward, self.follower_weight, self.front_reward)
+        return RewardForm(
+            self.follower_reward, self.follower_weight, self.front_reward, self.jam_gap
+        )
 
     def to_dict(self) -> dict:
         out = asdict(self)

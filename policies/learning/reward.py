@@ -14,7 +14,11 @@ the follower is at or beyond the target (it only penalises a follower closer tha
 ``follower_weight`` scales it. The log-normal front term is ~0 beyond ~5 s, so a vehicle
 far behind its leader is not paid for closing in; ``front="tail"`` keeps the log-normal
 up to where it falls below peak x mode / headway and that hyperbola beyond, a term that
-decreases with the headway everywhere past the mode.
+decreases with the headway everywhere past the mode. Eq. 5's headway is front to front, so
+at a slow speed the peak is a bumper-to-bumper gap (0.04 m behind a 5 m leader at 4 m/s and
+1.26 s); ``jam_gap`` s0 > 0 moves it to s0 wherever the target would leave less (both
+terms read the gap less that shortfall; from the speed where the target's gap reaches s0
+they are the paper's).
 """
 
 from __future__ import annotations
@@ -67,6 +71,7 @@ class RewardForm:
     follower: str = PAPER
     follower_weight: float = 1.0
     front: str = PAPER
+    jam_gap: float = 0.0  # s0 (m): the least gap the efficiency terms pay most for
 
     def __post_init__(self) -> None:
         if self.follower not in FOLLOWER_FORMS:
@@ -77,6 +82,19 @@ class RewardForm:
             raise ValueError(f"front reward must be one of {FRONT_FORMS}, not {self.front!r}")
         if not (math.isfinite(self.follower_weight) and self.follower_weight >= 0.0):
             raise ValueError(f"follower weight must be >= 0, not {self.follower_weight}")
+        if not (math.isfinite(self.jam_gap) and self.jam_gap >= 0.0):
+            raise ValueError(f"jam gap must be >= 0 m, not {self.jam_gap}")
+
+    def efficiency_headway(
+        self, gap: float, leader_length: float, speed: float, target_headway: float
+    ) -> float | None:
+        """The headway the efficiency terms read: eq. 5, of the gap less its shortfall
+        below ``jam_gap`` at the term's mode, so the term peaks at the gap
+        max(mode x speed - leader length, jam_gap)."""
+        if self.jam_gap > 0.0 and speed >= metrics.HEADWAY_MIN_SPEED:
+            mode_gap = metrics.efficiency_mode(target_headway) * speed - leader_length
+            gap -= max(0.0, self.jam_gap - mode_gap)
+        return metrics.time_headway(gap, leader_length, speed)
 
     def front_efficiency(self, headway: float | None, target_headway: float) -> float:
         """The front efficiency term of a headway (eq. 14, or with its hyperbolic tail)."""
@@ -110,7 +128,9 @@ def front_terms(
     if not state.has_leader:
         return 0.0, 0.0
     ttc = metrics.time_to_collision(state.leader_gap, state.speed, state.leader_speed)
-    headway = metrics.time_headway(state.leader_gap, state.leader_length, state.speed)
+    headway = form.efficiency_headway(
+        state.leader_gap, state.leader_length, state.speed, target_headway
+    )
     return metrics.safety_term(ttc), form.front_efficiency(headway, target_headway)
 
 
@@ -121,7 +141,9 @@ def back_terms(
     if not state.has_follower:
         return 0.0, 0.0
     ttc = metrics.time_to_collision(state.follower_gap, state.follower_speed, state.speed)
-    headway = metrics.time_headway(state.follower_gap, state.length, state.follower_speed)
+    headway = form.efficiency_headway(
+        state.follower_gap, state.length, state.follower_speed, target_headway
+    )
     return metrics.safety_term(ttc), form.follower_efficiency(headway, target_headway)
 
 
