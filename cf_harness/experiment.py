@@ -76,21 +76,6 @@ def split_values(values: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, d
     return scenario_values, model_values
 
 
-def parse_controller_assignment(text: str) -> str | dict[str, str]:
-    """``idm`` for every vehicle, or ``av_0=bcm,av_1=idm`` per vehicle."""
-    if "=" not in text:
-        return text.strip()
-    mapping = {}
-    for part in text.split(","):
-        vehicle, sep, model = part.partition("=")
-        if not sep or not vehicle.strip() or not model.strip():
-            raise ParameterError(
-                f"malformed controller mapping entry '{part}' (expected VEHICLE=MODEL)"
-            )
-        mapping[vehicle.strip()] = model.strip()
-    return mapping
-
-
 def mapping_label(assignment: Mapping[str, str]) -> str:
     """The label of a per-vehicle assignment: ``av_0=bcm,av_1=idm``."""
     return ",".join(f"{v}={m}" for v, m in assignment.items())

@@ -40,6 +40,21 @@ def parse_assignments(items: list[str]) -> dict[str, str]:
     return values
 
 
+def parse_controller_assignment(text: str) -> str | dict[str, str]:
+    """``idm`` for every vehicle, or ``av_0=bcm,av_1=idm`` per vehicle."""
+    if "=" not in text:
+        return text.strip()
+    mapping = {}
+    for part in text.split(","):
+        vehicle, sep, model = part.partition("=")
+        if not sep or not vehicle.strip() or not model.strip():
+            raise ParameterError(
+                f"malformed controller mapping entry '{part}' (expected VEHICLE=MODEL)"
+            )
+        mapping[vehicle.strip()] = model.strip()
+    return mapping
+
+
 def _flatten(prefix: str, mapping: dict, out: dict[str, Any]) -> None:
     for key, value in mapping.items():
         name = f"{prefix}{key}"

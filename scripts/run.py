@@ -27,12 +27,15 @@ from cf_harness.experiment import (
     format_table,
     make_experiment,
     new_trajectory,
-    parse_controller_assignment,
     run_direct,
     split_values,
 )
 from cf_harness.overlay import ensure_overlay
-from cf_harness.run_options import load_params_file, parse_assignments
+from cf_harness.run_options import (
+    load_params_file,
+    parse_assignments,
+    parse_controller_assignment,
+)
 from policies.swaps import parse_swap
 from policies.trajectory import trace_beside
 

@@ -9,7 +9,8 @@ import pytest
 
 from cf_common import discovery
 from cf_common.graph_runner import START_SERVER, GraphOptions, run_graph
-from cf_harness.experiment import make_experiment, parse_controller_assignment, run_direct
+from cf_harness.experiment import make_experiment, run_direct
+from cf_harness.run_options import parse_controller_assignment
 from policies.figures import HEADWAY, JERK, SPEED
 from test_graph import PATIENT_S, assert_same_figures
 

@@ -73,7 +73,7 @@ def assert_same_figures(ros, direct):
     ],
 )
 def test_ros_summary_equals_direct_summary(scenario, controller, values, container):
-    from cf_harness.experiment import parse_controller_assignment
+    from cf_harness.run_options import parse_controller_assignment
 
     experiment = make_experiment(scenario, parse_controller_assignment(controller), values)
     ros = run_graph(experiment, {}, GraphOptions(container=container, command_timeout_s=PATIENT_S))

@@ -372,7 +372,8 @@ def broken_policy(folder):
 @pytest.mark.graph
 def test_a_policy_that_raises_in_the_graph_falls_back_each_step_until_swapped(tmp_path):
     from cf_common.graph_runner import GraphOptions, run_graph
-    from cf_harness.experiment import make_experiment, parse_controller_assignment
+    from cf_harness.experiment import make_experiment
+    from cf_harness.run_options import parse_controller_assignment
     from policies.models.rl import RLParameters, resolve_policy
     from policies.observation import Observation
     from policies.registry import make_controller

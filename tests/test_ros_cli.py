@@ -163,6 +163,20 @@ def test_launch_fails_with_status_1_when_the_bridge_fails(tmp_path):
     assert re.search(r"the (bridge|recorder) failed \(exit status 2\)", log), log[-3000:]
 
 
+def test_launch_refuses_a_per_vehicle_model_for_a_vehicle_it_does_not_have(tmp_path):
+    code, log = launch_to_the_end(
+        "graph.launch.py",
+        "scenario:=platoon",
+        "num_controlled:=2",
+        "model:=av_0=bcm,av_7=idm",
+        log=tmp_path / "launch.log",
+        timeout=60.0,
+    )
+    assert code == 1, log[-3000:]
+    assert "model:=: no controllable vehicle av_7 (have av_0, av_1)" in log, log[-3000:]
+    assert "process started" not in log, log[-3000:]  # refused before any node started
+
+
 @pytest.mark.parametrize(
     "package, executable, arguments, node",
     [

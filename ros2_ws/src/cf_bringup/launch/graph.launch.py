@@ -3,9 +3,11 @@
   ros2 launch cf_bringup graph.launch.py scenario:=platoon model:=bcm steps:=600 \
       bag_path:=/data/bags/platoon summary_path:=/data/platoon.json
 
-Starts the recorder, one controller node per vehicle (av_0 ... av_{n-1}; with
-``container:=true`` all in one process) and the bridge, with the scenario's params file
-from cf_bringup/config (or ``params_file:=``). Every other ``NAME:=VALUE`` on the command
+Starts the recorder, one controller node per vehicle (av_0 ... av_{n-1}, each driving
+``model:=`` or, as ``scripts/run.py --controller`` takes it, its own:
+``model:=av_0=bcm,av_1=gipps``; with ``container:=true`` all in one process) and the
+bridge, with the scenario's params file from cf_bringup/config (or ``params_file:=``).
+Every other ``NAME:=VALUE`` on the command
 line (``num_controlled``, ``seed``, ``target_headway``, ``idm.max_accel``, ``mode``,
 ``command_timeout_s``, ...) is given to every node as ``-p NAME:=VALUE`` and so wins over
 the params file; model parameters in their declared types (``bcm.speed_gain:=1`` is 1.0).
@@ -36,7 +38,7 @@ from launch_ros.actions import Node
 from cf_common import discovery
 from cf_common.node_plan import foxglove_parameters, graph_plan, new_episode_id, typed_overrides
 from cf_core.ros_names import run_namespace
-from cf_harness.run_options import load_params_file
+from cf_harness.run_options import load_params_file, parse_controller_assignment
 
 # Arguments of the launch itself; every other one is a node parameter.
 LAUNCH_ONLY = (
@@ -87,7 +89,7 @@ def nodes(context):
     shared = typed_overrides(
         {name: value for name, value in given.items() if name not in LAUNCH_ONLY}
     )
-    model = shared.pop("model", None)
+    models = vehicle_models(shared.pop("model", None), count)
     episode = int(shared.pop("episode_id", 0)) or new_episode_id()
     recorder = {name: given[name] for name in ("bag_path", "summary_path") if name in given}
     namespace = run_namespace(given["namespace"]) if "namespace" in given else None
@@ -95,7 +97,7 @@ def nodes(context):
     if scene_server is not None:
         shared.setdefault("markers", "true")  # YAML text, as every -p value
     plan = graph_plan(
-        {f"av_{i}": model for i in range(count)},
+        models,
         episode,
         container=given.get("container", "false").lower() == "true",
         shared=shared,
@@ -144,6 +146,23 @@ def nodes(context):
                 on_exit=lambda event, context, role=role: end(role, event, context),
             )
         )
+
+
+def vehicle_models(model: str | None, count: int) -> dict[str, str | None]:
+    """Each vehicle's model: ``model:=idm`` for all, ``model:=av_0=bcm,av_1=gipps`` per
+    vehicle (the others SUMO's driver, or ``*=MODEL``'s), as ``scripts/run.py
+    --controller`` takes it; None (no ``model:=``): the params file's."""
+    ids = [f"av_{i}" for i in range(count)]
+    assignment = parse_controller_assignment(model) if model else None
+    if not isinstance(assignment, dict):
+        return dict.fromkeys(ids, assignment)
+    unknown = sorted(set(assignment) - set(ids) - {"*"})
+    if unknown:
+        raise RuntimeError(
+            f"model:=: no controllable vehicle {', '.join(unknown)} (have {', '.join(ids)})"
+        )
+    default = assignment.get("*", "sumo")
+    return {vehicle: assignment.get(vehicle, default) for vehicle in ids}
 
 
 def generate_launch_description():
