@@ -149,32 +149,36 @@ def test_launch_ends_by_itself_with_the_summary_of_run_py(
     assert ros["fallback_steps"] == 0 and ros["foreign_commands"] == 0, ros.get("fallback_events")
 
 
-def test_launch_fails_with_status_1_when_the_bridge_fails(tmp_path):
+@pytest.mark.parametrize(
+    "arguments, failure, started",
+    [
+        # the recorder refuses the bridge's setting too: whichever fails first ends it
+        (
+            ("num_controlled:=1", "leader_profile:=zigzag"),
+            r"the (bridge|recorder) failed \(exit status 2\)",
+            True,
+        ),
+        # a per-vehicle model for a vehicle it does not have: refused before any node
+        (
+            ("num_controlled:=2", "model:=av_0=bcm,av_7=idm"),
+            r"model:=: no controllable vehicle av_7 \(have av_0, av_1\)",
+            False,
+        ),
+    ],
+)
+def test_a_launch_that_fails_or_is_refused_ends_with_status_1(
+    arguments, failure, started, tmp_path
+):
     code, log = launch_to_the_end(
         "graph.launch.py",
         "scenario:=platoon",
-        "num_controlled:=1",
-        "leader_profile:=zigzag",
+        *arguments,
         log=tmp_path / "launch.log",
         timeout=120.0,
     )
     assert code == 1, log[-3000:]
-    # the recorder refuses the same setting: whichever fails first ends the launch
-    assert re.search(r"the (bridge|recorder) failed \(exit status 2\)", log), log[-3000:]
-
-
-def test_launch_refuses_a_per_vehicle_model_for_a_vehicle_it_does_not_have(tmp_path):
-    code, log = launch_to_the_end(
-        "graph.launch.py",
-        "scenario:=platoon",
-        "num_controlled:=2",
-        "model:=av_0=bcm,av_7=idm",
-        log=tmp_path / "launch.log",
-        timeout=60.0,
-    )
-    assert code == 1, log[-3000:]
-    assert "model:=: no controllable vehicle av_7 (have av_0, av_1)" in log, log[-3000:]
-    assert "process started" not in log, log[-3000:]  # refused before any node started
+    assert re.search(failure, log), log[-3000:]
+    assert ("process started" in log) is started, log[-3000:]
 
 
 @pytest.mark.parametrize(
