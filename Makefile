@@ -69,9 +69,10 @@ lint: setup
 
 # the whole suite in TEST_WORKERS processes (pytest-xdist; each its own ROS domain, the
 # slowest tests first), with the in-process coverage (pyproject.toml [tool.coverage]; the
-# table in the log, runs/coverage.xml for tools). Three on two cores: many graph tests wait
-# on the wall clock, so a third worker fills the idle CPU (docs/PERFORMANCE.md)
-TEST_WORKERS ?= 3
+# table in the log, runs/coverage.xml for tools). Two on the two cores: a third was faster
+# in a warm work tree but not in a fresh clone, and made the README's graph rerun once
+# (docs/PERFORMANCE.md)
+TEST_WORKERS ?= 2
 test: setup
 	$(SOURCE) $(PY) -m pytest -q -n $(TEST_WORKERS) --durations=30 --cov \
 		--cov-report=term:skip-covered --cov-report=xml:runs/coverage.xml
