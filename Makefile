@@ -69,9 +69,8 @@ lint: setup
 
 # the whole suite in TEST_WORKERS processes (pytest-xdist; each its own ROS domain, the
 # slowest tests first), with the in-process coverage (pyproject.toml [tool.coverage]; the
-# table in the log, runs/coverage.xml for tools). Two on the two cores: a third was faster
-# in a warm work tree but not in a fresh clone, and made the README's graph rerun once
-# (docs/PERFORMANCE.md)
+# table in the log, runs/coverage.xml for tools). Two on the two cores: a third was about
+# 8-14 % faster but made the README's graph rerun once (docs/PERFORMANCE.md)
 TEST_WORKERS ?= 2
 test: setup
 	$(SOURCE) $(PY) -m pytest -q -n $(TEST_WORKERS) --durations=30 --cov \
