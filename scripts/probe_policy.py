@@ -30,12 +30,19 @@ from policies.observation import Observation
 FOLLOWER_GAPS_M = (25.0, 75.0, 150.0)
 
 
+LEADER_LENGTH_M = IDM_DEFAULTS.vehicle_length
+
+
+def target_gap(speed: float, headway: float) -> float:
+    """The bumper-to-bumper gap of the target headway, which is front to front (eq. 5): at
+    4 m/s a 1.26 s headway leaves 0.04 m behind the leader, so slow probes name their gap."""
+    return headway * speed - LEADER_LENGTH_M
+
+
 def probes(speed: float, headway: float, leader_gap: float | None = None) -> dict[str, Observation]:
     """The probed states by name: the reference state (the leader ``leader_gap`` ahead,
     default on the target headway) and each input changed alone from it."""
-    # headway is front to front (eq. 5) and the leader 5 m long: at 4 m/s a 1.26 s
-    # headway leaves 0.04 m between the bumpers, so slow probes name their gap
-    gap = headway * speed - 5.0 if leader_gap is None else leader_gap
+    gap = target_gap(speed, headway) if leader_gap is None else leader_gap
     base = Observation(
         speed=speed,
         leader_gap=gap,
@@ -45,7 +52,7 @@ def probes(speed: float, headway: float, leader_gap: float | None = None) -> dic
         target_speed=28.0,
         previous_accel=0.0,
         dt=0.1,
-        leader_length=5.0,
+        leader_length=LEADER_LENGTH_M,
     )
     out = {
         f"follower {g:.0f} m": dataclasses.replace(base, follower_gap=g) for g in FOLLOWER_GAPS_M
@@ -79,7 +86,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_options(
         ProbeOptions, argv, "probe_policy.py", __doc__, {"checkpoint": {"required": True}}
     )
-    reference_gap = args.target_headway * args.speed - 5.0
+    reference_gap = target_gap(args.speed, args.target_headway)
     if args.leader_gap is not None and args.leader_gap <= 0.0:
         print(
             f"probe_policy.py: error: --leader-gap must be positive, got {args.leader_gap:g}",
