@@ -14,6 +14,7 @@ from typing import Any
 
 from cf_core.control_settings import ControlSettings
 from cf_core.parameters import ParameterError, as_dict
+from cf_harness.run_options import vehicle_assignment
 from cf_harness.settings import RunSettings, run_settings, shield_assumption_warning
 from policies.episode_metrics import EpisodeMetrics
 from policies.figures import (
@@ -93,14 +94,7 @@ def make_experiment(
         assignment = {v: controller for v in ids}
         label = controller
     else:
-        unknown = sorted(set(controller) - set(ids))
-        if unknown:
-            raise ParameterError(
-                f"no controllable vehicle {', '.join(unknown)} in "
-                f"{scenario_name} (have {', '.join(ids)})"
-            )
-        default = controller.get("*", "sumo")
-        assignment = {v: controller.get(v, default) for v in ids}
+        assignment = vehicle_assignment(controller, ids, scenario_name)
         label = mapping_label(assignment)
     for model in model_values:
         if model not in assignment.values():

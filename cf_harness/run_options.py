@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
@@ -53,6 +54,20 @@ def parse_controller_assignment(text: str) -> str | dict[str, str]:
             )
         mapping[vehicle.strip()] = model.strip()
     return mapping
+
+
+def vehicle_assignment(
+    mapping: Mapping[str, str], ids: Sequence[str], where: str
+) -> dict[str, str]:
+    """Each of ``ids``' model under a per-vehicle ``mapping`` (the vehicles it leaves out:
+    SUMO's driver); ParameterError names a vehicle of ``mapping`` not in ``ids`` (``where``
+    says where they are)."""
+    unknown = sorted(set(mapping) - set(ids))
+    if unknown:
+        raise ParameterError(
+            f"no controllable vehicle {', '.join(unknown)} in {where} (have {', '.join(ids)})"
+        )
+    return {vehicle: mapping.get(vehicle, "sumo") for vehicle in ids}
 
 
 def _flatten(prefix: str, mapping: dict, out: dict[str, Any]) -> None:

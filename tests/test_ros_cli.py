@@ -161,7 +161,7 @@ def test_launch_ends_by_itself_with_the_summary_of_run_py(
         # a per-vehicle model for a vehicle it does not have: refused before any node
         (
             ("num_controlled:=2", "model:=av_0=bcm,av_7=idm"),
-            r"model:=: no controllable vehicle av_7 \(have av_0, av_1\)",
+            r"no controllable vehicle av_7 in model:= \(have av_0, av_1\)",
             False,
         ),
     ],

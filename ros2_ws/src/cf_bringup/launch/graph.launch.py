@@ -38,7 +38,11 @@ from launch_ros.actions import Node
 from cf_common import discovery
 from cf_common.node_plan import foxglove_parameters, graph_plan, new_episode_id, typed_overrides
 from cf_core.ros_names import run_namespace
-from cf_harness.run_options import load_params_file, parse_controller_assignment
+from cf_harness.run_options import (
+    load_params_file,
+    parse_controller_assignment,
+    vehicle_assignment,
+)
 
 # Arguments of the launch itself; every other one is a node parameter.
 LAUNCH_ONLY = (
@@ -150,19 +154,13 @@ def nodes(context):
 
 def vehicle_models(model: str | None, count: int) -> dict[str, str | None]:
     """Each vehicle's model: ``model:=idm`` for all, ``model:=av_0=bcm,av_1=gipps`` per
-    vehicle (the others SUMO's driver, or ``*=MODEL``'s), as ``scripts/run.py
-    --controller`` takes it; None (no ``model:=``): the params file's."""
+    vehicle (the others SUMO's driver), as ``scripts/run.py --controller`` takes it; None
+    (no ``model:=``): the params file's."""
     ids = [f"av_{i}" for i in range(count)]
     assignment = parse_controller_assignment(model) if model else None
     if not isinstance(assignment, dict):
         return dict.fromkeys(ids, assignment)
-    unknown = sorted(set(assignment) - set(ids) - {"*"})
-    if unknown:
-        raise RuntimeError(
-            f"model:=: no controllable vehicle {', '.join(unknown)} (have {', '.join(ids)})"
-        )
-    default = assignment.get("*", "sumo")
-    return {vehicle: assignment.get(vehicle, default) for vehicle in ids}
+    return dict(vehicle_assignment(assignment, ids, "model:="))
 
 
 def generate_launch_description():
