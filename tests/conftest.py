@@ -261,7 +261,21 @@ def pytest_runtest_logreport(report):
             _CPU.append((value, report.nodeid))
     if report.outcome == "rerun":
         errors = [line for line in report.longreprtext.splitlines() if line.startswith("E ")]
-        _RERUNS.append((report.nodeid, errors[:6] or report.longreprtext.splitlines()[-1:]))
+        _RERUNS.append(
+            (report.nodeid, rerun_lines(errors) or report.longreprtext.splitlines()[-1:])
+        )
+
+
+RERUN_HEAD, RERUN_TAIL = 6, 25
+
+
+def rerun_lines(errors: list[str]) -> list[str]:
+    """A first failure's error lines for the summary: its first lines (what failed) and its
+    last (the end of a failed command's output, which an assertion message ends with)."""
+    if len(errors) <= RERUN_HEAD + RERUN_TAIL:
+        return errors
+    skipped = len(errors) - RERUN_HEAD - RERUN_TAIL
+    return errors[:RERUN_HEAD] + [f"E   ... {skipped} lines ..."] + errors[-RERUN_TAIL:]
 
 
 def pytest_terminal_summary(terminalreporter):

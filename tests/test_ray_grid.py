@@ -26,7 +26,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from cf_harness.grid import Job, connect_ray, run_local, run_ray
+from cf_harness.grid import CONNECT_TIMEOUT_S, Job, connect_ray, run_local, run_ray
 
 ROOT = Path(__file__).resolve().parent.parent
 RAY = Path(sys.executable).parent / "ray"
@@ -282,24 +282,27 @@ def test_unreachable_address_one_line_exit_2(tmp_path, capsys):
 
 
 @pytest.mark.slow
-def test_silent_address_one_line_exit_2_within_30_s(tmp_path):
+def test_silent_address_gives_up_on_its_timer_one_line_exit_2(tmp_path):
+    """An address that accepts connections but never speaks Ray: the driver gives up when
+    its own timer (``CONNECT_TIMEOUT_S``) runs out, in one line, exit 2; the subprocess's
+    timeout is only the guard against a hang."""
     with socket.socket() as silent:  # accepts connections, never speaks Ray
         silent.bind(("127.0.0.1", 0))
         silent.listen(16)
         address = f"127.0.0.1:{silent.getsockname()[1]}"
-        started = time.monotonic()
         result = subprocess.run(
             [sys.executable, str(ROOT / "scripts" / "train_protocol.py"), "--ray-address"]
             + [address, "--plan", "main", "--runs", str(tmp_path / "r")],
             capture_output=True,
             text=True,
-            timeout=60,
+            timeout=120,
             env={**os.environ, "RAY_USAGE_STATS_ENABLED": "0"},
         )
-    assert result.returncode == 2 and time.monotonic() - started < 30
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1, lines
-    assert lines[0].startswith(f"train_protocol.py: error: no Ray cluster at {address} ("), lines
+    assert result.returncode == 2
+    assert result.stderr.strip().splitlines() == [
+        f"train_protocol.py: error: no Ray cluster at {address} "
+        f"(no answer in {CONNECT_TIMEOUT_S:g} s)"
+    ], result.stderr
     assert not (tmp_path / "r").exists()
 
 

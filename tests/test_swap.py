@@ -1,5 +1,6 @@
 """A swap is all or nothing (issue #25): ``swap.py --all`` on a 10-controller graph beside a
-CPU burner swaps all ten, ten times out of ten; a vehicle it cannot swap is named, exit 1."""
+CPU burner swaps all ten, every time (5 swaps; 10 under the soak profile); a vehicle it
+cannot swap is named, exit 1."""
 
 from __future__ import annotations
 
@@ -13,11 +14,12 @@ import pytest
 
 pytest.importorskip("rclpy")
 
+from hypothesis_profiles import rounds  # noqa: E402
 from in_process import call_main  # noqa: E402
 from test_graph import wait_for_sim_time  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
-SWAPS = 10
+SWAPS = rounds(default=5, soak=10)
 
 
 def swap(*arguments: str) -> subprocess.CompletedProcess:

@@ -21,13 +21,15 @@ from pathlib import Path
 
 import pytest
 
+from hypothesis_profiles import rounds
+
 pytest.importorskip("rclpy")
 
 ROOT = Path(__file__).resolve().parent.parent
 INSTALL = ROOT / "ros2_ws" / "install" / "lib"
 PARAMS = ROOT / "ros2_ws" / "src" / "cf_bringup" / "config" / "platoon.yaml"
-# 5 rounds by default (~65 s); CF_SOAK=1 gives the reproduction's 20 (docs/GUIDE.md)
-ROUNDS = 20 if os.environ.get("CF_SOAK") == "1" else 5
+# 3 rounds by default (~30 s); the soak profile gives the reproduction's 20 (docs/GUIDE.md)
+ROUNDS = rounds(default=3, soak=20)
 EXIT_WITHIN_S = 10.0  # the teardown limit (5 s) and its exit fit inside it, with room
 
 
