@@ -30,6 +30,12 @@ VALIDATION_STREAM = 20_231  # seed of the random stream that draws the validatio
 
 # the stochastic traffic of the test suites' ring_ramps (the paper's setup otherwise)
 STOCHASTIC_RING_RAMPS = {"inflow_random": True, "human_speed_deviation": 0.1}
+# the range of a sine platoon's base speed (m/s) in training and validation episodes; a run
+# may start training platoons slower (--platoon-speed-min), the validation set never does
+PLATOON_SPEEDS = (10.0, 25.0)
+# a platoon's speed amplitude is drawn from 1 m/s up to its base speed less 1 m/s, so no
+# base speed below this
+PLATOON_SPEED_FLOOR = 2.0
 # the platoon holds its initial speed this long before the leader perturbs it, so every
 # controller has settled from the common initial gap into its own equilibrium first
 PLATOON_SETTLE_S = 60.0
@@ -111,6 +117,8 @@ class TrainingDistribution:
     ``fixed_vehicles``: a centralized agent's joint observation is sized for exactly that
     many controlled vehicles; 0 lets the decentralized policy drive 3 to 7 on the road and
     5 to 10 in a platoon. ``extra``: values every episode takes over (e.g. ``dt``).
+    ``platoon_speed_min``: a training platoon's base speed is drawn from it up to
+    ``PLATOON_SPEEDS[1]``; the validation set always draws from ``PLATOON_SPEEDS``.
     """
 
     target_headway: float
@@ -118,6 +126,7 @@ class TrainingDistribution:
     steps: int = 3600
     fixed_vehicles: int = 0
     extra: dict[str, Any] = field(default_factory=dict)
+    platoon_speed_min: float = PLATOON_SPEEDS[0]
 
     MOST_VEHICLES = 10  # the largest number of controlled vehicles an episode can have
 
@@ -134,7 +143,7 @@ class TrainingDistribution:
         }
         if rng.random() < self.platoon_share:
             vehicles = self.fixed_vehicles or int(rng.integers(5, 11))
-            speed = round(float(rng.uniform(10.0, 25.0)), 2)
+            speed = round(float(rng.uniform(self.platoon_speed_min, PLATOON_SPEEDS[1])), 2)
             period = round(float(rng.uniform(5.0, 30.0)), 2)
             amplitude = round(float(rng.uniform(1.0, min(5.0, speed - 1.0))), 2)
             values = {
@@ -176,8 +185,9 @@ class TrainingDistribution:
                 f"not {road + platoons}"
             )
         rng = np.random.default_rng(VALIDATION_STREAM)
-        road_only = dataclasses.replace(self, platoon_share=0.0, steps=steps)
-        platoon_only = dataclasses.replace(self, platoon_share=1.0, steps=steps)
+        fixed = dataclasses.replace(self, steps=steps, platoon_speed_min=PLATOON_SPEEDS[0])
+        road_only = dataclasses.replace(fixed, platoon_share=0.0)
+        platoon_only = dataclasses.replace(fixed, platoon_share=1.0)
         seeds = iter(VALIDATION_SEEDS)
         cases = [road_only.sample(rng, next(seeds)) for _ in range(road)]
         cases += [platoon_only.sample(rng, next(seeds)) for _ in range(platoons)]

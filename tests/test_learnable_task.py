@@ -194,6 +194,39 @@ def test_the_follower_and_front_forms_by_hand():
         RewardForm(follower="two_sided")
 
 
+def platoon_speeds(distribution: TrainingDistribution, episodes: int = 40) -> list[float]:
+    rng = np.random.default_rng(7)
+    cases = [distribution.training_case(0, episode, rng) for episode in range(episodes)]
+    return [case.values["initial_speed"] for case in cases if case.scenario == "platoon"]
+
+
+def test_slow_training_platoons_leave_the_validation_set_as_it_was():
+    paper = TrainingDistribution(1.26)
+    slow = dataclasses.replace(paper, platoon_speed_min=2.0)
+    # the first training platoons' speeds as drawn before the option (main at 6cda8c1)
+    assert platoon_speeds(paper)[:5] == [23.1, 10.18, 17.65, 10.76, 10.3]
+    assert platoon_speeds(slow)[:5] == [22.09, 2.27, 13.73, 3.17, 2.46]
+    assert all(2.0 <= v <= 25.0 for v in platoon_speeds(slow, 400))
+    assert min(platoon_speeds(paper, 400)) >= 10.0
+    assert slow.validation_cases(4, 4) == paper.validation_cases(4, 4)
+
+
+def test_platoon_speed_min_is_an_option_with_its_range(tmp_path):
+    from cf_harness.training.cli import configure, make_parser
+
+    def config(*options: str) -> Any:
+        return configure(make_parser().parse_args(["--agent", "bcm_dlrl", *options]))
+
+    assert config().platoon_speed_min == 10.0
+    slow = config("--platoon-speed-min", "2")
+    assert slow.platoon_speed_min == 2.0 and slow.to_dict()["platoon_speed_min"] == 2.0
+    trained = Trainer(config("--protocol", "--platoon-speed-min", "2", "--out", str(tmp_path)))
+    assert trained.distribution is not None and trained.distribution.platoon_speed_min == 2.0
+    for bad in ("1.5", "26"):
+        with pytest.raises(ValueError, match=r"--platoon-speed-min must be in \[2, 25\] m/s"):
+            config("--platoon-speed-min", bad)
+
+
 def test_a_jam_gap_moves_the_slow_peak_off_the_bumper():
     mode = metrics.efficiency_mode(1.26)
     jam = RewardForm(jam_gap=2.0)

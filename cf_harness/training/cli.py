@@ -10,6 +10,7 @@ from typing import Any
 
 from cf_core.parameters import ParameterError, parameter
 from cf_harness.config_cli import add_options, from_options, options_parser
+from cf_harness.protocol import PLATOON_SPEED_FLOOR, PLATOON_SPEEDS
 from cf_harness.recipes import RESIDUAL_RECIPE, recipe_options, validation_recipe
 from cf_harness.run_options import OneLineParser
 from cf_harness.settings import run_settings
@@ -154,6 +155,10 @@ def configure(args: argparse.Namespace) -> TrainConfig:
         raise ParameterError("--follower-weight must be in [0, 10]")
     if not 0.0 <= config.jam_gap <= 10.0:
         raise ParameterError("--jam-gap must be in [0, 10] m")
+    if not PLATOON_SPEED_FLOOR <= config.platoon_speed_min <= PLATOON_SPEEDS[1]:
+        raise ParameterError(
+            f"--platoon-speed-min must be in [{PLATOON_SPEED_FLOOR:g}, {PLATOON_SPEEDS[1]:g}] m/s"
+        )
     if (
         min(learner.temporal_smoothness, learner.spatial_smoothness, learner.jacobian_smoothness)
         < 0

@@ -12,6 +12,7 @@ from dataclasses import asdict, dataclass, field
 
 from cf_core.parameters import parameter
 from cf_core.vehicle_types import HUMAN_TIME_HEADWAY_S
+from cf_harness.protocol import PLATOON_SPEEDS
 from cf_harness.validation import REFERENCE_RULE, SELECTION_RULES
 from policies.learning.algorithms import LearnerConfig
 from policies.learning.imitation import ImitationConfig
@@ -119,6 +120,14 @@ class TrainConfig:
         "beyond the paper: the least gap (m) the efficiency terms pay most for; eq. 5's "
         "front-to-front target leaves almost none at a slow speed (0: the paper's terms)",
         metavar="M",
+    )
+    platoon_speed_min: float = parameter(
+        PLATOON_SPEEDS[0],
+        "beyond the paper (--protocol): the lowest base speed (m/s) of a training sine "
+        f"platoon, drawn from it up to {PLATOON_SPEEDS[1]:g} m/s (the paper's training never "
+        "drives as slowly as a stop-and-go wave); the validation set keeps "
+        f"{PLATOON_SPEEDS[0]:g}-{PLATOON_SPEEDS[1]:g} m/s",
+        metavar="V",
     )
     validation_road: int = parameter(2, "ring_ramps episodes in the validation set (--protocol)")
     validation_platoons: int = parameter(

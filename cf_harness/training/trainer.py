@@ -87,6 +87,7 @@ class Trainer:
                 config.steps,
                 fixed_vehicles=self.agents if self.kind.centralized else 0,
                 extra={k: v for k, v in config.scenario_values.items() if k in PLATOON_SHARES},
+                platoon_speed_min=config.platoon_speed_min,
             )
             self.platoon = None
             most = max(self.agents, TrainingDistribution.MOST_VEHICLES)
