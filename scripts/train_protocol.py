@@ -148,7 +148,8 @@ class ProtocolOptions:
         "the task made learnable (its seeds go to "
         "policies/checkpoints/seeds/learnable/); dropout: learnable with "
         "follower dropout for the agents with a follower in their task; residual: "
-        "dropout with a residual head on the tuned cfm",
+        "dropout with a residual head on the tuned cfm; lowspeed: learnable with a 2 m "
+        "jam distance in the reward and training platoons from 2 m/s",
         choices=tuple(sorted(RECIPES)),
     )
     ship: bool = parameter(False, "make each headway's best bcm_dlrl seed the default checkpoint")

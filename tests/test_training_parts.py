@@ -176,6 +176,17 @@ def test_the_dropout_recipe_shares_every_run_but_the_bilateral_agents():
         configure(make_parser().parse_args(["--agent", "cfm_dlrl", "--follower-dropout", "0.3"]))
 
 
+def test_the_lowspeed_recipe_is_the_learnable_one_made_for_slow_traffic():
+    lowspeed = recipe_config("lowspeed", "bcm_dlrl", 1.26)
+    assert lowspeed.reward_form.jam_gap == 2.0 and lowspeed.platoon_speed_min == 2.0
+    assert dataclasses.replace(lowspeed, jam_gap=0.0, platoon_speed_min=10.0) == recipe_config(
+        "learnable", "bcm_dlrl", 1.26
+    )
+    # its reward differs from the learnable one's, so every run and tuned baseline is its own
+    assert run_recipe("lowspeed", AGENTS["cfm_dlrl"]) == "lowspeed"
+    assert tuned_path("idm", 0.8, "lowspeed") != tuned_path("idm", 0.8, "learnable")
+
+
 def test_each_recipe_names_the_test_suites_of_its_tables():
     from cf_harness.protocol import TEST_SUITES
     from cf_harness.recipes import PAPER_RECIPE, RECIPE_SUITES, RECIPES, recipe_suites
@@ -183,8 +194,8 @@ def test_each_recipe_names_the_test_suites_of_its_tables():
     assert set(RECIPE_SUITES) == set(RECIPES) - {PAPER_RECIPE}
     for suites in RECIPE_SUITES.values():
         assert set(suites) <= set(TEST_SUITES) and len(set(suites)) == len(suites)
-    # the learnable recipe is judged on every suite of the goals, both headways
-    assert set(RECIPE_SUITES["learnable"]) == set(TEST_SUITES)
+    # the learnable and lowspeed recipes are judged on every suite of the goals, both headways
+    assert set(RECIPE_SUITES["learnable"]) == set(RECIPE_SUITES["lowspeed"]) == set(TEST_SUITES)
     assert recipe_suites("dropout") == "closed_loop,perturbation"
     with pytest.raises(KeyError):
         recipe_suites(PAPER_RECIPE)
