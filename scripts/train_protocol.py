@@ -2,7 +2,8 @@
 """Train the protocol's policies: every agent, target headway and training seed, one recipe.
 
   scripts/train_protocol.py [--plan main|bilateral|headline|ablation2x2|all|...] [--seeds 0,1,2]
-      [--agents A,B] [--jobs 2] [--runs runs/protocol] [--recipe paper|learnable|dropout|residual]
+      [--agents A,B] [--jobs 2] [--runs runs/protocol]
+      [--recipe paper|learnable|dropout|residual|lowspeed]
       [--until-flat MAX_EPISODES] [--ship] [--ray-address HOST:PORT]
 
 Each run is ``scripts/train.py --protocol`` with the same recipe (``cf_harness.recipes``:
