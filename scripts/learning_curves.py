@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Draw the validation learning curves of training runs, and say whether each flattened.
 
-  scripts/learning_curves.py runs/learnable/bcm_dlrl_h1.26_s0 runs/learnable/cfm_dlrl_h1.26_s0 \
+  scripts/learning_curves.py runs/learnable/bcm_dlrl_h1.26_s0 runs/learnable/cfm_dlrl_h1.26_s0 \\
       [--out docs/figures/learning/curves.png] [--target-headway 1.26]
 
 Reads each run folder's log.csv (the rows with a validation evaluation) and its

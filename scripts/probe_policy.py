@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Probe a learned policy's command input by input, around steady following.
 
-  scripts/probe_policy.py --checkpoint runs/learnable/bcm_dlrl_h1.26_s0/best_policy.pt \
+  scripts/probe_policy.py --checkpoint runs/learnable/bcm_dlrl_h1.26_s0/best_policy.pt \\
       [--checkpoint ...] [--speed 20] [--target-headway 1.26] [--leader-gap M]
 
 The reference state: SPEED m/s, the leader at the target headway (gap = headway x speed,

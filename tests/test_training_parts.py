@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import ast
 import csv
 import dataclasses
 import json
@@ -383,6 +384,17 @@ def test_no_script_declares_an_option_by_hand():
         if "add_argument(" in path.read_text() or "ArgumentParser(" in path.read_text()
     ]
     assert by_hand == []
+
+
+def test_every_script_usage_keeps_its_lines():
+    """A usage line that continues in the shell (ends with a backslash) keeps its backslash
+    and its line break in ``--help``: a lone backslash in a docstring joins the lines."""
+    joined = []
+    for path in sorted((ROOT / "scripts").glob("*.py")):
+        module = ast.parse(path.read_text())
+        doc = ast.get_docstring(module, clean=False) or ""
+        joined += [f"{path.name}: {line[:60]}" for line in doc.splitlines() if len(line) > 100]
+    assert joined == []
 
 
 def test_no_script_edits_sys_path():
