@@ -14,7 +14,7 @@ PAPER_RECIPE = "paper"
 LEARNABLE_RECIPE = "learnable"
 DROPOUT_RECIPE = "dropout"
 RESIDUAL_RECIPE = "residual"
-LOWSPEED_RECIPE = "lowspeed"
+REFINED_RECIPE = "refined"
 
 # the paper's recipe, the shipped seed checkpoints': TD3 from scratch on the paper's
 # reward, eq. 16/17 with unit weights, CAPS smoothness terms on the actor, selection on the
@@ -94,11 +94,19 @@ LEARNABLE = (
 # learning.md): the actor corrects the tuned cfm's command by at most 1 m/s^2, about what
 # the learned policies use
 RESIDUAL = LEARNABLE + ("--residual-base", "cfm_tuned", "--residual-bound", "1.0")
-# the learnable recipe made for slow traffic (docs/reference/learning.md, "A jam distance"
-# and "Slow training platoons"): the efficiency terms peak at a 2 m gap at least (IDM's s0)
-# and training platoons drive from 2 m/s, where the learnable recipe's seeds collide on the
-# ring (~4 m/s). Its reward differs below 5.6 m/s, so its baselines are tuned on its own
-LOWSPEED = LEARNABLE + ("--jam-gap", "2.0", "--platoon-speed-min", "2.0")
+# the learnable recipe with what the audits of its seeds found (docs/reference/learning.md,
+# "The refined recipe"): the efficiency terms peak at a 2 m gap at least (IDM's s0) and
+# training platoons drive from 2 m/s, where its seeds collide on the ring (~4 m/s); a
+# missing follower pays as one far behind, where it paid nothing (its seeds brake with no
+# follower sensed). Its reward differs, so its baselines are tuned on their own
+REFINED = LEARNABLE + (
+    "--jam-gap",
+    "2.0",
+    "--platoon-speed-min",
+    "2.0",
+    "--missing-follower",
+    "beyond",
+)
 # the learnable recipe with follower dropout (docs/reference/learning.md): a decentralized
 # agent's vehicles each miss their follower in 30 % of the training episodes (unseen and
 # unrewarded), so the policy learns to drive without one; for an agent whose task has no
@@ -108,12 +116,12 @@ RECIPES = {
     LEARNABLE_RECIPE: LEARNABLE,
     DROPOUT_RECIPE: LEARNABLE,
     RESIDUAL_RECIPE: RESIDUAL,
-    LOWSPEED_RECIPE: LOWSPEED,
+    REFINED_RECIPE: REFINED,
 }
 # options of a recipe that only a decentralized agent takes
 DECENTRALIZED_ONLY = {
     recipe: ("--per-vehicle-termination",)
-    for recipe in (LEARNABLE_RECIPE, DROPOUT_RECIPE, RESIDUAL_RECIPE, LOWSPEED_RECIPE)
+    for recipe in (LEARNABLE_RECIPE, DROPOUT_RECIPE, RESIDUAL_RECIPE, REFINED_RECIPE)
 }
 # options of a recipe that only a decentralized agent with a follower in its task (its
 # inputs or its reward, AgentKind.follower_in_task) takes
@@ -126,12 +134,12 @@ VALIDATION_RECIPE = {DROPOUT_RECIPE: LEARNABLE_RECIPE, RESIDUAL_RECIPE: LEARNABL
 
 
 # the test suites (cf_harness.protocol.TEST_SUITES) of a recipe's tables (make recipes):
-# the learnable and lowspeed recipes, trained at both protocol headways, on every suite
+# the learnable and refined recipes, trained at both protocol headways, on every suite
 # their goals name (docs/QUALITY.md); the others at 1.26 s, where their training seeds are
 GOAL_SUITES = ("closed_loop", "perturbation", "ring_waves", "closed_loop_080", "perturbation_080")
 RECIPE_SUITES = {
     LEARNABLE_RECIPE: GOAL_SUITES,
-    LOWSPEED_RECIPE: GOAL_SUITES,
+    REFINED_RECIPE: GOAL_SUITES,
     DROPOUT_RECIPE: ("closed_loop", "perturbation"),
     RESIDUAL_RECIPE: ("closed_loop", "perturbation"),
 }

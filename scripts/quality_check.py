@@ -2,7 +2,7 @@
 """Check the learned policy against the paper's goals, on the test tables, per training seed.
 
   scripts/quality_check.py [--results results/evaluation] [--agents bcm_dlrl,cfm_dlrl,bcm_clrl]
-      [--recipe paper|learnable|dropout|residual|lowspeed] [--out docs/QUALITY.md]
+      [--recipe paper|learnable|dropout|residual|refined] [--out docs/QUALITY.md]
 
 Reads the tables that ``scripts/evaluate.py`` wrote (``make reproduce``: every test suite
 over its test seeds) and checks, for every training seed of each agent on its own (its mean

@@ -3,7 +3,7 @@
 
   scripts/train_protocol.py [--plan main|bilateral|headline|ablation2x2|all|...] [--seeds 0,1,2]
       [--agents A,B] [--jobs 2] [--runs runs/protocol]
-      [--recipe paper|learnable|dropout|residual|lowspeed]
+      [--recipe paper|learnable|dropout|residual|refined]
       [--until-flat MAX_EPISODES] [--ship] [--ray-address HOST:PORT]
 
 Each run is ``scripts/train.py --protocol`` with the same recipe (``cf_harness.recipes``:
@@ -149,8 +149,9 @@ class ProtocolOptions:
         "the task made learnable (its seeds go to "
         "policies/checkpoints/seeds/learnable/); dropout: learnable with "
         "follower dropout for the agents with a follower in their task; residual: "
-        "dropout with a residual head on the tuned cfm; lowspeed: learnable with a 2 m "
-        "jam distance in the reward and training platoons from 2 m/s",
+        "dropout with a residual head on the tuned cfm; refined: learnable with a 2 m "
+        "jam distance in the reward, training platoons from 2 m/s and a missing follower "
+        "paid as one far behind",
         choices=tuple(sorted(RECIPES)),
     )
     ship: bool = parameter(False, "make each headway's best bcm_dlrl seed the default checkpoint")

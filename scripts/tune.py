@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Tune a classical model (idm, gipps, bcm, cfm) on the validation set, as an Optuna study.
 
-  scripts/tune.py --model cfm --target-headway 1.26 [--recipe paper|learnable|lowspeed|...]
+  scripts/tune.py --model cfm --target-headway 1.26 [--recipe paper|learnable|refined|...]
       [--trials 40] [--sampler tpe|grid] [--storage URL] [--seed N] [--out FILE]
   scripts/tune.py --serve HOST:PORT [--storage URL]     # serve a storage to other machines
 

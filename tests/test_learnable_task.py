@@ -194,6 +194,30 @@ def test_the_follower_and_front_forms_by_hand():
         RewardForm(follower="two_sided")
 
 
+def test_a_missing_follower_is_no_cliff_at_the_sensing_range():
+    """Hand values at 20 m/s, 1.26 s (the one-sided term's peak 0.659 is eq. 14 at its
+    mode): a follower 240 m back pays the peak, none paid 0; "beyond" pays the peak there
+    too. The paper's log-normal pays ~0 for a far follower, so there it changes nothing."""
+    one_sided = RewardForm(follower="one_sided")
+    beyond = RewardForm(follower="one_sided", missing_follower="beyond")
+    far = make_state(follower_gap=240.0, follower_speed=20.0, speed=20.0)
+    none = make_state(has_follower=False, follower_id="", follower_gap=0.0, follower_speed=0.0)
+    peak = metrics.efficiency_term(metrics.efficiency_mode(1.26), 1.26)
+    assert round(peak, 3) == 0.659
+    assert back_terms(far, 1.26, one_sided) == (0.0, pytest.approx(peak))
+    assert back_terms(none, 1.26, one_sided) == (0.0, 0.0)  # the cliff
+    assert back_terms(none, 1.26, beyond) == (0.0, pytest.approx(peak))
+    assert back_terms(none, 0.8, beyond)[1] == pytest.approx(
+        metrics.efficiency_term(metrics.efficiency_mode(0.8), 0.8)
+    )
+    weighted = RewardForm(follower="one_sided", follower_weight=0.5, missing_follower="beyond")
+    assert back_terms(none, 1.26, weighted)[1] == pytest.approx(0.5 * peak)
+    assert back_terms(none, 1.26, RewardForm(missing_follower="beyond")) == (0.0, 0.0)
+    assert back_terms(far, 1.26, beyond) == back_terms(far, 1.26, one_sided)  # sensed: as before
+    with pytest.raises(ValueError, match="missing follower must be one of"):
+        RewardForm(missing_follower="peak")
+
+
 def platoon_speeds(distribution: TrainingDistribution, episodes: int = 40) -> list[float]:
     rng = np.random.default_rng(7)
     cases = [distribution.training_case(0, episode, rng) for episode in range(episodes)]

@@ -177,15 +177,17 @@ def test_the_dropout_recipe_shares_every_run_but_the_bilateral_agents():
         configure(make_parser().parse_args(["--agent", "cfm_dlrl", "--follower-dropout", "0.3"]))
 
 
-def test_the_lowspeed_recipe_is_the_learnable_one_made_for_slow_traffic():
-    lowspeed = recipe_config("lowspeed", "bcm_dlrl", 1.26)
-    assert lowspeed.reward_form.jam_gap == 2.0 and lowspeed.platoon_speed_min == 2.0
-    assert dataclasses.replace(lowspeed, jam_gap=0.0, platoon_speed_min=10.0) == recipe_config(
-        "learnable", "bcm_dlrl", 1.26
+def test_the_refined_recipe_is_the_learnable_one_with_the_audits_fixes():
+    refined = recipe_config("refined", "bcm_dlrl", 1.26)
+    assert refined.reward_form.jam_gap == 2.0 and refined.platoon_speed_min == 2.0
+    assert refined.reward_form.missing_follower == "beyond"
+    learnable = dataclasses.replace(
+        refined, jam_gap=0.0, platoon_speed_min=10.0, missing_follower="zero"
     )
+    assert learnable == recipe_config("learnable", "bcm_dlrl", 1.26)
     # its reward differs from the learnable one's, so every run and tuned baseline is its own
-    assert run_recipe("lowspeed", AGENTS["cfm_dlrl"]) == "lowspeed"
-    assert tuned_path("idm", 0.8, "lowspeed") != tuned_path("idm", 0.8, "learnable")
+    assert run_recipe("refined", AGENTS["cfm_dlrl"]) == "refined"
+    assert tuned_path("idm", 0.8, "refined") != tuned_path("idm", 0.8, "learnable")
 
 
 def test_each_recipe_names_the_test_suites_of_its_tables():
@@ -195,8 +197,8 @@ def test_each_recipe_names_the_test_suites_of_its_tables():
     assert set(RECIPE_SUITES) == set(RECIPES) - {PAPER_RECIPE}
     for suites in RECIPE_SUITES.values():
         assert set(suites) <= set(TEST_SUITES) and len(set(suites)) == len(suites)
-    # the learnable and lowspeed recipes are judged on every suite of the goals, both headways
-    assert set(RECIPE_SUITES["learnable"]) == set(RECIPE_SUITES["lowspeed"]) == set(TEST_SUITES)
+    # the learnable and refined recipes are judged on every suite of the goals, both headways
+    assert set(RECIPE_SUITES["learnable"]) == set(RECIPE_SUITES["refined"]) == set(TEST_SUITES)
     assert recipe_suites("dropout") == "closed_loop,perturbation"
     with pytest.raises(KeyError):
         recipe_suites(PAPER_RECIPE)

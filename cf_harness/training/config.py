@@ -16,7 +16,13 @@ from cf_harness.protocol import PLATOON_SPEEDS
 from cf_harness.validation import REFERENCE_RULE, SELECTION_RULES
 from policies.learning.algorithms import LearnerConfig
 from policies.learning.imitation import ImitationConfig
-from policies.learning.reward import FOLLOWER_FORMS, FRONT_FORMS, ComfortShaping, RewardForm
+from policies.learning.reward import (
+    FOLLOWER_FORMS,
+    FRONT_FORMS,
+    MISSING_FOLLOWER_FORMS,
+    ComfortShaping,
+    RewardForm,
+)
 
 # the linear laws a residual head can correct (--residual-base; none: no residual head)
 RESIDUAL_BASES = ("none", "cfm", "cfm_tuned")
@@ -115,6 +121,13 @@ class TrainConfig:
         "peak x mode / headway, for closing a large gap)",
         choices=FRONT_FORMS,
     )
+    missing_follower: str = parameter(
+        "zero",
+        "what eq. 17's follower terms pay with no follower sensed: zero (the paper's) or "
+        "beyond (as a follower far behind: the one_sided term's peak, so that the edge of "
+        "the sensing range is no cliff to slow down for)",
+        choices=MISSING_FOLLOWER_FORMS,
+    )
     jam_gap: float = parameter(
         0.0,
         "beyond the paper: the least gap (m) the efficiency terms pay most for; eq. 5's "
@@ -172,7 +185,11 @@ class TrainConfig:
     @property
     def reward_form(self) -> RewardForm:
         return RewardForm(
-            self.follower_reward, self.follower_weight, self.front_reward, self.jam_gap
+            self.follower_reward,
+            self.follower_weight,
+            self.front_reward,
+            self.jam_gap,
+            self.missing_follower,
         )
 
     def to_dict(self) -> dict:

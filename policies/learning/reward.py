@@ -18,7 +18,11 @@ decreases with the headway everywhere past the mode. Eq. 5's headway is front to
 at a slow speed the peak is a bumper-to-bumper gap (0.04 m behind a 5 m leader at 4 m/s and
 1.26 s); ``jam_gap`` s0 > 0 moves it to s0 wherever the target would leave less (both
 terms read the gap less that shortfall; from the speed where the target's gap reaches s0
-they are the paper's).
+they are the paper's). With no follower sensed eq. 17's follower terms pay nothing, which
+under ``follower="one_sided"`` is a cliff at the sensing range: a follower 240 m back pays
+the term's peak, none pays 0, so slowing down until one comes into range pays;
+``missing_follower="beyond"`` pays a missing follower as one far beyond the target (the
+one-sided term's peak; under the paper's log-normal ~0, as before).
 """
 
 from __future__ import annotations
@@ -62,6 +66,9 @@ ONE_SIDED = "one_sided"
 TAIL = "tail"
 FOLLOWER_FORMS = (PAPER, ONE_SIDED)
 FRONT_FORMS = (PAPER, TAIL)
+ZERO = "zero"
+BEYOND = "beyond"
+MISSING_FOLLOWER_FORMS = (ZERO, BEYOND)
 
 
 @dataclass(frozen=True)
@@ -72,6 +79,7 @@ class RewardForm:
     follower_weight: float = 1.0
     front: str = PAPER
     jam_gap: float = 0.0  # s0 (m): the least gap the efficiency terms pay most for
+    missing_follower: str = ZERO  # what the follower terms pay with no follower sensed
 
     def __post_init__(self) -> None:
         if self.follower not in FOLLOWER_FORMS:
@@ -84,6 +92,11 @@ class RewardForm:
             raise ValueError(f"follower weight must be >= 0, not {self.follower_weight}")
         if not (math.isfinite(self.jam_gap) and self.jam_gap >= 0.0):
             raise ValueError(f"jam gap must be >= 0 m, not {self.jam_gap}")
+        if self.missing_follower not in MISSING_FOLLOWER_FORMS:
+            raise ValueError(
+                f"missing follower must be one of {MISSING_FOLLOWER_FORMS}, "
+                f"not {self.missing_follower!r}"
+            )
 
     def efficiency_headway(
         self, gap: float, leader_length: float, speed: float, target_headway: float
@@ -137,8 +150,12 @@ def front_terms(
 def back_terms(
     state: VehicleState, target_headway: float, form: RewardForm = PAPER_FORM
 ) -> tuple[float, float]:
-    """(f_safety-f, f_eff-f): the follower's TTC to and headway behind this vehicle."""
+    """(f_safety-f, f_eff-f): the follower's TTC to and headway behind this vehicle; with
+    no follower sensed (0, 0), or under ``missing_follower="beyond"`` what a follower far
+    behind pays (no TTC to it, its headway beyond any target)."""
     if not state.has_follower:
+        if form.missing_follower == BEYOND:
+            return 0.0, form.follower_efficiency(math.inf, target_headway)
         return 0.0, 0.0
     ttc = metrics.time_to_collision(state.follower_gap, state.follower_speed, state.speed)
     headway = form.efficiency_headway(
