@@ -69,9 +69,10 @@ lint: setup
 
 # the whole suite in TEST_WORKERS processes (pytest-xdist; each its own ROS domain, the
 # slowest tests first), with the in-process coverage (pyproject.toml [tool.coverage]; the
-# table in the log, runs/coverage.xml for tools). Two on the two cores: a third was about
-# 8-14 % faster but made the README's graph rerun once (docs/PERFORMANCE.md)
-TEST_WORKERS ?= 2
+# table in the log, runs/coverage.xml for tools). Three on the two cores: the graph tests
+# wait on the wall clock for about half their time, which a third worker fills
+# (docs/PERFORMANCE.md, "The test suite")
+TEST_WORKERS ?= 3
 test: setup
 	$(SOURCE) $(PY) -m pytest -q -n $(TEST_WORKERS) --durations=30 --cov \
 		--cov-report=term:skip-covered --cov-report=xml:runs/coverage.xml

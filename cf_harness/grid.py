@@ -219,13 +219,17 @@ def run_ray(jobs: Sequence[Job], max_retries: int = MAX_RETRIES) -> Iterator[Res
 
 
 def run_grid(
-    jobs: Sequence[Job], workers: int = 1, ray_address: str | None = None
+    jobs: Sequence[Job],
+    workers: int = 1,
+    ray_address: str | None = None,
+    ray_timeout_s: float = CONNECT_TIMEOUT_S,
 ) -> Iterable[Result]:
     """The jobs on the local pool (``workers`` at a time) or, with ``ray_address``, on that
-    Ray cluster; one result per job, in the jobs' order."""
+    Ray cluster (``connect_ray`` waiting up to ``ray_timeout_s`` for it); one result per job,
+    in the jobs' order."""
     if ray_address is None:
         return run_local(jobs, workers)
-    connect_ray(ray_address)
+    connect_ray(ray_address, timeout_s=ray_timeout_s)
     return run_ray(jobs)
 
 

@@ -9,7 +9,10 @@
 
 A database storage keeps a heartbeat of each running trial: a trial whose worker died
 (no heartbeat for ``GRACE_PERIOD_S``) is marked failed, never counted as a result, and its
-parameters are tried again once (``RetryHeartbeatStaleTrialCallback``). An unreachable storage is a
+parameters are tried again once (``RetryHeartbeatStaleTrialCallback``); Optuna skips a
+running trial that has no heartbeat yet, so a worker killed in the instant between making its
+trial and its first beat leaves that trial running (and counted in the budget) until it is
+failed by hand (``optuna.Study.tell(number, state=FAIL)``). An unreachable storage is a
 ``StorageError`` naming it within ``CONNECT_TIMEOUT_S``.
 """
 

@@ -46,6 +46,7 @@ from cf_core.parameters import parameter
 from cf_core.vehicle_types import HUMAN_TIME_HEADWAY_S, PROTOCOL_HEADWAYS_S
 from cf_harness.config_cli import parse_options
 from cf_harness.grid import (
+    CONNECT_TIMEOUT_S,
     CONTINUE_EPISODES,
     ClusterError,
     Job,
@@ -173,6 +174,11 @@ class ProtocolOptions:
         "the same path (NFS). Run it on a node of the cluster",
         metavar="ADDRESS",
     )
+    ray_timeout: float = parameter(
+        CONNECT_TIMEOUT_S,
+        "with --ray-address: how long to wait for the cluster to answer before giving up",
+        metavar="SECONDS",
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -195,6 +201,9 @@ def main(argv: list[str] | None = None) -> int:
         print(
             "train_protocol.py: error: --ship ships the paper recipe's seeds only", file=sys.stderr
         )
+        return 2
+    if not args.ray_timeout > 0:
+        print("train_protocol.py: error: --ray-timeout must be above 0", file=sys.stderr)
         return 2
     if args.ray_address is not None and args.ray_address != "auto":
         try:
@@ -225,10 +234,12 @@ def main(argv: list[str] | None = None) -> int:
         if not jobs:
             results = []
         elif args.until_flat is None:
-            results = list(run_grid(jobs, args.jobs, args.ray_address))
+            results = list(run_grid(jobs, args.jobs, args.ray_address, args.ray_timeout))
         else:
             results = until_flat(
-                jobs, lambda some: run_grid(some, args.jobs, args.ray_address), args.until_flat
+                jobs,
+                lambda some: run_grid(some, args.jobs, args.ray_address, args.ray_timeout),
+                args.until_flat,
             )
     except ClusterError as error:
         print(f"train_protocol.py: error: {error}", file=sys.stderr)

@@ -69,6 +69,7 @@ MODULE_TIERS = {
     "test_message_definitions": None,
     "test_cdr": None,
     "test_group": None,
+    "test_checkpoint_file": None,
     "test_training_parts": "sim",
     "test_learnable_task": "sim",
     "test_learning": "sim",

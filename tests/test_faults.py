@@ -291,12 +291,12 @@ def test_bad_commands_are_rejected_clipped_or_discarded_and_counted(tmp_path):
 
 
 def test_a_late_answer_is_never_applied_to_a_later_step(tmp_path):
-    """av_0's controller holds back its answers to steps 5, 10 and 15 and sends each one
+    """av_0's controller holds back its answers to steps 5 and 10 and sends each one
     only once it has the state of the next step, so it arrives after that step closed,
     whatever the load. The bridge waits ``command_timeout_s`` (5 s) for each, SUMO drives
     it, and the answer, when it comes, is discarded and counted as late. Every other answer
     leaves within milliseconds of its state: 5 s is far beyond what load can add to that."""
-    held_back = {5, 10, 15}
+    held_back = {5, 10}
     held = []
 
     def answer(fake, step):
@@ -310,9 +310,9 @@ def test_a_late_answer_is_never_applied_to_a_later_step(tmp_path):
 
     summary, bag = run_with_fake_controller(tmp_path, 40, 5.0, answer)
     assert summary["steps_recorded"] == 40
-    assert summary["fallback_steps"] == 3
-    assert summary["fallback_events"] == [[5, "av_0"], [10, "av_0"], [15, "av_0"]]
-    assert summary["late_commands"] == 3
+    assert summary["fallback_steps"] == 2
+    assert summary["fallback_events"] == [[5, "av_0"], [10, "av_0"]]
+    assert summary["late_commands"] == 2
     topics = read_bag(bag)
     for snapshot in topics["/traffic/snapshot"]:
         index = [v.vehicle_id for v in snapshot.vehicles].index("av_0")

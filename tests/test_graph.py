@@ -585,15 +585,17 @@ def test_lockstep_trajectories_equal_direct_to_1e9(tmp_path):
 
 @pytest.mark.slow
 def test_centralized_policy_equals_direct_when_group_members_leave_the_network(tmp_path):
-    """The shipped cfm_clrl (0.8 s) drives av_4 off the end of the platoon road at step 963:
-    its group's node learns it from the bridge's departure notice, not from a wall-clock
-    wait, so the graph still equals the in-process run."""
+    """The shipped cfm_clrl (0.8 s) drives av_4 and av_9 off the end of a 6 km platoon road
+    at step 656: each group's node learns it from the bridge's departure notice, not from a
+    wall-clock wait, so the graph still equals the in-process run."""
     import numpy as np
 
     from cf_harness.experiment import new_trajectory
     from cf_harness.reporting.bags import trajectory_from_bag
 
-    experiment = make_experiment("platoon", "cfm_clrl", {"steps": 1000, "target_headway": 0.8})
+    experiment = make_experiment(
+        "platoon", "cfm_clrl", {"steps": 700, "target_headway": 0.8, "road_length": 6000.0}
+    )
     bag = tmp_path / "bag"
     run_graph(
         experiment,
@@ -609,7 +611,7 @@ def test_centralized_policy_equals_direct_when_group_members_leave_the_network(t
     recorded = trajectory_from_bag(bag)
     positions = trace.array("position")
     left = [v for i, v in enumerate(trace.vehicles) if np.isnan(positions[-1, i])]
-    assert "av_4" in left  # the premise: a member of the first group has left
+    assert {"av_4", "av_9"} <= set(left)  # the premise: a member of each group has left
     assert recorded.vehicles == trace.vehicles and recorded.steps == trace.steps
     for field in ("position", "applied_accel"):
         assert np.nanmax(np.abs(recorded.array(field) - trace.array(field))) < 1e-9

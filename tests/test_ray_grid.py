@@ -26,7 +26,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from cf_harness.grid import CONNECT_TIMEOUT_S, Job, connect_ray, run_local, run_ray
+from cf_harness.grid import Job, connect_ray, run_local, run_ray
 
 ROOT = Path(__file__).resolve().parent.parent
 RAY = Path(sys.executable).parent / "ray"
@@ -281,18 +281,17 @@ def test_unreachable_address_one_line_exit_2(tmp_path, capsys):
     assert not (tmp_path / "r").exists()
 
 
-@pytest.mark.slow
 def test_silent_address_gives_up_on_its_timer_one_line_exit_2(tmp_path):
     """An address that accepts connections but never speaks Ray: the driver gives up when
-    its own timer (``CONNECT_TIMEOUT_S``) runs out, in one line, exit 2; the subprocess's
-    timeout is only the guard against a hang."""
+    its own timer (``--ray-timeout``, here 3 s) runs out, in one line, exit 2; the
+    subprocess's timeout is only the guard against a hang."""
     with socket.socket() as silent:  # accepts connections, never speaks Ray
         silent.bind(("127.0.0.1", 0))
         silent.listen(16)
         address = f"127.0.0.1:{silent.getsockname()[1]}"
         result = subprocess.run(
             [sys.executable, str(ROOT / "scripts" / "train_protocol.py"), "--ray-address"]
-            + [address, "--plan", "main", "--runs", str(tmp_path / "r")],
+            + [address, "--ray-timeout", "3", "--plan", "main", "--runs", str(tmp_path / "r")],
             capture_output=True,
             text=True,
             timeout=120,
@@ -300,9 +299,19 @@ def test_silent_address_gives_up_on_its_timer_one_line_exit_2(tmp_path):
         )
     assert result.returncode == 2
     assert result.stderr.strip().splitlines() == [
-        f"train_protocol.py: error: no Ray cluster at {address} "
-        f"(no answer in {CONNECT_TIMEOUT_S:g} s)"
+        f"train_protocol.py: error: no Ray cluster at {address} (no answer in 3 s)"
     ], result.stderr
+    assert not (tmp_path / "r").exists()
+
+
+@pytest.mark.parametrize("timeout", ["0", "-1", "nan"])
+def test_a_timeout_not_above_0_one_line_exit_2(tmp_path, capsys, timeout):
+    code = train_protocol_main(
+        ["--ray-address", "auto", "--ray-timeout", timeout, "--runs", str(tmp_path / "r")]
+    )
+    assert code == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert lines == ["train_protocol.py: error: --ray-timeout must be above 0"], lines
     assert not (tmp_path / "r").exists()
 
 

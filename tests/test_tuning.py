@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import signal
+import sqlite3
 import subprocess
 import sys
 import time
@@ -138,6 +139,19 @@ def test_two_workers_share_one_study_and_its_budget(tmp_path):
 
 
 @pytest.mark.slow
+def has_heartbeat(db: Path, trial: optuna.trial.FrozenTrial) -> bool:
+    """Whether the running trial's worker has recorded its first heartbeat. Optuna never
+    fails a running trial without one (RDBStorage._get_stale_trial_ids skips it): a worker
+    killed between making its trial and its heartbeat thread's first beat leaves the trial
+    running for good, so the test kills the worker after that beat. Read from Optuna's own
+    table, which its public API does not show."""
+    with sqlite3.connect(db, timeout=10) as connection:
+        (count,) = connection.execute(
+            "SELECT COUNT(*) FROM trial_heartbeats WHERE trial_id = ?", (trial._trial_id,)
+        ).fetchone()
+    return bool(count)
+
+
 def test_a_killed_worker_leaves_the_study_usable(tmp_path):
     db = tmp_path / "studies.db"
     long_trials = [*QUICK[:-1], "1800"]  # a trial of several seconds, to be killed in
@@ -149,7 +163,7 @@ def test_a_killed_worker_leaves_the_study_usable(tmp_path):
     name = study_name("learnable", "cfm", 1.26) + "-cases1-steps1800"
     deadline = time.monotonic() + 120
     running = None
-    while running is None and time.monotonic() < deadline:
+    while not (running and has_heartbeat(db, running)) and time.monotonic() < deadline:
         time.sleep(0.2)
         try:
             running = next((t for t in load(db, name).trials if t.state.name == "RUNNING"), None)

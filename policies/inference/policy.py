@@ -1,7 +1,9 @@
-"""A trained actor for deployment: loaded with ``torch.load(weights_only=True)``, run in numpy.
+"""A trained actor for deployment: read without torch (``checkpoint_file``), run in numpy.
 
 Inference in numpy keeps the controller fast and makes the direct path and the controller
-node compute bit-identical commands from the same observation.
+node compute bit-identical commands from the same observation; reading the checkpoint with
+an unpickler stricter than ``torch.load(weights_only=True)`` spares every controller process
+the torch import.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ import numpy as np
 
 from cf_core.parameters import ParameterError
 from policies.inference.action_head import ActionHead
+from policies.inference.checkpoint_file import CheckpointError, read_state
 from policies.inference.observation_vector import ObservationSpec
 
 CHECKPOINT_FORMAT = "cf-stack-policy/1"
@@ -109,12 +112,10 @@ def layers_from_state(state: dict[str, Any], copy: bool = True) -> list[Layer]:
 
 @functools.lru_cache(maxsize=32)
 def _load(path: str, modified: float) -> LoadedPolicy:
-    import torch
-
     file = Path(path)
     try:
-        state = torch.load(file, map_location="cpu", weights_only=True)
-    except Exception as error:  # unpickling refused, truncated file, not a torch file
+        state = read_state(file)
+    except (CheckpointError, OSError) as error:  # a refused global, truncated, not a zip
         reason = (
             str(error).strip().splitlines()[0][:120] if str(error).strip() else type(error).__name__
         )

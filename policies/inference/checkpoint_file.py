@@ -1,0 +1,148 @@
+"""An actor checkpoint's tensors as numpy arrays, read without importing torch.
+
+A controller node needs only the actor's weights, but ``torch.load`` costs every node the
+torch import: about 2 s of CPU and 190 MB of memory each, ten times over for ten learned
+controllers. This reads the same file (``torch.save``'s zip: ``data.pkl`` and one raw
+storage per tensor) with an unpickler that allows less than
+``torch.load(weights_only=True)`` does: an ``OrderedDict``, ``torch._utils._rebuild_tensor_v2``
+and the plain storage types, nothing else; any other global, a storage it does not know or a
+view outside its storage is a ``CheckpointError`` before anything is built. Tests hold it
+equal to ``torch.load(weights_only=True)`` on every shipped checkpoint.
+"""
+
+from __future__ import annotations
+
+import collections
+import io
+import pickle
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+# torch's storage classes (torch/storage.py's legacy names) and their element types
+STORAGE_DTYPES = {
+    "DoubleStorage": np.float64,
+    "FloatStorage": np.float32,
+    "HalfStorage": np.float16,
+    "LongStorage": np.int64,
+    "IntStorage": np.int32,
+    "ShortStorage": np.int16,
+    "CharStorage": np.int8,
+    "ByteStorage": np.uint8,
+    "BoolStorage": np.bool_,
+}
+
+
+class CheckpointError(ValueError):
+    """A file that is not a plain tensor checkpoint (one line, what is wrong)."""
+
+
+@dataclass(frozen=True)
+class StorageType:
+    """What the pickle's ``torch.FloatStorage`` (etc.) stands for here."""
+
+    dtype: np.dtype
+
+
+def rebuild_tensor(
+    storage: Any,
+    offset: Any,
+    size: Any,
+    stride: Any,
+    requires_grad: Any = False,
+    hooks: Any = None,
+    metadata: Any = None,
+) -> np.ndarray:
+    """``torch._utils._rebuild_tensor_v2`` for a storage read by ``persistent_load``: the
+    strided view, bounds checked first (``as_strided`` checks none), as an own array."""
+    if not isinstance(storage, np.ndarray):
+        raise CheckpointError("a tensor without a storage")
+    shape, steps = tuple(size), tuple(stride)
+    if not (
+        isinstance(offset, int)
+        and offset >= 0
+        and len(shape) == len(steps)
+        and all(isinstance(n, int) and n >= 0 for n in shape)
+        and all(isinstance(s, int) and s >= 0 for s in steps)
+    ):
+        raise CheckpointError("a tensor with a bad size, stride or offset")
+    if 0 in shape:
+        return np.empty(shape, dtype=storage.dtype.newbyteorder("="))
+    last = offset + sum((n - 1) * s for n, s in zip(shape, steps, strict=True))
+    if last >= storage.size:
+        raise CheckpointError("a tensor reaching past its storage")
+    view = np.lib.stride_tricks.as_strided(
+        storage[offset:],
+        shape=shape,
+        strides=tuple(s * storage.itemsize for s in steps),
+        writeable=False,
+    )
+    return np.array(view, dtype=storage.dtype.newbyteorder("="))
+
+
+class _Unpickler(pickle.Unpickler):
+    """Builds an OrderedDict of arrays, refusing every global it does not list."""
+
+    def __init__(self, data: bytes, archive: zipfile.ZipFile, prefix: str, order: str) -> None:
+        super().__init__(io.BytesIO(data))
+        self.archive, self.prefix, self.order = archive, prefix, order
+
+    def find_class(self, module: str, name: str) -> Any:
+        if (module, name) == ("collections", "OrderedDict"):
+            return collections.OrderedDict
+        if (module, name) == ("torch._utils", "_rebuild_tensor_v2"):
+            return rebuild_tensor
+        if module == "torch" and name in STORAGE_DTYPES:
+            return StorageType(np.dtype(STORAGE_DTYPES[name]))
+        raise CheckpointError(f"it names {module}.{name}, which a tensor checkpoint does not")
+
+    def persistent_load(self, pid: Any) -> np.ndarray:
+        if not (
+            isinstance(pid, tuple)
+            and len(pid) == 5
+            and pid[0] == "storage"
+            and isinstance(pid[1], StorageType)
+            and isinstance(pid[2], str)
+            and isinstance(pid[4], int)
+        ):
+            raise CheckpointError("a persistent reference that is not a storage")
+        _, kind, key, _location, count = pid
+        try:
+            raw = self.archive.read(f"{self.prefix}data/{key}")
+        except KeyError:
+            raise CheckpointError(f"storage {key} is missing") from None
+        dtype = kind.dtype.newbyteorder(self.order)
+        if len(raw) < count * dtype.itemsize:
+            raise CheckpointError(f"storage {key} is shorter than its {count} elements")
+        return np.frombuffer(raw, dtype=dtype, count=count)
+
+
+def read_state(path: str | Path) -> dict[str, Any]:
+    """The state dict ``torch.save`` wrote to ``path``, tensors as numpy arrays (their own
+    dtype, native byte order); CheckpointError if it holds anything else."""
+    try:
+        with zipfile.ZipFile(path) as archive:
+            pickles = [n for n in archive.namelist() if n.endswith("/data.pkl")]
+            if len(pickles) != 1:
+                raise CheckpointError("not a torch zip checkpoint (no single data.pkl)")
+            prefix = pickles[0][: -len("data.pkl")]
+            try:
+                order = archive.read(f"{prefix}byteorder").decode().strip()
+            except KeyError:
+                order = "little"  # torch's files before it wrote the byte order
+            if order not in ("little", "big"):
+                raise CheckpointError(f"unknown byte order {order!r}")
+            unpickler = _Unpickler(
+                archive.read(pickles[0]), archive, prefix, "<" if order == "little" else ">"
+            )
+            state = unpickler.load()
+    except zipfile.BadZipFile as error:
+        raise CheckpointError(f"not a torch zip checkpoint ({error})") from None
+    except (pickle.UnpicklingError, EOFError) as error:
+        raise CheckpointError(str(error) or type(error).__name__) from None
+    if not isinstance(state, dict):
+        raise CheckpointError("it holds no state dict")
+    return dict(state)
