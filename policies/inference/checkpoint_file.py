@@ -14,11 +14,11 @@ from __future__ import annotations
 
 import collections
 import io
+import math
 import pickle
 import zipfile
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -36,18 +36,27 @@ STORAGE_DTYPES = {
 }
 
 
+MAX_BYTES = 1 << 28  # all tensors of one file together (actors are a few MB)
+
+
 class CheckpointError(ValueError):
     """A file that is not a plain tensor checkpoint (one line, what is wrong)."""
 
 
-@dataclass(frozen=True)
-class StorageType:
+class StorageType(NamedTuple):  # a tuple: a pickle's BUILD cannot change it
     """What the pickle's ``torch.FloatStorage`` (etc.) stands for here."""
 
     dtype: np.dtype
 
 
+class _Storage(NamedTuple):  # as StorageType
+    """A storage read by ``persistent_load``, the only thing a tensor may view."""
+
+    array: np.ndarray
+
+
 def rebuild_tensor(
+    budget: list[int],
     storage: Any,
     offset: Any,
     size: Any,
@@ -58,17 +67,28 @@ def rebuild_tensor(
 ) -> np.ndarray:
     """``torch._utils._rebuild_tensor_v2`` for a storage read by ``persistent_load``: the
     strided view, bounds checked first (``as_strided`` checks none), as an own array."""
-    if not isinstance(storage, np.ndarray):
+    if (
+        not isinstance(storage, _Storage)
+        or not isinstance(size, tuple)
+        or not isinstance(stride, tuple)
+    ):
         raise CheckpointError("a tensor without a storage")
-    shape, steps = tuple(size), tuple(stride)
+    if not (metadata is None or (type(metadata) is dict and not metadata)):
+        raise CheckpointError("a tensor with conj/neg metadata")
+    storage, shape, steps = storage.array, size, stride
+    if storage.ndim != 1:
+        raise CheckpointError("a tensor without a storage")
     if not (
-        isinstance(offset, int)
-        and offset >= 0
-        and len(shape) == len(steps)
-        and all(isinstance(n, int) and n >= 0 for n in shape)
-        and all(isinstance(s, int) and s >= 0 for s in steps)
+        type(offset) is int
+        and 0 <= offset <= storage.size
+        and len(shape) == len(steps) <= 32
+        and all(type(n) is int and 0 <= n <= MAX_BYTES for n in shape)
+        and all(type(s) is int and 0 <= s <= MAX_BYTES for s in steps)
     ):
         raise CheckpointError("a tensor with a bad size, stride or offset")
+    budget[0] -= math.prod(shape) * storage.itemsize
+    if budget[0] < 0:
+        raise CheckpointError(f"tensors of more than {MAX_BYTES} bytes")
     if 0 in shape:
         return np.empty(shape, dtype=storage.dtype.newbyteorder("="))
     last = offset + sum((n - 1) * s for n, s in zip(shape, steps, strict=True))
@@ -89,27 +109,40 @@ class _Unpickler(pickle.Unpickler):
     def __init__(self, data: bytes, archive: zipfile.ZipFile, prefix: str, order: str) -> None:
         super().__init__(io.BytesIO(data))
         self.archive, self.prefix, self.order = archive, prefix, order
+        self.storages: dict[str, _Storage] = {}
+        self.budget = [MAX_BYTES]
+
+    def _rebuild(self, *args: Any) -> np.ndarray:  # a bound method: BUILD cannot alter it
+        return rebuild_tensor(self.budget, *args)
 
     def find_class(self, module: str, name: str) -> Any:
         if (module, name) == ("collections", "OrderedDict"):
             return collections.OrderedDict
         if (module, name) == ("torch._utils", "_rebuild_tensor_v2"):
-            return rebuild_tensor
+            return self._rebuild
         if module == "torch" and name in STORAGE_DTYPES:
             return StorageType(np.dtype(STORAGE_DTYPES[name]))
         raise CheckpointError(f"it names {module}.{name}, which a tensor checkpoint does not")
 
-    def persistent_load(self, pid: Any) -> np.ndarray:
+    def persistent_load(self, pid: Any) -> _Storage:
         if not (
             isinstance(pid, tuple)
             and len(pid) == 5
             and pid[0] == "storage"
             and isinstance(pid[1], StorageType)
             and isinstance(pid[2], str)
-            and isinstance(pid[4], int)
+            and type(pid[4]) is int
+            and pid[4] >= 0
         ):
             raise CheckpointError("a persistent reference that is not a storage")
         _, kind, key, _location, count = pid
+        if key in self.storages:  # torch's loaded_storages: one storage, many tensors
+            if (
+                self.storages[key].array.dtype != kind.dtype.newbyteorder(self.order)
+                or self.storages[key].array.size != count
+            ):
+                raise CheckpointError(f"storage {key} referenced as two types")
+            return self.storages[key]
         try:
             raw = self.archive.read(f"{self.prefix}data/{key}")
         except KeyError:
@@ -117,7 +150,8 @@ class _Unpickler(pickle.Unpickler):
         dtype = kind.dtype.newbyteorder(self.order)
         if len(raw) < count * dtype.itemsize:
             raise CheckpointError(f"storage {key} is shorter than its {count} elements")
-        return np.frombuffer(raw, dtype=dtype, count=count)
+        self.storages[key] = _Storage(np.frombuffer(raw, dtype=dtype, count=count))
+        return self.storages[key]
 
 
 def read_state(path: str | Path) -> dict[str, Any]:
@@ -125,6 +159,10 @@ def read_state(path: str | Path) -> dict[str, Any]:
     dtype, native byte order); CheckpointError if it holds anything else."""
     try:
         with zipfile.ZipFile(path) as archive:
+            if any(
+                i.compress_type != zipfile.ZIP_STORED or i.flag_bits & 1 for i in archive.infolist()
+            ):
+                raise CheckpointError("a compressed or encrypted member (torch.save stores)")
             pickles = [n for n in archive.namelist() if n.endswith("/data.pkl")]
             if len(pickles) != 1:
                 raise CheckpointError("not a torch zip checkpoint (no single data.pkl)")
@@ -141,8 +179,10 @@ def read_state(path: str | Path) -> dict[str, Any]:
             state = unpickler.load()
     except zipfile.BadZipFile as error:
         raise CheckpointError(f"not a torch zip checkpoint ({error})") from None
-    except (pickle.UnpicklingError, EOFError) as error:
-        raise CheckpointError(str(error) or type(error).__name__) from None
+    except (CheckpointError, OSError):
+        raise
+    except Exception as error:  # anything a hostile pickle provokes: TypeError, MemoryError, ...
+        raise CheckpointError(f"{type(error).__name__}: {error}") from None
     if not isinstance(state, dict):
         raise CheckpointError("it holds no state dict")
     return dict(state)

@@ -129,9 +129,18 @@ def _load(path: str, modified: float) -> LoadedPolicy:
         raise ParameterError(
             f"checkpoint {file} has no readable metadata {meta_file.name}"
         ) from None
-    if metadata.get("format") != CHECKPOINT_FORMAT:
+    if not isinstance(metadata, dict) or metadata.get("format") != CHECKPOINT_FORMAT:
         raise ParameterError(f"checkpoint {file}: metadata format is not {CHECKPOINT_FORMAT}")
-    return policy_from_state(state, metadata)
+    try:
+        return policy_from_state(state, metadata)
+    except (ValueError, TypeError, KeyError, IndexError, AssertionError, AttributeError) as error:
+        # layers that do not fit, a metadata field missing: the file is refused, whatever
+        # its contents, in one line (a controller keeps its old model)
+        reason = str(error).strip().splitlines()[0][:120] if str(error).strip() else ""
+        raise ParameterError(
+            f"checkpoint {file} is not an actor checkpoint of this project "
+            f"({type(error).__name__}{': ' + reason if reason else ''})"
+        ) from None
 
 
 def load_policy(path: str | Path) -> LoadedPolicy:
