@@ -118,7 +118,7 @@ def training_rate(setup: str, steps: int = 3000) -> dict:
     batch 128) on ring_ramps, its set-up excluded."""
     from cf_harness.training.throughput import training_rate as measure
     from cf_harness.training.trainer import TrainConfig
-    from policies.learning.algorithms import LearnerConfig
+    from policies.learning.learner_config import LearnerConfig
 
     note, values = TRAINING_SETUPS[setup]
     values = dict(values)

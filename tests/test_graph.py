@@ -443,7 +443,7 @@ def test_swap_script_changes_a_running_graph(tmp_path):
 def tiny_policies(tmp_path_factory):
     """A DL and a CL policy trained for a few steps on a 3-vehicle platoon."""
     from cf_harness.training.trainer import TrainConfig, Trainer
-    from policies.learning.algorithms import LearnerConfig
+    from policies.learning.learner_config import LearnerConfig
 
     folder = tmp_path_factory.mktemp("policies")
     paths = {}

@@ -23,7 +23,8 @@ from policies.figures import COLLISIONS, HEADWAY, SPEED, UNSAFE_TTC
 from policies.inference.action_head import ActionHead
 from policies.inference.observation_vector import ObservationSpec, vectorize
 from policies.inference.policy import load_policy
-from policies.learning.algorithms import LearnerConfig, actor_objective
+from policies.learning.algorithms import actor_objective
+from policies.learning.learner_config import LearnerConfig
 from policies.learning.networks import Actor
 from policies.learning.reward import RewardForm, back_terms, front_terms, reward
 from policies.observation import Observation

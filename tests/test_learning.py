@@ -3,6 +3,8 @@
 import dataclasses
 import math
 import pickle
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -16,7 +18,8 @@ from cf_harness.training import warm_start
 from cf_harness.training.trainer import TrainConfig, Trainer
 from policies.figures import COLLISIONS, JERK, UNSAFE_TTC
 from policies.inference.policy import load_policy
-from policies.learning.algorithms import LearnerConfig, imitation_penalty, smoothness_penalty
+from policies.learning.algorithms import imitation_penalty, smoothness_penalty
+from policies.learning.learner_config import LearnerConfig
 from policies.learning.networks import Actor
 from policies.learning.reward import ComfortShaping, back_terms, front_terms, reward
 from policies.observation import Observation
@@ -823,6 +826,26 @@ def test_an_env_worker_drives_the_same_episodes_as_the_run_itself(tmp_path, prot
     first = Trainer(_worker_config(tmp_path, "a", protocol, env_worker=True)).train()
     second = Trainer(_worker_config(tmp_path, "b", protocol, env_worker=True)).train()
     assert _strip(first) == _strip(second) and first[-1]["updates"] > 0
+
+
+def test_an_env_worker_process_imports_no_torch():
+    """The worker steps SUMO and builds observations: its module and the run's config it
+    unpickles stay clear of torch's import (about 2 s of CPU and 190 MB)."""
+    program = (
+        "import pickle, sys\n"
+        "from cf_harness.training import env_worker\n"
+        "from cf_harness.training.config import TrainConfig\n"
+        "pickle.loads(pickle.dumps(TrainConfig()))\n"
+        "print('torch' in sys.modules)\n"
+    )
+    result = subprocess.run(
+        [sys.executable, "-c", program],
+        cwd=Path(__file__).resolve().parent.parent,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert result.stdout.strip() == "False", result.stderr
 
 
 def test_an_env_worker_that_fails_says_why():

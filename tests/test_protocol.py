@@ -18,7 +18,7 @@ from cf_harness.training.config import TrainConfig
 from cf_harness.training.trainer import Trainer
 from cf_harness.validation import eligible, selection_key
 from policies.figures import COLLISIONS, HEADWAY, JERK, UNSAFE_TTC
-from policies.learning.algorithms import LearnerConfig
+from policies.learning.learner_config import LearnerConfig
 
 HEADWAYS = (1.26, 0.8)
 

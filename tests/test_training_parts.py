@@ -24,7 +24,7 @@ from cf_harness.training.run_log import RunLog
 from cf_harness.training.trainer import TrainConfig, Trainer
 from cf_harness.tuned import recipe_label, seed_checkpoint, tuned_path
 from policies.learning.agents import ABLATION_CELLS, AGENTS
-from policies.learning.algorithms import LearnerConfig
+from policies.learning.learner_config import LearnerConfig
 from policies.learning.reward import RewardForm
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -2,7 +2,7 @@
 
 A field declared with ``cf_core.parameters.parameter`` is an option of ``scripts/train.py``
 (``cf_harness.config_cli``); the others are set in code only. Nested: the learner's
-(``policies.learning.algorithms.LearnerConfig``) and the imitation warm start's
+(``policies.learning.learner_config.LearnerConfig``) and the imitation warm start's
 (``policies.learning.imitation.ImitationConfig``) options.
 """
 
@@ -14,8 +14,8 @@ from cf_core.parameters import parameter
 from cf_core.vehicle_types import HUMAN_TIME_HEADWAY_S
 from cf_harness.protocol import PLATOON_SPEEDS
 from cf_harness.validation import REFERENCE_RULE, SELECTION_RULES
-from policies.learning.algorithms import LearnerConfig
 from policies.learning.imitation import ImitationConfig
+from policies.learning.learner_config import LearnerConfig
 from policies.learning.reward import (
     FOLLOWER_FORMS,
     FRONT_FORMS,

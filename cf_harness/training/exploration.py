@@ -14,7 +14,7 @@ import numpy as np
 from cf_harness.env import CarFollowingEnv
 from cf_harness.training.config import TrainConfig
 from policies.inference.action_head import ACCELERATION, JERK, RESIDUAL, ActionHead
-from policies.learning.algorithms import LearnerConfig
+from policies.learning.learner_config import LearnerConfig
 from policies.learning.noise import OrnsteinUhlenbeck
 
 

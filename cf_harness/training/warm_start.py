@@ -25,13 +25,13 @@ import torch
 from cf_harness.training.checkpoints import load_modules, load_replay
 from cf_harness.training.envs import platoon_episode
 from cf_harness.training.evaluation import evaluate
-from policies.learning.algorithms import LearnerConfig
 from policies.learning.imitation import (
     Demonstrations,
     clone,
     demonstrator_commands,
     make_demonstrator,
 )
+from policies.learning.learner_config import LearnerConfig
 from policies.learning.replay import ReplayBuffer
 from policies.learning.reward import PAPER_COMFORT, ComfortShaping, comfort_change
 

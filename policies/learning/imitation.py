@@ -13,14 +13,15 @@ states off the demonstrator's path; the targets are the demonstrator's clean com
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import torch
-from torch import nn
 
 from cf_core.parameters import ParameterError, parameter
 from policies.observation import Observation
+
+if TYPE_CHECKING:
+    from torch import nn
 
 
 @dataclass(frozen=True)
@@ -113,6 +114,9 @@ def clone(
     learning_rate: float = 1e-3,
 ) -> float:
     """Fit ``actor`` to the commands by mean squared error; returns the last epoch's loss."""
+    import torch  # here: ImitationConfig is read by processes that never clone (env workers)
+    from torch import nn
+
     optimizer = torch.optim.Adam(actor.parameters(), lr=learning_rate)
     x = torch.from_numpy(np.ascontiguousarray(observations, dtype=np.float32))
     y = torch.from_numpy(np.ascontiguousarray(commands, dtype=np.float32))
