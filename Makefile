@@ -70,7 +70,7 @@ lint: setup
 # the whole suite in TEST_WORKERS processes (pytest-xdist; each its own ROS domain, the
 # slowest tests first), with the in-process coverage (pyproject.toml [tool.coverage]; the
 # table in the log, runs/coverage.xml for tools). Three on the two cores: the graph tests
-# wait on the wall clock for about half their time, which a third worker fills
+# wait on the wall clock for about a third of their time, which a third worker fills
 # (docs/PERFORMANCE.md, "The test suite")
 TEST_WORKERS ?= 3
 test: setup

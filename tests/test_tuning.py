@@ -143,8 +143,9 @@ def has_heartbeat(db: Path, trial: optuna.trial.FrozenTrial) -> bool:
     """Whether the running trial's worker has recorded its first heartbeat. Optuna never
     fails a running trial without one (RDBStorage._get_stale_trial_ids skips it): a worker
     killed between making its trial and its heartbeat thread's first beat leaves the trial
-    running for good, so the test kills the worker after that beat. Read from Optuna's own
-    table, which its public API does not show."""
+    running for good, so the test kills the worker after that beat (and after the trial has
+    drawn its parameters: a trial killed before has none, and its retry draws new ones).
+    Read from Optuna's own table, which its public API does not show."""
     with sqlite3.connect(db, timeout=10) as connection:
         (count,) = connection.execute(
             "SELECT COUNT(*) FROM trial_heartbeats WHERE trial_id = ?", (trial._trial_id,)
@@ -163,7 +164,11 @@ def test_a_killed_worker_leaves_the_study_usable(tmp_path):
     name = study_name("learnable", "cfm", 1.26) + "-cases1-steps1800"
     deadline = time.monotonic() + 120
     running = None
-    while not (running and has_heartbeat(db, running)) and time.monotonic() < deadline:
+    # killed mid-trial: all its parameters drawn (the retry repeats them), its heartbeat on
+    searched = set(search_space("cfm"))
+    while not (running and set(running.params) == searched and has_heartbeat(db, running)) and (
+        time.monotonic() < deadline
+    ):
         time.sleep(0.2)
         try:
             running = next((t for t in load(db, name).trials if t.state.name == "RUNNING"), None)
