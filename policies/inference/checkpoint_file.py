@@ -55,54 +55,6 @@ class _Storage(NamedTuple):  # as StorageType
     array: np.ndarray
 
 
-def rebuild_tensor(
-    budget: list[int],
-    storage: Any,
-    offset: Any,
-    size: Any,
-    stride: Any,
-    requires_grad: Any = False,
-    hooks: Any = None,
-    metadata: Any = None,
-) -> np.ndarray:
-    """``torch._utils._rebuild_tensor_v2`` for a storage read by ``persistent_load``: the
-    strided view, bounds checked first (``as_strided`` checks none), as an own array."""
-    if (
-        not isinstance(storage, _Storage)
-        or not isinstance(size, tuple)
-        or not isinstance(stride, tuple)
-    ):
-        raise CheckpointError("a tensor without a storage")
-    if not (metadata is None or (type(metadata) is dict and not metadata)):
-        raise CheckpointError("a tensor with conj/neg metadata")
-    storage, shape, steps = storage.array, size, stride
-    if storage.ndim != 1:
-        raise CheckpointError("a tensor without a storage")
-    if not (
-        type(offset) is int
-        and 0 <= offset <= storage.size
-        and len(shape) == len(steps) <= 32
-        and all(type(n) is int and 0 <= n <= MAX_BYTES for n in shape)
-        and all(type(s) is int and 0 <= s <= MAX_BYTES for s in steps)
-    ):
-        raise CheckpointError("a tensor with a bad size, stride or offset")
-    budget[0] -= math.prod(shape) * storage.itemsize
-    if budget[0] < 0:
-        raise CheckpointError(f"tensors of more than {MAX_BYTES} bytes")
-    if 0 in shape:
-        return np.empty(shape, dtype=storage.dtype.newbyteorder("="))
-    last = offset + sum((n - 1) * s for n, s in zip(shape, steps, strict=True))
-    if last >= storage.size:
-        raise CheckpointError("a tensor reaching past its storage")
-    view = np.lib.stride_tricks.as_strided(
-        storage[offset:],
-        shape=shape,
-        strides=tuple(s * storage.itemsize for s in steps),
-        writeable=False,
-    )
-    return np.array(view, dtype=storage.dtype.newbyteorder("="))
-
-
 class _Unpickler(pickle.Unpickler):
     """Builds an OrderedDict of arrays, refusing every global it does not list."""
 
@@ -110,16 +62,62 @@ class _Unpickler(pickle.Unpickler):
         super().__init__(io.BytesIO(data))
         self.archive, self.prefix, self.order = archive, prefix, order
         self.storages: dict[str, _Storage] = {}
-        self.budget = [MAX_BYTES]
+        self.remaining = MAX_BYTES  # what the file's tensors may still take
 
-    def _rebuild(self, *args: Any) -> np.ndarray:  # a bound method: BUILD cannot alter it
-        return rebuild_tensor(self.budget, *args)
+    def rebuild_tensor(
+        self,
+        storage: Any,
+        offset: Any,
+        size: Any,
+        stride: Any,
+        requires_grad: Any = False,
+        hooks: Any = None,
+        metadata: Any = None,
+    ) -> np.ndarray:
+        """``torch._utils._rebuild_tensor_v2`` for a storage read by ``persistent_load``
+        (handed out bound, so a pickle's BUILD cannot alter it): the strided view, bounds
+        checked first (``as_strided`` checks none), as an own array."""
+        if (
+            not isinstance(storage, _Storage)
+            or not isinstance(size, tuple)
+            or not isinstance(stride, tuple)
+        ):
+            raise CheckpointError("a tensor without a storage")
+        if not (metadata is None or (type(metadata) is dict and not metadata)):
+            raise CheckpointError("a tensor with conj/neg metadata")
+        array, shape, steps = storage.array, size, stride
+        if array.ndim != 1:
+            raise CheckpointError("a tensor without a storage")
+        if not (
+            type(offset) is int
+            and 0 <= offset <= array.size
+            and len(shape) == len(steps) <= 32
+            and all(type(n) is int and 0 <= n <= MAX_BYTES for n in shape)
+            and all(type(s) is int and 0 <= s <= MAX_BYTES for s in steps)
+        ):
+            raise CheckpointError("a tensor with a bad size, stride or offset")
+        self.remaining -= math.prod(shape) * array.itemsize
+        if self.remaining < 0:
+            raise CheckpointError(f"tensors of more than {MAX_BYTES} bytes")
+        native = array.dtype.newbyteorder("=")
+        if 0 in shape:
+            return np.empty(shape, dtype=native)
+        last = offset + sum((n - 1) * s for n, s in zip(shape, steps, strict=True))
+        if last >= array.size:
+            raise CheckpointError("a tensor reaching past its storage")
+        view = np.lib.stride_tricks.as_strided(
+            array[offset:],
+            shape=shape,
+            strides=tuple(s * array.itemsize for s in steps),
+            writeable=False,
+        )
+        return np.array(view, dtype=native)
 
     def find_class(self, module: str, name: str) -> Any:
         if (module, name) == ("collections", "OrderedDict"):
             return collections.OrderedDict
         if (module, name) == ("torch._utils", "_rebuild_tensor_v2"):
-            return self._rebuild
+            return self.rebuild_tensor
         if module == "torch" and name in STORAGE_DTYPES:
             return StorageType(np.dtype(STORAGE_DTYPES[name]))
         raise CheckpointError(f"it names {module}.{name}, which a tensor checkpoint does not")
@@ -136,18 +134,16 @@ class _Unpickler(pickle.Unpickler):
         ):
             raise CheckpointError("a persistent reference that is not a storage")
         _, kind, key, _location, count = pid
+        dtype = kind.dtype.newbyteorder(self.order)
         if key in self.storages:  # torch's loaded_storages: one storage, many tensors
-            if (
-                self.storages[key].array.dtype != kind.dtype.newbyteorder(self.order)
-                or self.storages[key].array.size != count
-            ):
+            known = self.storages[key].array
+            if known.dtype != dtype or known.size != count:
                 raise CheckpointError(f"storage {key} referenced as two types")
             return self.storages[key]
         try:
             raw = self.archive.read(f"{self.prefix}data/{key}")
         except KeyError:
             raise CheckpointError(f"storage {key} is missing") from None
-        dtype = kind.dtype.newbyteorder(self.order)
         if len(raw) < count * dtype.itemsize:
             raise CheckpointError(f"storage {key} is shorter than its {count} elements")
         self.storages[key] = _Storage(np.frombuffer(raw, dtype=dtype, count=count))

@@ -110,17 +110,21 @@ def layers_from_state(state: dict[str, Any], copy: bool = True) -> list[Layer]:
     return layers
 
 
+def _first_line(error: Exception) -> str:
+    """An error's message for a one-line refusal: its first line, at most 120 characters."""
+    text = str(error).strip()
+    return text.splitlines()[0][:120] if text else ""
+
+
 @functools.lru_cache(maxsize=32)
 def _load(path: str, modified: float) -> LoadedPolicy:
     file = Path(path)
     try:
-        state = read_state(file)
+        state = read_state(file)  # a dict, or a CheckpointError
     except (CheckpointError, OSError) as error:  # a refused global, truncated, not a zip
-        reason = (
-            str(error).strip().splitlines()[0][:120] if str(error).strip() else type(error).__name__
-        )
+        reason = _first_line(error) or type(error).__name__
         raise ParameterError(f"checkpoint {file} cannot be loaded safely: {reason}") from None
-    if not isinstance(state, dict) or "body.0.weight" not in state or "action_scale" not in state:
+    if "body.0.weight" not in state or "action_scale" not in state:
         raise ParameterError(f"checkpoint {file} is not an actor checkpoint of this project")
     meta_file = metadata_path(file)
     try:
@@ -136,7 +140,7 @@ def _load(path: str, modified: float) -> LoadedPolicy:
     except (ValueError, TypeError, KeyError, IndexError, AssertionError, AttributeError) as error:
         # layers that do not fit, a metadata field missing: the file is refused, whatever
         # its contents, in one line (a controller keeps its old model)
-        reason = str(error).strip().splitlines()[0][:120] if str(error).strip() else ""
+        reason = _first_line(error)
         raise ParameterError(
             f"checkpoint {file} is not an actor checkpoint of this project "
             f"({type(error).__name__}{': ' + reason if reason else ''})"
